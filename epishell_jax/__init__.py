@@ -1,0 +1,15 @@
+"""epishell_jax: mechanics of active epithelial shells in JAX (Khoromskaia & Salbreux)."""
+
+from ._cache import configure as configure
+
+configure()
+
+from ._mesh import MultipleShooting as MultipleShooting  # noqa: E402
+from ._results import RESULTS as RESULTS  # noqa: E402
+from ._results import SolverError as SolverError  # noqa: E402
+from ._scene import Scene as Scene  # noqa: E402
+from ._scene import stack_scenes as stack_scenes  # noqa: E402
+from ._steady import SteadyState as SteadyState  # noqa: E402
+from ._steady import solve_steady as solve_steady  # noqa: E402
+
+__version__ = "0.1.0"

@@ -1,0 +1,133 @@
+"""Multiple-shooting meshes: segment nodes and the fixed-step grids inside segments.
+
+A mesh holds no physics. The normalised coordinate t runs over [0, T] with T = 1, or
+T = 2 for a split interval (t in [0, 1] is [0, L1], t in [1, 2] is [L1, L]). Segment k
+covers [nodes[k], nodes[k+1]]; every segment is integrated forward except the last,
+which starts at the north pole and runs backward, so that the singular modes of the
+regular singular point at each pole decay along the integration.
+
+The pole segments start at eps (in t) from the pole and use geometric steps (ratio 2)
+until the step reaches the interior step, so that h <= s near the pole, where the
+equations have rates ~ 1/s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _pole_grid(eps: float, h: float, n: int) -> np.ndarray:
+    """n steps from eps: geometric (ratio 2) up to step h, then uniform steps h."""
+    p = [eps]
+    for _ in range(n):
+        step = min(p[-1], h)
+        p.append(p[-1] + step)
+    return np.asarray(p)
+
+
+def _fit_pole_grid(eps: float, length: float, n: int) -> np.ndarray:
+    """Offsets (from the start) of a pole grid of n steps covering `length`."""
+    lo, hi = 0.0, length
+    for _ in range(200):
+        h = 0.5 * (lo + hi)
+        if _pole_grid(eps, h, n)[-1] - eps > length:
+            hi = h
+        else:
+            lo = h
+    g = _pole_grid(eps, lo, n) - eps
+    if g[-1] < 0.999 * length:
+        raise ValueError("eps too small for this number of steps per segment")
+    return g * (length / g[-1])
+
+
+@dataclass(frozen=True)
+class MultipleShooting:
+    """Discretisation: `segments` shooting segments of `steps` RK4 steps each.
+
+    **Arguments:**
+
+    - `segments`: number of shooting segments (even, >= 4).
+    - `steps`: RK4 steps per segment (even, >= 4); the error estimate compares with
+      `steps / 2` (step doubling).
+    - `eps`: distance of the pole segments' start from the pole, in units of the
+      interval's arclength (L, or L1 and L - L1 for a split interval).
+    """
+
+    segments: int = 16
+    steps: int = 16
+    eps: float = 1e-5
+
+    def __post_init__(self):
+        if not isinstance(self.segments, int | np.integer) or self.segments < 4 or self.segments % 2:
+            raise ValueError(f"segments must be an even integer >= 4, got {self.segments!r}")
+        if not isinstance(self.steps, int | np.integer) or self.steps < 4 or self.steps % 2:
+            raise ValueError(f"steps must be an even integer >= 4, got {self.steps!r}")
+        if not (0 < self.eps < 1e-2):
+            raise ValueError(f"eps must be in (0, 1e-2), got {self.eps!r}")
+
+    def build(self, split: bool, density=None) -> MeshArrays:
+        """Node positions and step grids (numpy, outside jit).
+
+        `density(t)` (optional) is a positive function on [0, T]: interior nodes are placed
+        so that each interior segment holds an equal share of its integral.
+        """
+        M, n, eps = self.segments, self.steps, self.eps
+        halves = [(0.0, 1.0)] if not split else [(0.0, 1.0), (1.0, 2.0)]
+        m_half = M // len(halves)
+        nodes: list[float] = []
+        for hi, (a, b) in enumerate(halves):
+            south = hi == 0
+            north = hi == len(halves) - 1
+            n_pole = int(south) + int(north)
+            # interior segment length d: (m_half - n_pole) d + sum(pole lengths) = b - a
+            d = (b - a) / m_half
+            for _ in range(50):
+                ell = _pole_grid(eps, d / n, n)[-1] - eps
+                d_new = ((b - a) - n_pole * (ell + eps)) / (m_half - n_pole)
+                if abs(d_new - d) < 1e-15:
+                    break
+                d = d_new
+            ell = _pole_grid(eps, d / n, n)[-1] - eps
+            lo = a + eps + ell if south else a
+            hi_ = b - eps - ell if north else b
+            inner = m_half - n_pole
+            if density is None:
+                pts = np.linspace(lo, hi_, inner + 1)
+            else:
+                tt = np.linspace(lo, hi_, 2001)
+                cum = np.concatenate([[0.0], np.cumsum(0.5 * (density(tt[1:]) + density(tt[:-1]))
+                                                       * np.diff(tt))])
+                pts = np.interp(np.linspace(0, cum[-1], inner + 1), cum, tt)
+            seg_nodes = ([a + eps] if south else []) + list(pts) + ([b - eps] if north else [])
+            if nodes:
+                seg_nodes = seg_nodes[1:]
+            nodes.extend(seg_nodes)
+        nodes_arr = np.asarray(nodes)
+        assert len(nodes_arr) == M + 1
+        grids = np.empty((M, n + 1))
+        for k in range(M):
+            a, b = nodes_arr[k], nodes_arr[k + 1]
+            if k == 0:
+                g = a + _fit_pole_grid(eps, b - a, n)
+            elif k == M - 1:
+                g = b - _fit_pole_grid(eps, b - a, n)  # backward from the north pole
+            else:
+                g = np.linspace(a, b, n + 1)
+            grids[k] = g
+        T = 2.0 if split else 1.0
+        half = (0.5 * (nodes_arr[:-1] + nodes_arr[1:]) > 1.0).astype(np.int32) if split \
+            else np.zeros(M, np.int32)
+        return MeshArrays(nodes=nodes_arr, grids=grids, half=half, T=T, split=split,
+                          split_node=M // 2 if split else -1)
+
+
+@dataclass(frozen=True)
+class MeshArrays:
+    nodes: np.ndarray  # (M + 1,) in t; nodes[0] = eps, nodes[-1] = T - eps
+    grids: np.ndarray  # (M, n + 1) integration points of each segment, in its direction
+    half: np.ndarray  # (M,) 0 on [0, L1] (or the whole interval), 1 on [L1, L]
+    T: float
+    split: bool
+    split_node: int

@@ -1,0 +1,114 @@
+"""A damped Newton root finder for optimistix with a user-supplied structured Jacobian.
+
+optimistix's own `Newton` materialises the Jacobian of the whole residual and takes full
+steps. Multiple shooting wants (i) the Jacobian assembled from per-segment flow
+derivatives, and (ii) damping: far from the solution full Newton steps throw the shape
+out of the domain of the equations (x < 0). We use Deuflhard's natural monotonicity test:
+a step of length lam is accepted if the simplified Newton correction J^-1 F(y - lam dy)
+is smaller than (1 - lam/4) |dy|, otherwise lam is halved. Being an
+`optimistix.AbstractRootFinder`, it runs inside `optimistix.root_find` and so gets its
+result codes, `max_steps`, `throw` and the implicit-function-theorem adjoint.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import optimistix as optx
+from jaxtyping import Array, PyTree
+
+
+
+class _DampedNewtonState(eqx.Module):
+    step: Array
+    diffsize: Array
+    lam: Array
+    fnorm: Array
+    result: optx.RESULTS
+
+
+class DampedNewton(optx.AbstractRootFinder):
+    """Damped Newton with a structured Jacobian.
+
+    **Arguments:**
+
+    - `rtol`, `atol`: termination when the last full Newton correction satisfies
+      |dy_i| <= atol + rtol |y_i| for every component.
+    - `linearise`: `(y, args) -> (F, J)`, the residual and its dense Jacobian.
+    - `max_halvings`: damping factors tried: 1, 1/2, ..., 2^-max_halvings.
+    """
+
+    rtol: float
+    atol: float
+    linearise: Callable = eqx.field(static=True)
+    norm: Callable[[PyTree], Array] = optx.max_norm
+    max_halvings: int = 12
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        del fn, args, options, f_struct, aux_struct, tags
+        inf = jnp.array(jnp.inf, dtype=y.dtype)
+        return _DampedNewtonState(step=jnp.array(0), diffsize=inf, lam=jnp.array(1.0),
+                                  fnorm=inf, result=optx.RESULTS.successful)
+
+    def step(self, fn, y, args, options, state, tags):
+        del options, tags
+        F, J = self.linearise(y, args)
+        lu = jsl.lu_factor(J)
+        dy = jsl.lu_solve(lu, F)
+        w = 1.0 + jnp.abs(y)
+        n0 = jnp.sqrt(jnp.mean((dy / w) ** 2))
+        finite0 = jnp.all(jnp.isfinite(dy))
+
+        def trial(lam):
+            yt = y - lam * dy
+            Ft, _ = fn(yt, args)
+            dbar = jsl.lu_solve(lu, Ft)
+            n1 = jnp.sqrt(jnp.mean((dbar / w) ** 2))
+            ok = jnp.isfinite(n1) & ((n1 <= (1.0 - 0.25 * lam) * n0) | (n1 < 1e-14))
+            return ok
+
+        def cond(c):
+            lam, ok, it = c
+            return (~ok) & (it <= self.max_halvings)
+
+        def body(c):
+            lam, _, it = c
+            ok = trial(lam)
+            return jnp.where(ok, lam, 0.5 * lam), ok, it + 1
+
+        lam0 = jnp.array(1.0, dtype=y.dtype)
+        lam, ok, _ = jax.lax.while_loop(cond, body, (lam0, jnp.array(False), jnp.array(0)))
+        ok = ok & finite0
+        lam = jnp.where(ok, lam, 0.0)
+        new_y = y - lam * dy
+        scale = self.atol + self.rtol * jnp.abs(new_y)
+        diffsize = jnp.where(lam == 1.0, self.norm(dy / scale), jnp.inf)
+        result = optx.RESULTS.where(ok, optx.RESULTS.successful,
+                                     optx.RESULTS.nonlinear_divergence)
+        new_state = _DampedNewtonState(step=state.step + 1, diffsize=diffsize, lam=lam,
+                                       fnorm=self.norm(F), result=result)
+        return new_y, new_state, None
+
+    def terminate(self, fn, y, args, options, state, tags):
+        del fn, y, args, options, tags
+        converged = (state.step > 0) & (state.diffsize <= 1.0)
+        failed = state.result != optx.RESULTS.successful
+        return converged | failed, state.result
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return y, aux, {"lam": state.lam, "diffsize": state.diffsize}
+
+
+def newton_solve(residual: Callable, linearise: Callable, y0, args, *, rtol: float,
+                 atol: float, max_steps: int) -> Any:
+    """Run `DampedNewton` through `optimistix.root_find` (implicit adjoint, throw=False)."""
+    solver = DampedNewton(rtol=rtol, atol=atol, linearise=linearise)
+    return optx.root_find(
+        residual, solver, y0, args, max_steps=max_steps, throw=False,
+        adjoint=optx.ImplicitAdjoint(),
+    )

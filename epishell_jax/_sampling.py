@@ -1,0 +1,61 @@
+"""Profiles of a steady state on a uniform grid in s (numpy, outside jit)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from . import _equations as eq
+
+
+def _halves(state):
+    lay = state.layout
+    s = np.asarray(state.s_grid)
+    y = np.asarray(state.y_grid)
+    M = s.shape[0]
+    y0, yL = np.asarray(state.y_south), np.asarray(state.y_north)
+    if lay.kind.split:
+        parts = [(range(M // 2), 1.0, y0, None), (range(M // 2, M), 0.0, None, yL)]
+    else:
+        parts = [(range(M), 1.0, y0, yL)]
+    out = []
+    for segs, region, first, last in parts:
+        ss = [s[k] if i == 0 else s[k][1:] for i, k in enumerate(segs)]
+        yy = [y[k] if i == 0 else y[k][1:] for i, k in enumerate(segs)]
+        ss, yy = np.concatenate(ss), np.concatenate(yy)
+        if first is not None:
+            ss, yy = np.concatenate([[0.0], ss]), np.concatenate([first[None], yy])
+        if last is not None:
+            ss, yy = np.concatenate([ss, [float(state.L)]]), np.concatenate([yy, last[None]])
+        keep = np.concatenate([[True], np.diff(ss) > 1e-14])
+        out.append((ss[keep], yy[keep], region))
+    return out
+
+
+def sample_state(state, n: int) -> dict:
+    if not isinstance(n, int) or n < 2:
+        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    lay = state.layout
+    L = float(state.L)
+    s_out = np.linspace(0.0, L, n)
+    Y = np.empty((n, lay.n))
+    reg = np.empty(n)
+    halves = _halves(state)
+    L1 = float(state.L1) if lay.kind.split else None
+    for h, (ss, yy, region) in enumerate(halves):
+        if L1 is None:
+            sel = np.ones(n, bool)
+        else:
+            sel = s_out < L1 if h == 0 else s_out >= L1
+        Y[sel] = CubicSpline(ss, yy, axis=0)(s_out[sel])
+        reg[sel] = region
+    d = {name: Y[:, i] for i, name in enumerate(lay.state)}
+    x, psi, C = d["x"], d["psi"], d["C"]
+    pole = np.abs(x) < 1e-12
+    x[pole] = 0.0
+    cpp = np.where(pole, 0.5 * C, np.sin(psi) / np.where(pole, 1.0, x))
+    q = d.get("q", np.zeros(n))
+    sv = np.asarray(state.scene.values())
+    u = np.asarray(eq.strain(lay, Y, reg, sv))
+    return {"s": s_out, "x": x, "z": d["z"], "psi": psi, "C": C, "Css": C - cpp, "Cpp": cpp,
+            "tss": d["tss"], "tns": d["tns"], "q": q, "s0": d["s0"], "u": u}

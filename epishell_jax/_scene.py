@@ -1,0 +1,210 @@
+"""The physical scene: activity profiles, volume mode and material constants.
+
+A `Scene` decides which terms a computation carries (its `Kind`): no nematic unknowns
+when every nematic activity vanishes, no split interval unless the profile is a step with
+la < 1, no pressure unknown for free volume. Validation happens eagerly, in Python, so
+that bad input never reaches a compiled function.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+PROFILES = ("step", "sigmoid", "gaussian")
+VOLUMES = ("free", "fixed")
+
+#: the numeric fields of a Scene, in the order of `Scene.values()`
+NUMERIC_FIELDS = (
+    "la",
+    "zeta",
+    "zeta_c",
+    "zeta_n",
+    "zeta_cn",
+    "zeta0",
+    "zeta_c0",
+    "zeta_n0",
+    "zeta_cn0",
+    "width",
+    "K",
+    "lc",
+    "eta_b",
+    "eta_cb",
+    "eta_V",
+)
+_NEMATIC_FIELDS = ("zeta_n", "zeta_cn", "zeta_n0", "zeta_cn0")
+
+
+@dataclass(frozen=True)
+class Kind:
+    """The static structure of a scene: which unknowns and equations exist.
+
+    Two scenes of the same kind share compiled code and can be stacked into one batch.
+    """
+
+    profile: str
+    volume: str
+    nematic: bool
+    split: bool
+
+    @property
+    def fixed_volume(self) -> bool:
+        return self.volume == "fixed"
+
+    @property
+    def smooth(self) -> bool:
+        return self.profile != "step"
+
+
+def _is_concrete(v) -> bool:
+    return not isinstance(v, jax.core.Tracer)
+
+
+def _check_value(name: str, v) -> None:
+    if not _is_concrete(v):
+        return
+    arr = np.asarray(v, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"Scene.{name} must be finite, got {v!r}")
+
+
+class Scene(eqx.Module):
+    """An initially spherical active shell (R0 = kappa = eta = 1).
+
+    **Arguments** (all keyword):
+
+    - `la`: size of the active region as a fraction la/L0 of the meridian, in (0, 1].
+      The active region is the south-pole side, s0 < la L0 (eq:profile).
+    - `zeta, zeta_c, zeta_n, zeta_cn`: jumps of the isotropic tension, isotropic bending
+      moment, nematic tension and nematic bending moment in the active region.
+    - `zeta0, zeta_c0, zeta_n0, zeta_cn0`: background (passive-region) values.
+    - `profile`: "step" (eq:profile), "sigmoid" (eq:sigmoidal, f(s0, la L0, width L0)) or
+      "gaussian" (the authors' antisymmetric pair of Gaussians of width la centred on the
+      poles, evaluated on the reference arclength s0).
+    - `width`: sigmoid width as a fraction of L0 (paper: sigma_s = 0.005 L0).
+    - `volume`: "free" (P = 0 at steady state) or "fixed" (V = V0 = 4 pi / 3).
+    - `K`: area modulus (default 1000), `lc`: nematic length (0.1).
+    - `eta_b, eta_cb, eta_V`: bulk, bending and volume viscosities (dynamics only).
+    - `nematic`: force (True) or forbid (False) the nematic field; by default it exists
+      iff a nematic activity is nonzero.
+    """
+
+    la: float | jax.Array = 1.0
+    zeta: float | jax.Array = 0.0
+    zeta_c: float | jax.Array = 0.0
+    zeta_n: float | jax.Array = 0.0
+    zeta_cn: float | jax.Array = 0.0
+    zeta0: float | jax.Array = 0.0
+    zeta_c0: float | jax.Array = 0.0
+    zeta_n0: float | jax.Array = 0.0
+    zeta_cn0: float | jax.Array = 0.0
+    width: float | jax.Array = 0.005
+    K: float | jax.Array = 1000.0
+    lc: float | jax.Array = 0.1
+    eta_b: float | jax.Array = 1.0
+    eta_cb: float | jax.Array = 1e-2
+    eta_V: float | jax.Array = 1e-4
+    profile: Literal["step", "sigmoid", "gaussian"] = eqx.field(static=True, default="step")
+    volume: Literal["free", "fixed"] = eqx.field(static=True, default="free")
+    nematic: bool | None = eqx.field(static=True, default=None)
+    batched: bool = eqx.field(static=True, default=False)
+
+    def __check_init__(self):
+        if self.profile not in PROFILES:
+            raise ValueError(f"Scene.profile must be one of {PROFILES}, got {self.profile!r}")
+        if self.volume not in VOLUMES:
+            raise ValueError(f"Scene.volume must be one of {VOLUMES}, got {self.volume!r}")
+        for name in NUMERIC_FIELDS:
+            _check_value(name, getattr(self, name))
+        checks = {
+            "la": (lambda a: np.all((a > 0) & (a <= 1)), "in (0, 1]"),
+            "K": (lambda a: np.all(a > 0), "> 0"),
+            "lc": (lambda a: np.all(a > 0), "> 0"),
+            "width": (lambda a: np.all(a > 0), "> 0"),
+            "eta_b": (lambda a: np.all(a >= 0), ">= 0"),
+            "eta_cb": (lambda a: np.all(a >= 0), ">= 0"),
+            "eta_V": (lambda a: np.all(a >= 0), ">= 0"),
+        }
+        for name, (ok, rng) in checks.items():
+            v = getattr(self, name)
+            if _is_concrete(v) and not ok(np.asarray(v, dtype=float)):
+                raise ValueError(f"Scene.{name} must be {rng}, got {v!r}")
+        if self.nematic is False and self._has_nematic_activity():
+            raise ValueError("Scene.nematic=False but a nematic activity is nonzero")
+        self.kind  # noqa: B018  (the kind must be decidable)
+
+    def _has_nematic_activity(self) -> bool:
+        for name in _NEMATIC_FIELDS:
+            v = getattr(self, name)
+            if not _is_concrete(v):
+                # traced values (e.g. under jax.grad): the structure must be given
+                return self.nematic is not False
+            if np.any(np.asarray(v, dtype=float) != 0):
+                return True
+        return False
+
+    @property
+    def kind(self) -> Kind:
+        nematic = self.nematic if self.nematic is not None else self._has_nematic_activity()
+        la = self.la
+        if _is_concrete(la):
+            full = bool(np.all(np.asarray(la, dtype=float) == 1.0))
+            if not full and np.any(np.asarray(la, dtype=float) == 1.0):
+                raise ValueError("Scene.la: a batch cannot mix la = 1 and la < 1 (other kinds)")
+        else:
+            full = False
+        split = self.profile == "step" and not full
+        return Kind(profile=self.profile, volume=self.volume, nematic=bool(nematic), split=split)
+
+    def values(self) -> jax.Array:
+        """The numeric fields as one float64 array (..., len(NUMERIC_FIELDS))."""
+        return jnp.stack(
+            [jnp.asarray(getattr(self, f), dtype=jnp.float64) for f in NUMERIC_FIELDS], axis=-1
+        )
+
+    def replace(self, **changes) -> Scene:
+        """A copy with some fields changed (validated again)."""
+        fields = {f: getattr(self, f) for f in NUMERIC_FIELDS}
+        fields.update(profile=self.profile, volume=self.volume, nematic=self.nematic)
+        fields["batched"] = self.batched
+        fields.update(changes)
+        return Scene(**fields)
+
+    @property
+    def batch_size(self) -> int | None:
+        if not self.batched:
+            return None
+        return int(np.shape(self.la)[0])
+
+    def __getitem__(self, i: int) -> Scene:
+        if not self.batched:
+            raise TypeError("only a stacked batch of scenes can be indexed")
+        fields = {f: float(np.asarray(getattr(self, f))[i]) for f in NUMERIC_FIELDS}
+        return Scene(**fields, profile=self.profile, volume=self.volume, nematic=self.nematic)
+
+    def active_fraction_L0(self) -> float:
+        return float(self.la) * math.pi
+
+
+def stack_scenes(scenes: list[Scene]) -> Scene:
+    """Stack scenes of the same kind into one batched Scene (numeric fields become arrays).
+
+    Raises `ValueError` if the scenes differ in kind (profile, volume mode, nematic field,
+    split interval), since they would need different unknowns.
+    """
+    if len(scenes) == 0:
+        raise ValueError("stack_scenes: need at least one scene")
+    kinds = {s.kind for s in scenes}
+    if len(kinds) != 1:
+        raise ValueError(f"stack_scenes: scenes of different kinds cannot be stacked: {kinds}")
+    kind = kinds.pop()
+    fields = {f: np.array([float(getattr(s, f)) for s in scenes]) for f in NUMERIC_FIELDS}
+    return Scene(
+        **fields, profile=kind.profile, volume=kind.volume, nematic=kind.nematic, batched=True
+    )

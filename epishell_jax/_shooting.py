@@ -1,0 +1,252 @@
+"""Multiple shooting for the stationary shape equations.
+
+Unknowns z = [theta (global params), south pole free values (tss, C), north pole free
+values (tss, tns, C, z), node states Y_1 .. Y_{M-2}]. Segment 0 starts from the south-pole
+series, segments 1..M-2 from Y_k, segment M-1 from the north-pole series (backward).
+Residual: E_k - Y_{k+1} (with the C jump at L1), E_{M-2} - E_{M-1} at the meeting node,
+and s0(L1) = la L0 for a split interval.
+
+The Jacobian is structured: each segment's flow is differentiated with respect to its own
+start state and theta only (vmapped over segments), the cheap algebraic parts densely.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import jax
+import jax.numpy as jnp
+
+from . import _equations as eq
+from ._equations import IDX, L0, Layout
+
+
+def rk4_path(rhs, y0, grid):
+    """Classical RK4 on the fixed points `grid` (n+1,); returns the states (n+1, dim)."""
+
+    def step(y, tt):
+        h = tt[1] - tt[0]
+        k1 = rhs(y)
+        k2 = rhs(y + 0.5 * h * k1)
+        k3 = rhs(y + 0.5 * h * k2)
+        k4 = rhs(y + h * k3)
+        y1 = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return y1, y1
+
+    pairs = jnp.stack([grid[:-1], grid[1:]], axis=-1)
+    _, ys = jax.lax.scan(step, y0, pairs)
+    return jnp.concatenate([y0[None], ys], axis=0)
+
+
+@dataclass(frozen=True)
+class ShootingProblem:
+    """The shooting discretisation of one kind of scene at a fixed (segments, steps)."""
+
+    layout: Layout
+    segments: int
+    steps: int
+
+    # ---- sizes -----------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        return self.layout.n
+
+    @property
+    def p(self) -> int:
+        return len(self.layout.params)
+
+    @property
+    def n_pole(self) -> int:
+        return len(self.layout.south_free) + len(self.layout.north_free)
+
+    @property
+    def size(self) -> int:
+        return self.p + self.n_pole + (self.segments - 2) * self.n
+
+    @cached_property
+    def split_node(self) -> int:
+        return self.segments // 2 if self.layout.kind.split else -1
+
+    # ---- unpacking ---------------------------------------------------------------------
+    def unpack(self, z):
+        p, n, M = self.p, self.n, self.segments
+        theta = z[:p]
+        south = z[p : p + 2]
+        north = z[p + 2 : p + 6]
+        Y = z[p + 6 :].reshape(M - 2, n)
+        return theta, south, north, Y
+
+    def pack(self, theta, south, north, Y):
+        return jnp.concatenate([theta, south, north, Y.reshape(-1)])
+
+    # ---- per-segment data --------------------------------------------------------------
+    def seg_scale(self, theta, half):
+        """ds/dt on each segment."""
+        L = theta[self.layout.p("L")]
+        if not self.layout.kind.split:
+            return jnp.full(half.shape, L)
+        L1 = theta[self.layout.p("L1")]
+        return jnp.where(half == 0, L1, L - L1)
+
+    def regions(self, half):
+        """1 on the active interval, 0 on the passive one (step profiles)."""
+        if self.layout.kind.split:
+            return (half == 0).astype(jnp.float64)
+        return jnp.ones(half.shape, jnp.float64)
+
+    def starts(self, z, sv, mesh):
+        """Start state of every segment, (M, n)."""
+        theta, south, north, Y = self.unpack(z)
+        grids, half = mesh["grids"], mesh["half"]
+        scale = self.seg_scale(theta, half)
+        reg = self.regions(half)
+        e_s = (grids[0, 0] - 0.0) * scale[0]
+        T = 2.0 if self.layout.kind.split else 1.0
+        e_n = (T - grids[-1, 0]) * scale[-1]
+        y_s = eq.south_series(self.layout, south, theta, e_s, reg[0], sv)
+        y_n = eq.north_series(self.layout, north, theta, e_n, reg[-1], sv)
+        return jnp.concatenate([y_s[None], Y, y_n[None]], axis=0)
+
+    def rhs_t(self, y, theta, scale, region, sv):
+        return scale * eq.shape_rhs(self.layout, y, theta, region, sv)
+
+    def flow_end(self, y0, theta, grid, half, sv):
+        scale = self.seg_scale(theta, half)
+        region = self.regions(half)
+        return rk4_path(lambda y: self.rhs_t(y, theta, scale, region, sv), y0, grid)[-1]
+
+    def flow_path(self, y0, theta, grid, half, sv):
+        scale = self.seg_scale(theta, half)
+        region = self.regions(half)
+        return rk4_path(lambda y: self.rhs_t(y, theta, scale, region, sv), y0, grid)
+
+    def ends(self, starts, theta, sv, mesh, coarse: bool = False):
+        grids = mesh["grids"][:, ::2] if coarse else mesh["grids"]
+        return jax.vmap(self.flow_end, in_axes=(0, None, 0, 0, None))(
+            starts, theta, grids, mesh["half"], sv
+        )
+
+    # ---- residual -----------------------------------------------------------------------
+    def algebraic(self, z, E, sv):
+        """Residual given the segment end states E (M, n): no integration here."""
+        theta, _, _, Y = self.unpack(z)
+        M = self.segments
+        nxt = Y  # starts of segments 1..M-2
+        prev = E[: M - 2]
+        if self.layout.kind.split:
+            k = self.split_node - 1  # segment k ends at the split node
+            prev = prev.at[k].set(eq.jump_C(self.layout, prev[k], sv))
+        parts = [(prev - nxt).reshape(-1), E[M - 2] - E[M - 1]]
+        if self.layout.kind.split:
+            s0_split = Y[self.split_node - 1, self.layout.i("s0")]
+            parts.append(jnp.atleast_1d(s0_split - sv[IDX["la"]] * L0))
+        return jnp.concatenate(parts)
+
+    def residual(self, z, sv, mesh):
+        theta = z[: self.p]
+        E = self.ends(self.starts(z, sv, mesh), theta, sv, mesh)
+        return self.algebraic(z, E, sv)
+
+    def linearise(self, z, sv, mesh):
+        """Residual and its Jacobian, assembled from per-segment flow derivatives."""
+        theta = z[: self.p]
+        S = self.starts(z, sv, mesh)
+        dS = jax.jacfwd(self.starts)(z, sv, mesh)  # (M, n, N): cheap, no integration
+
+        def flow_jac(y0, th, grid, half):
+            f = lambda a, b: self.flow_end(a, b, grid, half, sv)
+            E = f(y0, th)
+            A, B = jax.jacfwd(f, argnums=(0, 1))(y0, th)
+            return E, A, B
+
+        E, A, B = jax.vmap(flow_jac, in_axes=(0, None, 0, 0))(S, theta, mesh["grids"],
+                                                                mesh["half"])
+        dtheta = jnp.eye(self.p, self.size)
+        dE = jnp.einsum("kij,kjN->kiN", A, dS) + jnp.einsum("kij,jN->kiN", B, dtheta)
+        F = self.algebraic(z, E, sv)
+        Gz, GE = jax.jacfwd(self.algebraic, argnums=(0, 1))(z, E, sv)
+        J = Gz + jnp.einsum("rki,kiN->rN", GE, dE)
+        return F, J, GE
+
+    def error_estimate(self, z, sv, mesh):
+        """Global error estimate of z by step doubling: delta z = J^-1 G_E (E_h/2 - E_h)/15.
+
+        The per-segment flow error of RK4 at step h is (Phi_2h - Phi_h) / (2^4 - 1); it is
+        propagated to the unknowns through the linearised shooting system.
+        """
+        theta = z[: self.p]
+        S = self.starts(z, sv, mesh)
+        E_f = self.ends(S, theta, sv, mesh)
+        E_c = self.ends(S, theta, sv, mesh, coarse=True)
+        local = (E_c - E_f) / 15.0
+        _, J, GE = self.linearise(z, sv, mesh)
+        r = jnp.einsum("rki,ki->r", GE, local)
+        dz = jnp.linalg.solve(J, r)
+        return dz, local
+
+    # ---- dense output -------------------------------------------------------------------
+    def dense(self, z, sv, mesh):
+        """States at all integration points, ordered by increasing s.
+
+        Returns (s (M, n+1), y (M, n+1, dim), area and volume increments (M,)).
+        """
+        theta = z[: self.p]
+        S = self.starts(z, sv, mesh)
+
+        def path(y0, grid, half):
+            return self.flow_path(y0, theta, grid, half, sv)
+
+        ys = jax.vmap(path)(S, mesh["grids"], mesh["half"])
+        grids = mesh["grids"]
+        # the last segment runs backward: flip it
+        ys = ys.at[-1].set(ys[-1, ::-1])
+        grids = grids.at[-1].set(grids[-1, ::-1])
+        s = self.t_to_s(grids, theta)
+        return s, ys
+
+    def t_to_s(self, t, theta):
+        L = theta[self.layout.p("L")]
+        if not self.layout.kind.split:
+            return L * t
+        L1 = theta[self.layout.p("L1")]
+        return jnp.where(t <= 1.0, L1 * t, L1 + (L - L1) * (t - 1.0))
+
+    def pole_values(self, z, sv):
+        """Full states at s = 0 and s = L."""
+        theta, south, north, _ = self.unpack(z)
+        lay = self.layout
+        y0 = eq.south_series(lay, south, theta, 0.0, 1.0, sv)
+        yL = eq.north_series(lay, north, theta, 0.0, 0.0 if lay.kind.split else 1.0, sv)
+        return y0, yL
+
+    def quadratures(self, z, sv, mesh):
+        """Area and enclosed volume, integrated with RK4 alongside the shape."""
+        theta, south, north, _ = self.unpack(z)
+        S = self.starts(z, sv, mesh)
+        lay = self.layout
+        ix, ipsi = lay.i("x"), lay.i("psi")
+
+        def path(y0, grid, half):
+            scale = self.seg_scale(theta, half)
+            region = self.regions(half)
+
+            def rhs(ya):
+                y = ya[:-2]
+                x, psi = y[ix], y[ipsi]
+                extra = jnp.stack([2 * jnp.pi * x, jnp.pi * x**2 * jnp.sin(psi)])
+                return jnp.concatenate([self.rhs_t(y, theta, scale, region, sv),
+                                        scale * extra])
+
+            ya0 = jnp.concatenate([y0, jnp.zeros(2)])
+            return rk4_path(rhs, ya0, grid)[-1, -2:]
+
+        inc = jax.vmap(path)(S, mesh["grids"], mesh["half"])
+        scale = self.seg_scale(theta, mesh["half"])
+        T = 2.0 if lay.kind.split else 1.0
+        e_s = mesh["grids"][0, 0] * scale[0]
+        e_n = (T - mesh["grids"][-1, 0]) * scale[-1]
+        C0, CL = south[1], north[2]
+        caps = jnp.stack([jnp.pi * (e_s**2 + e_n**2), jnp.pi * (C0 * e_s**4 + CL * e_n**4) / 8])
+        total = inc[:-1].sum(axis=0) - inc[-1] + caps
+        return total[0], total[1]

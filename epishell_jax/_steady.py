@@ -1,0 +1,382 @@
+"""`solve_steady`: steady shapes by multiple shooting with damped Newton and error control."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _equations as eq
+from ._equations import L0, V0, Layout
+from ._mesh import MultipleShooting
+from ._newton import newton_solve
+from ._observables import neck_radius_of, self_intersects_of
+from ._results import RESULTS, SolverError
+from ._scene import Kind, Scene
+from ._shooting import ShootingProblem
+
+
+@functools.lru_cache(maxsize=64)
+def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batched: bool):
+    prob = ShootingProblem(Layout(kind), M, n)
+    lay = prob.layout
+
+    def single(z0, sv, mesh):
+        args = (sv, mesh)
+        res = lambda z, a: prob.residual(z, *a)
+        lin = lambda z, a: prob.linearise(z, *a)[:2]
+        sol = newton_solve(res, lin, z0, args, rtol=newton_tol, atol=newton_tol,
+                           max_steps=max_steps)
+        z = sol.value
+        dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh))
+        zs = jax.lax.stop_gradient(z)
+        err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(zs)))
+        err = jnp.where(jnp.isfinite(err), err, jnp.inf)
+        area, volume = prob.quadratures(z, sv, mesh)
+        s, ys = prob.dense(z, sv, mesh)
+        y0, yL = prob.pole_values(z, sv)
+        theta, south, north, _ = prob.unpack(z)
+        x = ys[..., lay.i("x")]
+        valid = jnp.all(x > 0) & jnp.all(jnp.isfinite(ys))
+        nres = RESULTS.promote(sol.result)
+        nres = RESULTS.where((nres == RESULTS.nonlinear_divergence) & (sol.stats["lam"] == 0),
+                             RESULTS.line_search_failed, nres)
+        result = RESULTS.where(nres == RESULTS.successful,
+                               RESULTS.where(valid, RESULTS.successful, RESULTS.invalid_shape),
+                               nres)
+        # meridian without the duplicated segment junctions
+        flat_s = jnp.concatenate([s[0], s[1:, 1:].reshape(-1)])
+        flat_y = jnp.concatenate([ys[0], ys[1:, 1:].reshape(-1, lay.n)])
+        neck = neck_radius_of(flat_s, flat_y[:, lay.i("x")], flat_y[:, lay.i("psi")])
+        inter = self_intersects_of(flat_y[:, lay.i("x")], flat_y[:, lay.i("z")], north[3])
+        return dict(
+            z=z, result=result, steps=sol.stats["num_steps"], error_estimate=err,
+            seg_error=jnp.max(jnp.abs(local), axis=-1), area=area, volume=volume,
+            s=s, y=ys, y0=y0, yL=yL, neck_radius=neck, self_intersects=inter,
+        )
+
+    fn = jax.vmap(single, in_axes=(0, 0, None)) if batched else single
+    return jax.jit(fn)
+
+
+def sphere_guess(prob: ShootingProblem, sv: np.ndarray, mesh) -> np.ndarray:
+    """Unknowns of the unit sphere (the undeformed shell) on this mesh."""
+    lay = prob.layout
+    la = float(sv[eq.IDX["la"]])
+    lc = float(sv[eq.IDX["lc"]])
+    theta = {"L": L0, "fc": 0.0, "L1": la * L0, "P": 0.0}
+    if lay.kind.nematic:
+        # q ~ 1 in the bulk, ~ s^2 at the poles (defect cores of size ~ lc)
+        a = 1.0 / (2.0 * lc**2)
+        theta["W0"] = theta["WL"] = 2 * a / 2.0
+    t_nodes = mesh.nodes[1:-2]
+    s = _t_to_s_np(t_nodes, lay.kind.split, L0, la * L0)
+    Y = np.stack([_sphere_state(lay, si, lc) for si in s])
+    return np.concatenate([
+        [theta[k] for k in lay.params], [0.0, 2.0], [0.0, 0.0, 2.0, 2.0], Y.reshape(-1)
+    ])
+
+
+def _t_to_s_np(t, split, L, L1):
+    if not split:
+        return L * t
+    return np.where(t <= 1.0, L1 * t, L1 + (L - L1) * (t - 1.0))
+
+
+def _nematic_guess(s, lc):
+    """A smooth profile, 0 with zero slope at both poles, ~1 in the bulk."""
+    a = 1.0 / (2.0 * lc**2)
+    g = lambda r: np.tanh(0.5 * a * r**2) if True else r
+    q = g(s) * g(L0 - s)
+    dq = (a * s / np.cosh(0.5 * a * s**2) ** 2) * g(L0 - s) \
+        - g(s) * (a * (L0 - s) / np.cosh(0.5 * a * (L0 - s) ** 2) ** 2)
+    return q, dq
+
+
+def _sphere_state(lay: Layout, s: float, lc: float) -> np.ndarray:
+    vals = {"tss": 0.0, "tns": 0.0, "C": 2.0, "psi": s, "x": math.sin(s),
+            "z": 1.0 - math.cos(s), "s0": s, "I": 0.0,
+            "v": V0 * (2.0 + math.cos(s)) * math.sin(s / 2) ** 4}
+    if lay.kind.nematic:
+        q, w = _nematic_guess(np.asarray(s), lc)
+        vals["q"], vals["w"] = float(q), float(w)
+    return np.array([vals[k] for k in lay.state])
+
+
+# ---------------------------------------------------------------------------------------
+# result
+
+
+class SteadyState(eqx.Module):
+    """A steady shape (a PyTree; batched when it comes from a stacked batch of scenes).
+
+    Scalars are arrays of shape () or (batch,). `L1`, `W0`, `WL` are None when the scene
+    has no split interval / no nematic field; `neck_radius` is NaN (None for a single
+    state) when x has no interior local minimum.
+    """
+
+    result: RESULTS
+    scene: Scene
+    z: jax.Array
+    L: jax.Array
+    L1: jax.Array | None
+    P: jax.Array
+    fc: jax.Array
+    W0: jax.Array | None
+    WL: jax.Array | None
+    volume: jax.Array
+    area: jax.Array
+    pole_distance: jax.Array
+    neck_radius_array: jax.Array
+    self_intersects: jax.Array
+    error_estimate: jax.Array
+    newton_steps: jax.Array
+    t_grid: jax.Array  # (..., M, n+1) normalised coordinate of the dense points
+    s_grid: jax.Array  # (..., M, n+1) arclength of the dense points
+    y_grid: jax.Array  # (..., M, n+1, dim) states at the dense points
+    y_south: jax.Array
+    y_north: jax.Array
+    kind: Kind = eqx.field(static=True)
+    mesh: MultipleShooting = eqx.field(static=True)
+    batched: bool = eqx.field(static=True, default=False)
+
+    @property
+    def success(self):
+        return self.result == RESULTS.successful
+
+    @property
+    def layout(self) -> Layout:
+        return Layout(self.kind)
+
+    @property
+    def message(self) -> str:
+        if self.batched:
+            raise TypeError("index a batched SteadyState first")
+        return RESULTS[self.result] or "successful"
+
+    @property
+    def neck_radius(self):
+        if self.batched:
+            return self.neck_radius_array
+        v = float(self.neck_radius_array)
+        return None if math.isnan(v) else self.neck_radius_array
+
+    def __len__(self) -> int:
+        if not self.batched:
+            raise TypeError("a single SteadyState has no length")
+        return int(self.L.shape[0])
+
+    def __getitem__(self, i: int) -> SteadyState:
+        if not self.batched:
+            raise TypeError("only a batched SteadyState can be indexed")
+        arrays, static = eqx.partition(self, eqx.is_array)
+        arrays = jax.tree.map(lambda a: a[i], arrays)
+        out = eqx.combine(arrays, static)
+        fields = {f: getattr(out, f) for f in SteadyState.__dataclass_fields__}
+        fields.update(batched=False, scene=self.scene[i])
+        return SteadyState(**fields)
+
+    def summary(self) -> dict:
+        """Observables as plain Python numbers (JSON-ready)."""
+        if self.batched:
+            raise TypeError("index a batched SteadyState first")
+        f = lambda v: None if v is None else float(v)
+        nr = self.neck_radius
+        return {
+            "result": self.message, "success": bool(self.success),
+            "L": f(self.L), "L1": f(self.L1), "P": f(self.P), "fc": f(self.fc),
+            "W0": f(self.W0), "WL": f(self.WL), "volume": f(self.volume), "area": f(self.area),
+            "pole_distance": f(self.pole_distance), "neck_radius": f(nr),
+            "self_intersects": bool(self.self_intersects),
+            "error_estimate": f(self.error_estimate), "newton_steps": int(self.newton_steps),
+            "segments": self.mesh.segments, "steps": self.mesh.steps,
+        }
+
+    def sample(self, n: int = 200) -> dict:
+        """Profiles on n points uniform in s in [0, L] (numpy arrays):
+        s, x, z, psi, C (= C_k^k), Css, Cpp, tss, tns, q, s0, u."""
+        from ._sampling import sample_state
+
+        if self.batched:
+            raise TypeError("index a batched SteadyState first")
+        return sample_state(self, n)
+
+# ---------------------------------------------------------------------------------------
+# solve
+
+
+def _is_traced(scene: Scene) -> bool:
+    leaves = jax.tree.leaves(eqx.filter(scene, eqx.is_array_like))
+    return any(isinstance(v, jax.core.Tracer) for v in leaves)
+
+
+def _default_density(kind: Kind, sv: np.ndarray):
+    """Initial node density: concentrate nodes at a sigmoid's transition."""
+    if kind.profile != "sigmoid":
+        return None
+    la = float(np.asarray(sv[..., eq.IDX["la"]]).mean())
+    w = float(np.asarray(sv[..., eq.IDX["width"]]).mean())
+    return lambda t: 1.0 + 6.0 / np.cosh((t - la) / (4.0 * w)) ** 2
+
+
+def _guess_vector(prob, mesh, mcfg, sv, guess, batch):
+    """Initial unknowns (batch, N) or (N,) from a previous solution or the sphere."""
+    if guess is None:
+        if batch is None:
+            return sphere_guess(prob, np.asarray(sv), mesh)
+        return np.stack([sphere_guess(prob, np.asarray(sv[b]), mesh) for b in range(batch)])
+    if not isinstance(guess, SteadyState):
+        raise ValueError("guess must be a SteadyState (a previous solution) or None")
+    if guess.kind != prob.layout.kind:
+        raise ValueError(f"guess is of another kind of scene ({guess.kind}) than the scene")
+    if guess.batched and batch is None:
+        raise ValueError("guess is batched but the scene is not")
+    if batch is not None and not guess.batched:
+        return np.stack([_guess_vector(prob, mesh, mcfg, sv[b], guess, None)
+                         for b in range(batch)])
+    if guess.mesh == mcfg:
+        return np.asarray(guess.z)
+    if guess.batched:
+        return np.stack([_guess_vector(prob, mesh, mcfg, sv[b], guess[b], None)
+                         for b in range(batch)])
+    return _remesh_guess(prob, mesh, guess)
+
+
+def _remesh_guess(prob, mesh, g: SteadyState) -> np.ndarray:
+    """Interpolate a solution on another mesh onto this mesh's nodes (in t)."""
+    lay = prob.layout
+    t = np.asarray(g.t_grid)
+    y = np.asarray(g.y_grid)
+    M = t.shape[0]
+    halves = [range(M)] if not lay.kind.split else [range(M // 2), range(M // 2, M)]
+    tn = mesh.nodes[1:-2]
+    Y = np.empty((len(tn), lay.n))
+    for h, segs in enumerate(halves):
+        tt = np.concatenate([t[k] for k in segs])
+        yy = np.concatenate([y[k] for k in segs])
+        order = np.argsort(tt, kind="stable")
+        tt, yy = tt[order], yy[order]
+        sel = (tn < 1.0) if (lay.kind.split and h == 0) else (tn >= 1.0) if lay.kind.split \
+            else np.ones(len(tn), bool)
+        for c in range(lay.n):
+            Y[sel, c] = np.interp(tn[sel], tt, yy[:, c])
+    theta, south, north, _ = prob.unpack(jnp.asarray(g.z))
+    return np.concatenate([np.asarray(theta), np.asarray(south), np.asarray(north),
+                           Y.reshape(-1)])
+
+
+def _check_tolerance(name, v):
+    if not isinstance(v, int | float | np.floating) or not math.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+
+
+def solve_steady(
+    scene: Scene,
+    *,
+    rtol: float = 1e-6,
+    guess: SteadyState | None = None,
+    segments: int | None = None,
+    steps: int | None = None,
+    eps: float = 1e-5,
+    max_newton_steps: int = 60,
+    max_steps_per_segment: int = 256,
+    throw: bool = True,
+) -> SteadyState:
+    """Steady shape of `scene` by multiple shooting and damped Newton.
+
+    **Arguments:**
+
+    - `scene`: a `Scene`, or a stacked batch (`stack_scenes`), solved as one vmapped
+      computation where failed lanes are marked by their result code (never raised).
+    - `rtol`: target for the error estimate (max over unknowns of |error| / (1 + |value|)).
+      The mesh (RK4 steps per segment) is refined outside jit until it is met.
+    - `guess`: a previous `SteadyState` (continuation / warm start); default the sphere.
+    - `segments`, `steps`: the initial mesh (default: the guess's mesh, else 16 x 16).
+    - `eps`: pole cut-off as a fraction of the interval length.
+    - `throw`: raise `SolverError` on failure (single, untraced solves only).
+
+    Under tracing (e.g. `jax.grad`) no refinement happens: pass `guess=` a solution
+    from a concrete solve so that its (adequate) mesh is reused.
+
+    **Returns:** a `SteadyState`.
+    """
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")
+    _check_tolerance("rtol", rtol)
+    _check_tolerance("eps", eps)
+    if not isinstance(max_newton_steps, int) or max_newton_steps < 1:
+        raise ValueError(f"max_newton_steps must be a positive integer, got {max_newton_steps}")
+    kind = scene.kind
+    batch = scene.batch_size
+    traced = _is_traced(scene)
+    sv = scene.values()
+    sv_np = None if traced else np.asarray(sv)
+    if segments is None:
+        segments = guess.mesh.segments if guess is not None else 16
+    if steps is None:
+        steps = guess.mesh.steps if guess is not None else 16
+    mcfg = MultipleShooting(segments=segments, steps=steps, eps=eps)
+    newton_tol = min(1e-10, 1e-4 * rtol)
+    density = None if traced else _default_density(kind, sv_np)
+    cur_guess = guess
+    while True:
+        prob = ShootingProblem(Layout(kind), mcfg.segments, mcfg.steps)
+        mesh = mcfg.build(kind.split, density)
+        if traced and cur_guess is None:
+            raise ValueError("solve_steady under tracing needs guess= (a concrete solution)")
+        z0 = _guess_vector(prob, mesh, mcfg, sv_np if sv_np is not None else
+                           np.asarray(jax.lax.stop_gradient(cur_guess.scene.values())),
+                           cur_guess, batch)
+        kern = _kernel(kind, mcfg.segments, mcfg.steps, newton_tol, max_newton_steps,
+                       batch is not None)
+        mesh_d = {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half)}
+        out = kern(jnp.asarray(z0), sv, mesh_d)
+        if traced:
+            break
+        err = np.asarray(out["error_estimate"])
+        ok = np.asarray(out["result"]._value) == RESULTS.successful._value
+        need = ok & (err > rtol)
+        if not np.any(need) or mcfg.steps >= max_steps_per_segment:
+            break
+        factor = float(np.max((err[need] / rtol) ** 0.25)) * 1.3
+        new_steps = min(max_steps_per_segment, mcfg.steps * 2 ** max(1, math.ceil(math.log2(factor))))
+        state = _assemble(out, scene, kind, mcfg, mesh, batch)
+        cur_guess = state
+        mcfg = MultipleShooting(segments=mcfg.segments, steps=new_steps, eps=eps)
+    state = _assemble(out, scene, kind, mcfg, mesh, batch)
+    if not traced:
+        bad_tol = np.asarray(state.success) & (np.asarray(state.error_estimate) > rtol)
+        if np.any(bad_tol):
+            res = RESULTS.where(jnp.asarray(bad_tol), RESULTS.tolerance_not_met, state.result)
+            state = eqx.tree_at(lambda s: s.result, state, res)
+        if throw and batch is None and not bool(state.success):
+            raise SolverError(f"solve_steady failed: {state.message}")
+    return state
+
+
+def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
+    lay = Layout(kind)
+    z = out["z"]
+    p = lambda name: z[..., lay.p(name)]
+    pz = jnp.asarray(mesh.grids)
+    t_grid = pz.at[-1].set(pz[-1, ::-1])
+    if batch is not None:
+        t_grid = jnp.broadcast_to(t_grid, (batch, *t_grid.shape))
+    n_free = len(lay.params) + 2
+    zL = z[..., n_free + 3]
+    zero = jnp.zeros_like(z[..., 0])
+    return SteadyState(
+        result=out["result"], scene=scene, z=z, L=p("L"),
+        L1=p("L1") if kind.split else None,
+        P=p("P") if kind.fixed_volume else zero, fc=p("fc"),
+        W0=p("W0") if kind.nematic else None, WL=p("WL") if kind.nematic else None,
+        volume=out["volume"], area=out["area"], pole_distance=zL,
+        neck_radius_array=out["neck_radius"], self_intersects=out["self_intersects"],
+        error_estimate=out["error_estimate"], newton_steps=out["steps"],
+        t_grid=t_grid, s_grid=out["s"], y_grid=out["y"], y_south=out["y0"],
+        y_north=out["yL"], kind=kind, mesh=mcfg, batched=batch is not None,
+    )
