@@ -140,8 +140,13 @@ class _Problem:
         d = [
             2.0 * cot * zn * q - Css * tns - fc * sp,
             2.0 * Cpp * zn * q + Css * tss - 0.5 * P - I_x2 + fc * cp,
-            0.5 * (tns - self.sc["zeta_c"] * dchi_ds + self.sc["zeta_cn"] * dchi_ds * q
-                   + zcn * (w + 2.0 * cot * q)),
+            0.5
+            * (
+                tns
+                - self.sc["zeta_c"] * dchi_ds
+                + self.sc["zeta_cn"] * dchi_ds * q
+                + zcn * (w + 2.0 * cot * q)
+            ),
             Css,
             cp,
             sp,
@@ -164,8 +169,9 @@ class _Problem:
         if not self.split:
             return L * self._ds(y, p, 0, south, north)
         L1, n, none = p[self.ip["L1"]], self.n, np.zeros_like(south)
-        return np.vstack([L1 * self._ds(y[:n], p, 0, south, none),
-                          (L - L1) * self._ds(y[n:], p, 1, none, north)])
+        return np.vstack(
+            [L1 * self._ds(y[:n], p, 0, south, none), (L - L1) * self._ds(y[n:], p, 1, none, north)]
+        )
 
     def bc(self, ya, yb, p):
         """eq:steadystate_bc1/2, plus matching and s0(L1) = la pi for a split domain."""
@@ -197,9 +203,17 @@ class _Problem:
         """Source description of the unit sphere with the nematic field on it."""
 
         def state(s, left):
-            out = dict(tss=0 * s, tns=0 * s, C=2 + 0 * s, psi=s, x=np.sin(s),
-                       z=1 - np.cos(s), s0=s, I=0 * s,
-                       v=math.pi * (2 / 3 - np.cos(s) + np.cos(s) ** 3 / 3))
+            out = dict(
+                tss=0 * s,
+                tns=0 * s,
+                C=2 + 0 * s,
+                psi=s,
+                x=np.sin(s),
+                z=1 - np.cos(s),
+                s0=s,
+                I=0 * s,
+                v=math.pi * (2 / 3 - np.cos(s) + np.cos(s) ** 3 / 3),
+            )
             if self.nematic:
                 out["q"], out["w"] = self._nematic_fill(s, math.pi)
             return out
@@ -214,11 +228,11 @@ class _Problem:
 
         def state(s, left):
             if L1 is None:
-                return dict(zip(names, sol.sol(s / L)))
+                return dict(zip(names, sol.sol(s / L), strict=True))
             in1 = (s < L1) | ((s <= L1) if left else False)
             y1 = sol.sol(np.clip(s / L1, 0, 1))[:n]
             y2 = sol.sol(np.clip((s - L1) / (L - L1), 0, 1))[n:]
-            return dict(zip(names, np.where(in1, y1, y2)))
+            return dict(zip(names, np.where(in1, y1, y2), strict=True))
 
         if L1 is None:
             nodes = sol.x * L
@@ -229,15 +243,17 @@ class _Problem:
 
     def initial(self, guess):
         """Mesh, stacked state and parameter vector for solve_bvp."""
-        state, L, L1, params, nodes = self._from_result(guess) if guess else self._sphere()
-        if self.split and L1 is None:
-            ref = state(nodes, True)["s0"]
-            L1 = float(np.interp(self.sc["la"] * math.pi, ref, nodes))
+        state, L, _, params, nodes = self._from_result(guess) if guess else self._sphere()
+        L1 = None
+        if self.split:  # where the source reaches s0 = la pi
+            L1 = float(np.interp(self.sc["la"] * math.pi, state(nodes, True)["s0"], nodes))
         if self.split:
             tau = np.concatenate([nodes[nodes <= L1] / L1, (nodes[nodes >= L1] - L1) / (L - L1)])
         else:
             tau = nodes / L
         tau = np.unique(np.concatenate([np.clip(tau, 0, 1), np.linspace(0, 1, 21)]))
+        tau = tau[np.concatenate([[True], np.diff(tau) > 1e-9])]
+        tau[-1] = 1.0
         segs = [(L1 * tau, True), (L1 + (L - L1) * tau, False)] if self.split else [(L * tau, True)]
         blocks = []
         for s, left in segs:
@@ -247,15 +263,16 @@ class _Problem:
             if self.fixed and "v" not in st:
                 fine = np.linspace(0, L, 4001)
                 sf = state(fine, True)
-                vf = cumulative_trapezoid(math.pi * sf["x"] ** 2 * np.sin(sf["psi"]), fine,
-                                          initial=0.0)
+                vf = cumulative_trapezoid(
+                    math.pi * sf["x"] ** 2 * np.sin(sf["psi"]), fine, initial=0.0
+                )
                 st["v"] = np.interp(s, fine, vf)
             blocks.append(np.vstack([st[k] for k in self.names]))
         _, W0, WL = _sphere_nematic(self.sc["lc"]) if self.nematic else (None, 0.0, 0.0)
-        defaults = dict(L=L, fc=0.0, P=0.0, L1=L1, W0=W0 * (math.pi / L) ** 2,
-                        WL=WL * (math.pi / L) ** 2)
+        defaults = dict(
+            L=L, fc=0.0, P=0.0, L1=L1, W0=W0 * (math.pi / L) ** 2, WL=WL * (math.pi / L) ** 2
+        )
         defaults.update(params)
-        defaults["L"], defaults["L1"] = L, L1
         p = np.array([defaults[k] for k in self.pnames], dtype=float)
         return tau, np.vstack(blocks), p
 
@@ -276,10 +293,51 @@ class _Problem:
         return out
 
 
-def solve_scipy(*, la=1.0, zeta=0.0, zeta_c=0.0, zeta_n=0.0, zeta_cn=0.0, zeta0=0.0,
-                zeta_c0=0.0, zeta_n0=0.0, zeta_cn0=0.0, profile="step", width=0.005,
-                volume="free", K=1000.0, lc=0.1, tol=1e-6, max_nodes=100000, guess=None,
-                n_sample=None):
+def _solve(prob, tau, y, p, tol, max_nodes, rounds=6):
+    """solve_bvp, preceded by Newton rounds on the fixed initial mesh.
+
+    solve_bvp allows at most 8 Newton iterations per mesh and refines wherever the
+    residual is still large, so a warm start that is not close enough (a continuation
+    step) makes it refine almost every interval. Running it first with max_nodes equal to
+    the mesh size lets Newton finish on the given mesh (until the residual stops
+    decreasing) before mesh refinement starts. Returns (solution, total Newton count).
+    """
+    niter, best = 0, np.inf
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for _ in range(rounds):
+            sol = solve_bvp(prob.fun, prob.bc, tau, y, p=p, tol=tol, bc_tol=tol, max_nodes=tau.size)
+            niter += sol.niter
+            if sol.status != 1:
+                return sol, niter
+            y, p, res = sol.y, sol.p, float(np.max(sol.rms_residuals))
+            if not res < 0.5 * best:
+                break
+            best = res
+        sol = solve_bvp(prob.fun, prob.bc, tau, y, p=p, tol=tol, bc_tol=tol, max_nodes=max_nodes)
+    return sol, niter + sol.niter
+
+
+def solve_scipy(
+    *,
+    la=1.0,
+    zeta=0.0,
+    zeta_c=0.0,
+    zeta_n=0.0,
+    zeta_cn=0.0,
+    zeta0=0.0,
+    zeta_c0=0.0,
+    zeta_n0=0.0,
+    zeta_cn0=0.0,
+    profile="step",
+    width=0.005,
+    volume="free",
+    K=1000.0,
+    lc=0.1,
+    tol=1e-6,
+    max_nodes=100000,
+    guess=None,
+    n_sample=None,
+):
     """Solve for the steady shape of one scene with scipy's solve_bvp.
 
     Activities are jumps (zeta, zeta_c, zeta_n, zeta_cn) in the active region s0 < la pi
@@ -294,17 +352,41 @@ def solve_scipy(*, la=1.0, zeta=0.0, zeta_c=0.0, zeta_n=0.0, zeta_cn=0.0, zeta0=
     result), names (state layout) and, when n_sample is given, profiles s, x, z, psi, C,
     Css, Cpp, tss, tns, q, s0, u on n_sample points uniform in s.
     """
-    scene = dict(la=la, zeta=zeta, zeta_c=zeta_c, zeta_n=zeta_n, zeta_cn=zeta_cn, zeta0=zeta0,
-                 zeta_c0=zeta_c0, zeta_n0=zeta_n0, zeta_cn0=zeta_cn0, profile=profile,
-                 width=width, volume=volume, K=K, lc=lc)
+    scene = dict(
+        la=la,
+        zeta=zeta,
+        zeta_c=zeta_c,
+        zeta_n=zeta_n,
+        zeta_cn=zeta_cn,
+        zeta0=zeta0,
+        zeta_c0=zeta_c0,
+        zeta_n0=zeta_n0,
+        zeta_cn0=zeta_cn0,
+        profile=profile,
+        width=width,
+        volume=volume,
+        K=K,
+        lc=lc,
+    )
     prob = _Problem(scene)
     tau, y, p = prob.initial(guess)
-    sol = solve_bvp(prob.fun, prob.bc, tau, y, p=p, tol=tol, bc_tol=tol, max_nodes=max_nodes)
-    par = dict(zip(prob.pnames, map(float, sol.p)))
-    res = dict(status=int(sol.status), success=bool(sol.success), message=sol.message,
-               L=par["L"], L1=par.get("L1"), P=par.get("P", 0.0), fc=par["fc"],
-               W0=par.get("W0"), WL=par.get("WL"), niter=int(sol.niter), nodes=int(sol.x.size),
-               sol=sol, names=prob.names)
+    sol, niter = _solve(prob, tau, y, p, tol, max_nodes)
+    par = dict(zip(prob.pnames, map(float, sol.p), strict=True))
+    res = dict(
+        status=int(sol.status),
+        success=bool(sol.success),
+        message=sol.message,
+        L=par["L"],
+        L1=par.get("L1"),
+        P=par.get("P", 0.0),
+        fc=par["fc"],
+        W0=par.get("W0"),
+        WL=par.get("WL"),
+        niter=niter,
+        nodes=int(sol.x.size),
+        sol=sol,
+        names=prob.names,
+    )
     if n_sample:
         res.update(prob.sample(res, int(n_sample)))
     return res

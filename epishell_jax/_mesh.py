@@ -18,11 +18,19 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def _pole_ratio(n: int) -> float:
+    """Geometric ratio of the pole grid: 2 at 16 steps, -> 1 as 2^(16/n) when refined,
+    so that the pole steps (h/s ~ ln r) shrink like the interior ones and the pole
+    segment converges at the method's order."""
+    return 2.0 ** (16.0 / max(n, 16))
+
+
 def _pole_grid(eps: float, h: float, n: int) -> np.ndarray:
-    """n steps from eps: geometric (ratio 2) up to step h, then uniform steps h."""
+    """n steps from eps: geometric (ratio 2^(16/n)) up to step h, then uniform steps h."""
+    r = _pole_ratio(n)
     p = [eps]
     for _ in range(n):
-        step = min(p[-1], h)
+        step = min((r - 1.0) * p[-1], h)
         p.append(p[-1] + step)
     return np.asarray(p)
 
@@ -67,7 +75,7 @@ class MultipleShooting:
         if not (0 < self.eps < 1e-2):
             raise ValueError(f"eps must be in (0, 1e-2), got {self.eps!r}")
 
-    def build(self, split: bool, density=None) -> MeshArrays:
+    def build(self, split: bool, density=None, pole_substeps: int = 1) -> MeshArrays:
         """Node positions and step grids (numpy, outside jit).
 
         `density(t)` (optional) is a positive function on [0, T]: interior nodes are placed
@@ -119,14 +127,28 @@ class MultipleShooting:
         T = 2.0 if split else 1.0
         half = (0.5 * (nodes_arr[:-1] + nodes_arr[1:]) > 1.0).astype(np.int32) if split \
             else np.zeros(M, np.int32)
-        return MeshArrays(nodes=nodes_arr, grids=grids, half=half, T=T, split=split,
-                          split_node=M // 2 if split else -1)
+        pole = np.stack([_subdivide(grids[0], pole_substeps, nodes_arr[0] - eps),
+                         _subdivide(grids[-1], pole_substeps, nodes_arr[-1] + eps)])
+        return MeshArrays(nodes=nodes_arr, grids=grids, pole_grids=pole, half=half, T=T,
+                          split=split, split_node=M // 2 if split else -1)
+
+
+def _subdivide(g: np.ndarray, k: int, pole: float) -> np.ndarray:
+    """Insert k - 1 points in every step of g, geometrically in the distance to the pole."""
+    if k == 1:
+        return g.copy()
+    d = np.abs(g - pole)
+    frac = np.arange(k) / k
+    sub = d[:-1, None] * (d[1:, None] / d[:-1, None]) ** frac[None]
+    dd = np.concatenate([sub.reshape(-1), d[-1:]])
+    return pole + dd if g[-1] > pole else pole - dd
 
 
 @dataclass(frozen=True)
 class MeshArrays:
     nodes: np.ndarray  # (M + 1,) in t; nodes[0] = eps, nodes[-1] = T - eps
     grids: np.ndarray  # (M, n + 1) integration points of each segment, in its direction
+    pole_grids: np.ndarray  # (2, k n + 1) the pole segments' grids with k substeps a step
     half: np.ndarray  # (M,) 0 on [0, L1] (or the whole interval), 1 on [L1, L]
     T: float
     split: bool

@@ -62,6 +62,8 @@ class DampedNewton(optx.AbstractRootFinder):
         dy = jsl.lu_solve(lu, F)
         w = 1.0 + jnp.abs(y)
         n0 = jnp.sqrt(jnp.mean((dy / w) ** 2))
+        # a full step already at the termination level is taken without a test
+        tiny = self.norm(dy / (self.atol + self.rtol * jnp.abs(y))) <= 1.0
         finite0 = jnp.all(jnp.isfinite(dy))
 
         def trial(lam):
@@ -82,7 +84,7 @@ class DampedNewton(optx.AbstractRootFinder):
             return jnp.where(ok, lam, 0.5 * lam), ok, it + 1
 
         lam0 = jnp.array(1.0, dtype=y.dtype)
-        lam, ok, _ = jax.lax.while_loop(cond, body, (lam0, jnp.array(False), jnp.array(0)))
+        lam, ok, _ = jax.lax.while_loop(cond, body, (lam0, tiny, jnp.array(0)))
         ok = ok & finite0
         lam = jnp.where(ok, lam, 0.0)
         new_y = y - lam * dy

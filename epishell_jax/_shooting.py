@@ -21,6 +21,8 @@ import jax.numpy as jnp
 from . import _equations as eq
 from ._equations import IDX, L0, Layout
 
+UNROLL = 1
+
 
 def rk4_path(rhs, y0, grid):
     """Classical RK4 on the fixed points `grid` (n+1,); returns the states (n+1, dim)."""
@@ -35,7 +37,7 @@ def rk4_path(rhs, y0, grid):
         return y1, y1
 
     pairs = jnp.stack([grid[:-1], grid[1:]], axis=-1)
-    _, ys = jax.lax.scan(step, y0, pairs)
+    _, ys = jax.lax.scan(step, y0, pairs, unroll=UNROLL)
     return jnp.concatenate([y0[None], ys], axis=0)
 
 
@@ -121,11 +123,32 @@ class ShootingProblem:
         region = self.regions(half)
         return rk4_path(lambda y: self.rhs_t(y, theta, scale, region, sv), y0, grid)
 
-    def ends(self, starts, theta, sv, mesh, coarse: bool = False):
-        grids = mesh["grids"][:, ::2] if coarse else mesh["grids"]
-        return jax.vmap(self.flow_end, in_axes=(0, None, 0, 0, None))(
-            starts, theta, grids, mesh["half"], sv
-        )
+    @staticmethod
+    def _refine(grids):
+        """Insert the midpoint of every step."""
+        mid = 0.5 * (grids[:, 1:] + grids[:, :-1])
+        out = jnp.stack([grids[:, :-1], mid], axis=-1).reshape(grids.shape[0], -1)
+        return jnp.concatenate([out, grids[:, -1:]], axis=1)
+
+    def map_segments(self, fn, starts, mesh, refined: bool = False, stride: bool = False):
+        """Apply fn(y0, grid, half) to every segment (vmapped; the two pole segments use
+        their substepped grids). With `stride`, per-point outputs of the pole segments
+        are subsampled back to the segment grid."""
+        grids, pole = mesh["grids"], mesh["pole_grids"]
+        if refined:
+            grids, pole = self._refine(grids), self._refine(pole)
+        half = mesh["half"]
+        inner = jax.vmap(fn)(starts[1:-1], grids[1:-1], half[1:-1])
+        ends_ = jax.vmap(fn)(starts[jnp.array([0, -1])], pole, half[jnp.array([0, -1])])
+        if stride:
+            k = (pole.shape[1] - 1) // (grids.shape[1] - 1)
+            ends_ = jax.tree.map(lambda a: a[:, ::k], ends_)
+        return jax.tree.map(
+            lambda e, i: jnp.concatenate([e[:1], i, e[1:]], axis=0), ends_, inner)
+
+    def ends(self, starts, theta, sv, mesh, refined: bool = False):
+        return self.map_segments(lambda y0, g, h: self.flow_end(y0, theta, g, h, sv),
+                                 starts, mesh, refined)
 
     # ---- residual -----------------------------------------------------------------------
     def algebraic(self, z, E, sv):
@@ -154,14 +177,13 @@ class ShootingProblem:
         S = self.starts(z, sv, mesh)
         dS = jax.jacfwd(self.starts)(z, sv, mesh)  # (M, n, N): cheap, no integration
 
-        def flow_jac(y0, th, grid, half):
+        def flow_jac(y0, grid, half):
             f = lambda a, b: self.flow_end(a, b, grid, half, sv)
-            E = f(y0, th)
-            A, B = jax.jacfwd(f, argnums=(0, 1))(y0, th)
+            E = f(y0, theta)
+            A, B = jax.jacfwd(f, argnums=(0, 1))(y0, theta)
             return E, A, B
 
-        E, A, B = jax.vmap(flow_jac, in_axes=(0, None, 0, 0))(S, theta, mesh["grids"],
-                                                                mesh["half"])
+        E, A, B = self.map_segments(flow_jac, S, mesh)
         dtheta = jnp.eye(self.p, self.size)
         dE = jnp.einsum("kij,kjN->kiN", A, dS) + jnp.einsum("kij,jN->kiN", B, dtheta)
         F = self.algebraic(z, E, sv)
@@ -170,16 +192,18 @@ class ShootingProblem:
         return F, J, GE
 
     def error_estimate(self, z, sv, mesh):
-        """Global error estimate of z by step doubling: delta z = J^-1 G_E (E_h/2 - E_h)/15.
+        """Global error estimate of z by step halving: delta z = J^-1 G_E (16/15)(E_h - E_h/2).
 
-        The per-segment flow error of RK4 at step h is (Phi_2h - Phi_h) / (2^4 - 1); it is
-        propagated to the unknowns through the linearised shooting system.
+        The per-segment flow error of RK4 at step h is (Phi_h - Phi_h/2) 16 / 15; it is
+        propagated to the unknowns through the linearised shooting system. (Halving, not
+        doubling: the doubled steps of the geometric pole grids would leave RK4's
+        stability region for the pole's singular modes.)
         """
         theta = z[: self.p]
         S = self.starts(z, sv, mesh)
         E_f = self.ends(S, theta, sv, mesh)
-        E_c = self.ends(S, theta, sv, mesh, coarse=True)
-        local = (E_c - E_f) / 15.0
+        E_r = self.ends(S, theta, sv, mesh, refined=True)
+        local = (E_f - E_r) * (16.0 / 15.0)
         _, J, GE = self.linearise(z, sv, mesh)
         r = jnp.einsum("rki,ki->r", GE, local)
         dz = jnp.linalg.solve(J, r)
@@ -197,7 +221,7 @@ class ShootingProblem:
         def path(y0, grid, half):
             return self.flow_path(y0, theta, grid, half, sv)
 
-        ys = jax.vmap(path)(S, mesh["grids"], mesh["half"])
+        ys = self.map_segments(path, S, mesh, stride=True)
         grids = mesh["grids"]
         # the last segment runs backward: flip it
         ys = ys.at[-1].set(ys[-1, ::-1])
@@ -241,7 +265,7 @@ class ShootingProblem:
             ya0 = jnp.concatenate([y0, jnp.zeros(2)])
             return rk4_path(rhs, ya0, grid)[-1, -2:]
 
-        inc = jax.vmap(path)(S, mesh["grids"], mesh["half"])
+        inc = self.map_segments(path, S, mesh)
         scale = self.seg_scale(theta, mesh["half"])
         T = 2.0 if lay.kind.split else 1.0
         e_s = mesh["grids"][0, 0] * scale[0]

@@ -320,12 +320,12 @@ def solve_steady(
     if steps is None:
         steps = guess.mesh.steps if guess is not None else 16
     mcfg = MultipleShooting(segments=segments, steps=steps, eps=eps)
-    newton_tol = min(1e-10, 1e-4 * rtol)
+    newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
     density = None if traced else _default_density(kind, sv_np)
     cur_guess = guess
     while True:
         prob = ShootingProblem(Layout(kind), mcfg.segments, mcfg.steps)
-        mesh = mcfg.build(kind.split, density)
+        mesh = mcfg.build(kind.split, density, pole_substeps=8 if kind.nematic else 1)
         if traced and cur_guess is None:
             raise ValueError("solve_steady under tracing needs guess= (a concrete solution)")
         z0 = _guess_vector(prob, mesh, mcfg, sv_np if sv_np is not None else
@@ -333,7 +333,8 @@ def solve_steady(
                            cur_guess, batch)
         kern = _kernel(kind, mcfg.segments, mcfg.steps, newton_tol, max_newton_steps,
                        batch is not None)
-        mesh_d = {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half)}
+        mesh_d = {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half),
+                  "pole_grids": jnp.asarray(mesh.pole_grids)}
         out = kern(jnp.asarray(z0), sv, mesh_d)
         if traced:
             break
