@@ -218,11 +218,15 @@ class _Problem:
                 out["q"], out["w"] = self._nematic_fill(s, math.pi)
             return out
 
-        return state, math.pi, self.sc["la"] * math.pi, {}, np.linspace(0, math.pi, 101)
+        return state, math.pi, None, {}, np.linspace(0, math.pi, 101)
 
     @staticmethod
     def _from_result(res):
-        """Source description of a previous result dict (its solution and parameters)."""
+        """Source description of a previous result dict (its solution and parameters).
+
+        A source is (state(s, left) -> dict of profiles, L, L1 or None, parameters, nodes
+        in s); `left` picks the active side at s = L1.
+        """
         names, sol, L, L1 = res["names"], res["sol"], res["L"], res["L1"]
         n = len(names)
 
@@ -243,11 +247,13 @@ class _Problem:
 
     def initial(self, guess):
         """Mesh, stacked state and parameter vector for solve_bvp."""
-        state, L, _, params, nodes = self._from_result(guess) if guess else self._sphere()
+        state, L, L1_src, params, nodes = self._from_result(guess) if guess else self._sphere()
         L1 = None
         if self.split:  # where the source reaches s0 = la pi
             L1 = float(np.interp(self.sc["la"] * math.pi, state(nodes, True)["s0"], nodes))
-        if self.split:
+        if self.split and L1_src is not None:  # keep the source's mesh (it serves both halves)
+            tau = guess["sol"].x
+        elif self.split:
             tau = np.concatenate([nodes[nodes <= L1] / L1, (nodes[nodes >= L1] - L1) / (L - L1)])
         else:
             tau = nodes / L
