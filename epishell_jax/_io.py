@@ -1,0 +1,46 @@
+"""Datasets: xarray / NetCDF output, written atomically."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+
+import numpy as np
+import xarray as xr
+
+
+def steady_to_xarray(sol, n: int = 400) -> xr.Dataset:
+    """The sampled profiles of a steady state (coordinate s) and its observables (attrs)."""
+    prof = sol.sample(n)
+    s = prof.pop("s")
+    ds = xr.Dataset({k: ("s", np.asarray(v)) for k, v in prof.items()}, coords={"s": s})
+    summary = sol.summary()
+    for k, v in summary.items():
+        ds.attrs[k] = "none" if v is None else (int(v) if isinstance(v, bool) else v)
+    scene = sol.scene
+    ds.attrs["scene"] = json.dumps(scene_to_dict(scene))
+    return ds
+
+
+def scene_to_dict(scene) -> dict:
+    from ._scene import NUMERIC_FIELDS
+
+    d = {f: float(np.asarray(getattr(scene, f))) for f in NUMERIC_FIELDS}
+    d.update(profile=scene.profile, volume=scene.volume)
+    return d
+
+
+def write_netcdf_atomic(ds: xr.Dataset, path: str) -> None:
+    """Write to a temporary file in the target folder, then rename (atomic on POSIX)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".nc.tmp", dir=folder)
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine="h5netcdf")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise

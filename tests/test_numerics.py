@@ -1,0 +1,81 @@
+"""Convergence order, pole cut-off independence, batches, gradients, invariants."""
+
+import numpy as np
+import pytest
+
+import jax
+import jax.numpy as jnp
+
+import epishell_jax as es
+
+BENDING = es.Scene(la=0.3, zeta_c=2.0, volume="fixed")
+
+
+def test_fixed_volume_invariants():
+    sol = es.solve_steady(BENDING, rtol=1e-8)
+    assert sol.success
+    assert abs(float(sol.volume) - 4 * np.pi / 3) < 1e-10
+    assert abs(float(sol.fc)) <= float(sol.error_estimate)
+    assert float(sol.error_estimate) <= 1e-8
+
+
+def test_convergence_order_is_four():
+    ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14,
+                          throw=False)
+    errs, hs = [], []
+    for n in (8, 16, 32):
+        sol = es.solve_steady(BENDING, steps=n, max_steps_per_segment=n, rtol=1.0)
+        errs.append(abs(float(sol.L) - float(ref.L)) + abs(float(sol.P) - float(ref.P)))
+        hs.append(1.0 / n)
+    slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert 3.5 < slope < 4.6, (slope, errs)
+
+
+def test_error_estimate_bounds_the_true_error():
+    ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14,
+                          throw=False)
+    sol = es.solve_steady(BENDING, steps=16, max_steps_per_segment=16, rtol=1.0)
+    true = abs(float(sol.P) - float(ref.P)) / (1 + abs(float(ref.P)))
+    assert true <= 2 * float(sol.error_estimate)
+    assert float(sol.error_estimate) < 50 * true
+
+
+def test_independent_of_pole_cutoff():
+    a = es.solve_steady(BENDING, eps=1e-5, steps=32)
+    b = es.solve_steady(BENDING, eps=1e-6, steps=32)
+    # error_estimate is max |error| / (1 + |value|) over the unknowns
+    tol = max(float(a.error_estimate), float(b.error_estimate))
+    for f in ("L", "L1", "P", "pole_distance"):
+        va, vb = float(getattr(a, f)), float(getattr(b, f))
+        assert abs(va - vb) / (1 + abs(va)) < tol, f
+
+
+def test_batch_equals_singles_and_failed_lane_is_isolated():
+    zs = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5]
+    scenes = [es.Scene(la=0.3, zeta_c=z, volume="fixed") for z in zs]
+    # an isotropic tension beyond 2K contracts the active region past a point: no solution
+    bad = es.Scene(la=0.3, zeta_c=1.0, zeta=2500.0, volume="fixed")
+    batch = es.stack_scenes([*scenes[:3], bad, *scenes[3:]])
+    sols = es.solve_steady(batch, steps=32, rtol=1e-6)
+    assert len(sols) == 8
+    ok = np.asarray(sols.success)
+    assert not ok[3] and ok[[0, 1, 2, 4, 5, 6, 7]].all()
+    assert sols[3].result != es.RESULTS.successful
+    for i, sc in zip([0, 1, 2, 4, 5, 6, 7], scenes, strict=True):
+        single = es.solve_steady(sc, steps=32, rtol=1e-6)
+        assert abs(float(sols[i].L) - float(single.L)) < 1e-12
+        assert abs(float(sols[i].P) - float(single.P)) < 1e-10
+    with pytest.raises(es.SolverError):
+        es.solve_steady(bad, steps=32)
+
+
+def test_grad_matches_central_difference():
+    base = es.solve_steady(BENDING, rtol=1e-9)
+
+    def L_of(zc):
+        return es.solve_steady(BENDING.replace(zeta_c=zc), guess=base).L
+
+    g = jax.grad(L_of)(jnp.asarray(2.0))
+    h = 1e-4
+    fd = (float(L_of(2.0 + h)) - float(L_of(2.0 - h))) / (2 * h)
+    assert abs(float(g) - fd) <= 1e-5 * abs(fd)
