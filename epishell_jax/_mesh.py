@@ -68,7 +68,8 @@ class MultipleShooting:
     eps: float = 1e-5
 
     def __post_init__(self):
-        if not isinstance(self.segments, int | np.integer) or self.segments < 4 or self.segments % 2:
+        seg = self.segments
+        if not isinstance(seg, int | np.integer) or seg < 4 or seg % 2:
             raise ValueError(f"segments must be an even integer >= 4, got {self.segments!r}")
         if not isinstance(self.steps, int | np.integer) or self.steps < 4 or self.steps % 2:
             raise ValueError(f"steps must be an even integer >= 4, got {self.steps!r}")

@@ -23,7 +23,6 @@ import optimistix as optx
 from jaxtyping import Array, PyTree
 
 
-
 class _DampedNewtonState(eqx.Module):
     step: Array
     diffsize: Array

@@ -323,6 +323,18 @@ def solve_steady(
     newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
     density = None if traced else _default_density(kind, sv_np)
     cur_guess = guess
+    if guess is None and kind.nematic and not traced and _has_activity(scene):
+        # Newton from a crude q falls onto q = 0 or q = -1 or diverges: solve the nematic
+        # field on the undeformed sphere first (same kind, same compiled kernel).
+        quiet = {f: np.zeros_like(np.asarray(getattr(scene, f), dtype=float))
+                 for f in ("zeta", "zeta_c", "zeta_n", "zeta_cn", "zeta0", "zeta_c0",
+                           "zeta_n0", "zeta_cn0")}
+        pre = solve_steady(scene.replace(**quiet, nematic=True), rtol=rtol, segments=segments,
+                           steps=steps, eps=eps, max_newton_steps=max_newton_steps,
+                           max_steps_per_segment=max_steps_per_segment, throw=False)
+        if bool(np.all(np.asarray(pre.success))):
+            cur_guess = pre
+            mcfg = pre.mesh
     while True:
         prob = ShootingProblem(Layout(kind), mcfg.segments, mcfg.steps)
         mesh = mcfg.build(kind.split, density, pole_substeps=8 if kind.nematic else 1)
@@ -344,7 +356,8 @@ def solve_steady(
         if not np.any(need) or mcfg.steps >= max_steps_per_segment:
             break
         factor = float(np.max((err[need] / rtol) ** 0.25)) * 1.3
-        new_steps = min(max_steps_per_segment, mcfg.steps * 2 ** max(1, math.ceil(math.log2(factor))))
+        grow = 2 ** max(1, math.ceil(math.log2(factor)))
+        new_steps = min(max_steps_per_segment, mcfg.steps * grow)
         state = _assemble(out, scene, kind, mcfg, mesh, batch)
         cur_guess = state
         mcfg = MultipleShooting(segments=mcfg.segments, steps=new_steps, eps=eps)
@@ -381,3 +394,9 @@ def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
         t_grid=t_grid, s_grid=out["s"], y_grid=out["y"], y_south=out["y0"],
         y_north=out["yL"], kind=kind, mesh=mcfg, batched=batch is not None,
     )
+
+
+def _has_activity(scene: Scene) -> bool:
+    return any(np.any(np.asarray(getattr(scene, f), dtype=float) != 0)
+               for f in ("zeta", "zeta_c", "zeta_n", "zeta_cn", "zeta0", "zeta_c0", "zeta_n0",
+                         "zeta_cn0"))

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import json
 import sys
-import tomllib
 from typing import Annotated
 
+import tomllib
 import typer
 
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False,

@@ -1,10 +1,9 @@
 """Convergence order, pole cut-off independence, batches, gradients, invariants."""
 
-import numpy as np
-import pytest
-
 import jax
 import jax.numpy as jnp
+import numpy as np
+import pytest
 
 import epishell_jax as es
 

@@ -1,0 +1,42 @@
+"""Against an independent implementation of the same equations (scipy solve_bvp)."""
+
+import os
+import sys
+
+import numpy as np
+import pytest
+
+import epishell_jax as es
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+from scipy_baseline import solve_scipy  # noqa: E402
+
+CASES = [
+    dict(la=0.3, zeta=20.0, volume="free"),
+    dict(la=0.3, zeta_c=3.0, volume="fixed"),
+    dict(la=0.5, zeta_c=3.0, volume="free"),
+    dict(la=1.0, zeta_n=1.0, volume="free"),  # below the fold of this branch
+    dict(la=0.5, zeta_n=2.0, volume="fixed"),
+    dict(la=1.0, zeta_cn=-2.0, volume="free"),
+    dict(la=1.0, zeta_cn=2.0, volume="fixed"),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(f"{k}{v}" for k, v in c.items()))
+def test_matches_scipy_solve_bvp(case):
+    ref = solve_scipy(**case, tol=1e-9, n_sample=101)
+    assert ref["success"], ref["message"]
+    # from the sphere; the larger nematic bending is reached by small steps (continuation)
+    guess = None
+    name = next((k for k in ("zeta_cn",) if k in case and abs(case[k]) > 1.5), None)
+    if name is not None:
+        for v in np.linspace(0.25, 1.0, 4)[:-1] * case[name]:
+            guess = es.solve_steady(es.Scene(**{**case, name: float(v)}), guess=guess)
+    sol = es.solve_steady(es.Scene(**case), rtol=1e-8, guess=guess)
+    assert abs(float(sol.L) - ref["L"]) < 1e-5
+    assert abs(float(sol.P) - ref["P"]) < 1e-5 * max(1.0, abs(ref["P"]))
+    if ref["L1"] is not None:
+        assert abs(float(sol.L1) - ref["L1"]) < 1e-5
+    p = sol.sample(101)
+    for k in ("x", "z", "psi", "s0"):
+        assert np.max(np.abs(p[k] - ref[k])) < 1e-5, k
