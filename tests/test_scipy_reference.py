@@ -14,6 +14,7 @@ from scipy_baseline import solve_scipy  # noqa: E402
 CASES = [
     dict(la=0.3, zeta=20.0, volume="free"),
     dict(la=0.3, zeta_c=3.0, volume="fixed"),
+    dict(la=0.3, zeta_c=4.0, volume="fixed", profile="sigmoid", width=0.02),
     dict(la=0.5, zeta_c=3.0, volume="free"),
     dict(la=1.0, zeta_n=1.0, volume="free"),  # below the fold of this branch
     dict(la=0.5, zeta_n=2.0, volume="fixed"),

@@ -1,0 +1,124 @@
+"""Work-precision of `solve_steady` against scipy `solve_bvp` (same equations), same run.
+
+    python benchmarks/steady.py [--quick]
+
+Prints, for one scene per active effect: the error against a tight reference versus the
+wall time of a warm-started solve, for our solver at several meshes and for scipy at
+several tolerances; compile times apart; then a 64-scene vmapped batch against 64
+sequential scipy solves; then which stiff / extreme scenes converge.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+import epishell_jax as es  # noqa: E402
+from scipy_baseline import solve_scipy  # noqa: E402
+
+SCENES = {
+    "tension": dict(la=0.3, zeta=20.0, volume="free"),
+    "bending": dict(la=0.3, zeta_c=4.0, volume="fixed"),
+    "nematic tension": dict(la=0.5, zeta_n=2.0, volume="fixed"),
+    "nematic bending": dict(la=1.0, zeta_cn=-2.0, volume="free"),
+}
+ACT = ("zeta", "zeta_c", "zeta_n", "zeta_cn")
+
+
+def _near(case, f=0.98):
+    return {k: (v * f if k in ACT else v) for k, v in case.items()}
+
+
+def _err(L, P, ref):
+    return max(abs(L - ref["L"]) / ref["L"], abs(P - ref["P"]) / (1 + abs(ref["P"])))
+
+
+def _best(fn, repeat=5):
+    ts = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t)
+    return min(ts), out
+
+
+def work_precision(quick: bool):
+    rows = []
+    for name, case in SCENES.items():
+        ref = solve_scipy(**case, tol=1e-10)
+        assert ref["success"], (name, ref["message"])
+        base_j = es.solve_steady(es.Scene(**_near(case)), steps=32)
+        base_s = solve_scipy(**_near(case), tol=1e-6)
+        for steps in (16, 32) if quick else (16, 32, 64):
+            sc = es.Scene(**case)
+            t0 = time.perf_counter()
+            es.solve_steady(sc, guess=base_j, steps=steps, rtol=1.0)  # compile (or cache)
+            t_first = time.perf_counter() - t0
+            t, sol = _best(lambda sc=sc, st=steps: es.solve_steady(sc, guess=base_j, steps=st,
+                                                                   rtol=1.0))
+            rows.append((name, f"jax steps={steps}", _err(float(sol.L), float(sol.P), ref), t,
+                         t_first - t, float(sol.error_estimate)))
+        for tol in (1e-4, 1e-6) if quick else (1e-4, 1e-6, 1e-8):
+            t, r = _best(lambda tol=tol: solve_scipy(**case, tol=tol, guess=base_s), 3)
+            rows.append((name, f"scipy tol={tol:g}", _err(r["L"], r["P"], ref), t, 0.0,
+                         float("nan")))
+    print("\n## Work-precision (warm-started solves; error = max rel. error of L, P)")
+    print(f"{'scene':<16} {'method':<18} {'error':>10} {'time [ms]':>10} "
+          f"{'compile [s]':>11} {'estimate':>10}")
+    for r in rows:
+        print(f"{r[0]:<16} {r[1]:<18} {r[2]:10.2e} {1e3 * r[3]:10.2f} {r[4]:11.1f} {r[5]:10.2e}")
+    print("\n## Speed-up at equal or better error (scipy time / our time)")
+    for name in SCENES:
+        ours = [r for r in rows if r[0] == name and r[1].startswith("jax")]
+        theirs = [r for r in rows if r[0] == name and r[1].startswith("scipy")]
+        for s in theirs:
+            cands = [o for o in ours if o[2] <= s[2]]
+            if cands:
+                o = min(cands, key=lambda o: o[3])
+                print(f"{name:<16} vs {s[1]:<16} ({s[2]:.1e}): {o[1]:<14} "
+                      f"({o[2]:.1e}) ratio {s[3] / o[3]:6.1f}x")
+
+
+def batch(quick: bool):
+    B = 16 if quick else 64
+    zs = np.linspace(0.5, 4.0, B)
+    scenes = [es.Scene(la=0.3, zeta_c=float(z), volume="fixed") for z in zs]
+    stacked = es.stack_scenes(scenes)
+    t0 = time.perf_counter()
+    es.solve_steady(stacked, steps=32, rtol=1.0)
+    t_compile = time.perf_counter() - t0
+    t_j, sols = _best(lambda: es.solve_steady(stacked, steps=32, rtol=1.0), 3)
+    t0 = time.perf_counter()
+    refs = [solve_scipy(la=0.3, zeta_c=float(z), volume="fixed", tol=1e-6) for z in zs]
+    t_s = time.perf_counter() - t0
+    err = max(_err(float(sols[i].L), float(sols[i].P), refs[i]) for i in range(B))
+    print(f"\n## Batch of {B} scenes from the sphere (bending, la=0.3, zeta_c 0.5..4, fixed V)")
+    print(f"vmapped jax (32 steps): {t_j:.3f} s  (first call incl. compile {t_compile:.1f} s), "
+          f"all ok: {bool(np.all(np.asarray(sols.success)))}, max error vs scipy {err:.1e}")
+    print(f"sequential scipy tol=1e-6: {t_s:.3f} s")
+    print(f"throughput ratio: {t_s / t_j:.1f}x")
+
+
+def extremes():
+    print("\n## Stiff / extreme scenes (bending la=0.3 zeta_c=2 fixed V; nematic la=1 "
+          "zeta_cn=-1)")
+    for K in (10.0, 1e3, 1e5):
+        s = es.solve_steady(es.Scene(la=0.3, zeta_c=2.0, volume="fixed", K=K), throw=False)
+        print(f"K={K:g}: {s.message[:40]:<40} steps={s.mesh.steps} est={float(s.error_estimate):.1e}")
+    for lc in (0.02, 0.1, 0.6):
+        s = es.solve_steady(es.Scene(la=1.0, zeta_cn=-1.0, lc=lc), throw=False)
+        print(f"lc={lc:g}: {s.message[:40]:<40} steps={s.mesh.steps} est={float(s.error_estimate):.1e}")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args()
+    work_precision(a.quick)
+    batch(a.quick)
+    extremes()
