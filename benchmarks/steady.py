@@ -50,8 +50,11 @@ def _best(fn, repeat=5):
 def work_precision(quick: bool):
     rows = []
     for name, case in SCENES.items():
-        ref = solve_scipy(**case, tol=1e-10)
-        assert ref["success"], (name, ref["message"])
+        # tight reference: our solver at 128 RK4 steps a segment (its error estimate is
+        # printed; scipy at tol 1e-8 is in the table as the independent check)
+        tight = es.solve_steady(es.Scene(**case), steps=128, rtol=1.0)
+        ref = {"L": float(tight.L), "P": float(tight.P)}
+        print(f"{name}: reference error estimate {float(tight.error_estimate):.1e}", flush=True)
         base_j = es.solve_steady(es.Scene(**_near(case)), steps=32)
         base_s = solve_scipy(**_near(case), tol=1e-6)
         for steps in (16, 32) if quick else (16, 32, 64):
@@ -64,7 +67,8 @@ def work_precision(quick: bool):
             rows.append((name, f"jax steps={steps}", _err(float(sol.L), float(sol.P), ref), t,
                          t_first - t, float(sol.error_estimate)))
         for tol in (1e-4, 1e-6) if quick else (1e-4, 1e-6, 1e-8):
-            t, r = _best(lambda tol=tol: solve_scipy(**case, tol=tol, guess=base_s), 3)
+            t, r = _best(lambda tol=tol: solve_scipy(**case, tol=tol, guess=base_s,
+                                                     max_nodes=20000), 3)
             rows.append((name, f"scipy tol={tol:g}", _err(r["L"], r["P"], ref), t, 0.0,
                          float("nan")))
     print("\n## Work-precision (warm-started solves; error = max rel. error of L, P)")

@@ -90,10 +90,10 @@ def _t_to_s_np(t, split, L, L1):
 def _nematic_guess(s, lc):
     """A smooth profile, 0 with zero slope at both poles, ~1 in the bulk."""
     a = 1.0 / (2.0 * lc**2)
-    g = lambda r: np.tanh(0.5 * a * r**2) if True else r
-    q = g(s) * g(L0 - s)
-    dq = (a * s / np.cosh(0.5 * a * s**2) ** 2) * g(L0 - s) \
-        - g(s) * (a * (L0 - s) / np.cosh(0.5 * a * (L0 - s) ** 2) ** 2)
+    gs, gn = np.tanh(0.5 * a * s**2), np.tanh(0.5 * a * (L0 - s) ** 2)
+    # d/ds tanh(a s^2 / 2) = a s sech^2 = a s (1 - tanh^2): no overflow for small lc
+    q = gs * gn
+    dq = a * s * (1 - gs**2) * gn - gs * a * (L0 - s) * (1 - gn**2)
     return q, dq
 
 
