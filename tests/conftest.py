@@ -14,3 +14,18 @@ import epishell_jax as es  # noqa: E402  (configures the persistent compilation 
 @pytest.fixture(scope="session")
 def sphere():
     return es.solve_steady(es.Scene(), rtol=1e-11)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_kernels():
+    """Free compiled executables after each test module: XLA:CPU maps each one into
+    memory, and a long session of distinct kernels can exhaust vm.max_map_count (seen as
+    an abort inside the compiler). Reloads come from the persistent cache."""
+    yield
+    import gc
+
+    from epishell_jax import _steady
+
+    _steady._kernel.cache_clear()
+    jax.clear_caches()
+    gc.collect()
