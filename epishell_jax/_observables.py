@@ -36,7 +36,6 @@ def self_intersects_of(x, z, pole_distance):
     poles = pole_distance <= 0.0
     # segment-segment crossings of the polyline (x, z), non-adjacent pairs
     ax, az, bx, bz = x[:-1], z[:-1], x[1:], z[1:]
-    dx, dz = bx - ax, bz - az
 
     def orient(px, pz, qx, qz, rx, rz):
         return (qx - px) * (rz - pz) - (qz - pz) * (rx - px)
@@ -49,5 +48,4 @@ def self_intersects_of(x, z, pole_distance):
     m = ax.shape[0]
     i = jnp.arange(m)
     far = jnp.abs(i[:, None] - i[None]) > 1
-    del dx, dz
     return axis | poles | jnp.any(cross & far)

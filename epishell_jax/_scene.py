@@ -39,6 +39,9 @@ NUMERIC_FIELDS = (
     "eta_V",
 )
 _NEMATIC_FIELDS = ("zeta_n", "zeta_cn", "zeta_n0", "zeta_cn0")
+#: every activity (jumps and backgrounds)
+ACTIVITY_FIELDS = ("zeta", "zeta_c", "zeta_n", "zeta_cn", "zeta0", "zeta_c0", "zeta_n0",
+                   "zeta_cn0")
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from ._mesh import MultipleShooting
 from ._newton import newton_solve
 from ._observables import neck_radius_of, self_intersects_of
 from ._results import RESULTS, SolverError
-from ._scene import Kind, Scene
+from ._scene import ACTIVITY_FIELDS, Kind, Scene
 from ._shooting import ShootingProblem
 
 
@@ -327,8 +327,7 @@ def solve_steady(
         # Newton from a crude q falls onto q = 0 or q = -1 or diverges: solve the nematic
         # field on the undeformed sphere first (same kind, same compiled kernel).
         quiet = {f: np.zeros_like(np.asarray(getattr(scene, f), dtype=float))
-                 for f in ("zeta", "zeta_c", "zeta_n", "zeta_cn", "zeta0", "zeta_c0",
-                           "zeta_n0", "zeta_cn0")}
+                 for f in ACTIVITY_FIELDS}
         pre = solve_steady(scene.replace(**quiet, nematic=True), rtol=rtol, segments=segments,
                            steps=steps, eps=eps, max_newton_steps=max_newton_steps,
                            max_steps_per_segment=max_steps_per_segment, throw=False)
@@ -398,5 +397,4 @@ def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
 
 def _has_activity(scene: Scene) -> bool:
     return any(np.any(np.asarray(getattr(scene, f), dtype=float) != 0)
-               for f in ("zeta", "zeta_c", "zeta_n", "zeta_cn", "zeta0", "zeta_c0", "zeta_n0",
-                         "zeta_cn0"))
+               for f in ACTIVITY_FIELDS)
