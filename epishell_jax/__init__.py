@@ -4,6 +4,11 @@ from ._cache import configure as configure
 
 configure()
 
+from ._branch import Branch as Branch  # noqa: E402
+from ._branch import Event as Event  # noqa: E402
+from ._continue import continue_branch as continue_branch  # noqa: E402
+from ._diagram import Diagram as Diagram  # noqa: E402
+from ._diagram import phase_diagram as phase_diagram  # noqa: E402
 from ._mesh import MultipleShooting as MultipleShooting  # noqa: E402
 from ._results import RESULTS as RESULTS  # noqa: E402
 from ._results import SolverError as SolverError  # noqa: E402

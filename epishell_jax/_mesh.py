@@ -76,13 +76,17 @@ class MultipleShooting:
         if not (0 < self.eps < 1e-2):
             raise ValueError(f"eps must be in (0, 1e-2), got {self.eps!r}")
 
-    def build(self, split: bool, density=None, pole_substeps: int = 1) -> MeshArrays:
+    def build(self, split: bool, density=None, pole_substeps: int = 1,
+              nodes=None) -> MeshArrays:
         """Node positions and step grids (numpy, outside jit).
 
         `density(t)` (optional) is a positive function on [0, T]: interior nodes are placed
-        so that each interior segment holds an equal share of its integral.
+        so that each interior segment holds an equal share of its integral. `nodes`
+        (optional, (M + 1,)) gives the node positions directly (e.g. moved nodes).
         """
         M, n, eps = self.segments, self.steps, self.eps
+        if nodes is not None:
+            return self._grids(np.asarray(nodes, dtype=float), split, pole_substeps)
         halves = [(0.0, 1.0)] if not split else [(0.0, 1.0), (1.0, 2.0)]
         m_half = M // len(halves)
         nodes: list[float] = []
@@ -113,7 +117,10 @@ class MultipleShooting:
             if nodes:
                 seg_nodes = seg_nodes[1:]
             nodes.extend(seg_nodes)
-        nodes_arr = np.asarray(nodes)
+        return self._grids(np.asarray(nodes), split, pole_substeps)
+
+    def _grids(self, nodes_arr, split, pole_substeps) -> MeshArrays:
+        M, n, eps = self.segments, self.steps, self.eps
         assert len(nodes_arr) == M + 1
         grids = np.empty((M, n + 1))
         for k in range(M):

@@ -199,15 +199,19 @@ class ShootingProblem:
         doubling: the doubled steps of the geometric pole grids would leave RK4's
         stability region for the pole's singular modes.)
         """
-        theta = z[: self.p]
-        S = self.starts(z, sv, mesh)
-        E_f = self.ends(S, theta, sv, mesh)
-        E_r = self.ends(S, theta, sv, mesh, refined=True)
-        local = (E_f - E_r) * (16.0 / 15.0)
+        local = self.local_error(z, sv, mesh)
         _, J, GE = self.linearise(z, sv, mesh)
         r = jnp.einsum("rki,ki->r", GE, local)
         dz = jnp.linalg.solve(J, r)
         return dz, local
+
+    def local_error(self, z, sv, mesh):
+        """Per-segment RK4 error of the end states, (Phi_h - Phi_h/2) 16 / 15, (M, n)."""
+        theta = z[: self.p]
+        S = self.starts(z, sv, mesh)
+        E_f = self.ends(S, theta, sv, mesh)
+        E_r = self.ends(S, theta, sv, mesh, refined=True)
+        return (E_f - E_r) * (16.0 / 15.0)
 
     # ---- dense output -------------------------------------------------------------------
     def dense(self, z, sv, mesh):

@@ -23,7 +23,6 @@ from ._shooting import ShootingProblem
 @functools.lru_cache(maxsize=64)
 def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batched: bool):
     prob = ShootingProblem(Layout(kind), M, n)
-    lay = prob.layout
 
     def single(z0, sv, mesh):
         args = (sv, mesh)
@@ -32,35 +31,46 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
         sol = newton_solve(res, lin, z0, args, rtol=newton_tol, atol=newton_tol,
                            max_steps=max_steps)
         z = sol.value
-        dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh))
-        zs = jax.lax.stop_gradient(z)
-        err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(zs)))
-        err = jnp.where(jnp.isfinite(err), err, jnp.inf)
-        area, volume = prob.quadratures(z, sv, mesh)
-        s, ys = prob.dense(z, sv, mesh)
-        y0, yL = prob.pole_values(z, sv)
-        theta, south, north, _ = prob.unpack(z)
-        x = ys[..., lay.i("x")]
-        valid = jnp.all(x > 0) & jnp.all(jnp.isfinite(ys))
+        obs = observe(prob, z, sv, mesh)
         nres = RESULTS.promote(sol.result)
         nres = RESULTS.where((nres == RESULTS.nonlinear_divergence) & (sol.stats["lam"] == 0),
                              RESULTS.line_search_failed, nres)
         result = RESULTS.where(nres == RESULTS.successful,
-                               RESULTS.where(valid, RESULTS.successful, RESULTS.invalid_shape),
+                               RESULTS.where(obs.pop("valid"), RESULTS.successful,
+                                             RESULTS.invalid_shape),
                                nres)
-        # meridian without the duplicated segment junctions
-        flat_s = jnp.concatenate([s[0], s[1:, 1:].reshape(-1)])
-        flat_y = jnp.concatenate([ys[0], ys[1:, 1:].reshape(-1, lay.n)])
-        neck = neck_radius_of(flat_s, flat_y[:, lay.i("x")], flat_y[:, lay.i("psi")])
-        inter = self_intersects_of(flat_y[:, lay.i("x")], flat_y[:, lay.i("z")], north[3])
-        return dict(
-            z=z, result=result, steps=sol.stats["num_steps"], error_estimate=err,
-            seg_error=jnp.max(jnp.abs(local), axis=-1), area=area, volume=volume,
-            s=s, y=ys, y0=y0, yL=yL, neck_radius=neck, self_intersects=inter,
-        )
+        return dict(z=z, result=result, steps=sol.stats["num_steps"], **obs)
 
     fn = jax.vmap(single, in_axes=(0, 0, None)) if batched else single
     return jax.jit(fn)
+
+
+def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True) -> dict:
+    """Everything a converged z gives (inside jit, vmappable): the error estimate, area,
+    volume, the dense meridian, pole states, neck radius, self-intersection, max |C_k^k|
+    and whether the shape is valid (x > 0 inside, all finite)."""
+    lay = prob.layout
+    out = {}
+    if with_error:
+        dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh))
+        zs = jax.lax.stop_gradient(z)
+        err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(zs)))
+        err = jnp.where(jnp.isfinite(err), err, jnp.inf)
+        out = dict(error_estimate=err, seg_error=jnp.max(jnp.abs(local), axis=-1))
+    area, volume = prob.quadratures(z, sv, mesh)
+    s, ys = prob.dense(z, sv, mesh)
+    y0, yL = prob.pole_values(z, sv)
+    _, _, north, _ = prob.unpack(z)
+    x = ys[..., lay.i("x")]
+    valid = jnp.all(x > 0) & jnp.all(jnp.isfinite(ys))
+    # meridian without the duplicated segment junctions
+    flat_s = jnp.concatenate([s[0], s[1:, 1:].reshape(-1)])
+    flat_y = jnp.concatenate([ys[0], ys[1:, 1:].reshape(-1, lay.n)])
+    neck = neck_radius_of(flat_s, flat_y[:, lay.i("x")], flat_y[:, lay.i("psi")])
+    inter = self_intersects_of(flat_y[:, lay.i("x")], flat_y[:, lay.i("z")], north[3])
+    max_c = jnp.max(jnp.abs(flat_y[:, lay.i("C")]))
+    return dict(out, area=area, volume=volume, s=s, y=ys, y0=y0, yL=yL, neck_radius=neck,
+                self_intersects=inter, max_abs_C=max_c, valid=valid)
 
 
 def sphere_guess(prob: ShootingProblem, sv: np.ndarray, mesh) -> np.ndarray:
@@ -344,9 +354,7 @@ def solve_steady(
                            cur_guess, batch)
         kern = _kernel(kind, mcfg.segments, mcfg.steps, newton_tol, max_newton_steps,
                        batch is not None)
-        mesh_d = {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half),
-                  "pole_grids": jnp.asarray(mesh.pole_grids)}
-        out = kern(jnp.asarray(z0), sv, mesh_d)
+        out = kern(jnp.asarray(z0), sv, mesh_arrays(mesh))
         if traced:
             break
         err = np.asarray(out["error_estimate"])
@@ -398,3 +406,28 @@ def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
 def _has_activity(scene: Scene) -> bool:
     return any(np.any(np.asarray(getattr(scene, f), dtype=float) != 0)
                for f in ACTIVITY_FIELDS)
+
+
+def solve_from_unknowns(scene: Scene, z: np.ndarray, mcfg: MultipleShooting,
+                        rtol: float, nodes=None) -> SteadyState:
+    """One Newton solve on a given mesh (optionally with given node positions) from given
+    unknowns (e.g. a stored branch row); no refinement. The result code says whether it
+    converged and met `rtol`."""
+    kind = scene.kind
+    newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
+    sv = scene.values()
+    mesh = mcfg.build(kind.split, _default_density(kind, np.asarray(sv)),
+                      pole_substeps=8 if kind.nematic else 1, nodes=nodes)
+    kern = _kernel(kind, mcfg.segments, mcfg.steps, newton_tol, 60, False)
+    out = kern(jnp.asarray(z), sv, mesh_arrays(mesh))
+    state = _assemble(out, scene, kind, mcfg, mesh, None)
+    if bool(state.success) and float(state.error_estimate) > rtol:
+        state = eqx.tree_at(lambda s: s.result, state,
+                            RESULTS.where(True, RESULTS.tolerance_not_met, state.result))
+    return state
+
+
+def mesh_arrays(mesh) -> dict:
+    """The traced part of a built mesh, as the kernels take it."""
+    return {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half),
+            "pole_grids": jnp.asarray(mesh.pole_grids)}

@@ -1,0 +1,146 @@
+"""`Branch`: a solution branch, one row per accepted continuation step."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._mesh import MultipleShooting
+from ._scene import Kind, Scene
+
+#: per-row observables of a branch (arrays of shape (n_rows,))
+ROW_FIELDS = ("control", "L", "L1", "P", "fc", "W0", "WL", "volume", "area",
+              "pole_distance", "neck_radius", "max_abs_C", "error_estimate", "dparam_ds",
+              "ds", "newton_steps", "mesh_steps", "result")
+
+#: why a branch stopped
+STOP_REASONS = ("reached", "neck", "self_contact", "newton_failed", "max_steps")
+
+
+class Event(NamedTuple):
+    """A located event: `kind` in {"fold", "neck", "self_contact"}, the control value
+    `value` at which it happens (refined), the row index just before it, and whether it
+    ended the branch."""
+
+    kind: str
+    value: float
+    row: int
+    terminal: bool
+
+
+class Branch(eqx.Module):
+    """A branch of steady states (a PyTree of arrays with one row per accepted step).
+
+    Fields of `ROW_FIELDS` are arrays of shape (n_rows,): the control value, L, L1 (NaN
+    without a split interval), P (0 for free volume), fc, W0, WL (NaN without a nematic
+    field), volume, area, pole distance, neck radius (NaN without a neck), max |C_k^k|,
+    the error estimate, d param / d arclength, the step length, Newton iterations, RK4
+    steps per segment, and the result code (int, `RESULTS`). `z` (n_rows, N) holds the
+    shooting unknowns and `nodes` (n_rows, segments + 1) the node positions (they move to
+    follow necks and tubes), from which `state(i)` rebuilds the full `SteadyState`.
+    `stop_reason` is one of `STOP_REASONS`; `events` lists the located events.
+    """
+
+    control: jax.Array
+    L: jax.Array
+    L1: jax.Array
+    P: jax.Array
+    fc: jax.Array
+    W0: jax.Array
+    WL: jax.Array
+    volume: jax.Array
+    area: jax.Array
+    pole_distance: jax.Array
+    neck_radius: jax.Array
+    max_abs_C: jax.Array
+    error_estimate: jax.Array
+    dparam_ds: jax.Array
+    ds: jax.Array
+    newton_steps: jax.Array
+    mesh_steps: jax.Array
+    result: jax.Array
+    z: jax.Array
+    nodes: jax.Array
+    scene: Scene
+    param: str = eqx.field(static=True)
+    stop_reason: str = eqx.field(static=True)
+    events: tuple = eqx.field(static=True)
+    kind: Kind = eqx.field(static=True)
+    segments: int = eqx.field(static=True)
+    eps: float = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+
+    def __len__(self) -> int:
+        return int(self.control.shape[0])
+
+    @property
+    def folds(self) -> list[float]:
+        return [e.value for e in self.events if e.kind == "fold"]
+
+    def event(self, kind: str) -> Event | None:
+        """The first event of this kind, or None."""
+        return next((e for e in self.events if e.kind == kind), None)
+
+    def scene_at(self, i: int) -> Scene:
+        return self.scene.replace(**{self.param: float(self.control[i])})
+
+    def state(self, i: int):
+        """The `SteadyState` of row i (re-assembled by one Newton solve from the stored
+        unknowns, which converges at once)."""
+        from ._steady import solve_from_unknowns
+
+        i = range(len(self))[i]
+        mcfg = MultipleShooting(segments=self.segments, steps=int(self.mesh_steps[i]),
+                                eps=self.eps)
+        return solve_from_unknowns(self.scene_at(i), np.asarray(self.z[i]), mcfg, self.rtol,
+                                   nodes=np.asarray(self.nodes[i]))
+
+    @property
+    def final(self):
+        return self.state(-1)
+
+    def to_xarray(self):
+        import xarray as xr
+
+        from ._io import scene_to_dict
+
+        data = {f: ("step", np.asarray(getattr(self, f))) for f in ROW_FIELDS}
+        ds = xr.Dataset(data, coords={"step": np.arange(len(self))})
+        ds["z"] = (("step", "unknown"), np.asarray(self.z))
+        ds["nodes"] = (("step", "node"), np.asarray(self.nodes))
+        ds.attrs.update(
+            param=self.param, stop_reason=self.stop_reason,
+            events=";".join(f"{e.kind}@{e.value!r}@{e.row}@{int(e.terminal)}"
+                            for e in self.events),
+            segments=self.segments, eps=self.eps, rtol=self.rtol,
+            **{f"scene_{k}": v for k, v in scene_to_dict(self.scene).items()},
+        )
+        return ds
+
+    def to_netcdf(self, path) -> None:
+        from ._io import write_netcdf_atomic
+
+        write_netcdf_atomic(self.to_xarray(), str(path))
+
+
+def rows_to_branch(rows: list[dict], scene, param, stop_reason, events, kind, segments,
+                   eps, rtol) -> Branch:
+    def col(f):
+        v = [r[f] for r in rows]
+        dt = np.int32 if f in ("newton_steps", "mesh_steps", "result") else np.float64
+        return jnp.asarray(np.asarray(v, dtype=dt))
+
+    fields = {f: col(f) for f in ROW_FIELDS}
+    z = jnp.asarray(np.stack([r["z"] for r in rows]))
+    nodes = jnp.asarray(np.stack([r["nodes"] for r in rows]))
+    return Branch(**fields, z=z, nodes=nodes, scene=scene, param=param, stop_reason=stop_reason,
+                  events=tuple(events), kind=kind, segments=segments, eps=eps, rtol=rtol)
+
+
+def nan_if_none(v):
+    return math.nan if v is None else float(v)

@@ -1,0 +1,137 @@
+"""Continuation of steady branches: natural-parameter steps, then pseudo-arclength.
+
+A point of the branch is u = (z, p): the shooting unknowns and the control parameter.
+One *attempt* solves the augmented system
+
+    R(z; p) = 0,        c . (u - u0) = g
+
+by Newton from a predictor, where (c, g) = (e_p, dp) for a natural-parameter step and
+(W tau0, ds) for a pseudo-arclength step (W: the weights of the arclength norm, tau0: the
+tangent at u0). The tangent at the new point is the null vector of [dR/dz, dR/dp]
+(computed from the Jacobian, `jax.jacfwd` per segment and one `jax.jvp` for dR/dp),
+normalised in the W-norm and oriented along tau0. Every attempt of every lane is one call
+of the same compiled, vmapped kernel, so a whole shape diagram is one batched computation;
+the step-size control, events and refinement of events are done per lane between calls
+(plain numpy on a few numbers per lane).
+
+The W-norm weighs the control parameter, the global parameters (L, L1, P, ...) and the
+pole values with 1 and the interior node states with 1 / (segments - 2), so that the
+arclength measures changes of the branch, not the number of nodes (the paper uses only
+a subset of the parameters, App. "Construction of solution branches").
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _equations as eq
+from ._equations import Layout
+from ._results import RESULTS
+from ._scene import Kind
+from ._shooting import ShootingProblem
+from ._steady import observe
+
+
+def weights(prob: ShootingProblem) -> np.ndarray:
+    """The diagonal weights W of the arclength norm, for u = (z, p)."""
+    head = prob.p + prob.n_pole
+    w = np.full(prob.size + 1, 1.0 / max(prob.segments - 2, 1))
+    w[:head] = 1.0
+    w[-1] = 1.0
+    return w
+
+
+@functools.lru_cache(maxsize=32)
+def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
+                max_iter: int):
+    """The compiled attempt, vmapped over lanes (every argument, the mesh included, has
+    a leading lane axis): (u_pred, u0, tau0, c, g, sv, mesh) -> dict."""
+    prob = ShootingProblem(Layout(kind), M, n)
+    N = prob.size
+    W = jnp.asarray(weights(prob))
+
+    def with_param(sv, p):
+        return sv.at[param_index].set(p)
+
+    def lin(u, sv, mesh):
+        z, p = u[:N], u[N]
+        svp = with_param(sv, p)
+        F, Jz, _ = prob.linearise(z, svp, mesh)
+        e = jnp.zeros_like(sv).at[param_index].set(1.0)
+        _, Jp = jax.jvp(lambda s: prob.residual(z, s, mesh), (svp,), (e,))
+        return F, jnp.concatenate([Jz, Jp[:, None]], axis=1)
+
+    def attempt(u_pred, u0, tau0, c, g, sv, mesh):
+        scale = 1.0 + jnp.abs(u0)
+
+        def cond(carry):
+            _, it, _, done, fail, _ = carry
+            return (~done) & (~fail) & (it < max_iter)
+
+        def body(carry):
+            u, it, prev, _, _, _ = carry
+            F, Jx = lin(u, sv, mesh)
+            Fa = jnp.concatenate([F, jnp.atleast_1d(c @ (u - u0) - g)])
+            Ja = jnp.concatenate([Jx, c[None]], axis=0)
+            du = jnp.linalg.solve(Ja, Fa)
+            size = jnp.max(jnp.abs(du) / scale)
+            finite = jnp.isfinite(size)
+            u_new = jnp.where(finite, u - du, u)
+            # a corrector that does not contract is heading for another branch (or none)
+            theta = size / prev
+            fail = (~finite) | ((it >= 1) & (theta > 0.7) & (size > 100 * newton_tol))
+            done = finite & (size <= newton_tol)
+            return u_new, it + 1, size, done, fail, Jx
+
+        Jx0 = jnp.zeros((N, N + 1))
+        init = (u_pred, jnp.array(0), jnp.array(jnp.inf), jnp.array(False),
+                jnp.array(False), Jx0)
+        u, it, _, done, fail, Jx = jax.lax.while_loop(cond, body, init)
+        converged = done & ~fail
+        # tangent: [dR/du; c] t = [0; 1], then W-normalised and oriented along tau0
+        Ja = jnp.concatenate([Jx, c[None]], axis=0)
+        rhs = jnp.zeros(N + 1).at[N].set(1.0)
+        t = jnp.linalg.solve(Ja, rhs)
+        t = t / jnp.sqrt(jnp.sum(W * t * t))
+        t = jnp.where(jnp.sum(W * t * tau0) < 0, -t, t)
+        z, p = u[:N], u[N]
+        svp = with_param(sv, p)
+        obs = observe(prob, z, svp, mesh, with_error=False)
+        obs.pop("s")
+        # error estimate through the augmented system: at a fold dR/dz is singular, but
+        # the branch point is well determined by [dR/dz, dR/dp; c]
+        local = prob.local_error(z, svp, mesh)
+        _, _, GE = prob.linearise(z, svp, mesh)
+        r = jnp.concatenate([jnp.einsum("rki,ki->r", GE, local), jnp.zeros(1)])
+        du = jnp.linalg.solve(Ja, r)
+        err = jnp.max(jnp.abs(du) / (1.0 + jnp.abs(u)))
+        obs["error_estimate"] = jnp.where(jnp.isfinite(err), err, jnp.inf)
+        obs["seg_error"] = jnp.max(jnp.abs(local), axis=-1)
+        valid = obs.pop("valid") & jnp.all(jnp.isfinite(t))
+        result = RESULTS.where(converged, RESULTS.where(valid, RESULTS.successful,
+                                                        RESULTS.invalid_shape),
+                               RESULTS.nonlinear_divergence)
+        return dict(u=u, tau=t, iters=it, result=result._value, cos=jnp.sum(W * t * tau0),
+                    **obs)
+
+    return jax.jit(jax.vmap(attempt))
+
+
+def param_index(param: str) -> int:
+    return eq.IDX[param]
+
+
+def secant_point(lo, hi) -> float:
+    """False position on a bracket (sigma, f), kept away from its ends."""
+    (s0, f0), (s1, f1) = lo, hi
+    if f0 == f1 or not (math.isfinite(f0) and math.isfinite(f1)):
+        return 0.5 * (s0 + s1)
+    s = (s0 * f1 - s1 * f0) / (f1 - f0)
+    a, b = min(s0, s1), max(s0, s1)
+    margin = 0.01 * (b - a)
+    return float(np.clip(s, a + margin, b - margin))

@@ -1,0 +1,127 @@
+"""`continue_branch`: one solution branch from the sphere, through folds, to an event."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._branch import Branch, rows_to_branch
+from ._driver import Driver, Options, tqdm_progress
+from ._scene import _NEMATIC_FIELDS, ACTIVITY_FIELDS, Scene
+
+#: the parameters a branch can be continued in
+CONTROL_PARAMS = (*ACTIVITY_FIELDS, "K", "lc")
+
+
+def _positive(name, v):
+    if isinstance(v, bool) or not isinstance(v, int | float | np.floating) \
+            or not math.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+
+
+def check_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, neck_stop,
+                  rtol, segments) -> float:
+    """Validate the continuation options (before anything compiles); returns the start
+    value of the control parameter (a single one, or the common one of a batch)."""
+    if param not in CONTROL_PARAMS:
+        raise ValueError(f"param must be one of {CONTROL_PARAMS}, got {param!r}")
+    if isinstance(to, bool) or not isinstance(to, int | float | np.floating) \
+            or not math.isfinite(to):
+        raise ValueError(f"to must be a finite number, got {to!r}")
+    for name, v in (("ds", ds), ("ds_min", ds_min), ("ds_max", ds_max),
+                    ("neck_stop", neck_stop), ("rtol", rtol)):
+        _positive(name, v)
+    if not ds_min <= ds <= ds_max:
+        raise ValueError(f"need ds_min <= ds <= ds_max, got {ds_min}, {ds}, {ds_max}")
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if isinstance(segments, bool) or not isinstance(segments, int) or segments < 4:
+        raise ValueError(f"segments must be an integer >= 4, got {segments!r}")
+    start = np.asarray(getattr(scene, param), dtype=float)
+    if start.size > 1 and not np.all(start == start.flat[0]):
+        raise ValueError(f"the lanes of a diagram must start from one value of {param}")
+    start = float(start.flat[0])
+    if to == start:
+        raise ValueError(f"to must differ from the start value {param} = {start}")
+    if param in ("K", "lc") and to <= 0:
+        raise ValueError(f"to: {param} must stay > 0, got {to}")
+    return start
+
+
+def continuation_scene(scene: Scene, param: str) -> Scene:
+    """The scene with the terms the whole branch needs (a nematic field for a nematic
+    control parameter even where it starts at zero)."""
+    if param in _NEMATIC_FIELDS and not scene.kind.nematic:
+        return scene.replace(nematic=True)
+    return scene
+
+
+def continue_branch(
+    scene: Scene,
+    param: str,
+    to: float,
+    *,
+    ds: float = 0.2,
+    ds_min: float = 1e-5,
+    ds_max: float = 1.0,
+    max_steps: int = 400,
+    neck_stop: float = 1e-3,
+    rtol: float = 1e-6,
+    segments: int = 16,
+    eps: float = 1e-5,
+    max_steps_per_segment: int = 256,
+    progress: bool = False,
+    throw: bool = True,
+) -> Branch:
+    """Follow the branch of steady states from `scene` as `param` goes towards `to`.
+
+    Natural-parameter steps first; once |d param / d arclength| < 1/2 pseudo-arclength
+    steps with the tangent from the null space of the Jacobian, so the branch is followed
+    through folds and loops. The step length adapts (halved on a failed corrector, grown
+    by 1.5 after an easy one; the tangent may turn by at most ~25 degrees per step).
+
+    **Arguments:**
+
+    - `scene`: a single `Scene` at the start of the branch (usually the sphere, param = 0).
+    - `param`: an activity field (`zeta`, `zeta_c`, `zeta_n`, `zeta_cn` or a background),
+      or `K`, `lc`.
+    - `to`: the end value of `param`.
+    - `ds`, `ds_min`, `ds_max`: initial, smallest and largest step, in the arclength of
+      (param, global unknowns, pole values, node states / (segments - 2)).
+    - `max_steps`: most accepted steps. `neck_stop`: neck radius that ends the branch.
+    - `rtol`: error-estimate target of every point (the mesh is refined to meet it).
+    - `throw`: raise `SolverError` if not a single point could be computed.
+
+    **Returns:** a `Branch`; `stop_reason` in {"reached", "neck", "self_contact",
+    "newton_failed", "max_steps"}; `events` lists folds (non-terminal) and the terminal
+    event, each at its located control value.
+    """
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")
+    if scene.batched:
+        raise ValueError("scene: continue_branch takes one scene; use phase_diagram for "
+                         "batches")
+    check_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments)
+    scene = continuation_scene(scene, param)
+    opts = Options(param=param, to=float(to), ds=float(ds), ds_min=float(ds_min),
+                   ds_max=float(ds_max), max_steps=max_steps, neck_stop=float(neck_stop),
+                   rtol=float(rtol), segments=segments, eps=float(eps),
+                   max_steps_per_segment=max_steps_per_segment)
+    drv = Driver([scene], opts)
+    drv.run(progress=tqdm_progress(max_steps, f"branch {param}") if progress else None)
+    return lane_branch(drv, 0, scene, throw)
+
+
+def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch | None:
+    from ._results import SolverError
+
+    lane = drv.lanes[b]
+    if not lane["rows"]:
+        if throw:
+            raise SolverError(f"continue_branch: no point of the branch converged "
+                              f"({lane['stop']})")
+        return None
+    o = drv.opts
+    return rows_to_branch(lane["rows"], scene, o.param, lane["stop"], lane["events"],
+                          drv.kind, o.segments, o.eps, o.rtol)

@@ -1,0 +1,168 @@
+"""`phase_diagram`: branches for many la at once, as one batched computation."""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import jax
+import numpy as np
+
+from ._branch import ROW_FIELDS, Branch
+from ._continue import check_options, continuation_scene, lane_branch
+from ._driver import Driver, Options, tqdm_progress
+from ._scene import Scene
+
+EVENT_KINDS = ("fold", "neck", "self_contact")
+
+
+@dataclass
+class Diagram:
+    """A shape diagram: one branch per la (None where a lane failed from the start).
+
+    `dataset` is an xarray Dataset with dims (la, step) holding every `Branch` row field
+    (NaN-padded), the per-lane `stop_reason`, `n_rows` and the diagram lines
+    `fold_line`, `neck_line`, `self_contact_line` (dim la; NaN where the lane has no such
+    event; the first fold of each lane). `failed` marks the lanes without a branch.
+    """
+
+    la: np.ndarray
+    param: str
+    branches: list[Branch | None]
+    stop_reasons: list[str]
+
+    @property
+    def failed(self) -> np.ndarray:
+        return np.array([b is None for b in self.branches])
+
+    def line(self, kind: str) -> np.ndarray:
+        """The control value of the first `kind` event of every lane (NaN if none)."""
+        if kind not in EVENT_KINDS:
+            raise ValueError(f"kind must be one of {EVENT_KINDS}, got {kind!r}")
+        out = np.full(len(self.la), np.nan)
+        for i, br in enumerate(self.branches):
+            ev = None if br is None else br.event(kind)
+            if ev is not None:
+                out[i] = ev.value
+        return out
+
+    @property
+    def dataset(self):
+        import xarray as xr
+
+        n = max([len(b) for b in self.branches if b is not None] or [0])
+        data = {}
+        for f in ROW_FIELDS:
+            a = np.full((len(self.la), n), np.nan)
+            for i, br in enumerate(self.branches):
+                if br is not None:
+                    a[i, : len(br)] = np.asarray(getattr(br, f), dtype=float)
+            data[f] = (("la", "step"), a)
+        data["n_rows"] = ("la", np.array([0 if b is None else len(b) for b in self.branches]))
+        data["stop_reason"] = ("la", np.array(self.stop_reasons, dtype=object).astype(str))
+        for k in EVENT_KINDS:
+            data[f"{k}_line"] = ("la", self.line(k))
+        ds = xr.Dataset(data, coords={"la": self.la, "step": np.arange(n)})
+        ds.attrs["param"] = self.param
+        return ds
+
+    def to_netcdf(self, path) -> None:
+        from ._io import write_netcdf_atomic
+
+        write_netcdf_atomic(self.dataset, str(path))
+
+
+def _lane_sharding(n_lanes: int):
+    """Shard the lane axis over all devices when there are several (else None)."""
+    devices = jax.devices()
+    if len(devices) < 2:
+        return None, n_lanes
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    mesh = Mesh(np.array(devices), ("lanes",))
+    sharding = NamedSharding(mesh, PartitionSpec("lanes"))
+    padded = int(math.ceil(n_lanes / len(devices)) * len(devices))
+    return (lambda a: jax.device_put(np.asarray(a), sharding)), padded
+
+
+def phase_diagram(
+    scene: Scene,
+    param: str,
+    la,
+    to: float,
+    *,
+    ds: float = 0.2,
+    ds_min: float = 1e-5,
+    ds_max: float = 1.0,
+    max_steps: int = 200,
+    neck_stop: float = 1e-3,
+    rtol: float = 1e-6,
+    segments: int = 16,
+    eps: float = 1e-5,
+    max_steps_per_segment: int = 256,
+    checkpoint: str | os.PathLike | None = None,
+    resume: bool = True,
+    progress: bool = True,
+    callback=None,
+) -> Diagram:
+    """Branches of `param` from the sphere towards `to`, one for each value of `la`, all
+    computed together: every continuation attempt of all lanes is one call of one
+    vmapped kernel (sharded over the lanes when several devices are present). Each lane
+    is its own branch (its own steps, events, mesh); a lane that fails is marked and the
+    others are unaffected (`throw=False` semantics).
+
+    **Arguments:** as `continue_branch`, plus
+
+    - `la`: strictly increasing values in (0, 1] (all < 1, or all = 1, for step profiles:
+      the active/passive split is a different kind of scene).
+    - `checkpoint`: a file where the state of all lanes is saved (atomically) every ~10 s
+      and at the end; with `resume=True` an existing checkpoint of the same computation
+      is continued, so finished lanes are not recomputed.
+    - `progress`: a progress bar (accepted steps, finished lanes) on stderr.
+    - `callback(driver)`: called after every iteration (e.g. to stop early).
+
+    **Returns:** a `Diagram` (`branches`, `dataset`, `line(kind)`, `to_netcdf`).
+    """
+    if not isinstance(scene, Scene) or scene.batched:
+        raise ValueError("scene must be a single epishell_jax.Scene (la is set per lane)")
+    la = np.asarray(la, dtype=float)
+    if la.ndim != 1 or la.size == 0:
+        raise ValueError("la must be a non-empty 1-D array")
+    if not np.all(np.isfinite(la)) or np.any(la <= 0) or np.any(la > 1):
+        raise ValueError(f"la values must be in (0, 1], got {la}")
+    if np.any(np.diff(la) <= 0):
+        raise ValueError("la must be strictly increasing")
+    check_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments)
+    scenes = [continuation_scene(scene.replace(la=float(v)), param) for v in la]
+    if len({s.kind for s in scenes}) != 1:
+        raise ValueError("la: with a step profile, la = 1 and la < 1 are different kinds "
+                         "of scene; run them as two diagrams")
+    opts = Options(param=param, to=float(to), ds=float(ds), ds_min=float(ds_min),
+                   ds_max=float(ds_max), max_steps=max_steps, neck_stop=float(neck_stop),
+                   rtol=float(rtol), segments=segments, eps=float(eps),
+                   max_steps_per_segment=max_steps_per_segment)
+    return run_lanes(scenes, opts, la, checkpoint=checkpoint, resume=resume,
+                     progress=progress, callback=callback)
+
+
+def run_lanes(scenes, opts: Options, la, *, checkpoint=None, resume=True, progress=True,
+              callback=None) -> Diagram:
+    """Run the lanes of `scenes` (same kind) to their ends and collect a `Diagram`."""
+    import pickle
+
+    place, padded = _lane_sharding(len(scenes))
+    drv = Driver(scenes, opts)
+    drv.place = place
+    drv.pad_to = padded
+    if checkpoint is not None and resume and os.path.exists(checkpoint):
+        with open(checkpoint, "rb") as f:
+            drv.restore(pickle.load(f))
+    bar = tqdm_progress(len(scenes) * (opts.max_steps + 1), f"diagram {opts.param}") \
+        if progress else None
+    drv.run(progress=bar, checkpoint=checkpoint, callback=callback)
+    if checkpoint is not None:
+        drv.save(checkpoint)
+    branches = [lane_branch(drv, b, scenes[b], throw=False) for b in range(len(scenes))]
+    return Diagram(la=np.asarray(la, dtype=float), param=opts.param, branches=branches,
+                   stop_reasons=[lane["stop"] for lane in drv.lanes])

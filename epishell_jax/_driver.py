@@ -1,0 +1,431 @@
+"""The continuation loop over a batch of lanes (one lane = one branch).
+
+Each iteration builds one request per lane (an attempted step, a point of an event
+search, or an idle repeat for a finished lane), makes one call of the vmapped attempt
+kernel for all lanes, and then updates every lane in numpy: accept or reject the step,
+adapt its length, detect and locate events, stop. The mesh (RK4 steps per segment) is
+shared by the lanes and doubled when an accepted point misses `rtol`; the nodes do not
+move, so the unknowns carry over unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from ._branch import Event
+from ._continuation import param_index, secant_point, step_kernel, weights
+from ._equations import Layout
+from ._mesh import MultipleShooting
+from ._remesh import density_function, monitor_density, transfer, uneven
+from ._results import RESULTS
+from ._shooting import ShootingProblem
+from ._steady import _default_density, mesh_arrays, solve_steady, sphere_guess
+
+_OK = int(RESULTS.successful._value)
+
+
+@dataclass(frozen=True)
+class Options:
+    param: str
+    to: float
+    ds: float
+    ds_min: float
+    ds_max: float
+    max_steps: int
+    neck_stop: float
+    rtol: float
+    segments: int
+    eps: float
+    max_steps_per_segment: int
+    natural_threshold: float = 0.5  # switch to arclength once |dp/ds| falls below
+    max_iter: int = 10
+    grow: float = 1.5
+    cos_min: float = 0.9  # largest turn of the tangent in one step
+    max_search: int = 40
+
+
+class Driver:
+    """State and loop of a batch of branches (the state is plain numpy, so it pickles)."""
+
+    def __init__(self, scenes, opts: Options, steps: int = 16):
+        self.scenes = list(scenes)
+        self.opts = opts
+        kind = self.scenes[0].kind
+        self.kind = kind
+        self.layout = Layout(kind)
+        self.B = len(self.scenes)
+        self.steps = steps  # initial RK4 steps per segment (each lane refines its own)
+        self.place = None  # optional: places a stacked lane array on devices (sharding)
+        self.pad_to = self.B  # lanes per kernel call (a multiple of the device count)
+        self.sv = np.stack([np.asarray(s.values()) for s in self.scenes])
+        self.pidx = param_index(opts.param)
+        self.iterations = 0
+        prob = self._prob(steps)
+        self.N = prob.size
+        self.W = weights(prob)
+        self.lanes = []
+        for b in range(self.B):
+            p0 = float(self.sv[b, self.pidx])
+            density = _default_density(self.kind, self.sv[b])
+            mesh0 = self._mcfg(steps).build(self.kind.split, density)
+            z0 = sphere_guess(prob, self.sv[b], mesh0)
+            sign = 1.0 if opts.to > p0 else -1.0
+            tau = np.zeros(self.N + 1)
+            tau[-1] = sign
+            self.lanes.append(dict(
+                phase="init", u=np.concatenate([z0, [p0]]), tau=tau, ds=opts.ds,
+                natural=True, stop=None, rows=[], events=[], search=None, final=False,
+                fallback=False, sign=sign, steps=steps, nodes=mesh0.nodes, dense=None,
+                saved=None, moves=0,
+            ))
+
+    # ---- mesh -----------------------------------------------------------------------
+    def _prob(self, steps):
+        return ShootingProblem(self.layout, self.opts.segments, steps)
+
+    def _mcfg(self, steps):
+        return MultipleShooting(segments=self.opts.segments, steps=steps, eps=self.opts.eps)
+
+    def _mesh(self, b, steps):
+        """Lane b's mesh: its own (possibly moved) nodes, `steps` RK4 steps each."""
+        return self._mcfg(steps).build(self.kind.split, nodes=self.lanes[b]["nodes"],
+                                       pole_substeps=8 if self.kind.nematic else 1)
+
+    def _kernel(self, steps):
+        newton_tol = float(np.clip(1e-3 * self.opts.rtol, 1e-12, 1e-9))
+        return step_kernel(self.kind, self.opts.segments, steps, self.pidx, newton_tol,
+                           self.opts.max_iter)
+
+    @property
+    def done(self) -> bool:
+        return all(lane["stop"] is not None for lane in self.lanes)
+
+    # ---- requests ---------------------------------------------------------------------
+    def _request(self, lane):
+        N, W, o = self.N, self.W, self.opts
+        u, tau = lane["u"], lane["tau"]
+        ep = np.zeros(N + 1)
+        ep[-1] = 1.0
+        if lane["stop"] is not None:
+            return u, u, tau, W * tau, 0.0, ("idle",)
+        if lane["phase"] == "init":
+            return u, u, tau, ep, 0.0, ("init",)
+        if lane["phase"] == "remesh":
+            return u, u, tau, W * tau, 0.0, ("remesh",)
+        if lane["search"] is not None:
+            sr = lane["search"]
+            sig = secant_point(sr["lo"][:2], sr["hi"][:2])
+            if sr["kind"] == "self_contact":
+                sig = 0.5 * (sr["lo"][0] + sr["hi"][0])
+            u0, t0 = sr["u0"], sr["tau0"]
+            return u0 + sig * t0, u0, t0, W * t0, sig, ("search", sig)
+        ds = lane["ds"]
+        p, tp = u[-1], tau[-1]
+        lane["final"] = False
+        if tp != 0 and (p + ds * tp - o.to) * (p - o.to) < 0:
+            lane["final"] = True
+            dp = o.to - p
+            return u + tau * (dp / tp), u, tau, ep, dp, ("step", ds)
+        if lane["natural"]:
+            return u + ds * tau, u, tau, ep, ds * tp, ("step", ds)
+        return u + ds * tau, u, tau, W * tau, ds, ("step", ds)
+
+    # ---- one iteration ------------------------------------------------------------------
+    def iterate(self) -> None:
+        """One kernel call per mesh in use: the lanes on that mesh, padded to the full
+        batch with idle copies (fixed shapes, so one compiled kernel per mesh)."""
+        reqs = [self._request(lane) for lane in self.lanes]
+        live = [b for b in range(self.B) if reqs[b][5][0] != "idle"]
+        # groups fixed before any lane is updated (an update may change a lane's mesh)
+        groups = {}
+        for b in live:
+            groups.setdefault(self.lanes[b]["steps"], []).append(b)
+        for steps, group in sorted(groups.items()):
+            fill = [group[k % len(group)] for k in range(self.pad_to - len(group))]
+            rows = group + fill
+            # padding lanes repeat a live lane's request; their outputs are dropped
+            def stack(k, rows=rows):
+                return np.stack([np.asarray(reqs[b][k], dtype=float) for b in rows])
+
+            g = np.array([reqs[b][4] for b in rows], dtype=float)
+            meshes = [mesh_arrays(self._mesh(b, steps)) for b in rows]
+            mesh = {k: np.stack([np.asarray(m[k]) for m in meshes]) for k in meshes[0]}
+            args = [stack(0), stack(1), stack(2), stack(3), g, self.sv[rows]]
+            put = self.place or jnp.asarray
+            out = self._kernel(steps)(*[put(a) for a in args],
+                                      {k: put(v) for k, v in mesh.items()})
+            out = {k: np.asarray(v) for k, v in out.items()}
+            for j, b in enumerate(group):
+                lane = self.lanes[b]
+                ob = {k: v[j] for k, v in out.items()}
+                meta = reqs[b][5]
+                if meta[0] == "init":
+                    self._init_done(b, lane, ob)
+                elif meta[0] == "remesh":
+                    self._remesh_done(lane, ob)
+                elif meta[0] == "search":
+                    self._search_done(lane, ob, meta[1])
+                else:
+                    self._step_done(lane, ob, meta[1])
+        self.iterations += 1
+
+    def _refine_mesh(self, lane, ob, move: bool = True) -> bool:
+        """If the point misses rtol: move the nodes (equidistributing the error) when the
+        error is unevenly spread, else double the lane's RK4 steps; the caller retries."""
+        if float(ob["error_estimate"]) <= self.opts.rtol:
+            return False
+        if move and lane["dense"] is not None and lane["moves"] < 2 \
+                and uneven(ob["seg_error"], lane["nodes"]):
+            self._move_nodes(lane, ob["seg_error"])
+            return True
+        if lane["steps"] < self.opts.max_steps_per_segment:
+            lane["steps"] = min(2 * lane["steps"], self.opts.max_steps_per_segment)
+            lane["moves"] = 0
+            return True
+        return False
+
+    def _move_nodes(self, lane, seg_error) -> None:
+        """Re-place the nodes for the error of the attempted point; the current point is
+        carried over by interpolation and re-converged (phase "remesh")."""
+        prob = self._prob(lane["steps"])
+        edges, rho = monitor_density(lane["nodes"], seg_error)
+        new = self._mcfg(lane["steps"]).build(self.kind.split,
+                                              density_function(edges, rho)).nodes
+        old_mesh = self._mcfg(lane["steps"]).build(self.kind.split, nodes=lane["nodes"])
+        t_old = old_mesh.grids.copy()
+        t_old[-1] = t_old[-1, ::-1]
+        Y = transfer(t_old, lane["dense"], self.kind.split, new[1:-2])
+        head = prob.p + prob.n_pole
+        u = np.concatenate([lane["u"][:head], Y.reshape(-1), lane["u"][-1:]])
+        # the tangent's node part, linearly in t (only its direction matters here)
+        tY = lane["tau"][head:-1].reshape(len(new) - 3, -1)
+        tY = np.stack([np.interp(new[1:-2], lane["nodes"][1:-2], c) for c in tY.T], axis=1)
+        tau = np.concatenate([lane["tau"][:head], tY.reshape(-1), lane["tau"][-1:]])
+        lane["saved"] = dict(u=lane["u"], tau=lane["tau"], nodes=lane["nodes"],
+                             dense=lane["dense"], phase=lane["phase"])
+        lane.update(u=u, tau=tau, nodes=new, phase="remesh")
+        lane["moves"] += 1
+
+    def _remesh_done(self, lane, ob) -> None:
+        saved = lane["saved"]
+        lane["saved"] = None
+        if int(ob["result"]) == _OK and float(ob["cos"]) > self.opts.cos_min:
+            lane.update(u=ob["u"].copy(), tau=ob["tau"].copy(), dense=ob["y"].copy(),
+                        phase="step")
+            return
+        # the moved mesh did not work out: back to the old nodes, more steps instead
+        lane.update(u=saved["u"], tau=saved["tau"], nodes=saved["nodes"],
+                    dense=saved["dense"], phase="step")
+        lane["steps"] = min(2 * lane["steps"], self.opts.max_steps_per_segment)
+
+    def _row(self, lane, ob, ds, result=None):
+        lay, N = self.layout, self.N
+        u = ob["u"]
+        th = lambda k: float(u[lay.p(k)]) if k in lay.params else math.nan
+        res = int(ob["result"]) if result is None else result
+        if res == _OK and float(ob["error_estimate"]) > self.opts.rtol:
+            res = int(RESULTS.tolerance_not_met._value)
+        n_free = len(lay.params) + 2
+        return dict(
+            control=float(u[N]), L=th("L"), L1=th("L1"),
+            P=th("P") if "P" in lay.params else 0.0, fc=th("fc"), W0=th("W0"), WL=th("WL"),
+            volume=float(ob["volume"]), area=float(ob["area"]),
+            pole_distance=float(u[n_free + 3]), neck_radius=float(ob["neck_radius"]),
+            max_abs_C=float(ob["max_abs_C"]), error_estimate=float(ob["error_estimate"]),
+            dparam_ds=float(ob["tau"][N]), ds=float(ds), newton_steps=int(ob["iters"]),
+            mesh_steps=lane["steps"], result=res, z=np.asarray(u[:N]).copy(),
+            nodes=np.asarray(lane["nodes"]).copy(),
+            self_intersects=bool(ob["self_intersects"]),
+        )
+
+    def _init_done(self, b, lane, ob) -> None:
+        if int(ob["result"]) == _OK:
+            if self._refine_mesh(lane, ob):
+                return
+            lane["u"], lane["tau"] = ob["u"].copy(), ob["tau"].copy()
+            lane["dense"] = ob["y"].copy()
+            lane["rows"].append(self._row(lane, ob, 0.0))
+            lane["phase"] = "step"
+            return
+        if lane["fallback"]:
+            lane["stop"] = "newton_failed"
+            return
+        # the undamped corrector did not converge from the sphere: damped solve_steady
+        lane["fallback"] = True
+        sol = solve_steady(self.scenes[b], rtol=self.opts.rtol, segments=self.opts.segments,
+                           steps=lane["steps"], eps=self.opts.eps, throw=False,
+                           max_steps_per_segment=self.opts.max_steps_per_segment)
+        if not bool(sol.success) or sol.mesh.segments != self.opts.segments:
+            lane["stop"] = "newton_failed"
+            return
+        lane["u"] = np.concatenate([np.asarray(sol.z), [lane["u"][-1]]])
+        lane["steps"] = max(lane["steps"], sol.mesh.steps)
+
+    def _step_done(self, lane, ob, ds) -> None:
+        o = self.opts
+        ok = int(ob["result"]) == _OK and float(ob["cos"]) > o.cos_min
+        if not ok:
+            lane["ds"] = 0.5 * ds
+            if lane["ds"] < o.ds_min:
+                lane["stop"] = "newton_failed"
+            return
+        if self._refine_mesh(lane, ob):
+            return
+        u0, t0 = lane["u"], lane["tau"]
+        sig = float(np.sum(self.W * t0 * (ob["u"] - u0)))
+        prev = lane["rows"][-1]
+        # terminal events first: the branch ends where they happen
+        if bool(ob["self_intersects"]) and not prev["self_intersects"]:
+            self._start_search(lane, "self_contact", u0, t0, (0.0, 1.0, prev),
+                               (sig, -1.0, self._row(lane, ob, ds)))
+            return
+        neck = float(ob["neck_radius"])
+        if math.isfinite(neck) and neck < o.neck_stop:
+            f0 = prev["neck_radius"] - o.neck_stop if math.isfinite(prev["neck_radius"]) \
+                else 1.0
+            self._start_search(lane, "neck", u0, t0, (0.0, f0, prev),
+                               (sig, neck - o.neck_stop, self._row(lane, ob, ds)))
+            return
+        # accept
+        lane["u"], lane["tau"] = ob["u"].copy(), ob["tau"].copy()
+        lane["dense"] = ob["y"].copy()
+        lane["moves"] = 0
+        lane["rows"].append(self._row(lane, ob, ds))
+        tp_old, tp_new = float(t0[-1]), float(ob["tau"][-1])
+        if lane["natural"] and abs(tp_new) < o.natural_threshold:
+            lane["natural"] = False
+        it = int(ob["iters"])
+        lane["ds"] = min(o.ds_max, ds * o.grow) if it <= 3 else \
+            (ds if it <= 5 else max(o.ds_min, 0.7 * ds))
+        if lane["final"]:
+            lane["stop"] = "reached"
+        elif len(lane["rows"]) - 1 >= o.max_steps:
+            lane["stop"] = "max_steps"
+        if tp_old * tp_new < 0:
+            self._start_search(lane, "fold", u0, t0, (0.0, tp_old, prev),
+                               (sig, tp_new, lane["rows"][-1]), resume_stop=lane["stop"])
+            lane["stop"] = None
+
+    def _start_search(self, lane, kind, u0, t0, lo, hi, resume_stop=None):
+        """Locate an event between lo and hi = (sigma, f, row): points at arclength sigma
+        from u0 along the plane normal to t0, where f changes sign."""
+        # the row just before the event (a fold's far point is already appended)
+        row = len(lane["rows"]) - (2 if kind == "fold" else 1)
+        lane["search"] = dict(kind=kind, u0=u0.copy(), tau0=t0.copy(), lo=lo, hi=hi,
+                              side=None, n=0, row=row, resume_stop=resume_stop)
+
+    def _search_done(self, lane, ob, sig) -> None:
+        sr = lane["search"]
+        sr["n"] += 1
+        o = self.opts
+        ok = int(ob["result"]) == _OK
+        if ok:
+            row = self._row(lane, ob, sig)
+            if sr["kind"] == "fold":
+                f = float(ob["tau"][-1])
+            elif sr["kind"] == "neck":
+                nk = float(ob["neck_radius"])
+                f = nk - o.neck_stop if math.isfinite(nk) else 1.0
+            else:
+                f = -1.0 if bool(ob["self_intersects"]) else 1.0
+            pt = (sig, f, row)
+            # Illinois: when the same end is replaced twice running, halve the other's f
+            side = "lo" if f * sr["lo"][1] > 0 else "hi"
+            other = "hi" if side == "lo" else "lo"
+            if sr["side"] == side:
+                o_s, o_f, o_r = sr[other]
+                sr[other] = (o_s, 0.5 * o_f, o_r)
+            sr[side] = pt
+            sr["side"] = side
+        else:
+            # no solution there: a plain bisection step towards lo
+            sr["hi"] = (sig, sr["hi"][1], sr["hi"][2])
+            sr["side"] = None
+        p_lo, p_hi = sr["lo"][2]["control"], sr["hi"][2]["control"]
+        f_lo, f_hi = sr["lo"][1], sr["hi"][1]
+        kind = sr["kind"]
+        tol_f = {"fold": 1e-10, "neck": 1e-4 * o.neck_stop, "self_contact": -1.0}[kind]
+        tol_p = 1e-6 if kind == "self_contact" else 1e-8
+        small = ok and abs(f) < tol_f
+        if not (small or abs(p_hi - p_lo) < tol_p or sr["n"] >= o.max_search):
+            return
+        if small:
+            value = pt[2]["control"]
+        elif kind == "self_contact" or f_lo == f_hi:
+            value = 0.5 * (p_lo + p_hi)
+        else:
+            value = p_lo + (p_hi - p_lo) * f_lo / (f_lo - f_hi)
+        terminal = kind != "fold"
+        lane["events"].append(Event(kind, float(value), int(sr["row"]), terminal))
+        lane["search"] = None
+        if terminal:
+            lane["rows"].append(sr["lo"][2])
+            lane["stop"] = kind
+        else:
+            lane["stop"] = sr["resume_stop"]
+
+    # ---- loop ---------------------------------------------------------------------------
+    def run(self, progress=None, checkpoint=None, callback=None, every: float = 10.0):
+        last = time.monotonic()
+        while not self.done:
+            self.iterate()
+            if progress is not None:
+                progress(self)
+            if checkpoint is not None and (time.monotonic() - last > every or self.done):
+                self.save(checkpoint)
+                last = time.monotonic()
+            if callback is not None:
+                callback(self)
+
+    def save(self, path) -> None:
+        folder = os.path.dirname(os.path.abspath(path))
+        os.makedirs(folder, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(suffix=".tmp", dir=folder)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                pickle.dump(self.snapshot(), f)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+            raise
+
+    def snapshot(self) -> dict:
+        return dict(opts=self.opts, sv=self.sv, lanes=self.lanes,
+                    iterations=self.iterations, version=1)
+
+    def restore(self, snap: dict) -> None:
+        if snap.get("version") != 1 or snap["opts"] != self.opts or \
+                not np.array_equal(snap["sv"], self.sv):
+            raise ValueError("checkpoint belongs to another computation (different scenes "
+                             "or options); delete it or pass resume=False")
+        self.lanes = snap["lanes"]
+        self.iterations = snap["iterations"]
+
+
+def tqdm_progress(total: int, desc: str):
+    """A progress callback drawing a tqdm bar of accepted steps on stderr."""
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=False, dynamic_ncols=True)
+
+    def update(driver: Driver):
+        n = sum(len(lane["rows"]) for lane in driver.lanes)
+        bar.n = min(n, total)
+        ctrl = [lane["rows"][-1]["control"] for lane in driver.lanes if lane["rows"]]
+        done = sum(lane["stop"] is not None for lane in driver.lanes)
+        bar.set_postfix(lanes_done=f"{done}/{driver.B}",
+                        control=f"{ctrl[-1]:.4g}" if ctrl else "-")
+        if driver.done:
+            bar.close()
+
+    return update
