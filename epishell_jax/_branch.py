@@ -42,7 +42,8 @@ class Branch(eqx.Module):
     the error estimate, d param / d arclength, the step length, Newton iterations, RK4
     steps per segment, and the result code (int, `RESULTS`). `z` (n_rows, N) holds the
     shooting unknowns and `nodes` (n_rows, segments + 1) the node positions (they move to
-    follow necks and tubes), from which `state(i)` rebuilds the full `SteadyState`.
+    follow necks and tubes), from which `state(i)` rebuilds the full `SteadyState`;
+    `meridian` (n_rows, 64, 3) is a light copy of each shape (x, z, s0 uniform in s).
     `stop_reason` is one of `STOP_REASONS`; `events` lists the located events.
     """
 
@@ -66,6 +67,7 @@ class Branch(eqx.Module):
     result: jax.Array
     z: jax.Array
     nodes: jax.Array
+    meridian: jax.Array
     scene: Scene
     param: str = eqx.field(static=True)
     stop_reason: str = eqx.field(static=True)
@@ -138,8 +140,10 @@ def rows_to_branch(rows: list[dict], scene, param, stop_reason, events, kind, se
     fields = {f: col(f) for f in ROW_FIELDS}
     z = jnp.asarray(np.stack([r["z"] for r in rows]))
     nodes = jnp.asarray(np.stack([r["nodes"] for r in rows]))
-    return Branch(**fields, z=z, nodes=nodes, scene=scene, param=param, stop_reason=stop_reason,
-                  events=tuple(events), kind=kind, segments=segments, eps=eps, rtol=rtol)
+    meridian = jnp.asarray(np.stack([r["meridian"] for r in rows]))
+    return Branch(**fields, z=z, nodes=nodes, meridian=meridian, scene=scene, param=param,
+                  stop_reason=stop_reason, events=tuple(events), kind=kind,
+                  segments=segments, eps=eps, rtol=rtol)
 
 
 def nan_if_none(v):

@@ -61,21 +61,21 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
     def lin(u, sv, mesh):
         z, p = u[:N], u[N]
         svp = with_param(sv, p)
-        F, Jz, _ = prob.linearise(z, svp, mesh)
+        F, Jz, GE = prob.linearise(z, svp, mesh)
         e = jnp.zeros_like(sv).at[param_index].set(1.0)
         _, Jp = jax.jvp(lambda s: prob.residual(z, s, mesh), (svp,), (e,))
-        return F, jnp.concatenate([Jz, Jp[:, None]], axis=1)
+        return F, jnp.concatenate([Jz, Jp[:, None]], axis=1), GE
 
     def attempt(u_pred, u0, tau0, c, g, sv, mesh):
         scale = 1.0 + jnp.abs(u0)
 
         def cond(carry):
-            _, it, _, done, fail, _ = carry
+            _, it, _, done, fail, _, _ = carry
             return (~done) & (~fail) & (it < max_iter)
 
         def body(carry):
-            u, it, prev, _, _, _ = carry
-            F, Jx = lin(u, sv, mesh)
+            u, it, prev, _, _, _, _ = carry
+            F, Jx, GE = lin(u, sv, mesh)
             Fa = jnp.concatenate([F, jnp.atleast_1d(c @ (u - u0) - g)])
             Ja = jnp.concatenate([Jx, c[None]], axis=0)
             du = jnp.linalg.solve(Ja, Fa)
@@ -86,12 +86,14 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
             theta = size / prev
             fail = (~finite) | ((it >= 1) & (theta > 0.7) & (size > 100 * newton_tol))
             done = finite & (size <= newton_tol)
-            return u_new, it + 1, size, done, fail, Jx
+            return u_new, it + 1, size, done, fail, Jx, GE
 
-        Jx0 = jnp.zeros((N, N + 1))
+        # Jacobians of the last iteration (at the converged point up to newton_tol): they
+        # give the tangent and the error estimate without another linearisation
+        _, Jx0, GE0 = jax.eval_shape(lin, u_pred, sv, mesh)
         init = (u_pred, jnp.array(0), jnp.array(jnp.inf), jnp.array(False),
-                jnp.array(False), Jx0)
-        u, it, _, done, fail, Jx = jax.lax.while_loop(cond, body, init)
+                jnp.array(False), jnp.zeros(Jx0.shape), jnp.zeros(GE0.shape))
+        u, it, _, done, fail, Jx, GE = jax.lax.while_loop(cond, body, init)
         converged = done & ~fail
         # tangent: [dR/du; c] t = [0; 1], then W-normalised and oriented along tau0
         Ja = jnp.concatenate([Jx, c[None]], axis=0)
@@ -106,7 +108,6 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         # error estimate through the augmented system: at a fold dR/dz is singular, but
         # the branch point is well determined by [dR/dz, dR/dp; c]
         local = prob.local_error(z, svp, mesh)
-        _, _, GE = prob.linearise(z, svp, mesh)
         r = jnp.concatenate([jnp.einsum("rki,ki->r", GE, local), jnp.zeros(1)])
         du = jnp.linalg.solve(Ja, r)
         err = jnp.max(jnp.abs(du) / (1.0 + jnp.abs(u)))

@@ -243,9 +243,34 @@ class Driver:
             max_abs_C=float(ob["max_abs_C"]), error_estimate=float(ob["error_estimate"]),
             dparam_ds=float(ob["tau"][N]), ds=float(ds), newton_steps=int(ob["iters"]),
             mesh_steps=lane["steps"], result=res, z=np.asarray(u[:N]).copy(),
-            nodes=np.asarray(lane["nodes"]).copy(),
+            nodes=np.asarray(lane["nodes"]).copy(), meridian=self._meridian(lane, ob),
             self_intersects=bool(ob["self_intersects"]),
         )
+
+    def _meridian(self, lane, ob, k: int = 64) -> np.ndarray:
+        """(k, 3): x, z, s0 at k points uniform in s (a light copy of the shape, for
+        diagrams and plots without re-solving)."""
+        lay = self.layout
+        mesh = self._mcfg(lane["steps"]).build(self.kind.split, nodes=lane["nodes"])
+        t = mesh.grids.copy()
+        t[-1] = t[-1, ::-1]
+        u = ob["u"]
+        L = float(u[lay.p("L")])
+        if self.kind.split:
+            L1 = float(u[lay.p("L1")])
+            s = np.where(t <= 1.0, L1 * t, L1 + (L - L1) * (t - 1.0))
+        else:
+            s = L * t
+        y = np.asarray(ob["y"])
+        s, y = s.reshape(-1), y.reshape(-1, y.shape[-1])
+        order = np.argsort(s, kind="stable")
+        s, y = s[order], y[order]
+        out = np.linspace(0.0, L, k)
+        cols = [lay.i("x"), lay.i("z"), lay.i("s0")]
+        res = np.stack([np.interp(out, s, y[:, c]) for c in cols], axis=1)
+        res[0, 0] = res[-1, 0] = 0.0
+        res[0, 1], res[-1, 1] = 0.0, float(u[len(lay.params) + 5])
+        return res
 
     def _init_done(self, b, lane, ob) -> None:
         if int(ob["result"]) == _OK:

@@ -38,13 +38,18 @@ def self_intersects_of(x, z, pole_distance):
     ax, az, bx, bz = x[:-1], z[:-1], x[1:], z[1:]
 
     def orient(px, pz, qx, qz, rx, rz):
-        return (qx - px) * (rz - pz) - (qz - pz) * (rx - px)
+        # the sine of the angle at p (scale-free), so that round-off on nearly collinear
+        # tiny segments (at the poles, in thin tubes) cannot fake a crossing
+        a = (qx - px) * (rz - pz) - (qz - pz) * (rx - px)
+        n = jnp.hypot(qx - px, qz - pz) * jnp.hypot(rx - px, rz - pz)
+        return a / jnp.where(n > 0, n, 1.0)
 
     o1 = orient(ax[:, None], az[:, None], bx[:, None], bz[:, None], ax[None], az[None])
     o2 = orient(ax[:, None], az[:, None], bx[:, None], bz[:, None], bx[None], bz[None])
     o3 = orient(ax[None], az[None], bx[None], bz[None], ax[:, None], az[:, None])
     o4 = orient(ax[None], az[None], bx[None], bz[None], bx[:, None], bz[:, None])
-    cross = (o1 * o2 < 0) & (o3 * o4 < 0)
+    tol = 1e-12
+    cross = (o1 * o2 < -tol) & (o3 * o4 < -tol)
     m = ax.shape[0]
     i = jnp.arange(m)
     far = jnp.abs(i[:, None] - i[None]) > 1

@@ -79,13 +79,20 @@ def sphere_guess(prob: ShootingProblem, sv: np.ndarray, mesh) -> np.ndarray:
     la = float(sv[eq.IDX["la"]])
     lc = float(sv[eq.IDX["lc"]])
     theta = {"L": L0, "fc": 0.0, "L1": la * L0, "P": 0.0}
+    sphere_q = None
     if lay.kind.nematic:
-        # q ~ 1 in the bulk, ~ s^2 at the poles (defect cores of size ~ lc)
-        a = 1.0 / (2.0 * lc**2)
-        theta["W0"] = theta["WL"] = 2 * a / 2.0
+        from ._nematic_sphere import sphere_nematic
+
+        sphere_q = sphere_nematic(lc)
+        if sphere_q is not None:
+            theta["W0"], theta["WL"] = sphere_q[3], sphere_q[4]
+        else:
+            # q ~ 1 in the bulk, ~ s^2 at the poles (defect cores of size ~ lc)
+            a = 1.0 / (2.0 * lc**2)
+            theta["W0"] = theta["WL"] = 2 * a / 2.0
     t_nodes = mesh.nodes[1:-2]
     s = _t_to_s_np(t_nodes, lay.kind.split, L0, la * L0)
-    Y = np.stack([_sphere_state(lay, si, lc) for si in s])
+    Y = np.stack([_sphere_state(lay, si, lc, sphere_q) for si in s])
     return np.concatenate([
         [theta[k] for k in lay.params], [0.0, 2.0], [0.0, 0.0, 2.0, 2.0], Y.reshape(-1)
     ])
@@ -107,12 +114,16 @@ def _nematic_guess(s, lc):
     return q, dq
 
 
-def _sphere_state(lay: Layout, s: float, lc: float) -> np.ndarray:
+def _sphere_state(lay: Layout, s: float, lc: float, sphere_q=None) -> np.ndarray:
     vals = {"tss": 0.0, "tns": 0.0, "C": 2.0, "psi": s, "x": math.sin(s),
             "z": 1.0 - math.cos(s), "s0": s, "I": 0.0,
             "v": V0 * (2.0 + math.cos(s)) * math.sin(s / 2) ** 4}
     if lay.kind.nematic:
-        q, w = _nematic_guess(np.asarray(s), lc)
+        if sphere_q is not None:
+            ss, qq, ww = sphere_q[:3]
+            q, w = np.interp(s, ss, qq), np.interp(s, ss, ww)
+        else:
+            q, w = _nematic_guess(np.asarray(s), lc)
         vals["q"], vals["w"] = float(q), float(w)
     return np.array([vals[k] for k in lay.state])
 

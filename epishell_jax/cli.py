@@ -20,7 +20,7 @@ def _main() -> None:
     """epishell_jax command line."""
 
 
-def _scene_from(args: dict, scene_file: str | None):
+def _scene_from(args: dict, scene_file: str | None, default: dict | None = None):
     import epishell_jax as es
 
     fields: dict = {}
@@ -30,7 +30,7 @@ def _scene_from(args: dict, scene_file: str | None):
         fields.update(data.get("scene", data))
     given = {k: v for k, v in args.items() if v is not None}
     if not fields and not given:
-        fields = dict(DEFAULT_SCENE)
+        fields = dict(DEFAULT_SCENE if default is None else default)
     fields.update(given)
     try:
         return es.Scene(**fields)
@@ -90,6 +90,162 @@ def steady(
     if not sol.success:
         typer.echo(f"solver failed: {sol.message}", err=True)
         raise typer.Exit(1)
+
+
+SCENE_FLAGS = ("la", "zeta", "zeta_c", "zeta_n", "zeta_cn", "zeta0", "zeta_c0", "zeta_n0",
+               "zeta_cn0", "profile", "width", "volume", "K", "lc")
+
+
+def _scene_options(fn):
+    """Add the Scene flags of `steady` (same names and help) to a command; they arrive
+    as one dict `scene_args`."""
+    import functools
+    import inspect
+    import typing
+
+    def resolved(f):
+        # evaluated annotations (this module uses `from __future__ import annotations`)
+        hints = typing.get_type_hints(f, include_extras=True)
+        return {k: p.replace(annotation=hints.get(k, p.annotation))
+                for k, p in inspect.signature(f).parameters.items()}
+
+    base = resolved(steady)
+    extra = [base[k] for k in SCENE_FLAGS] + [base["scene"]]
+    own = [p for p in resolved(fn).values() if p.name != "scene_args"]
+
+    @functools.wraps(fn)
+    def wrapper(**kw):
+        scene_args = {k: kw.pop(k) for k in SCENE_FLAGS}
+        return fn(scene_args=scene_args, scene_file=kw.pop("scene"), **kw)
+
+    params = [p for p in own if p.name != "scene_file"] + extra
+    wrapper.__signature__ = inspect.Signature(params)
+    return wrapper
+
+
+def _continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol):
+    return dict(ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps,
+                neck_stop=neck_stop, rtol=rtol)
+
+
+@app.command()
+@_scene_options
+def branch(
+    scene_args: dict,
+    scene_file: str | None,
+    param: Annotated[str, typer.Option(help="control parameter: zeta, zeta_c, zeta_n, "
+                                            "zeta_cn (or a background), K, lc")] = "zeta_c",
+    to: Annotated[float, typer.Option(help="end value of the control parameter")] = 15.0,
+    ds: Annotated[float, typer.Option(help="initial step (arclength)")] = 0.2,
+    ds_min: Annotated[float, typer.Option(help="smallest step")] = 1e-5,
+    ds_max: Annotated[float, typer.Option(help="largest step")] = 1.0,
+    max_steps: Annotated[int, typer.Option(help="most accepted steps")] = 400,
+    neck_stop: Annotated[float, typer.Option(help="neck radius that ends the branch")] = 1e-3,
+    rtol: Annotated[float, typer.Option(help="target error estimate")] = 1e-6,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    out: Annotated[str | None, typer.Option(help="NetCDF file of the branch")] = None,
+    plot: Annotated[str | None, typer.Option(help="PNG: the branch in the (control, V) "
+                                                  "and (control, P) planes")] = None,
+) -> None:
+    """Follow a solution branch from the sphere (through folds) until an event or `to`."""
+    import epishell_jax as es
+
+    try:
+        sc = _scene_from(scene_args, scene_file, default={"la": 0.3, "volume": "fixed"})
+        br = es.continue_branch(sc, param, to, progress=True, throw=False,
+                                **_continuation_kwargs(ds, ds_min, ds_max, max_steps,
+                                                       neck_stop, rtol))
+    except ValueError as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from e
+    if br is None:
+        typer.echo("no point of the branch converged", err=True)
+        raise typer.Exit(1)
+    summary = {"param": param, "rows": len(br), "stop_reason": br.stop_reason,
+               "control_end": float(br.control[-1]),
+               "events": [e._asdict() for e in br.events]}
+    typer.echo(json.dumps(summary) if as_json else "\n".join(
+        f"{k:>12}: {v}" for k, v in summary.items()))
+    if out:
+        br.to_netcdf(out)
+    if plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from ._figures import plot_branches, save
+
+        fig, axes = plt.subplots(1, 2, figsize=(9, 4))
+        plot_branches([br], "volume", ax=axes[0])
+        plot_branches([br], "P", ax=axes[1])
+        save(axes[0], plot)
+
+
+def _la_values(la: str | None, la_min: float, la_max: float, n_la: int):
+    if la is not None:
+        try:
+            return [float(v) for v in la.split(",") if v.strip()]
+        except ValueError as e:
+            raise typer.BadParameter(f"--la must be comma-separated numbers: {la}") from e
+    import numpy as np
+
+    return list(np.linspace(la_min, la_max, n_la))
+
+
+@app.command()
+@_scene_options
+def diagram(
+    scene_args: dict,
+    scene_file: str | None,
+    param: Annotated[str, typer.Option(help="control parameter (as for branch)")] = "zeta_c",
+    to: Annotated[float, typer.Option(help="end value of the control parameter")] = 15.0,
+    la_values: Annotated[str | None, typer.Option(
+        "--la-values", help="comma-separated la values (else --la-min/--la-max/--n-la)")]
+        = None,
+    la_min: Annotated[float, typer.Option(help="smallest la")] = 0.05,
+    la_max: Annotated[float, typer.Option(help="largest la")] = 0.95,
+    n_la: Annotated[int, typer.Option(help="number of la values")] = 16,
+    ds: Annotated[float, typer.Option(help="initial step (arclength)")] = 0.2,
+    ds_min: Annotated[float, typer.Option(help="smallest step")] = 1e-5,
+    ds_max: Annotated[float, typer.Option(help="largest step")] = 1.0,
+    max_steps: Annotated[int, typer.Option(help="most accepted steps per lane")] = 200,
+    neck_stop: Annotated[float, typer.Option(help="neck radius that ends a branch")] = 1e-3,
+    rtol: Annotated[float, typer.Option(help="target error estimate")] = 1e-6,
+    checkpoint: Annotated[str | None, typer.Option(help="checkpoint file")] = None,
+    resume: Annotated[bool, typer.Option(help="continue an existing checkpoint")] = True,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    out: Annotated[str | None, typer.Option(help="NetCDF file of the diagram")] = None,
+    plot: Annotated[str | None, typer.Option(help="PNG of the shape diagram")] = None,
+) -> None:
+    """A shape diagram: one branch per la, all lanes as one batched computation."""
+    import epishell_jax as es
+
+    if scene_args.get("la") is not None:
+        typer.echo("error: la is set per lane; use --la-values or --la-min/--la-max/--n-la",
+                   err=True)
+        raise typer.Exit(2)
+    try:
+        sc = _scene_from(scene_args, scene_file, default={"volume": "fixed"})
+        d = es.phase_diagram(sc, param, _la_values(la_values, la_min, la_max, n_la), to,
+                             checkpoint=checkpoint, resume=resume, progress=True,
+                             **_continuation_kwargs(ds, ds_min, ds_max, max_steps,
+                                                    neck_stop, rtol))
+    except ValueError as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from e
+    summary = {"param": param, "la": [float(v) for v in d.la],
+               "stop_reason": d.stop_reasons,
+               **{f"{k}_line": [None if v != v else float(v) for v in d.line(k)]
+                  for k in ("fold", "neck", "self_contact")}}
+    typer.echo(json.dumps(summary) if as_json else "\n".join(
+        f"{k:>18}: {v}" for k, v in summary.items()))
+    if out:
+        d.to_netcdf(out)
+    if plot:
+        from ._figures import plot_diagram, save
+
+        save(plot_diagram(d), plot)
 
 
 def _title(sc) -> str:

@@ -1,5 +1,6 @@
 import json
 
+import numpy as np
 import xarray as xr
 from typer.testing import CliRunner
 
@@ -28,3 +29,35 @@ def test_steady_cli_scene_file_and_bad_input(tmp_path):
     assert json.loads(res.output.strip().splitlines()[-1])["L1"] is not None
     res = runner.invoke(app, ["steady", "--la", "1.5"])
     assert res.exit_code == 2 and "la" in res.output
+
+
+def test_branch_cli(tmp_path):
+    out, png = tmp_path / "b.nc", tmp_path / "b.png"
+    res = runner.invoke(app, ["branch", "--la", "0.35", "--volume", "free", "--to", "3",
+                              "--max-steps", "4", "--json", "--out", str(out), "--plot",
+                              str(png)])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output.strip().splitlines()[-1])
+    assert summary["stop_reason"] in ("max_steps", "reached")
+    assert summary["rows"] == 5 or summary["control_end"] == 3.0
+    ds = xr.open_dataset(out)
+    assert ds.sizes["step"] == summary["rows"]
+    assert png.stat().st_size > 1000
+
+
+def test_diagram_cli_resume(tmp_path):
+    out, png, ck = tmp_path / "d.nc", tmp_path / "d.png", tmp_path / "ck.pkl"
+    args = ["diagram", "--la-values", "0.3,0.35", "--volume", "free", "--to", "3",
+            "--max-steps", "3", "--json", "--out", str(out), "--plot", str(png),
+            "--checkpoint", str(ck)]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    first = xr.open_dataset(out)["L"].values
+    res = runner.invoke(app, args)  # resumes the finished checkpoint: same result
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output.strip().splitlines()[-1])
+    assert summary["la"] == [0.3, 0.35]
+    np.testing.assert_array_equal(xr.open_dataset(out)["L"].values, first)
+    assert png.stat().st_size > 1000
+    res = runner.invoke(app, ["diagram", "--la-values", "0.3,0.2"])
+    assert res.exit_code == 2 and "increasing" in res.output

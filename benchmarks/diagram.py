@@ -1,0 +1,91 @@
+"""Throughput of a batched shape diagram against sequential scipy branches, same run.
+
+    python benchmarks/diagram.py [--n-la 16] [--to 15] [--volume fixed] [--quick]
+
+Isotropic bending, step profile: `es.phase_diagram` computes one branch per la as one
+batched computation (first run: with compilation; second run: warm). The baseline
+follows the same branches with scipy `solve_bvp`, warm-started from the previous point,
+at exactly our accepted control values (natural-parameter steps, so only up to the
+first fold: scipy has no arclength continuation). Throughput = accepted branch points
+per second of wall time; the ratio compares the warm run to the baseline on the same
+points. Also prints the peak memory of the process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+import epishell_jax as es  # noqa: E402
+from scipy_baseline import solve_scipy  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n-la", type=int, default=16)
+    ap.add_argument("--to", type=float, default=15.0)
+    ap.add_argument("--volume", default="fixed")
+    ap.add_argument("--max-steps", type=int, default=200)
+    ap.add_argument("--quick", action="store_true", help="4 la, zeta_c to 6")
+    a = ap.parse_args()
+    n_la, to = (4, 6.0) if a.quick else (a.n_la, a.to)
+    la = np.round(np.linspace(0.05, 0.95, n_la), 4)
+    scene = es.Scene(volume=a.volume)
+
+    t = time.perf_counter()
+    d = es.phase_diagram(scene, "zeta_c", la, to, max_steps=a.max_steps, progress=False)
+    t_cold = time.perf_counter() - t
+    t = time.perf_counter()
+    d = es.phase_diagram(scene, "zeta_c", la, to, max_steps=a.max_steps, progress=False)
+    t_warm = time.perf_counter() - t
+    rows = sum(len(b) for b in d.branches if b is not None)
+    print(f"phase_diagram: {n_la} la, zeta_c 0 -> {to}, {a.volume} volume")
+    print(f"  accepted points {rows}; cold {t_cold:.1f} s (compile {t_cold - t_warm:.1f} s), "
+          f"warm {t_warm:.1f} s = {rows / t_warm:.2f} points/s")
+    print(f"  stop reasons: {dict(zip(la.tolist(), d.stop_reasons, strict=True))}")
+    for k in ("fold", "neck", "self_contact"):
+        print(f"  {k} line: {np.round(d.line(k), 4).tolist()}")
+
+    # baseline: the same points, scipy, sequential, up to each lane's first fold
+    n_pts, t_sp, n_fail, dev = 0, 0.0, 0, []
+    n_ours_same = 0
+    for lv, br in zip(la, d.branches, strict=True):
+        if br is None:
+            continue
+        c = np.asarray(br.control)
+        stop = len(c)
+        for i in range(1, len(c)):
+            if c[i] <= c[i - 1]:
+                stop = i
+                break
+        guess = None
+        for i in range(stop):
+            t = time.perf_counter()
+            r = solve_scipy(la=float(lv), zeta_c=float(c[i]), volume=a.volume, tol=1e-6,
+                            guess=guess)
+            t_sp += time.perf_counter() - t
+            n_pts += 1
+            if r["success"]:
+                guess = r
+                dev.append(abs(r["L"] - float(br.L[i])))
+            else:
+                n_fail += 1
+        n_ours_same += stop
+    print(f"scipy solve_bvp (tol 1e-6), sequential: {n_pts} points in {t_sp:.1f} s = "
+          f"{n_pts / t_sp:.2f} points/s ({n_fail} failed)")
+    print(f"  max |L_scipy - L_ours| = {max(dev):.2e}")
+    ours_rate = rows / t_warm
+    print(f"throughput ratio (warm ours / scipy): {ours_rate / (n_pts / t_sp):.1f}x; "
+          f"including compilation: {rows / t_cold / (n_pts / t_sp):.1f}x")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak memory (RSS): {peak:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()

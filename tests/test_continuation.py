@@ -1,0 +1,138 @@
+"""Solution branches: folds, the ideal-neck law, events, bad input (issue 3)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import epishell_jax as es
+
+
+def ideal_neck(la: float, outward: bool) -> float:
+    """App. "Analytical solution for the free volume case": delta zeta_c R0 / kappa at
+    which active and passive regions form two spheres (u = 0) joined by an ideal neck;
+    the active region buds outward (minus sign) or inward (plus)."""
+    c = math.cos(math.pi * la)
+    a, b = math.sqrt(2 / (1 + c)), math.sqrt(2 / (1 - c))
+    return 4 * (a - b) if outward else 4 * (a + b)
+
+
+@pytest.fixture(scope="module")
+def fold_branches():
+    sc = es.Scene(la=0.35, volume="free")
+    br = es.continue_branch(sc, "zeta_c", 15.0, max_steps=120)
+    half = es.continue_branch(sc, "zeta_c", 15.0, ds=0.1, ds_max=0.5, max_steps=240)
+    return br, half
+
+
+def test_branch_passes_fold(fold_branches):
+    br, half = fold_branches
+    c = np.asarray(br.control)
+    folds = br.folds
+    assert len(folds) >= 1
+    i = int(np.argmax(c))
+    # the branch goes on beyond the fold with the parameter turning back
+    assert c[-1] < c[i] - 1.0
+    assert abs(c[i] - folds[0]) < 0.05 * folds[0]
+    assert np.all(np.diff(np.sign(np.asarray(br.dparam_ds)))[: i - 1] == 0)
+    # the fold is located consistently when the step length is halved
+    assert len(half.folds) >= 1
+    assert abs(half.folds[0] - folds[0]) < 1e-4
+    # the event's row brackets it
+    ev = br.event("fold")
+    assert c[ev.row] <= ev.value + 1e-9 and c[ev.row + 1] <= ev.value + 1e-9
+    # every row is a converged steady state within the tolerance
+    assert np.all(np.asarray(br.result) == es.RESULTS.successful._value)
+    assert np.all(np.asarray(br.error_estimate) <= 1e-6)
+
+
+def test_branch_rows_are_steady_states(fold_branches):
+    """A row, re-solved from its unknowns by `solve_steady`'s kernel, is unchanged, and
+    the free-volume branch keeps P = 0, fc = 0."""
+    br, _ = fold_branches
+    k = len(br) // 2
+    st = br.state(k)
+    assert bool(st.success)
+    assert abs(float(st.L) - float(br.L[k])) < 1e-9
+    assert abs(float(st.volume) - float(br.volume[k])) < 1e-9
+    assert np.max(np.abs(np.asarray(br.fc))) < 1e-6
+    # an independent solve at that control value, continued from the previous row,
+    # lands on the same point (the branch is unique there up to the fold)
+    j = 5
+    sol = es.solve_steady(br.scene_at(j), guess=br.state(j - 1), rtol=1e-8)
+    assert abs(float(sol.L) - float(br.L[j])) < 1e-6
+
+
+def test_self_contact_at_poles(fold_branches):
+    """la = 0.35: beyond the fold the branch ends when the poles touch (Fig. Bending c)."""
+    br, _ = fold_branches
+    assert br.stop_reason == "self_contact"
+    ev = br.event("self_contact")
+    assert ev is not None and ev.terminal
+    assert float(br.pole_distance[-1]) < 1e-3
+    assert float(br.pole_distance[-2]) > float(br.pole_distance[-1])
+    assert abs(float(br.control[-1]) - ev.value) < 1e-3
+
+
+def test_branch_to_xarray(fold_branches, tmp_path):
+    import xarray as xr
+
+    br, _ = fold_branches
+    path = tmp_path / "branch.nc"
+    br.to_netcdf(path)
+    ds = xr.open_dataset(path, engine="h5netcdf")
+    assert ds.sizes["step"] == len(br)
+    np.testing.assert_allclose(ds["control"].values, np.asarray(br.control))
+    assert ds.attrs["stop_reason"] == "self_contact"
+    ds.close()
+
+
+@pytest.mark.parametrize("la", [0.85])
+def test_ideal_neck_law_single(la):
+    """Free volume: the neck-constriction value of zeta_c, extrapolated to zero neck
+    radius, agrees with the analytic ideal-neck curve (App. "Analytical solution for
+    the free volume case") within 1 % (measured: 5e-6)."""
+    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_c", 25.0)
+    assert br.stop_reason == "neck"
+    nr, c = np.asarray(br.neck_radius), np.asarray(br.control)
+    m = np.isfinite(nr)
+    fit = np.polyfit(nr[m][-4:], c[m][-4:], 1)
+    zc = float(np.polyval(fit, 0.0))
+    # which way the active region buds: the sign of C_k^k at the south pole
+    st = br.state(-1)
+    outward = float(st.y_south[st.layout.i("C")]) > 0
+    assert outward  # la > 1/2: outward
+    assert abs(zc - ideal_neck(la, outward)) < 1e-2 * ideal_neck(la, outward)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(param="eta_b"), "param"),
+    (dict(to=0.0), "to must differ"),
+    (dict(to=float("nan")), "to"),
+    (dict(ds=-0.1), "ds"),
+    (dict(ds=0.0), "ds"),
+    (dict(ds=2.0), "ds_min <= ds <= ds_max"),
+    (dict(max_steps=0), "max_steps"),
+    (dict(neck_stop=-1e-3), "neck_stop"),
+    (dict(rtol=-1e-6), "rtol"),
+    (dict(param="K", to=-1.0), "K must stay > 0"),
+])
+def test_bad_input(kwargs, match):
+    args = dict(param="zeta_c", to=5.0)
+    args.update(kwargs)
+    sc = es.Scene(la=0.3)
+    with pytest.raises(ValueError, match=match):
+        es.continue_branch(sc, args.pop("param"), args.pop("to"), **args)
+
+
+def test_continue_in_K_matches_direct_solve():
+    """param may be a material constant: K from 1000 down to 300 (fixed volume); the end
+    point equals a direct solve at K = 300, and V stays 4 pi / 3 along the branch."""
+    sc = es.Scene(la=0.3, zeta_c=4.0, volume="fixed")
+    br = es.continue_branch(sc, "K", 300.0, ds=50.0, ds_max=200.0, max_steps=60)
+    assert br.stop_reason == "reached"
+    assert float(br.control[-1]) == 300.0
+    ref = es.solve_steady(sc.replace(K=300.0), rtol=1e-8)
+    assert abs(float(br.L[-1]) - float(ref.L)) < 1e-6
+    assert abs(float(br.P[-1]) - float(ref.P)) < 1e-5
+    np.testing.assert_allclose(np.asarray(br.volume), 4 * np.pi / 3, rtol=0, atol=1e-8)

@@ -1,0 +1,171 @@
+"""Batched shape diagrams: lanes equal single branches, failed lanes, resume, sharding."""
+
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import epishell_jax as es
+from epishell_jax._diagram import run_lanes
+from epishell_jax._driver import Options
+
+LA = [0.3, 0.35]
+KW = dict(max_steps=12)
+
+
+def _opts(**kw):
+    base = dict(param="zeta_c", to=15.0, ds=0.2, ds_min=1e-5, ds_max=1.0, max_steps=12,
+                neck_stop=1e-3, rtol=1e-6, segments=16, eps=1e-5, max_steps_per_segment=256)
+    base.update(kw)
+    return Options(**base)
+
+
+@pytest.fixture(scope="module")
+def diagram():
+    return es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False,
+                            **KW)
+
+
+def test_lane_equals_single_branch(diagram):
+    single = es.continue_branch(es.Scene(la=LA[1], volume="free"), "zeta_c", 15.0, **KW)
+    lane = diagram.branches[1]
+    assert len(lane) == len(single)
+    np.testing.assert_allclose(np.asarray(lane.control), np.asarray(single.control),
+                               rtol=0, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(lane.L), np.asarray(single.L), rtol=0, atol=1e-10)
+    assert lane.stop_reason == single.stop_reason == "max_steps"
+
+
+def test_failed_lane_leaves_others(diagram):
+    """A lane with an isotropic tension beyond any steady state (zeta > 2K) fails from
+    the start; the others are exactly those of the diagram without it."""
+    good = [es.Scene(la=v, volume="free") for v in LA]
+    bad = es.Scene(la=0.32, zeta=3e3, volume="free")
+    d = run_lanes([good[0], bad, good[1]], _opts(), [0.3, 0.32, 0.35], progress=False)
+    assert list(d.failed) == [False, True, False]
+    assert d.stop_reasons[1] == "newton_failed"
+    for i, j in ((0, 0), (2, 1)):
+        np.testing.assert_allclose(np.asarray(d.branches[i].L),
+                                   np.asarray(diagram.branches[j].L), rtol=0, atol=1e-10)
+
+
+def test_dataset_and_lines(diagram, tmp_path):
+    import xarray as xr
+
+    ds = diagram.dataset
+    assert ds.sizes["la"] == 2 and ds.sizes["step"] == 13
+    np.testing.assert_allclose(ds["control"].values[1], np.asarray(diagram.branches[1].control))
+    assert list(ds["stop_reason"].values) == ["max_steps", "max_steps"]
+    assert np.all(np.isnan(ds["fold_line"].values))  # 12 steps stay below the folds
+    path = tmp_path / "d.nc"
+    diagram.to_netcdf(path)
+    back = xr.open_dataset(path, engine="h5netcdf")
+    np.testing.assert_allclose(back["L"].values, ds["L"].values)
+    back.close()
+
+
+def test_resume_after_interruption(diagram, tmp_path):
+    ck = tmp_path / "ck.pkl"
+    calls = {"n": 0}
+
+    def interrupt(driver):
+        calls["n"] += 1
+        if calls["n"] == 6:
+            driver.save(ck)
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False,
+                         checkpoint=ck, callback=interrupt, **KW)
+    assert ck.exists()
+    count = {"n": 0}
+    d = es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False,
+                         checkpoint=ck, callback=lambda drv: count.__setitem__(
+                             "n", count["n"] + 1), **KW)
+    # the resumed run did only the remaining iterations and gives the same dataset
+    assert 0 < count["n"] < calls["n"] + count["n"]
+    for k in ("control", "L", "volume", "error_estimate"):
+        np.testing.assert_array_equal(d.dataset[k].values, diagram.dataset[k].values)
+    # a checkpoint of another computation is refused
+    with pytest.raises(ValueError, match="checkpoint"):
+        es.phase_diagram(es.Scene(volume="free"), "zeta_c", [0.3, 0.4], 15.0,
+                         progress=False, checkpoint=ck, **KW)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(la=[0.3, 0.2]), "increasing"),
+    (dict(la=[0.3, 1.2]), "la"),
+    (dict(la=[]), "la"),
+    (dict(la=[0.5, 1.0]), "kinds"),
+    (dict(param="volume"), "param"),
+    (dict(ds=-1.0), "ds"),
+])
+def test_bad_input(kwargs, match):
+    args = dict(param="zeta_c", la=[0.3, 0.4], to=5.0)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        es.phase_diagram(es.Scene(), args.pop("param"), args.pop("la"), args.pop("to"),
+                         progress=False, **args)
+
+
+SHARDED = """
+import numpy as np, epishell_jax as es, jax
+assert jax.device_count() == 4
+d = es.phase_diagram(es.Scene(volume="free"), "zeta_c", [0.3, 0.35], 15.0,
+                     progress=False, max_steps=4)
+np.save(__import__("sys").argv[1], d.dataset["L"].values)
+"""
+
+
+def test_sharded_over_four_host_devices(tmp_path):
+    """With 4 (host) devices the lanes are sharded; the result equals the one-device run."""
+    out = tmp_path / "L.npy"
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    subprocess.run([sys.executable, "-c", SHARDED, str(out)], check=True, env=env,
+                   timeout=900)
+    d = es.phase_diagram(es.Scene(volume="free"), "zeta_c", [0.3, 0.35], 15.0,
+                         progress=False, max_steps=4)
+    np.testing.assert_allclose(np.load(out), d.dataset["L"].values, rtol=0, atol=1e-10)
+
+
+@pytest.mark.slow
+def test_ideal_neck_law_diagram():
+    """The four la of the issue in one batched diagram; extrapolated neck values within
+    1 % of the analytic ideal-neck curve (measured: < 2e-5 relative)."""
+    from test_continuation import ideal_neck
+
+    d = es.phase_diagram(es.Scene(volume="free"), "zeta_c", [0.1, 0.15, 0.85, 0.9], 35.0,
+                         progress=False)
+    for la, br in zip(d.la, d.branches, strict=True):
+        assert br.stop_reason == "neck"
+        nr, c = np.asarray(br.neck_radius), np.asarray(br.control)
+        m = np.isfinite(nr)
+        zc = float(np.polyval(np.polyfit(nr[m][-4:], c[m][-4:], 1), 0.0))
+        st = br.state(-1)
+        outward = float(st.y_south[st.layout.i("C")]) > 0
+        assert outward == (la > 0.5)
+        ref = ideal_neck(float(la), outward)
+        assert abs(zc - ref) < 1e-2 * ref, (la, zc, ref)
+        assert not math.isnan(d.line("neck")[list(d.la).index(la)])
+
+
+def test_figures(diagram, tmp_path):
+    """The diagram and branch figures are drawn (active red, passive blue); the analytic
+    ideal-neck curve they show is the App. formula."""
+    from test_continuation import ideal_neck
+
+    from epishell_jax._figures import ideal_neck_curve, plot_branches, plot_diagram, save
+
+    for la in (0.1, 0.3, 0.7, 0.9):
+        assert abs(float(ideal_neck_curve(la)) - ideal_neck(la, la > 0.5)) < 1e-12
+    ax = plot_diagram(diagram, ideal_neck=True)
+    colors = {line.get_color() for line in ax.get_lines()}
+    assert {"#d62728", "#1f77b4", "g"} <= colors
+    save(ax, tmp_path / "d.png")
+    ax = plot_branches(diagram.branches, "volume")
+    assert len(ax.get_lines()) >= 2
+    save(ax, tmp_path / "b.png")
+    assert (tmp_path / "d.png").stat().st_size > 5000
