@@ -22,8 +22,9 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-import epishell_jax as es  # noqa: E402
 from scipy_baseline import solve_scipy  # noqa: E402
+
+import epishell_jax as es  # noqa: E402
 
 
 def main():

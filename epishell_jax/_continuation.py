@@ -84,7 +84,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
             u_new = jnp.where(finite, u - du, u)
             # a corrector that does not contract is heading for another branch (or none)
             theta = size / prev
-            fail = (~finite) | ((it >= 1) & (theta > 0.7) & (size > 100 * newton_tol))
+            fail = (~finite) | ((it >= 1) & (theta > 1.0) & (size > 100 * newton_tol))
             done = finite & (size <= newton_tol)
             return u_new, it + 1, size, done, fail, Jx, GE
 
@@ -93,7 +93,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         _, Jx0, GE0 = jax.eval_shape(lin, u_pred, sv, mesh)
         init = (u_pred, jnp.array(0), jnp.array(jnp.inf), jnp.array(False),
                 jnp.array(False), jnp.zeros(Jx0.shape), jnp.zeros(GE0.shape))
-        u, it, _, done, fail, Jx, GE = jax.lax.while_loop(cond, body, init)
+        u, it, last, done, fail, Jx, GE = jax.lax.while_loop(cond, body, init)
         converged = done & ~fail
         # tangent: [dR/du; c] t = [0; 1], then W-normalised and oriented along tau0
         Ja = jnp.concatenate([Jx, c[None]], axis=0)
@@ -118,7 +118,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
                                                         RESULTS.invalid_shape),
                                RESULTS.nonlinear_divergence)
         return dict(u=u, tau=t, iters=it, result=result._value, cos=jnp.sum(W * t * tau0),
-                    **obs)
+                    last_correction=last, cond=jnp.linalg.cond(Ja), **obs)
 
     return jax.jit(jax.vmap(attempt))
 
