@@ -1,0 +1,290 @@
+"""The instantaneous velocity of a shell: the linear BVP of App. "Force and torque balance
+equations and boundary conditions" (eq:dyneq_vs ... eq:dyneq_vn) with the volume and
+centroid constraints (eq:volume_constraint_axial, eq:translation_constraint), solved by
+Gauss-Legendre collocation on a fixed mesh: one dense linear solve per evaluation.
+
+The unknown fields are y = (v^s, d_s v^s, t_n^s, mbar_s^s, v_n, d_s v_n) and the globals
+theta = (P, f^c). The ODE y' = A(s) y + B(s) theta + g(s) is collocated at the m = 3
+Gauss points of each mesh interval; the stage derivatives are eliminated interval by
+interval (vmapped), leaving the nodal values and theta. The Gauss points are interior,
+so the 1/x terms are never evaluated at a pole: the pole conditions v^s = t_n^s =
+d_s v_n = 0 are imposed at the end nodes, and the regular-singular structure of the
+equations does the rest (checked against scipy `solve_bvp` with the paper's pole limits
+eq:dyn_limit_SP / eq:dyn_limit_NP in tests/test_dynamics.py).
+
+The integral constraints are Gauss quadratures of the collocation polynomial:
+dV/dt = 2 pi int x v_n ds (= 0 for fixed volume; P = -eta_V dV/dt for free volume) and
+dz_c/dt ~ int x v_n (C (z - z_c) - cos psi) ds = 0, whose multiplier is f^c.
+Units: R0 = kappa = eta = 1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import interpax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._equations import IDX, activities
+from ._scene import Kind
+
+KAPPA = 1.0
+ETA = 1.0
+
+# Gauss-Legendre collocation, 3 stages (order 6 at the nodes for regular problems)
+_r15 = math.sqrt(15.0)
+GAUSS_C = np.array([0.5 - _r15 / 10, 0.5, 0.5 + _r15 / 10])
+GAUSS_B = np.array([5 / 18, 4 / 9, 5 / 18])
+GAUSS_A = np.array([
+    [5 / 36, 2 / 9 - _r15 / 15, 5 / 36 - _r15 / 30],
+    [5 / 36 + _r15 / 24, 2 / 9, 5 / 36 - _r15 / 24],
+    [5 / 36 + _r15 / 30, 2 / 9 + _r15 / 15, 5 / 36],
+])
+
+#: columns of the surface state carried at the nodes
+SURFACE_FIELDS = ("x", "z", "psi", "C", "dC", "Cp", "u", "s0")
+SF = {k: i for i, k in enumerate(SURFACE_FIELDS)}
+#: components of the velocity solution vector (eq:solvec_dynamics)
+VEL_FIELDS = ("vs", "dvs", "tns", "mss", "vn", "dvn")
+VF = {k: i for i, k in enumerate(VEL_FIELDS)}
+
+
+class Surface(eqx.Module):
+    """An axisymmetric surface given at material nodes (Lagrangian points).
+
+    `s`: (N+1,) arclength of the nodes, s[0] = 0 (south pole), s[-1] = L (north pole).
+    `y`: (N+1, 8) the fields `SURFACE_FIELDS` at the nodes: x, z, psi, C = C_k^k,
+    dC = d_s C_k^k, Cp = C_phi^phi, the area strain u and the reference arclength s0.
+    Between the nodes the fields are cubic splines in s (interpax): x and z clamped to
+    the pole slopes d_s x = cos psi = +-1, d_s z = sin psi = 0 (so that x / (s - s_pole)
+    tends to the right limit and the singular coefficients cos psi / x keep their exact
+    local exponents), the other fields not-a-knot.
+    """
+
+    s: jax.Array
+    y: jax.Array
+
+    @property
+    def L(self):
+        return self.s[..., -1]
+
+    def spline(self):
+        return _SurfaceSpline(self.s, self.y)
+
+
+class _SurfaceSpline:
+    def __init__(self, s, y):
+        xz = y[:, :2]
+        d0 = jnp.array([1.0, 0.0])
+        dL = jnp.array([-1.0, 0.0])
+        self.xz = interpax.CubicSpline(s, xz, axis=0, bc_type=((1, d0), (1, dL)), check=False)
+        self.rest = interpax.CubicSpline(s, y[:, 2:], axis=0, check=False)
+
+    def __call__(self, r, nu=0):
+        return jnp.concatenate([self.xz(r, nu=nu), self.rest(r, nu=nu)], axis=-1)
+
+
+def sphere_surface(nodes_s0: jax.Array) -> Surface:
+    """The undeformed unit sphere on nodes at reference arclengths `nodes_s0` (0 ... pi)."""
+    s = jnp.asarray(nodes_s0, dtype=jnp.float64)
+    one = jnp.ones_like(s)
+    y = jnp.stack([jnp.sin(s), 1.0 - jnp.cos(s), s, 2.0 * one, 0.0 * one, one, 0.0 * one, s],
+                  axis=-1)
+    y = y.at[0, SF["x"]].set(0.0).at[-1, SF["x"]].set(0.0)
+    return Surface(s=s, y=y)
+
+
+def geometry_at(surf: Surface, sg):
+    """Surface fields (dict of arrays shaped like `sg`) at interior points `sg`,
+    including d_s u from the spline derivative."""
+    sp = surf.spline()
+    vals = sp(sg)
+    d = {k: vals[..., i] for k, i in SF.items()}
+    d["du"] = sp(sg, nu=1)[..., SF["u"]]
+    return d
+
+
+def activity_at(kind: Kind, sv, g, amp):
+    """Activities (zeta, zeta_c, zeta_n, zeta_cn) and their s-derivatives at the points of
+    `g` (a geometry dict), scaled by the time ramp `amp` (eq:profile_smooth_zetac)."""
+    s0 = g["s0"]
+    (z, zc, zn, zcn), (dz, dzc, dzn, dzcn) = activities(kind, s0, 1.0, sv)
+    # d s0 / d s = x / (x0 (1 + u)), eq:ode_s0
+    ds0 = g["x"] / (jnp.sin(s0) * (1.0 + g["u"]))
+    act = {"zeta": z, "zeta_c": zc, "zeta_n": zn, "zeta_cn": zcn}
+    dact = {"zeta": dz, "zeta_c": dzc, "zeta_n": dzn, "zeta_cn": dzcn}
+    out = {k: amp * v for k, v in act.items()}
+    out.update({"d" + k: amp * v * ds0 for k, v in dact.items()})
+    return out
+
+
+def linear_coefficients(g, a, sv, zc):
+    """A (.., 6, 6), B (.., 6, 2), g (.., 6) of y' = A y + B theta + g at interior points.
+
+    Rows: eq:dyneq_vs (second derivative of v^s), eq:dyneq_tns with t_s^s and
+    t_phi^phi - t_s^s substituted, eq:dyneq_mss, eq:dyneq_vn, and the trivial rows.
+    q = 0 (isotropic scenes). Also returns the integrand weights of the two constraints
+    (multiplying v_n).
+    """
+    K, eb, ecb = sv[IDX["K"]], sv[IDX["eta_b"]], sv[IDX["eta_cb"]]
+    x, psi, C, dC, Cp, u = g["x"], g["psi"], g["C"], g["dC"], g["Cp"], g["u"]
+    sinp, cosp = jnp.sin(psi), jnp.cos(psi)
+    cot = cosp / x
+    Css = C - Cp
+    es = ETA + eb
+    q = jnp.zeros_like(x)
+    w = jnp.zeros_like(x)
+    zeros = jnp.zeros_like(x)
+    A = jnp.zeros((*x.shape, 6, 6))
+    # v^s' = dv^s ; v_n' = dv_n
+    A = A.at[..., 0, 1].set(1.0).at[..., 4, 5].set(1.0)
+    # eq:dyneq_vs
+    A = A.at[..., 1, 0].set(cot**2 - (ETA - eb) / es * Css * Cp)
+    A = A.at[..., 1, 1].set(-cot)
+    A = A.at[..., 1, 2].set(-Css / es)
+    A = A.at[..., 1, 4].set(-dC)
+    A = A.at[..., 1, 5].set(-(eb * C + ETA * (Css - Cp)) / es)
+    # eq:dyneq_tns: Cp (t_phi - t_s) + C t_s - cot t_n - P + f^c cos psi
+    A = A.at[..., 2, 0].set(2 * ETA * Cp * cot + C * (eb - ETA) * cot)
+    A = A.at[..., 2, 1].set(-2 * ETA * Cp + C * es)
+    A = A.at[..., 2, 2].set(-cot)
+    A = A.at[..., 2, 4].set(2 * ETA * Cp * (Cp - Css) + C * (eb * C + ETA * (Css - Cp)))
+    # eq:dyneq_mss
+    A = A.at[..., 3, 2].set(1.0)
+    # eq:dyneq_vn
+    A = A.at[..., 5, 0].set(dC)
+    A = A.at[..., 5, 3].set(-1.0 / ecb)
+    A = A.at[..., 5, 4].set(-(Cp**2 + Css**2))
+    A = A.at[..., 5, 5].set(-cot)
+    B = jnp.zeros((*x.shape, 6, 2))
+    B = B.at[..., 1, 1].set(-sinp / es)
+    B = B.at[..., 2, 0].set(-1.0).at[..., 2, 1].set(cosp)
+    zn, zcn = a["zeta_n"], a["zeta_cn"]
+    g1 = (-2 * K * g["du"] - a["dzeta"] + a["dzeta_n"] * q + zn * w + 2 * zn * q * cot) / es
+    g2 = 2 * Cp * zn * q + C * (2 * K * u + a["zeta"] - zn * q)
+    g3 = 2 * zcn * q * cot
+    g5 = (2 * KAPPA * C + a["zeta_c"] - zcn * q) / ecb
+    gv = jnp.stack([zeros, g1, g2, g3, zeros, g5], axis=-1)
+    w_vol = 2 * jnp.pi * x
+    w_cen = x * (C * (g["z"] - zc) - cosp)
+    return A, B, gv, w_vol, w_cen
+
+
+class Velocity(eqx.Module):
+    """The velocity solution on a surface.
+
+    `y`: (N+1, 6) nodal values of (v^s, d_s v^s, t_n^s, mbar_s^s, v_n, d_s v_n);
+    `stages`: (N, 3, 6) values at the Gauss points `s_stages` (N, 3);
+    `P`, `fc`: pressure and dummy centroid force; `dVdt`: rate of volume change;
+    `rs`: (N+1,) rate of arclength r_s at the nodes (d_s r_s = v_n C_s^s + d_s v^s);
+    `zc`: centroid height.
+    """
+
+    y: jax.Array
+    stages: jax.Array
+    s_stages: jax.Array
+    P: jax.Array
+    fc: jax.Array
+    dVdt: jax.Array
+    rs: jax.Array
+    zc: jax.Array
+
+
+def _interval_maps(h, A, B, gv):
+    """Eliminate the stage derivatives of one interval.
+
+    Returns Phi (6,6), Gam (6,2), c (6) with y_b = Phi y_a + Gam theta + c, and the stage
+    values as affine maps: Ys = Sy y_a + St theta + Sc with Sy (3,6,6), St (3,6,2), Sc (3,6).
+    """
+    m = 3
+    a = jnp.asarray(GAUSS_A)
+    b = jnp.asarray(GAUSS_B)
+    # K_j = A_j (y_a + h sum_k a_jk K_k) + B_j theta + g_j
+    big = jnp.einsum("jpq,jk->jpkq", A, a) * h  # (3,6,3,6)
+    M = jnp.eye(6 * m) - big.reshape(6 * m, 6 * m)
+    rhs = jnp.concatenate([A.reshape(6 * m, 6), B.reshape(6 * m, 2), gv.reshape(6 * m, 1)],
+                          axis=1)
+    sol = jnp.linalg.solve(M, rhs).reshape(m, 6, 9)
+    Ky, Kt, Kc = sol[..., :6], sol[..., 6:8], sol[..., 8]
+    Phi = jnp.eye(6) + h * jnp.einsum("j,jpq->pq", b, Ky)
+    Gam = h * jnp.einsum("j,jpq->pq", b, Kt)
+    c = h * jnp.einsum("j,jp->p", b, Kc)
+    Sy = jnp.eye(6)[None] + h * jnp.einsum("jk,kpq->jpq", a, Ky)
+    St = h * jnp.einsum("jk,kpq->jpq", a, Kt)
+    Sc = h * jnp.einsum("jk,kp->jp", a, Kc)
+    return Phi, Gam, c, Sy, St, Sc
+
+
+def solve_velocity(surf: Surface, kind: Kind, sv, amp) -> Velocity:
+    """Solve the velocity BVP on `surf` for the scene values `sv` at activity ramp `amp`.
+
+    One dense LU solve of size 6 (N+1) + 2 after the stage elimination; vmap over
+    surfaces and scenes.
+    """
+    s = surf.s
+    n = s.shape[0] - 1
+    h = jnp.diff(s)
+    sg = s[:-1, None] + h[:, None] * jnp.asarray(GAUSS_C)[None]  # (N,3)
+    g = geometry_at(surf, sg)
+    wq = h[:, None] * jnp.asarray(GAUSS_B)[None]
+    # centroid height: int x z / int x
+    zc = jnp.sum(wq * g["x"] * g["z"]) / jnp.sum(wq * g["x"])
+    a = activity_at(kind, sv, g, amp)
+    A, B, gv, w_vol, w_cen = linear_coefficients(g, a, sv, zc)
+    Phi, Gam, c, Sy, St, Sc = jax.vmap(_interval_maps)(h, A, B, gv)
+    # One dense system for the nodal values and theta = (P, f^c). (With theta given,
+    # the banded part alone is singular: a rigid translation a e_z satisfies every pole
+    # condition; only the centroid row removes it, and that row is dense. The LU with
+    # row equilibration handles the large entries of the pole intervals' maps, whose
+    # 1/x coefficients act on components that the pole conditions set to zero.)
+    nu = 6 * (n + 1) + 2
+    iP, ifc = 6 * (n + 1), 6 * (n + 1) + 1
+    i = jnp.arange(n)
+    r = 6 * i[:, None] + jnp.arange(6)[None]  # (N,6) rows of interval i = cols of y_i
+    M = jnp.zeros((nu, nu))
+    M = M.at[r[:, :, None], r[:, None, :]].set(-Phi)
+    M = M.at[r[:, :, None], r[:, None, :] + 6].set(jnp.broadcast_to(jnp.eye(6), Phi.shape))
+    M = M.at[r, iP].set(-Gam[..., 0]).at[r, ifc].set(-Gam[..., 1])
+    rhs = jnp.zeros(nu).at[r].set(c)
+    # pole conditions v^s = t_n^s = d_s v_n = 0
+    row = 6 * n
+    for k, comp in enumerate((VF["vs"], VF["tns"], VF["dvn"])):
+        M = M.at[row + k, comp].set(1.0)
+        M = M.at[row + 3 + k, 6 * n + comp].set(1.0)
+    # integral constraints over the stage values: sum_ij wq_ij w_ij vn(Y_ij)
+    ivn = VF["vn"]
+
+    def integral_row(wt):
+        ww = wq * wt  # (N,3)
+        ry = jnp.einsum("ij,ijq->iq", ww, Sy[:, :, ivn, :])  # (N,6) on y_i
+        rt = jnp.einsum("ij,ijq->q", ww, St[:, :, ivn, :])
+        rc = jnp.einsum("ij,ij->", ww, Sc[:, :, ivn])
+        full = jnp.zeros(nu).at[r].add(ry).at[iP].add(rt[0]).at[ifc].add(rt[1])
+        return full, rc
+
+    vrow, vconst = integral_row(w_vol)
+    crow, cconst = integral_row(w_cen)
+    if kind.fixed_volume:
+        M = M.at[row + 6].set(vrow)
+        rhs = rhs.at[row + 6].set(-vconst)
+    else:
+        eta_V = sv[IDX["eta_V"]]
+        M = M.at[row + 6].set(eta_V * vrow + jnp.zeros(nu).at[iP].set(1.0))
+        rhs = rhs.at[row + 6].set(-eta_V * vconst)
+    M = M.at[row + 7].set(crow)
+    rhs = rhs.at[row + 7].set(-cconst)
+    scale = 1.0 / jnp.max(jnp.abs(M), axis=1)
+    sol = jnp.linalg.solve(M * scale[:, None], rhs * scale)
+    Y = sol[: 6 * (n + 1)].reshape(n + 1, 6)
+    theta = sol[6 * (n + 1):]
+    stages = (jnp.einsum("ijpq,iq->ijp", Sy, Y[:-1]) + jnp.einsum("ijpq,q->ijp", St, theta)
+              + Sc)
+    dVdt = jnp.sum(wq * w_vol * stages[..., ivn])
+    Css = g["C"] - g["Cp"]
+    drs = jnp.sum(wq * (stages[..., ivn] * Css + stages[..., VF["dvs"]]), axis=1)
+    rs = jnp.concatenate([jnp.zeros(1), jnp.cumsum(drs)])
+    return Velocity(y=Y, stages=stages, s_stages=sg, P=theta[0], fc=theta[1], dVdt=dVdt,
+                    rs=rs, zc=zc)
