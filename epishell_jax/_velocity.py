@@ -193,14 +193,15 @@ class Velocity(eqx.Module):
     zc: jax.Array
 
 
-def _interval_maps(h, A, B, gv):
+def _interval_maps(h, A, B, gv, a=None):
     """Eliminate the stage derivatives of one interval.
 
     Returns Phi (6,6), Gam (6,2), c (6) with y_b = Phi y_a + Gam theta + c, and the stage
     values as affine maps: Ys = Sy y_a + St theta + Sc with Sy (3,6,6), St (3,6,2), Sc (3,6).
+    With h -> -h and a_jk -> b_k - a_jk the same maps run backwards (y_a from y_b).
     """
     m = 3
-    a = jnp.asarray(GAUSS_A)
+    a = jnp.asarray(GAUSS_A) if a is None else a
     b = jnp.asarray(GAUSS_B)
     # K_j = A_j (y_a + h sum_k a_jk K_k) + B_j theta + g_j
     big = jnp.einsum("jpq,jk->jpkq", A, a) * h  # (3,6,3,6)
@@ -218,11 +219,12 @@ def _interval_maps(h, A, B, gv):
     return Phi, Gam, c, Sy, St, Sc
 
 
-def solve_velocity(surf: Surface, kind: Kind, sv, amp) -> Velocity:
+def solve_velocity(surf: Surface, kind: Kind, sv, amp, method: str = "structured"
+                   ) -> Velocity:
     """Solve the velocity BVP on `surf` for the scene values `sv` at activity ramp `amp`.
 
-    One dense LU solve of size 6 (N+1) + 2 after the stage elimination; vmap over
-    surfaces and scenes.
+    `method`: "structured" (default; O(N), `_structured_solve`) or "dense" (one LU of
+    size 6 (N+1) + 2, kept as a cross-check). vmap over surfaces and scenes.
     """
     s = surf.s
     n = s.shape[0] - 1
@@ -234,6 +236,10 @@ def solve_velocity(surf: Surface, kind: Kind, sv, amp) -> Velocity:
     zc = jnp.sum(wq * g["x"] * g["z"]) / jnp.sum(wq * g["x"])
     a = activity_at(kind, sv, g, amp)
     A, B, gv, w_vol, w_cen = linear_coefficients(g, a, sv, zc)
+    if method == "structured":
+        Y, theta, stages = _structured_solve(h, A, B, gv, wq, w_vol, w_cen,
+                                             kind.fixed_volume, sv[IDX["eta_V"]])
+        return _finish(Y, theta, stages, sg, g, wq, w_vol, zc)
     Phi, Gam, c, Sy, St, Sc = jax.vmap(_interval_maps)(h, A, B, gv)
     # One dense system for the nodal values and theta = (P, f^c). (With theta given,
     # the banded part alone is singular: a rigid translation a e_z satisfies every pole
@@ -282,9 +288,98 @@ def solve_velocity(surf: Surface, kind: Kind, sv, amp) -> Velocity:
     theta = sol[6 * (n + 1):]
     stages = (jnp.einsum("ijpq,iq->ijp", Sy, Y[:-1]) + jnp.einsum("ijpq,q->ijp", St, theta)
               + Sc)
+    return _finish(Y, theta, stages, sg, g, wq, w_vol, zc)
+
+
+def _finish(Y, theta, stages, sg, g, wq, w_vol, zc) -> Velocity:
+    ivn = VF["vn"]
     dVdt = jnp.sum(wq * w_vol * stages[..., ivn])
     Css = g["C"] - g["Cp"]
     drs = jnp.sum(wq * (stages[..., ivn] * Css + stages[..., VF["dvs"]]), axis=1)
     rs = jnp.concatenate([jnp.zeros(1), jnp.cumsum(drs)])
     return Velocity(y=Y, stages=stages, s_stages=sg, P=theta[0], fc=theta[1], dVdt=dVdt,
                     rs=rs, zc=zc)
+
+
+def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
+    """The collocation system solved in O(N) by orthogonal elimination along the meridian.
+
+    The pole conditions are applied inside the two pole intervals, whose maps run from
+    the pole inwards (their 1/x coefficients only act on components that the conditions
+    set to zero, so these maps stay well scaled). With theta = (P, f^c) given the system
+    is singular: a rigid translation a e_z satisfies all of it, and the total force lies
+    in the cokernel. So v_n(0) = a is pinned (fourth right-hand side) and the t_n^s row of
+    the north interval is left out of the elimination; that row, the volume and the
+    centroid conditions then fix (P, f^c, a) in a 3 x 3 solve.
+
+    Returns the nodal values (N+1, 6), theta (2,) and the stage values (N, 3, 6).
+    """
+    n = h.shape[0]
+    a_fwd = jnp.asarray(GAUSS_A)
+    a_bwd = jnp.asarray(GAUSS_B)[None, :] - a_fwd
+    Phi, Gam, c, Sy, St, Sc = jax.vmap(_interval_maps)(h[:-1], A[:-1], B[:-1], gv[:-1])
+    PhiL, GamL, cL, SyL, StL, ScL = _interval_maps(-h[-1], A[-1], B[-1], gv[-1], a_bwd)
+    # right-hand sides: columns (1, P, f^c, a)
+    rhs = jnp.concatenate([c[:, :, None], Gam, jnp.zeros((n - 1, 6, 1))], axis=2)
+    rhsL = jnp.concatenate([cL[:, None], GamL, jnp.zeros((6, 1))], axis=1)
+    free0 = jnp.array([VF["dvs"], VF["mss"]])  # v^s = t_n^s = d_s v_n = 0, v_n(0) = a
+    freeL = jnp.array([VF["dvs"], VF["mss"], VF["vn"]])  # v^s = t_n^s = d_s v_n = 0
+    eye = jnp.eye(6)
+    # first interval: y_1 - Phi_0[:, free0] xi0 = rhs_0 (+ Phi_0[:, vn] a)
+    b0 = rhs[0].at[:, 3].add(Phi[0][:, VF["vn"]])
+    left0 = -Phi[0][:, free0]  # (6,2)
+    Q0, _ = jnp.linalg.qr(left0, mode="complete")
+    U0, W0, r0 = (Q0.T @ left0)[:2], Q0.T[:2], (Q0.T @ b0)
+    pend = (Q0.T[2:], r0[2:])  # 4 rows on y_1
+
+    def fwd(carry, inp):
+        R, r = carry
+        P_, b_ = inp
+        left = jnp.concatenate([R, -P_], axis=0)  # (10,6)
+        right = jnp.concatenate([jnp.zeros((4, 6)), eye], axis=0)
+        Q, _ = jnp.linalg.qr(left, mode="complete")
+        QT = Q.T
+        Ul, Wr, rho = QT @ left, QT @ right, QT @ jnp.concatenate([r, b_], axis=0)
+        return (Wr[6:], rho[6:]), (Ul[:6], Wr[:6], rho[:6])
+
+    (R, r), (U, W, rho) = jax.lax.scan(fwd, pend, (Phi[1:], rhs[1:]))
+    # last interval, backwards from the pole: y_{N-1} - PhiL[:, freeL] xiL = rhsL
+    keep = jnp.array([k for k in range(6) if k != VF["tns"]])
+    top = jnp.concatenate([R, jnp.zeros((4, 3))], axis=1)
+    bot = jnp.concatenate([eye[keep], -PhiL[keep][:, freeL]], axis=1)
+    sol = jnp.linalg.solve(jnp.concatenate([top, bot], axis=0),
+                           jnp.concatenate([r, rhsL[keep]], axis=0))  # (9,4)
+    y_last, xiL = sol[:6], sol[6:]
+
+    def bwd(y_next, inp):
+        Ui, Wi, ri = inp
+        y = jax.scipy.linalg.solve_triangular(Ui, ri - Wi @ y_next, lower=False)
+        return y, y
+
+    _, ys = jax.lax.scan(bwd, y_last, (U, W, rho), reverse=True)  # y_1 .. y_{N-2}
+    y1 = ys[0] if n > 2 else y_last
+    xi0 = jax.scipy.linalg.solve_triangular(U0, r0[:2] - W0 @ y1, lower=False)  # (2,4)
+    y0 = jnp.zeros((6, 4)).at[free0].set(xi0).at[VF["vn"], 3].set(1.0)
+    yN = jnp.zeros((6, 4)).at[freeL].set(xiL)
+    Yk = jnp.concatenate([y0[None], ys, y_last[None], yN[None]], axis=0)  # (N+1,6,4)
+    # the left-out row, and the constraints, for each column
+    res_tns = (Yk[-2, VF["tns"]] - PhiL[VF["tns"]] @ Yk[-1] - rhsL[VF["tns"]])  # (4,)
+    th_k = jnp.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
+    c_k = jnp.array([1.0, 0.0, 0.0, 0.0])
+    base = jnp.concatenate([Yk[:-2], Yk[-1:]], axis=0)  # the nodes the stage maps act on
+    Sy_all = jnp.concatenate([Sy, SyL[None]], axis=0)
+    St_all = jnp.concatenate([St, StL[None]], axis=0)
+    Sc_all = jnp.concatenate([Sc, ScL[None]], axis=0)
+    stages_k = (jnp.einsum("ijpq,iqk->ijpk", Sy_all, base)
+                + jnp.einsum("ijpq,kq->ijpk", St_all, th_k)
+                + Sc_all[..., None] * c_k)  # (N,3,6,4)
+    vn_k = stages_k[:, :, VF["vn"], :]
+    vol = jnp.einsum("ij,ijk->k", wq * w_vol, vn_k)
+    cen = jnp.einsum("ij,ijk->k", wq * w_cen, vn_k)
+    row_v = vol if fixed_volume else eta_V * vol + jnp.array([0.0, 1.0, 0.0, 0.0])
+    G = jnp.stack([res_tns, row_v, cen])
+    phi = jnp.linalg.solve(G[:, 1:], -G[:, 0])
+    full = jnp.concatenate([jnp.ones(1), phi])
+    Y = jnp.einsum("npk,k->np", Yk, full)
+    stages = jnp.einsum("ijpk,k->ijp", stages_k, full)
+    return Y, phi[:2], stages
