@@ -4,6 +4,8 @@ from ._cache import configure as configure
 
 configure()
 
+from ._dynamics import Trajectory as Trajectory  # noqa: E402
+from ._dynamics import evolve as evolve  # noqa: E402
 from ._mesh import MultipleShooting as MultipleShooting  # noqa: E402
 from ._results import RESULTS as RESULTS  # noqa: E402
 from ._results import SolverError as SolverError  # noqa: E402

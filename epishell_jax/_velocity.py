@@ -80,11 +80,15 @@ class _SurfaceSpline:
         xz = y[:, :2]
         d0 = jnp.array([1.0, 0.0])
         dL = jnp.array([-1.0, 0.0])
-        self.xz = interpax.CubicSpline(s, xz, axis=0, bc_type=((1, d0), (1, dL)), check=False)
-        self.rest = interpax.CubicSpline(s, y[:, 2:], axis=0, check=False)
+        # interpax mixes integer and float arrays internally (clamped end conditions)
+        with jax.numpy_dtype_promotion("standard"):
+            self.xz = interpax.CubicSpline(s, xz, axis=0, bc_type=((1, d0), (1, dL)),
+                                           check=False)
+            self.rest = interpax.CubicSpline(s, y[:, 2:], axis=0, check=False)
 
     def __call__(self, r, nu=0):
-        return jnp.concatenate([self.xz(r, nu=nu), self.rest(r, nu=nu)], axis=-1)
+        with jax.numpy_dtype_promotion("standard"):
+            return jnp.concatenate([self.xz(r, nu=nu), self.rest(r, nu=nu)], axis=-1)
 
 
 def sphere_surface(nodes_s0: jax.Array) -> Surface:

@@ -12,7 +12,7 @@ from scipy.interpolate import CubicSpline
 FIELDS = ("x", "z", "psi", "C", "dC", "Cp", "u", "s0")
 
 
-def test_surface(n_nodes: int = 129, a: float = 0.12, du: float = 1e-4, dens=None):
+def analytic_surface(n_nodes: int = 129, a: float = 0.12, du: float = 1e-4, dens=None):
     """An up-down symmetric non-spherical closed surface, psi(s) = s + a sin(2 s) on
     [0, pi] (closes exactly by symmetry), with a smooth non-uniform strain and s0 from the
     partial area. Returns node arclengths (n,) and fields (n, 8) in `FIELDS` order."""

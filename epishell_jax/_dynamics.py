@@ -1,0 +1,255 @@
+"""`evolve`: dynamics of an active shell from the sphere (App. "Numerical method for the
+dynamics of active shells"), one scene or a stacked batch in one vmapped run."""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._equations import IDX, L0, V0, profile_shape
+from ._observables import neck_radius_of
+from ._scene import Kind, Scene
+from ._stepping import STOP, STOP_REASONS, StepOptions, StepState, advance, ramp, volume_area
+from ._velocity import SF, SURFACE_FIELDS, VEL_FIELDS, VF, Surface, solve_velocity, sphere_surface
+
+
+def initial_nodes(kind: Kind, sv: np.ndarray, n_nodes: int) -> np.ndarray:
+    """Reference arclengths s0 of the material nodes on the sphere: uniform, plus a
+    concentration (8x denser) at a sigmoid's transition so that the source terms in
+    d_s zeta are resolved; the nodes then move with the material, and the transition
+    with them."""
+    t = np.linspace(0.0, L0, 40001)
+    if kind.profile == "sigmoid":
+        w = float(sv[IDX["width"]]) * L0
+        _, dchi = profile_shape(kind, jnp.asarray(t), 1.0, jnp.asarray(sv))
+        rho = 1.0 + 7.0 * 4.0 * w * np.abs(np.asarray(dchi))
+    else:
+        rho = np.ones_like(t)
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(t))])
+    nodes = np.interp(np.linspace(0.0, cum[-1], n_nodes), cum, t)
+    nodes[0], nodes[-1] = 0.0, L0
+    return nodes
+
+
+@functools.lru_cache(maxsize=16)
+def _kernels(kind: Kind, opts: StepOptions, batched: bool):
+    def adv(state, t_target, sv):
+        return advance(state, t_target, kind, sv, V0, opts)
+
+    def observe(surf, t, sv):
+        v = solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t))
+        vol, area = volume_area(surf)
+        x = surf.y[:, SF["x"]]
+        neck = neck_radius_of(surf.s, x, surf.y[:, SF["psi"]])
+        return dict(
+            velocity=v.y, P=v.P, fc=v.fc, dVdt=v.dVdt, zc=v.zc, volume=vol, area=area,
+            pole_distance=surf.y[-1, SF["z"]] - surf.y[0, SF["z"]],
+            equator_radius=jnp.max(x), neck_radius=neck,
+            max_vn=jnp.max(jnp.abs(v.y[:, VF["vn"]])),
+        )
+
+    if batched:
+        adv = jax.vmap(adv, in_axes=(0, None, 0))
+        observe = jax.vmap(observe, in_axes=(0, 0, 0))
+    return jax.jit(adv), jax.jit(observe)
+
+
+@dataclass
+class Trajectory:
+    """Saved states of an `evolve` run (numpy arrays; a leading batch axis B for a
+    stacked batch of scenes).
+
+    - `t`: (.., T) times of the saved states (a stopped lane repeats its last state;
+      `saved` (.., T) marks the states that lane really reached).
+    - `s`: (.., T, N+1) arclength of the material nodes; `fields[name]`: (.., T, N+1) for
+      x, z, psi, C, dC, Cp, u, s0; `velocity[name]`: (.., T, N+1) for vs, dvs, tns, mss,
+      vn, dvn.
+    - `observables[name]`: (.., T) for P, fc, dVdt, zc, volume, area, pole_distance,
+      equator_radius, neck_radius (NaN without an interior minimum of x), max_vn.
+    - `stop_reason`: one of "t_end", "relaxed", "neck", "self_contact", "max_steps",
+      "failed" (a list for a batch); `t_stop`, `steps`, `rejected`.
+    """
+
+    scene: Scene
+    t: np.ndarray
+    saved: np.ndarray
+    s: np.ndarray
+    fields: dict
+    velocity: dict
+    observables: dict
+    stop_reason: str | list
+    t_stop: np.ndarray
+    steps: np.ndarray
+    rejected: np.ndarray
+    options: StepOptions = field(repr=False, default=None)
+
+    @property
+    def batched(self) -> bool:
+        return self.t.ndim == 2
+
+    def __getitem__(self, i: int) -> Trajectory:
+        if not self.batched:
+            raise TypeError("only a batched Trajectory can be indexed")
+        return Trajectory(
+            scene=self.scene[i], t=self.t[i], saved=self.saved[i], s=self.s[i],
+            fields={k: v[i] for k, v in self.fields.items()},
+            velocity={k: v[i] for k, v in self.velocity.items()},
+            observables={k: v[i] for k, v in self.observables.items()},
+            stop_reason=self.stop_reason[i], t_stop=self.t_stop[i], steps=self.steps[i],
+            rejected=self.rejected[i], options=self.options)
+
+    def final(self) -> dict:
+        """The last saved state: s and the fields (numpy)."""
+        if self.batched:
+            raise TypeError("index a batched Trajectory first")
+        d = {k: v[-1] for k, v in self.fields.items()}
+        d["s"] = self.s[-1]
+        return d
+
+
+def _check_positive(name, v):
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+
+
+def evolve(
+    scene: Scene,
+    *,
+    t_end: float,
+    tol_t: float = 1e-4,
+    save_every: float | None = None,
+    stop: tuple[str, ...] = ("relaxed", "neck", "self_contact"),
+    nodes: int = 129,
+    dt0: float = 1e-4,
+    dt_max: float = 0.05,
+    relax_tol: float = 1e-4,
+    neck_threshold: float = 1e-2,
+    mu_t: float = 0.01,
+    sigma_t: float = 0.002,
+    max_steps: int = 200000,
+    project_volume: bool = True,
+    extrapolate: bool = False,
+    progress: bool = False,
+) -> Trajectory:
+    """Evolve `scene` from the undeformed sphere until `t_end` or a stop event.
+
+    **Arguments:**
+
+    - `scene`: a `Scene` (isotropic activities: the nematic field is not implemented in
+      the dynamics yet) with a smooth profile ("sigmoid" or "gaussian"), or "step" with
+      la = 1 (homogeneous); or a stacked batch (`stack_scenes`), run as one vmapped
+      computation with a stop per lane.
+    - `t_end`: final time (units tau_a). `tol_t`: step-doubling tolerance on eps_t.
+    - `save_every`: interval between saved states (default t_end / 50).
+    - `stop`: which events end a lane: "relaxed" (max |v_n| < relax_tol after the
+      activity ramp), "neck" (neck radius < neck_threshold), "self_contact" (poles
+      touching or the meridian crossing itself).
+    - `nodes`: number of material nodes (collocation intervals + 1).
+    - `mu_t`, `sigma_t`: the time ramp of the activities (eq:profile_smooth_zetac).
+    - `project_volume`: for fixed volume, restore V = V0 after each step (the Euler
+      secant step changes V at O(dt^2)).
+    - `extrapolate`: Richardson-extrapolate the two half steps (second order).
+    - `progress`: show a tqdm progress bar over the saved states.
+
+    **Returns:** a `Trajectory`.
+    """
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")
+    _check_positive("t_end", t_end)
+    _check_positive("tol_t", tol_t)
+    if save_every is None:
+        save_every = t_end / 50
+    _check_positive("save_every", save_every)
+    _check_positive("dt0", dt0)
+    _check_positive("dt_max", dt_max)
+    _check_positive("relax_tol", relax_tol)
+    _check_positive("neck_threshold", neck_threshold)
+    _check_positive("mu_t", mu_t)
+    _check_positive("sigma_t", sigma_t)
+    if not isinstance(nodes, int) or nodes < 9:
+        raise ValueError(f"nodes must be an integer >= 9, got {nodes!r}")
+    if isinstance(stop, str):
+        stop = (stop,)
+    bad = [s for s in stop if s not in ("relaxed", "neck", "self_contact")]
+    if bad:
+        raise ValueError(f"stop: unknown events {bad}; allowed: relaxed, neck, self_contact")
+    kind = scene.kind
+    if kind.nematic:
+        raise ValueError("scene: nematic activities are not implemented in evolve yet")
+    if kind.split:
+        raise ValueError("scene.profile: the dynamics needs a smooth profile ('sigmoid' or "
+                         "'gaussian'), or 'step' with la = 1")
+    sv = np.asarray(scene.values())
+    if np.any(sv[..., IDX["eta_cb"]] <= 0):
+        raise ValueError("scene.eta_cb must be > 0 for the dynamics")
+    if np.any(sv[..., IDX["eta_b"]] <= 0):
+        raise ValueError("scene.eta_b must be > 0 for the dynamics (explicit stepping)")
+    batch = scene.batch_size
+    opts = StepOptions(tol_t=float(tol_t), mu_t=float(mu_t), sigma_t=float(sigma_t),
+                       relax_tol=float(relax_tol), neck_threshold=float(neck_threshold),
+                       stops=tuple(stop), dt_max=float(dt_max), max_steps=int(max_steps),
+                       project_volume=bool(project_volume), extrapolate=bool(extrapolate))
+    adv, observe = _kernels(kind, opts, batch is not None)
+
+    def init(svb):
+        surf = sphere_surface(jnp.asarray(initial_nodes(kind, svb, nodes)))
+        return StepState(surf=surf, t=jnp.zeros(()), dt=jnp.asarray(float(dt0)),
+                         steps=jnp.zeros((), jnp.int64), rejected=jnp.zeros((), jnp.int64),
+                         stop=jnp.zeros((), jnp.int64), max_vn=jnp.asarray(jnp.inf))
+
+    if batch is None:
+        state = init(sv)
+    else:
+        states = [init(sv[b]) for b in range(batch)]
+        state = jax.tree.map(lambda *a: jnp.stack(a), *states)
+    svj = jnp.asarray(sv)
+    n_save = int(math.ceil(t_end / save_every - 1e-9))
+    targets = [min(t_end, (k + 1) * save_every) for k in range(n_save)]
+    records = [(state, observe(state.surf, state.t, svj))]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(targets), desc="evolve", unit="save")
+    for tt in targets:
+        state = adv(state, jnp.asarray(tt), svj)
+        records.append((state, observe(state.surf, state.t, svj)))
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(t=float(np.max(np.asarray(state.t))),
+                            steps=int(np.max(np.asarray(state.steps))))
+        if np.all(np.asarray(state.stop) != STOP["running"]):
+            break
+    if bar is not None:
+        bar.close()
+    stop_code = np.asarray(state.stop)
+    stop_code = np.where(stop_code == STOP["running"], STOP["t_end"], stop_code)
+    reason = ([STOP_REASONS[int(c)] for c in stop_code] if batch is not None
+              else STOP_REASONS[int(stop_code)])
+    ax = 1 if batch is not None else 0
+    stackr = lambda f: np.stack([np.asarray(f(r)) for r in records], axis=ax)
+    t = stackr(lambda r: r[0].t)
+    # a state is "saved" for a lane if the lane was still running before it
+    saved = np.ones_like(t, bool)
+    if t.shape[-1] > 1:
+        saved[..., 1:] = np.diff(t, axis=-1) > 0
+    return Trajectory(
+        scene=scene, t=t, saved=saved, s=stackr(lambda r: r[0].surf.s),
+        fields={k: stackr(lambda r, i=i: r[0].surf.y[..., i]) for i, k in
+                enumerate(SURFACE_FIELDS)},
+        velocity={k: stackr(lambda r, i=i: r[1]["velocity"][..., i]) for i, k in
+                  enumerate(VEL_FIELDS)},
+        observables={k: stackr(lambda r, k=k: r[1][k]) for k in records[0][1]
+                     if k != "velocity"},
+        stop_reason=reason, t_stop=np.asarray(state.t), steps=np.asarray(state.steps),
+        rejected=np.asarray(state.rejected), options=opts)
+
+
+def velocity_on(surface: Surface, scene: Scene, amp: float = 1.0):
+    """The velocity BVP on a given surface at full activity (a thin public wrapper)."""
+    return solve_velocity(surface, scene.kind, scene.values(), jnp.asarray(amp))

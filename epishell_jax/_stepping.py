@@ -1,0 +1,250 @@
+"""Time update of the surface (App. "Time update of the surface"): explicit Euler on
+material nodes, arclength reparametrisation, step doubling on dt, stop events.
+
+The nodes are material points (Lagrangian): after a step they keep their identity, their
+arclength becomes s' = s + dt r_s(s), and all fields are splines on the new s'. The
+step-doubling error of the paper (x, z, d_s C_k^k compared between one full step and two
+half steps on a grid of X(t) projected onto both results) is evaluated at the nodes,
+which are exactly such a projected grid.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._equations import IDX
+from ._observables import neck_radius_of, self_intersects_of
+from ._scene import Kind
+from ._velocity import (
+    GAUSS_B,
+    GAUSS_C,
+    KAPPA,
+    SF,
+    VF,
+    Surface,
+    Velocity,
+    activity_at,
+    solve_velocity,
+)
+
+#: stop codes of a lane (index into STOP_REASONS)
+STOP_REASONS = ("running", "t_end", "relaxed", "neck", "self_contact", "max_steps", "failed")
+STOP = {k: i for i, k in enumerate(STOP_REASONS)}
+
+
+def ramp(t, mu_t, sigma_t):
+    """1 - f(t, mu_t, sigma_t) of eq:profile_smooth_zetac: the activity switches on."""
+    return 0.5 * (1.0 + jnp.tanh(0.5 * (t - mu_t) / sigma_t))
+
+
+def _node_geometry(surf: Surface):
+    y = surf.y
+    g = {k: y[:, i] for k, i in SF.items()}
+    n = y.shape[0]
+    pole = jnp.zeros(n, bool).at[0].set(True).at[-1].set(True)
+    xs = jnp.where(pole, 1.0, g["x"])
+    g["x_safe"] = xs
+    g["pole"] = pole
+    g["cot"] = jnp.where(pole, 0.0, jnp.cos(g["psi"]) / xs)
+    return g
+
+
+def node_activity(kind: Kind, sv, surf: Surface, amp):
+    g = _node_geometry(surf)
+    s0 = g["s0"]
+    gg = {"s0": jnp.where(g["pole"], 1.0, s0), "x": g["x_safe"], "u": g["u"]}
+    a = activity_at(kind, sv, gg, amp)
+    full = activity_at(kind, sv, {"s0": s0, "x": g["x_safe"], "u": g["u"]}, amp)
+    # the values at the poles from s0 itself; the derivatives vanish there (symmetry)
+    out = {k: full[k] for k in ("zeta", "zeta_c", "zeta_n", "zeta_cn")}
+    out.update({k: jnp.where(g["pole"], 0.0, v) for k, v in a.items() if k.startswith("d")})
+    return out
+
+
+def euler_update(surf: Surface, vel: Velocity, kind: Kind, sv, amp, dt) -> Surface:
+    """One explicit Euler step of the surface fields at the material nodes, then the
+    arclength reparametrisation s' = s + dt r_s and d_s' C = (ds/ds') d_s C."""
+    g = _node_geometry(surf)
+    a = node_activity(kind, sv, surf, amp)
+    v = {k: vel.y[:, i] for k, i in VF.items()}
+    ecb = sv[IDX["eta_cb"]]
+    x, psi, C, dC, Cp, u = g["x"], g["psi"], g["C"], g["dC"], g["Cp"], g["u"]
+    sinp, cosp = jnp.sin(psi), jnp.cos(psi)
+    Css = C - Cp
+    cot, pole = g["cot"], g["pole"]
+    vs, dvs, tns, mss, vn, dvn = (v[k] for k in ("vs", "dvs", "tns", "mss", "vn", "dvn"))
+    # cot v^s -> d_s v^s at the poles (v^s = 0 there)
+    cot_vs = jnp.where(pole, dvs, cot * vs)
+    new = {
+        "x": x + dt * (vn * sinp + vs * cosp),
+        "z": g["z"] + dt * (vs * sinp - vn * cosp),
+        "psi": psi + dt * (-dvn + vs * Css),
+        "C": C + dt * (mss - 2 * KAPPA * C - a["zeta_c"]) / ecb,
+        "dC": dC + dt * (tns - 2 * KAPPA * dC - a["dzeta_c"]) / ecb,
+        "Cp": Cp + dt * (-dvn * cot - vn * Cp**2 + vs * cot * (Css - Cp)),
+        "u": u + dt * (1.0 + u) * (dvs + cot_vs + C * vn),
+        "s0": g["s0"],
+    }
+    stretch = 1.0 + dt * (vn * Css + dvs)
+    new["dC"] = new["dC"] / stretch
+    # exact pole values: on the axis, normal along -+e_z, isotropic curvature
+    new["x"] = jnp.where(pole, 0.0, new["x"])
+    new["psi"] = new["psi"].at[0].set(0.0).at[-1].set(jnp.pi)
+    new["Cp"] = jnp.where(pole, 0.5 * new["C"], new["Cp"])
+    y = jnp.stack([new[k] for k in SF], axis=-1)
+    s = surf.s + dt * vel.rs
+    return Surface(s=s, y=y)
+
+
+def volume_area(surf: Surface):
+    """Enclosed volume pi int x^2 sin psi ds and area 2 pi int x ds (Gauss quadrature of
+    the splines, 3 points per interval)."""
+    s = surf.s
+    h = jnp.diff(s)
+    sg = s[:-1, None] + h[:, None] * jnp.asarray(GAUSS_C)[None]
+    vals = surf.spline()(sg)
+    x, psi = vals[..., SF["x"]], vals[..., SF["psi"]]
+    wq = h[:, None] * jnp.asarray(GAUSS_B)[None]
+    return jnp.pi * jnp.sum(wq * x**2 * jnp.sin(psi)), 2 * jnp.pi * jnp.sum(wq * x)
+
+
+def project_volume(surf: Surface, V0) -> Surface:
+    """Restore V = V0 by a uniform normal displacement delta = (V0 - V) / A.
+
+    The Lagrangian Euler update conserves the volume only to O(dt^2) per step (dV/dt = 0
+    holds for the velocity, not for the secant step); delta is of that order. Fields are
+    moved consistently to first order in delta (eq:var_Cij with a uniform v_n)."""
+    V, A = volume_area(surf)
+    d = (V0 - V) / A
+    g = _node_geometry(surf)
+    psi, C, Cp, u = g["psi"], g["C"], g["Cp"], g["u"]
+    Css = C - Cp
+    new = {
+        "x": jnp.where(g["pole"], 0.0, g["x"] + d * jnp.sin(psi)),
+        "z": g["z"] - d * jnp.cos(psi),
+        "psi": psi,
+        "C": C - d * (Css**2 + Cp**2),
+        "dC": g["dC"],
+        "Cp": jnp.where(g["pole"], 0.5 * (C - d * (Css**2 + Cp**2)), Cp - d * Cp**2),
+        "u": u + d * (1.0 + u) * C,
+        "s0": g["s0"],
+    }
+    # arclength: d_s s' = 1 + delta C_s^s (trapezoid between nodes)
+    f = 1.0 + d * Css
+    s = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (f[1:] + f[:-1]) * jnp.diff(surf.s))])
+    return Surface(s=s, y=jnp.stack([new[k] for k in SF], axis=-1))
+
+
+def step_error(a: Surface, b: Surface):
+    """The relative step-doubling error eps_t of App. "Time update of the surface":
+    max over interior nodes of |x1 - x2| / |x1|, |z1 - z2| / |z1| and the same for
+    d_s C_k^k, leaving out values below 1e-3."""
+    ya, yb = a.y[1:-1], b.y[1:-1]
+
+    def rel(i):
+        ref = ya[:, i]
+        ok = jnp.abs(ref) > 1e-3
+        return jnp.max(jnp.where(ok, jnp.abs(ref - yb[:, i]) / jnp.where(ok, jnp.abs(ref), 1.0),
+                                 0.0))
+
+    e = jnp.maximum(jnp.maximum(rel(SF["x"]), rel(SF["z"])), rel(SF["dC"]))
+    return jnp.where(jnp.isfinite(e), e, jnp.inf)
+
+
+class StepOptions(eqx.Module):
+    """Run options of the time stepping (static under jit)."""
+
+    tol_t: float = eqx.field(static=True, default=1e-4)
+    mu_t: float = eqx.field(static=True, default=0.01)
+    sigma_t: float = eqx.field(static=True, default=0.002)
+    relax_tol: float = eqx.field(static=True, default=1e-4)
+    neck_threshold: float = eqx.field(static=True, default=1e-2)
+    stops: tuple = eqx.field(static=True, default=("relaxed", "neck", "self_contact"))
+    dt_min: float = eqx.field(static=True, default=1e-12)
+    dt_max: float = eqx.field(static=True, default=0.05)
+    max_steps: int = eqx.field(static=True, default=200000)
+    project_volume: bool = eqx.field(static=True, default=True)
+    extrapolate: bool = eqx.field(static=True, default=False)
+
+
+class StepState(eqx.Module):
+    surf: Surface
+    t: jax.Array
+    dt: jax.Array
+    steps: jax.Array
+    rejected: jax.Array
+    stop: jax.Array
+    max_vn: jax.Array
+
+
+def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -> StepState:
+    """Step until t reaches `t_target` or a stop event; freeze the lane once stopped."""
+
+    def vel(surf, t):
+        return solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t))
+
+    def post(surf):
+        if kind.fixed_volume and opts.project_volume:
+            return project_volume(surf, V0)
+        return surf
+
+    def cond(st):
+        return (st.stop == STOP["running"]) & (st.t < t_target)
+
+    # Explicit Euler is stable only for dt * lambda < 2, lambda the fastest relaxation
+    # rate: the area mode (2K / eta_b, from t_s^s = 2K u + 2 eta_b v_n and Du/Dt = 2 v_n
+    # on a sphere) plus bending (2 kappa / eta_cb). The step-doubling error does not see
+    # an instability until it has grown (roundoff grows x|1 - dt lambda| per step), so dt
+    # is capped at 1 / lambda.
+    lam = 2 * sv[IDX["K"]] / sv[IDX["eta_b"]] + 2 * KAPPA / sv[IDX["eta_cb"]]
+    dt_cap = jnp.minimum(opts.dt_max, 1.0 / lam)
+
+    def body(st):
+        surf, t = st.surf, st.t
+        dt = jnp.minimum(jnp.minimum(st.dt, dt_cap), t_target - t)
+        v0 = vel(surf, t)
+        amp0 = ramp(t, opts.mu_t, opts.sigma_t)
+        full = euler_update(surf, v0, kind, sv, amp0, dt)
+        half = euler_update(surf, v0, kind, sv, amp0, 0.5 * dt)
+        vh = solve_velocity(half, kind, sv, ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t))
+        two = euler_update(half, vh, kind, sv, ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t),
+                           0.5 * dt)
+        err = step_error(full, two)
+        ok = err <= opts.tol_t
+        fac = 0.9 * jnp.sqrt(opts.tol_t / jnp.maximum(err, 1e-300))
+        dt_new = jnp.where(ok, dt * jnp.clip(fac, 0.3, 2.0), dt * jnp.clip(fac, 0.1, 0.7))
+        # a step shortened to land on t_target does not shrink the next one
+        dt_new = jnp.where(ok & (dt < st.dt), jnp.maximum(dt_new, st.dt), dt_new)
+        dt_new = jnp.minimum(dt_new, dt_cap)
+        if opts.extrapolate:
+            nxt = Surface(s=2 * two.s - full.s, y=2 * two.y - full.y)
+        else:
+            nxt = two
+        nxt = post(nxt)
+        surf_n = jax.tree.map(lambda a, b: jnp.where(ok, a, b), nxt, surf)
+        t_n = jnp.where(ok, t + dt, t)
+        # the stop events, on the accepted state
+        x, z, psi = surf_n.y[:, SF["x"]], surf_n.y[:, SF["z"]], surf_n.y[:, SF["psi"]]
+        max_vn = jnp.max(jnp.abs(v0.y[:, VF["vn"]]))
+        finite = jnp.all(jnp.isfinite(surf_n.y)) & jnp.all(jnp.isfinite(surf_n.s))
+        stop = jnp.where(finite, STOP["running"], STOP["failed"])
+        stop = jnp.where(dt_new < opts.dt_min, STOP["failed"], stop)
+        ramp_done = t > opts.mu_t + 10 * opts.sigma_t
+        if "relaxed" in opts.stops:
+            stop = jnp.where((stop == 0) & ok & ramp_done & (max_vn < opts.relax_tol),
+                             STOP["relaxed"], stop)
+        if "neck" in opts.stops:
+            neck = neck_radius_of(surf_n.s, x, psi)
+            stop = jnp.where((stop == 0) & (neck < opts.neck_threshold), STOP["neck"], stop)
+        if "self_contact" in opts.stops:
+            inter = self_intersects_of(x, z, z[-1] - z[0])
+            stop = jnp.where((stop == 0) & inter, STOP["self_contact"], stop)
+        steps = st.steps + ok.astype(st.steps.dtype)
+        stop = jnp.where((stop == 0) & (steps >= opts.max_steps), STOP["max_steps"], stop)
+        return StepState(surf=surf_n, t=t_n, dt=dt_new, steps=steps,
+                         rejected=st.rejected + (~ok).astype(st.rejected.dtype), stop=stop,
+                         max_vn=max_vn)
+
+    return jax.lax.while_loop(cond, body, state)

@@ -1,0 +1,213 @@
+"""Dynamics: the velocity BVP (against analytic solutions and scipy solve_bvp), the time
+update, `evolve` (relaxation, conservation, stop reasons, batching, bad input)."""
+
+import math
+import os
+import sys
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import epishell_jax as es
+from epishell_jax import _velocity as V
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _velocity_reference import solve_reference, analytic_surface  # noqa: E402
+
+ISO = dict(la=0.3, zeta0=0.5, dzeta=2.0, zeta_c0=0.0, dzeta_c=5.0, width=0.02, K=1000.0,
+           eta_b=1.0, eta_cb=1e-2, eta_V=1e-4)
+
+
+def _iso_scene(volume):
+    p = ISO
+    return es.Scene(la=p["la"], zeta0=p["zeta0"], zeta=p["dzeta"], zeta_c=p["dzeta_c"],
+                    width=p["width"], profile="sigmoid", volume=volume)
+
+
+@pytest.fixture(scope="module")
+def surface65():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return analytic_surface(65)
+
+
+def _solve(surf, scene, method="structured"):
+    f = jax.jit(lambda su, sv: V.solve_velocity(su, scene.kind, sv, 1.0, method))
+    return f(surf, scene.values())
+
+
+# --------------------------------------------------------------------------------------
+# velocity BVP
+
+
+@pytest.mark.parametrize("volume", ["free", "fixed"])
+def test_sphere_without_activity_has_zero_velocity(volume):
+    surf = V.sphere_surface(jnp.linspace(0.0, math.pi, 33))
+    v = _solve(surf, es.Scene(volume=volume))
+    # m_s^s = 2 kappa C = 4 on the unit sphere; everything else vanishes
+    y = np.asarray(v.y)
+    assert np.max(np.abs(np.delete(y, V.VF["mss"], axis=1))) < 1e-12
+    assert np.max(np.abs(y[:, V.VF["mss"]] - 4.0)) < 1e-12
+    assert abs(float(v.P)) < 1e-12 and abs(float(v.fc)) < 1e-12
+
+
+@pytest.mark.parametrize("volume", ["free", "fixed"])
+def test_homogeneous_tension_gives_uniform_radial_velocity(volume):
+    # unit sphere, uniform zeta: t_s^s = zeta + 2 eta_b v_n and 2 t_s^s = P. Free volume:
+    # P = -eta_V 4 pi v_n, so v_n = -zeta / (2 eta_b + 2 pi eta_V); fixed: v_n = 0, P = 2 zeta
+    zeta = 3.0
+    scene = es.Scene(zeta=zeta, volume=volume)
+    v = _solve(V.sphere_surface(jnp.linspace(0.0, math.pi, 33)), scene)
+    vn = np.asarray(v.y[:, V.VF["vn"]])
+    if volume == "free":
+        a = -zeta / (2.0 + 2.0 * math.pi * 1e-4)
+        P = 2 * (zeta + 2 * a)
+    else:
+        a, P = 0.0, 2 * zeta
+    assert np.max(np.abs(vn - a)) < 1e-9  # roundoff of the structured elimination
+    assert np.max(np.abs(np.asarray(v.y[:, V.VF["vs"]]))) < 1e-9
+    assert abs(float(v.P) - P) < 1e-9 * max(1.0, abs(P))
+    # dV/dt = 2 pi int x v_n: quadrature on the 33-node spline of x, O(h^4) ~ 1e-7
+    assert abs(float(v.dVdt) - 4 * math.pi * a) < 1e-6 * max(1.0, abs(4 * math.pi * a))
+
+
+@pytest.mark.parametrize("volume", ["fixed", "free"])
+def test_velocity_matches_scipy_solve_bvp(surface65, volume):
+    """The same linear BVP (same spline surface) by scipy solve_bvp with the paper's pole
+    limits; scipy is run to tol 1e-5 (its residual control stalls at the north pole at
+    tighter tolerances and it hits max_nodes; its solution is still accurate)."""
+    s, Y = surface65
+    scene = _iso_scene(volume)
+    v = _solve(V.Surface(jnp.asarray(s), jnp.asarray(Y)), scene)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref, zc = solve_reference(s, Y, ISO, volume == "fixed", tol=1e-5, max_nodes=20000)
+    yr = ref.sol(s)[:6].T
+    y = np.asarray(v.y)
+    err = np.abs(y - yr) / np.abs(yr).max(axis=0)
+    # all components at all nodes, except d_s v^s at the two pole nodes where scipy's
+    # unconverged mesh leaves an error ~1e-5 (the collocation converges there, below)
+    err[[0, -1], V.VF["dvs"]] = 0.0
+    assert err.max() < 1e-6, err.max(axis=0)
+    assert abs(float(v.P) - ref.p[0]) < 1e-6 * abs(ref.p[0])
+    # f^c ~ -4e-5 here measures the force imbalance of the spline surface itself (zero on
+    # an exact surface); both solvers agree on it to 1e-6 of the tension scale
+    assert abs(float(v.fc) - ref.p[1]) < 1e-6 * np.abs(yr[:, V.VF["tns"]]).max()
+    assert abs(float(v.zc) - zc) < 1e-12
+
+
+def test_structured_solve_equals_dense(surface65):
+    s, Y = surface65
+    surf = V.Surface(jnp.asarray(s), jnp.asarray(Y))
+    scene = _iso_scene("fixed")
+    a, b = _solve(surf, scene, "structured"), _solve(surf, scene, "dense")
+    scale = np.abs(np.asarray(b.y)).max(axis=0)
+    assert np.max(np.abs(np.asarray(a.y) - np.asarray(b.y)) / scale) < 1e-9
+    assert abs(float(a.P) - float(b.P)) < 1e-9 * abs(float(b.P))
+
+
+def test_velocity_converges_at_fourth_order():
+    """Self-convergence on the analytic test surface: the error is spline-limited,
+    O(h^4) (collocation alone is O(h^6) at the nodes)."""
+    scene = _iso_scene("fixed")
+    ns = (33, 65, 129, 257)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sols = {}
+        for n in ns + (513,):
+            s, Y = analytic_surface(n)
+            sols[n] = np.asarray(_solve(V.Surface(jnp.asarray(s), jnp.asarray(Y)), scene).y)
+    fine = sols[513]
+    errs = [np.max(np.abs(sols[n] - fine[:: (512 // (n - 1))])) / np.max(np.abs(fine))
+            for n in ns]
+    order = -np.polyfit(np.log(np.array(ns) - 1.0), np.log(errs), 1)[0]
+    assert 3.6 < order < 4.6, (errs, order)
+    assert errs[-1] < 1e-8
+
+
+# --------------------------------------------------------------------------------------
+# evolve
+
+
+@pytest.fixture(scope="module")
+def tension_run():
+    return es.evolve(es.Scene(zeta=50.0), t_end=0.2, save_every=0.02, nodes=33, tol_t=1e-4)
+
+
+def test_homogeneous_tension_relaxes_to_the_predicted_radius(tension_run):
+    # App. "Isotropic active tension", free volume, la = L0: u = -zeta / (2K) and
+    # R = R0 sqrt(1 + u)
+    tr = tension_run
+    assert tr.stop_reason == "relaxed"
+    R_pred = math.sqrt(1.0 - 50.0 / 2000.0)
+    z = tr.fields["z"][-1]
+    R = 0.5 * (z[-1] - z[0])
+    assert abs(R - R_pred) < 2e-6
+    assert abs(tr.observables["equator_radius"][-1] - R_pred) < 2e-6
+    assert np.max(np.abs(tr.fields["u"][-1] + 50.0 / 2000.0)) < 1e-6
+    # a sphere: x = R sin(s / R)
+    s = tr.s[-1]
+    assert np.max(np.abs(tr.fields["x"][-1] - R * np.sin(s / R))) < 1e-5
+    # with eta_V, P -> 0 at relaxation
+    assert abs(tr.observables["P"][-1]) < 1e-7
+
+
+def test_sphere_without_activity_stays_a_sphere():
+    tr = es.evolve(es.Scene(), t_end=0.1, save_every=0.05, nodes=33)
+    assert tr.stop_reason == "relaxed"
+    assert np.max(np.abs(tr.fields["x"][-1] - np.sin(tr.s[-1]))) < 1e-12
+    assert np.max(np.abs(tr.observables["max_vn"])) < 1e-12
+
+
+def test_bad_input_raises_before_compiling():
+    with pytest.raises(ValueError, match="t_end"):
+        es.evolve(es.Scene(), t_end=-1.0)
+    with pytest.raises(ValueError, match="tol_t"):
+        es.evolve(es.Scene(), t_end=1.0, tol_t=0.0)
+    with pytest.raises(ValueError, match="stop"):
+        es.evolve(es.Scene(), t_end=1.0, stop=("bogus",))
+    with pytest.raises(ValueError, match="profile"):
+        es.evolve(es.Scene(la=0.3, zeta_c=1.0), t_end=1.0)
+    with pytest.raises(ValueError, match="nematic"):
+        es.evolve(es.Scene(zeta_n=1.0), t_end=1.0)
+    with pytest.raises(ValueError, match="nodes"):
+        es.evolve(es.Scene(), t_end=1.0, nodes=3)
+    with pytest.raises(ValueError, match="eta_cb"):
+        es.evolve(es.Scene(eta_cb=0.0), t_end=1.0)
+
+
+@pytest.fixture(scope="module")
+def bending_run():
+    scene = es.Scene(la=0.3, zeta_c=10.0, profile="sigmoid", volume="fixed")
+    return es.evolve(scene, t_end=0.05, save_every=0.025, nodes=33, tol_t=1e-4)
+
+
+def test_fixed_volume_and_centroid_are_held(bending_run):
+    tr = bending_run
+    assert tr.stop_reason == "t_end"
+    V0 = 4 * math.pi / 3
+    vol = tr.observables["volume"]
+    assert np.max(np.abs(vol - V0)) / V0 < 1e-8
+    # the shape did change
+    assert np.max(np.abs(tr.fields["C"][-1] - 2.0)) > 1.0
+    # the centroid: dz_c/dt = 0 holds for the velocity, the Euler secant step moves it
+    # at O(dt^2) per step
+    zc = tr.observables["zc"]
+    assert np.max(np.abs(zc - zc[0])) < 1e-4
+    assert np.max(np.abs(tr.observables["dVdt"])) < 1e-9
+
+
+def test_batched_lane_equals_single(tension_run):
+    batch = es.stack_scenes([es.Scene(zeta=50.0), es.Scene(zeta=20.0)])
+    tb = es.evolve(batch, t_end=0.2, save_every=0.02, nodes=33, tol_t=1e-4)
+    assert tb.stop_reason == ["relaxed", "relaxed"]
+    lane = tb[0]
+    n = tension_run.t.shape[0]
+    assert np.max(np.abs(lane.fields["x"][:n] - tension_run.fields["x"])) < 1e-12
+    assert int(lane.steps) == int(tension_run.steps)
+    # the other lane relaxes to its own radius
+    z = tb[1].fields["z"][-1]
+    assert abs(0.5 * (z[-1] - z[0]) - math.sqrt(1 - 20.0 / 2000.0)) < 2e-6
