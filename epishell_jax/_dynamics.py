@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._equations import IDX, L0, V0, profile_shape
+from ._equations import IDX, L0, profile_shape
 from ._observables import neck_radius_of
 from ._scene import Kind, Scene
 from ._stepping import STOP, STOP_REASONS, StepOptions, StepState, advance, ramp, volume_area
@@ -39,7 +39,8 @@ def initial_nodes(kind: Kind, sv: np.ndarray, n_nodes: int) -> np.ndarray:
 @functools.lru_cache(maxsize=16)
 def _kernels(kind: Kind, opts: StepOptions, batched: bool):
     def adv(state, t_target, sv):
-        return advance(state, t_target, kind, sv, V0, opts)
+        # the conserved volume is the discrete volume of the initial sphere
+        return advance(state, t_target, kind, sv, state.V0, opts)
 
     def observe(surf, t, sv):
         v = solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t))
@@ -133,6 +134,7 @@ def evolve(
     sigma_t: float = 0.002,
     max_steps: int = 200000,
     project_volume: bool = True,
+    curvature: str = "geometric",
     extrapolate: bool = False,
     progress: bool = False,
 ) -> Trajectory:
@@ -153,6 +155,9 @@ def evolve(
     - `mu_t`, `sigma_t`: the time ramp of the activities (eq:profile_smooth_zetac).
     - `project_volume`: for fixed volume, restore V = V0 after each step (the Euler
       secant step changes V at O(dt^2)).
+    - `curvature`: "geometric" (default: C_k^k, d_s C_k^k, C_phi^phi re-derived from
+      psi after each step, see `_stepping.curvature_from_shape`) or "carried" (the
+      paper's separate updates of C_k^k and d_s C_k^k).
     - `extrapolate`: Richardson-extrapolate the two half steps (second order).
     - `progress`: show a tqdm progress bar over the saved states.
 
@@ -173,6 +178,8 @@ def evolve(
     _check_positive("sigma_t", sigma_t)
     if not isinstance(nodes, int) or nodes < 9:
         raise ValueError(f"nodes must be an integer >= 9, got {nodes!r}")
+    if curvature not in ("geometric", "carried"):
+        raise ValueError(f"curvature must be 'geometric' or 'carried', got {curvature!r}")
     if isinstance(stop, str):
         stop = (stop,)
     bad = [s for s in stop if s not in ("relaxed", "neck", "self_contact")]
@@ -193,14 +200,16 @@ def evolve(
     opts = StepOptions(tol_t=float(tol_t), mu_t=float(mu_t), sigma_t=float(sigma_t),
                        relax_tol=float(relax_tol), neck_threshold=float(neck_threshold),
                        stops=tuple(stop), dt_max=float(dt_max), max_steps=int(max_steps),
-                       project_volume=bool(project_volume), extrapolate=bool(extrapolate))
+                       project_volume=bool(project_volume), curvature=curvature,
+                       extrapolate=bool(extrapolate))
     adv, observe = _kernels(kind, opts, batch is not None)
 
     def init(svb):
         surf = sphere_surface(jnp.asarray(initial_nodes(kind, svb, nodes)))
         return StepState(surf=surf, t=jnp.zeros(()), dt=jnp.asarray(float(dt0)),
                          steps=jnp.zeros((), jnp.int64), rejected=jnp.zeros((), jnp.int64),
-                         stop=jnp.zeros((), jnp.int64), max_vn=jnp.asarray(jnp.inf))
+                         stop=jnp.zeros((), jnp.int64), max_vn=jnp.asarray(jnp.inf),
+                         V0=volume_area(surf)[0])
 
     if batch is None:
         state = init(sv)

@@ -11,6 +11,7 @@ which are exactly such a projected grid.
 from __future__ import annotations
 
 import equinox as eqx
+import interpax
 import jax
 import jax.numpy as jnp
 
@@ -98,6 +99,32 @@ def euler_update(surf: Surface, vel: Velocity, kind: Kind, sv, amp, dt) -> Surfa
     return Surface(s=s, y=y)
 
 
+def curvature_from_shape(surf: Surface) -> Surface:
+    """Reset C_k^k, d_s C_k^k and C_phi^phi from the meridian angle: C_s^s = d_s psi,
+    C_phi^phi = sin psi / x (C_s^s at the poles), d_s C from the spline of C.
+
+    The paper carries C_k^k and its derivative by their own updates. Those drift away
+    from d_s psi + sin psi / x at O(dt h^p) per step and nothing pulls them back: a run
+    then creeps on with max |v_n| ~ 1e-3 instead of relaxing (measured, zeta_c = 10,
+    la = 0.3, 65 nodes). Re-deriving them from psi after each step keeps the velocity
+    problem on a consistent geometry, whose fixed points are exactly the steady shapes.
+    """
+    s, y = surf.s, surf.y
+    with jax.numpy_dtype_promotion("standard"):
+        sp_psi = interpax.CubicSpline(s, y[:, SF["psi"]], check=False)
+        Css = sp_psi(s, nu=1)
+    n = y.shape[0]
+    pole = jnp.zeros(n, bool).at[0].set(True).at[-1].set(True)
+    x = jnp.where(pole, 1.0, y[:, SF["x"]])
+    Cp = jnp.where(pole, Css, jnp.sin(y[:, SF["psi"]]) / x)
+    C = Css + Cp
+    with jax.numpy_dtype_promotion("standard"):
+        dC = interpax.CubicSpline(s, C, check=False)(s, nu=1)
+    dC = jnp.where(pole, 0.0, dC)
+    y = y.at[:, SF["C"]].set(C).at[:, SF["Cp"]].set(Cp).at[:, SF["dC"]].set(dC)
+    return Surface(s=s, y=y)
+
+
 def volume_area(surf: Surface):
     """Enclosed volume pi int x^2 sin psi ds and area 2 pi int x ds (Gauss quadrature of
     the splines, 3 points per interval)."""
@@ -166,6 +193,7 @@ class StepOptions(eqx.Module):
     dt_max: float = eqx.field(static=True, default=0.05)
     max_steps: int = eqx.field(static=True, default=200000)
     project_volume: bool = eqx.field(static=True, default=True)
+    curvature: str = eqx.field(static=True, default="geometric")
     extrapolate: bool = eqx.field(static=True, default=False)
 
 
@@ -177,6 +205,7 @@ class StepState(eqx.Module):
     rejected: jax.Array
     stop: jax.Array
     max_vn: jax.Array
+    V0: jax.Array
 
 
 def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -> StepState:
@@ -187,7 +216,9 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -
 
     def post(surf):
         if kind.fixed_volume and opts.project_volume:
-            return project_volume(surf, V0)
+            surf = project_volume(surf, V0)
+        if opts.curvature == "geometric":
+            surf = curvature_from_shape(surf)
         return surf
 
     def cond(st):
@@ -245,6 +276,6 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -
         stop = jnp.where((stop == 0) & (steps >= opts.max_steps), STOP["max_steps"], stop)
         return StepState(surf=surf_n, t=t_n, dt=dt_new, steps=steps,
                          rejected=st.rejected + (~ok).astype(st.rejected.dtype), stop=stop,
-                         max_vn=max_vn)
+                         max_vn=max_vn, V0=st.V0)
 
     return jax.lax.while_loop(cond, body, state)

@@ -15,7 +15,7 @@ import epishell_jax as es
 from epishell_jax import _velocity as V
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _velocity_reference import solve_reference, analytic_surface  # noqa: E402
+from _velocity_reference import analytic_surface, solve_reference  # noqa: E402
 
 ISO = dict(la=0.3, zeta0=0.5, dzeta=2.0, zeta_c0=0.0, dzeta_c=5.0, width=0.02, K=1000.0,
            eta_b=1.0, eta_cb=1e-2, eta_V=1e-4)
@@ -188,9 +188,11 @@ def bending_run():
 def test_fixed_volume_and_centroid_are_held(bending_run):
     tr = bending_run
     assert tr.stop_reason == "t_end"
-    V0 = 4 * math.pi / 3
+    # the conserved volume is that of the discrete initial sphere (4 pi / 3 to ~1e-6 on
+    # 33 nodes)
     vol = tr.observables["volume"]
-    assert np.max(np.abs(vol - V0)) / V0 < 1e-8
+    assert abs(vol[0] - 4 * math.pi / 3) < 1e-5
+    assert np.max(np.abs(vol - vol[0])) / vol[0] < 1e-8
     # the shape did change
     assert np.max(np.abs(tr.fields["C"][-1] - 2.0)) > 1.0
     # the centroid: dz_c/dt = 0 holds for the velocity, the Euler secant step moves it
