@@ -213,3 +213,28 @@ def test_batched_lane_equals_single(tension_run):
     # the other lane relaxes to its own radius
     z = tb[1].fields["z"][-1]
     assert abs(0.5 * (z[-1] - z[0]) - math.sqrt(1 - 20.0 / 2000.0)) < 2e-6
+
+
+def test_evolve_cli_netcdf_and_snapshots(tmp_path):
+    import json
+
+    import xarray as xr
+    from typer.testing import CliRunner
+
+    from epishell_jax.cli import app
+
+    out, png = tmp_path / "t.nc", tmp_path / "t.png"
+    res = CliRunner().invoke(app, ["evolve", "--la", "1", "--zeta", "50", "--t-end", "0.2",
+                                   "--save-every", "0.02", "--nodes", "33", "--json",
+                                   "--out", str(out), "--plot", str(png)])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output.strip().splitlines()[-1])
+    assert summary["stop_reason"] == "relaxed"
+    assert abs(summary["equator_radius"] - math.sqrt(1 - 50 / 2000)) < 2e-6
+    ds = xr.open_dataset(out)
+    assert ds["x"].dims == ("time", "node") and ds["x"].shape[1] == 33
+    assert ds.attrs["stop_reason"] == "relaxed"
+    assert png.stat().st_size > 1000
+    res = CliRunner().invoke(app, ["evolve", "--la", "0.3", "--zeta-c", "1", "--profile",
+                                   "step"])
+    assert res.exit_code == 2 and "profile" in res.output
