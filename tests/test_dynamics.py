@@ -34,6 +34,13 @@ def surface65():
         return analytic_surface(65)
 
 
+@pytest.fixture(scope="module")
+def surface129():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return analytic_surface(129)
+
+
 def _solve(surf, scene, method="structured"):
     f = jax.jit(lambda su, sv: V.solve_velocity(su, scene.kind, sv, 1.0, method))
     return f(surf, scene.values())
@@ -75,27 +82,24 @@ def test_homogeneous_tension_gives_uniform_radial_velocity(volume):
 
 
 @pytest.mark.parametrize("volume", ["fixed", "free"])
-def test_velocity_matches_scipy_solve_bvp(surface65, volume):
+def test_velocity_matches_scipy_solve_bvp(surface129, volume):
     """The same linear BVP (same spline surface) by scipy solve_bvp with the paper's pole
-    limits; scipy is run to tol 1e-5 (its residual control stalls at the north pole at
-    tighter tolerances and it hits max_nodes; its solution is still accurate)."""
-    s, Y = surface65
+    limits, to tol 1e-6 (scipy's residual control stalls near the north pole and stops at
+    max_nodes; its solution is accurate nonetheless, as the agreement shows)."""
+    s, Y = surface129
     scene = _iso_scene(volume)
     v = _solve(V.Surface(jnp.asarray(s), jnp.asarray(Y)), scene)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ref, zc = solve_reference(s, Y, ISO, volume == "fixed", tol=1e-5, max_nodes=20000)
+        ref, zc = solve_reference(s, Y, ISO, volume == "fixed", tol=1e-6, max_nodes=20000)
     yr = ref.sol(s)[:6].T
     y = np.asarray(v.y)
     err = np.abs(y - yr) / np.abs(yr).max(axis=0)
-    # all components at all nodes, except d_s v^s at the two pole nodes where scipy's
-    # unconverged mesh leaves an error ~1e-5 (the collocation converges there, below)
-    err[[0, -1], V.VF["dvs"]] = 0.0
-    assert err.max() < 1e-6, err.max(axis=0)
+    assert err.max() < 1e-6, err.max(axis=0)  # measured 1.6e-7 (d_s v^s), others < 4e-9
     assert abs(float(v.P) - ref.p[0]) < 1e-6 * abs(ref.p[0])
     # f^c ~ -4e-5 here measures the force imbalance of the spline surface itself (zero on
-    # an exact surface); both solvers agree on it to 1e-6 of the tension scale
-    assert abs(float(v.fc) - ref.p[1]) < 1e-6 * np.abs(yr[:, V.VF["tns"]]).max()
+    # an exact surface); both solvers agree on it (measured 7e-10)
+    assert abs(float(v.fc) - ref.p[1]) < 1e-8
     assert abs(float(v.zc) - zc) < 1e-12
 
 
@@ -238,3 +242,32 @@ def test_evolve_cli_netcdf_and_snapshots(tmp_path):
     res = CliRunner().invoke(app, ["evolve", "--la", "0.3", "--zeta-c", "1", "--profile",
                                    "step"])
     assert res.exit_code == 2 and "profile" in res.output
+
+
+@pytest.mark.slow
+def test_bending_run_approaches_the_steady_state():
+    """la = 0.3, zeta_c = 10 (sigmoid), fixed volume, 65 nodes, to t = 6 (~80 s).
+
+    Measured: Delta_shape = 3.9e-3 against `solve_steady` (south poles aligned; the same
+    at tol_t = 1e-3 and 1e-4, so the error is spatial), f^c / P = 3.2e-4, P within 1% of
+    the steady value. max |v_n| stalls near 7e-4 instead of falling below 1e-4 (see
+    benchmarks/README.md): this test pins what the scheme achieves today, not the issue's
+    target (Delta_shape < 1e-3 at relaxation)."""
+    from scipy.interpolate import CubicSpline
+
+    scene = es.Scene(la=0.3, zeta_c=10.0, profile="sigmoid", volume="fixed")
+    tr = es.evolve(scene, t_end=6.0, save_every=0.5, nodes=65, tol_t=1e-3)
+    st = es.solve_steady(scene, rtol=1e-8)
+    pr = st.sample(4000)
+    f = tr.final()
+    sg = np.linspace(0.0, 1.0, 1000)
+    L = f["s"][-1]
+    xd = CubicSpline(f["s"] / L, f["x"])(sg)
+    zd = CubicSpline(f["s"] / L, f["z"] - f["z"][0])(sg)
+    xs = CubicSpline(pr["s"] / pr["s"][-1], pr["x"])(sg)
+    zs = CubicSpline(pr["s"] / pr["s"][-1], pr["z"])(sg)
+    delta = np.mean(np.hypot(xd - xs, zd - zs))
+    assert delta < 5e-3
+    P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
+    assert abs(P - float(st.P)) < 0.02 * float(st.P)
+    assert abs(fc / P) < 1e-3
