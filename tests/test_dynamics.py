@@ -244,20 +244,11 @@ def test_evolve_cli_netcdf_and_snapshots(tmp_path):
     assert res.exit_code == 2 and "profile" in res.output
 
 
-@pytest.mark.slow
-def test_bending_run_approaches_the_steady_state():
-    """la = 0.3, zeta_c = 10 (sigmoid), fixed volume, 65 nodes, to t = 6 (~80 s).
-
-    Measured: Delta_shape = 3.9e-3 against `solve_steady` (south poles aligned; the same
-    at tol_t = 1e-3 and 1e-4, so the error is spatial), f^c / P = 3.2e-4, P within 1% of
-    the steady value. max |v_n| stalls near 7e-4 instead of falling below 1e-4 (see
-    benchmarks/README.md): this test pins what the scheme achieves today, not the issue's
-    target (Delta_shape < 1e-3 at relaxation)."""
+def _delta_shape(tr, st):
+    """Delta_shape of App. "Numerical convergence to steady state" on 1000 points of
+    s / L, with both south poles at z = 0."""
     from scipy.interpolate import CubicSpline
 
-    scene = es.Scene(la=0.3, zeta_c=10.0, profile="sigmoid", volume="fixed")
-    tr = es.evolve(scene, t_end=6.0, save_every=0.5, nodes=65, tol_t=1e-3)
-    st = es.solve_steady(scene, rtol=1e-8)
     pr = st.sample(4000)
     f = tr.final()
     sg = np.linspace(0.0, 1.0, 1000)
@@ -266,8 +257,25 @@ def test_bending_run_approaches_the_steady_state():
     zd = CubicSpline(f["s"] / L, f["z"] - f["z"][0])(sg)
     xs = CubicSpline(pr["s"] / pr["s"][-1], pr["x"])(sg)
     zs = CubicSpline(pr["s"] / pr["s"][-1], pr["z"])(sg)
-    delta = np.mean(np.hypot(xd - xs, zd - zs))
-    assert delta < 5e-3
+    return float(np.mean(np.hypot(xd - xs, zd - zs)))
+
+
+@pytest.mark.slow
+def test_bending_run_relaxes_to_the_steady_state():
+    """la = 0.3, zeta_c = 10 (sigmoid), fixed volume, 129 nodes, tol_t = 1e-4 (~2 min).
+
+    Measured: relaxed (max |v_n| < 1e-4) at t = 0.137, Delta_shape = 5.9e-6 against
+    `solve_steady`, |P - P_steady| / P = 9e-5, f^c / P = -1.8e-6. (On 65 nodes the
+    sigmoid transition is under-resolved and the run stalls at max |v_n| ~ 7e-4 with
+    Delta_shape ~ 4e-3.) The paper's case zeta_c = 80.73 is not run here: solve_steady
+    does not reach that folded shape from the sphere without continuation."""
+    scene = es.Scene(la=0.3, zeta_c=10.0, profile="sigmoid", volume="fixed")
+    tr = es.evolve(scene, t_end=2.0, save_every=0.05, nodes=129, tol_t=1e-4)
+    assert tr.stop_reason == "relaxed"
+    st = es.solve_steady(scene, rtol=1e-8)
+    assert _delta_shape(tr, st) < 1e-4
     P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
-    assert abs(P - float(st.P)) < 0.02 * float(st.P)
-    assert abs(fc / P) < 1e-3
+    assert abs(P - float(st.P)) < 1e-3 * float(st.P)
+    assert abs(fc / P) < 1e-4
+    vol = tr.observables["volume"]
+    assert np.max(np.abs(vol - vol[0])) / vol[0] < 1e-8
