@@ -45,6 +45,10 @@ def plot_snapshots(tr, path: str | None = None, n_panels: int = 5, arrows: bool 
     idx = np.unique(np.linspace(0, tr.t.shape[0] - 1, n_panels).round().astype(int))
     fig, axes = plt.subplots(1, len(idx), figsize=(2.4 * len(idx), 3.0), squeeze=False)
     la = float(tr.scene.la) * np.pi
+    # one arrow scale for all panels, so that arrow lengths compare across times
+    vmax = max(float(np.max(np.hypot(tr.velocity["vn"][k], tr.velocity["vs"][k])))
+               for k in idx)
+    scale = 8.0 * max(vmax, 1e-300)
     for ax, k in zip(axes[0], idx, strict=True):
         x, z, s0 = tr.fields["x"][k], tr.fields["z"][k], tr.fields["s0"][k]
         z = z - z[0]
@@ -58,7 +62,8 @@ def plot_snapshots(tr, path: str | None = None, n_panels: int = 5, arrows: bool 
             ux = vn * np.sin(psi) + vs * np.cos(psi)
             uz = vs * np.sin(psi) - vn * np.cos(psi)
             step = max(1, len(x) // 16)
-            ax.quiver(x[::step], z[::step], ux[::step], uz[::step], color="0.3", width=0.006)
+            ax.quiver(x[::step], z[::step], ux[::step], uz[::step], color="0.3", width=0.006,
+                      scale=scale, scale_units="width")
         ax.set_aspect("equal")
         ax.set_title(f"t = {tr.t[k]:.3g}", fontsize=9)
         ax.axis("off")
