@@ -14,10 +14,9 @@ of the same compiled, vmapped kernel, so a whole shape diagram is one batched co
 the step-size control, events and refinement of events are done per lane between calls
 (plain numpy on a few numbers per lane).
 
-The W-norm weighs the control parameter, the global parameters (L, L1, P, ...) and the
-pole values with 1 and the interior node states with 1 / (segments - 2), so that the
-arclength measures changes of the branch, not the number of nodes (the paper uses only
-a subset of the parameters, App. "Construction of solution branches").
+The W-norm weighs the control parameter with 1 and every shooting unknown with 1/N, so
+the arclength measures changes of the branch, not the number of nodes (the paper uses
+only a subset of the parameters, App. "Construction of solution branches").
 """
 
 from __future__ import annotations
@@ -38,10 +37,12 @@ from ._steady import observe
 
 
 def weights(prob: ShootingProblem) -> np.ndarray:
-    """The diagonal weights W of the arclength norm, for u = (z, p)."""
-    head = prob.p + prob.n_pole
-    w = np.full(prob.size + 1, 1.0 / max(prob.segments - 2, 1))
-    w[:head] = 1.0
+    """The diagonal weights W of the arclength norm, for u = (z, p): 1 for the control
+    parameter, 1/N for each of the N shooting unknowns, so that |du|_W^2 = dp^2 +
+    mean(dz^2) (as BifurcationKit's default). Where the branch is a graph over the
+    parameter the arclength is ~ the parameter step; at a fold it is the RMS change of
+    the unknowns."""
+    w = np.full(prob.size + 1, 1.0 / prob.size)
     w[-1] = 1.0
     return w
 

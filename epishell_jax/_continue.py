@@ -87,8 +87,9 @@ def continue_branch(
     - `param`: an activity field (`zeta`, `zeta_c`, `zeta_n`, `zeta_cn` or a background),
       or `K`, `lc`.
     - `to`: the end value of `param`.
-    - `ds`, `ds_min`, `ds_max`: initial, smallest and largest step, in the arclength of
-      (param, global unknowns, pole values, node states / (segments - 2)).
+    - `ds`, `ds_min`, `ds_max`: initial, smallest and largest step, in the arclength
+      |du|^2 = dparam^2 + mean(dz^2) over the N shooting unknowns z (so ~ the parameter
+      step while the branch is a graph over it).
     - `max_steps`: most accepted steps. `neck_stop`: neck radius that ends the branch.
     - `rtol`: error-estimate target of every point (the mesh is refined to meet it).
     - `throw`: raise `SolverError` if not a single point could be computed.

@@ -56,7 +56,7 @@ class Options:
 class Driver:
     """State and loop of a batch of branches (the state is plain numpy, so it pickles)."""
 
-    def __init__(self, scenes, opts: Options, steps: int = 16):
+    def __init__(self, scenes, opts: Options, steps: int = 32):
         self.scenes = list(scenes)
         self.opts = opts
         kind = self.scenes[0].kind
