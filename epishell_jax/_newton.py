@@ -7,11 +7,13 @@ out of the domain of the equations (x < 0). We use Deuflhard's natural monotonic
 a step of length lam is accepted if the simplified Newton correction J^-1 F(y - lam dy)
 is smaller than (1 - lam/4) |dy|, otherwise lam is halved. Being an
 `optimistix.AbstractRootFinder`, it runs inside `optimistix.root_find` and so gets its
-result codes, `max_steps`, `throw` and the implicit-function-theorem adjoint.
+result codes and `max_steps`; derivatives of the root come from the implicit function
+theorem with the structured Jacobian (`newton_solve`).
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -107,9 +109,38 @@ class DampedNewton(optx.AbstractRootFinder):
 
 def newton_solve(residual: Callable, linearise: Callable, y0, args, *, rtol: float,
                  atol: float, max_steps: int) -> Any:
-    """Run `DampedNewton` through `optimistix.root_find` (implicit adjoint, throw=False)."""
+    """Run `DampedNewton` through `optimistix.root_find` (throw=False) and attach the
+    implicit-function-theorem derivative of the root.
+
+    The derivative is dy = -J^-1 (dF/dargs . dargs) with the *structured* Jacobian J of
+    `linearise` (per-segment flow derivatives), not optimistix's `ImplicitAdjoint`: that
+    one materialises J by forward-mode differentiation of the whole residual (one tangent
+    per unknown through every segment), which made one gradient cost ~5x a warm solve
+    (measured: 0.21 s against 0.043 s, 16 x 128 mesh) and compiled slowly. The rule is a
+    `jax.custom_jvp` that is linear in the tangents, so `jax.jacfwd`, `jax.grad` (JAX
+    transposes the linear solve) and `vmap` all work; the Newton iterations themselves are
+    never differentiated.
+    """
     solver = DampedNewton(rtol=rtol, atol=atol, linearise=linearise)
-    return optx.root_find(
-        residual, solver, y0, args, max_steps=max_steps, throw=False,
-        adjoint=optx.ImplicitAdjoint(),
+    sol = optx.root_find(
+        residual, solver, jax.lax.stop_gradient(y0), jax.lax.stop_gradient(args),
+        max_steps=max_steps, throw=False,
     )
+    value = _implicit_root(residual, linearise, jax.lax.stop_gradient(sol.value), args)
+    return eqx.tree_at(lambda s: s.value, sol, value)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
+def _implicit_root(residual, linearise, root, args):
+    del residual, linearise, args
+    return root
+
+
+@_implicit_root.defjvp
+def _implicit_root_jvp(residual, linearise, primals, tangents):
+    # `root` enters stop-gradiented: its tangent is zero and only `args` carries one.
+    root, args = primals
+    _, t_args = tangents
+    _, J = linearise(root, args)
+    _, dF = jax.jvp(lambda a: residual(root, a), (args,), (t_args,))
+    return root, -jnp.linalg.solve(J, dF)

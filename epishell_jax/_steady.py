@@ -21,7 +21,11 @@ from ._shooting import ShootingProblem
 
 
 @functools.lru_cache(maxsize=64)
-def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batched: bool):
+def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batched: bool,
+            estimate: bool = True):
+    # `estimate=False` (solves under tracing, which refine nothing) leaves out the error
+    # estimate: a linearisation and two integrations less to compile and to run per
+    # derivative evaluation
     prob = ShootingProblem(Layout(kind), M, n)
     lay = prob.layout
 
@@ -32,10 +36,14 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
         sol = newton_solve(res, lin, z0, args, rtol=newton_tol, atol=newton_tol,
                            max_steps=max_steps)
         z = sol.value
-        dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh))
-        zs = jax.lax.stop_gradient(z)
-        err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(zs)))
-        err = jnp.where(jnp.isfinite(err), err, jnp.inf)
+        if estimate:
+            dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh))
+            zs = jax.lax.stop_gradient(z)
+            err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(zs)))
+            err = jnp.where(jnp.isfinite(err), err, jnp.inf)
+        else:
+            local = jnp.full((M, lay.n), jnp.nan)
+            err = jnp.array(jnp.nan)
         area, volume = prob.quadratures(z, sv, mesh)
         s, ys = prob.dense(z, sv, mesh)
         y0, yL = prob.pole_values(z, sv)
@@ -300,7 +308,8 @@ def solve_steady(
     - `throw`: raise `SolverError` on failure (single, untraced solves only).
 
     Under tracing (e.g. `jax.grad`) no refinement happens: pass `guess=` a solution
-    from a concrete solve so that its (adequate) mesh is reused.
+    from a concrete solve so that its (adequate) mesh is reused; `error_estimate` is then
+    NaN (not computed: check the guess's).
 
     **Returns:** a `SteadyState`.
     """
@@ -321,7 +330,11 @@ def solve_steady(
         steps = guess.mesh.steps if guess is not None else 16
     mcfg = MultipleShooting(segments=segments, steps=steps, eps=eps)
     newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
-    density = None if traced else _default_density(kind, sv_np)
+    if traced and guess is None:
+        raise ValueError("solve_steady under tracing needs guess= (a concrete solution)")
+    # under tracing the node density is the guess's (its mesh is reused, so z matches)
+    density = _default_density(kind, sv_np if not traced else
+                               np.asarray(jax.lax.stop_gradient(guess.scene.values())))
     cur_guess = guess
     if guess is None and kind.nematic and not traced and _has_activity(scene):
         # Newton from a crude q falls onto q = 0 or q = -1 or diverges: solve the nematic
@@ -343,7 +356,7 @@ def solve_steady(
                            np.asarray(jax.lax.stop_gradient(cur_guess.scene.values())),
                            cur_guess, batch)
         kern = _kernel(kind, mcfg.segments, mcfg.steps, newton_tol, max_newton_steps,
-                       batch is not None)
+                       batch is not None, not traced)
         mesh_d = {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half),
                   "pole_grids": jnp.asarray(mesh.pole_grids)}
         out = kern(jnp.asarray(z0), sv, mesh_d)
