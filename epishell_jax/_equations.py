@@ -72,6 +72,15 @@ def _sigmoid(x, mu, sigma):
     return f, df
 
 
+def sigmoids_shape(s0, c):
+    """Free-form profile chi(s0) = sum_k c_k f(s0, mu_k, L0 / 2N), mu_k = (k + 1/2) L0 / N,
+    and d chi / d s0 (the d_s zeta terms of eq:ode_C need it). `c`: (N,)."""
+    N = c.shape[-1]
+    mu = (jnp.arange(N, dtype=jnp.float64) + 0.5) * (L0 / N)
+    f, df = _sigmoid(jnp.asarray(s0)[..., None], mu, 0.5 * L0 / N)
+    return jnp.sum(c * f, axis=-1), jnp.sum(c * df, axis=-1)
+
+
 def profile_shape(kind: Kind, s0, region, sv):
     """Shape chi(s0) of the activity profile and d chi / d s0.
 
@@ -83,6 +92,8 @@ def profile_shape(kind: Kind, s0, region, sv):
         return chi, jnp.zeros_like(s0)
     if kind.profile == "sigmoid":
         return _sigmoid(s0, la * L0, sv[IDX["width"]] * L0)
+    if kind.profile == "sigmoids":
+        return sigmoids_shape(s0, sv[len(NUMERIC_FIELDS):])
     # gaussian: antisymmetric pair centred on the poles, width la (fraction of L0)
     r = s0 / L0
     w2 = la**2

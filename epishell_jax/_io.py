@@ -28,6 +28,8 @@ def scene_to_dict(scene) -> dict:
 
     d = {f: float(np.asarray(getattr(scene, f))) for f in NUMERIC_FIELDS}
     d.update(profile=scene.profile, volume=scene.volume)
+    if scene.coefficients is not None:
+        d["coefficients"] = np.asarray(scene.coefficients, dtype=float).tolist()
     return d
 
 

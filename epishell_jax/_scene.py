@@ -17,7 +17,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-PROFILES = ("step", "sigmoid", "gaussian")
+PROFILES = ("step", "sigmoid", "gaussian", "sigmoids")
+#: admissible number of coefficients of a free-form ("sigmoids") profile
+COEFFICIENT_RANGE = (1, 64)
 VOLUMES = ("free", "fixed")
 
 #: the numeric fields of a Scene, in the order of `Scene.values()`
@@ -55,6 +57,7 @@ class Kind:
     volume: str
     nematic: bool
     split: bool
+    n_coefficients: int = 0  # free-form profile ("sigmoids"): size of the coefficient vector
 
     @property
     def fixed_volume(self) -> bool:
@@ -90,6 +93,12 @@ class Scene(eqx.Module):
     - `profile`: "step" (eq:profile), "sigmoid" (eq:sigmoidal, f(s0, la L0, width L0)) or
       "gaussian" (the authors' antisymmetric pair of Gaussians of width la centred on the
       poles, evaluated on the reference arclength s0).
+      "sigmoids" is a free-form smooth profile chi(s0) = sum_k c_k f(s0, mu_k, L0 / 2N)
+      of N sigmoids (eq:sigmoidal) centred at mu_k = (k + 1/2) L0 / N, with the
+      coefficients c_k = `coefficients[k]` (la and width are not used).
+    - `coefficients`: the N (1 <= N <= 64) coefficients of a "sigmoids" profile, a 1-D
+      array (2-D, one row a scene, in a stacked batch); differentiable like the other
+      numeric fields. Only for profile="sigmoids".
     - `width`: sigmoid width as a fraction of L0 (paper: sigma_s = 0.005 L0).
     - `volume`: "free" (P = 0 at steady state) or "fixed" (V = V0 = 4 pi / 3).
     - `K`: area modulus (default 1000), `lc`: nematic length (0.1).
@@ -113,7 +122,9 @@ class Scene(eqx.Module):
     eta_b: float | jax.Array = 1.0
     eta_cb: float | jax.Array = 1e-2
     eta_V: float | jax.Array = 1e-4
-    profile: Literal["step", "sigmoid", "gaussian"] = eqx.field(static=True, default="step")
+    coefficients: jax.Array | None = None
+    profile: Literal["step", "sigmoid", "gaussian", "sigmoids"] = eqx.field(
+        static=True, default="step")
     volume: Literal["free", "fixed"] = eqx.field(static=True, default="free")
     nematic: bool | None = eqx.field(static=True, default=None)
     batched: bool = eqx.field(static=True, default=False)
@@ -138,9 +149,27 @@ class Scene(eqx.Module):
             v = getattr(self, name)
             if _is_concrete(v) and not ok(np.asarray(v, dtype=float)):
                 raise ValueError(f"Scene.{name} must be {rng}, got {v!r}")
+        self._check_coefficients()
         if self.nematic is False and self._has_nematic_activity():
             raise ValueError("Scene.nematic=False but a nematic activity is nonzero")
         self.kind  # noqa: B018  (the kind must be decidable)
+
+    def _check_coefficients(self) -> None:
+        c = self.coefficients
+        if self.profile != "sigmoids":
+            if c is not None:
+                raise ValueError("Scene.coefficients is only used with profile='sigmoids', "
+                                 f"got profile={self.profile!r}")
+            return
+        if c is None:
+            raise ValueError("Scene.coefficients must be given for profile='sigmoids'")
+        ndim = 2 if self.batched else 1
+        lo, hi = COEFFICIENT_RANGE
+        if np.ndim(c) != ndim or not (lo <= np.shape(c)[-1] <= hi):
+            raise ValueError(f"Scene.coefficients must be a {ndim}-D array of {lo} to {hi} "
+                             f"coefficients (one row a scene in a batch), got shape "
+                             f"{np.shape(c)}")
+        _check_value("coefficients", c)
 
     def _has_nematic_activity(self) -> bool:
         for name in _NEMATIC_FIELDS:
@@ -163,19 +192,26 @@ class Scene(eqx.Module):
         else:
             full = False
         split = self.profile == "step" and not full
-        return Kind(profile=self.profile, volume=self.volume, nematic=bool(nematic), split=split)
+        n_coef = 0 if self.coefficients is None else int(np.shape(self.coefficients)[-1])
+        return Kind(profile=self.profile, volume=self.volume, nematic=bool(nematic), split=split,
+                    n_coefficients=n_coef)
 
     def values(self) -> jax.Array:
-        """The numeric fields as one float64 array (..., len(NUMERIC_FIELDS))."""
-        return jnp.stack(
+        """The numeric fields as one float64 array (..., len(NUMERIC_FIELDS) + N), the N
+        coefficients of a "sigmoids" profile last."""
+        v = jnp.stack(
             [jnp.asarray(getattr(self, f), dtype=jnp.float64) for f in NUMERIC_FIELDS], axis=-1
         )
+        if self.coefficients is None:
+            return v
+        return jnp.concatenate([v, jnp.asarray(self.coefficients, dtype=jnp.float64)], axis=-1)
 
     def replace(self, **changes) -> Scene:
         """A copy with some fields changed (validated again)."""
         fields = {f: getattr(self, f) for f in NUMERIC_FIELDS}
         fields.update(profile=self.profile, volume=self.volume, nematic=self.nematic)
         fields["batched"] = self.batched
+        fields["coefficients"] = self.coefficients
         fields.update(changes)
         return Scene(**fields)
 
@@ -189,6 +225,8 @@ class Scene(eqx.Module):
         if not self.batched:
             raise TypeError("only a stacked batch of scenes can be indexed")
         fields = {f: float(np.asarray(getattr(self, f))[i]) for f in NUMERIC_FIELDS}
+        if self.coefficients is not None:
+            fields["coefficients"] = np.asarray(self.coefficients)[i]
         return Scene(**fields, profile=self.profile, volume=self.volume, nematic=self.nematic)
 
     def active_fraction_L0(self) -> float:
@@ -208,6 +246,8 @@ def stack_scenes(scenes: list[Scene]) -> Scene:
         raise ValueError(f"stack_scenes: scenes of different kinds cannot be stacked: {kinds}")
     kind = kinds.pop()
     fields = {f: np.array([float(getattr(s, f)) for s in scenes]) for f in NUMERIC_FIELDS}
+    if kind.n_coefficients:
+        fields["coefficients"] = np.stack([np.asarray(s.coefficients, float) for s in scenes])
     return Scene(
         **fields, profile=kind.profile, volume=kind.volume, nematic=kind.nematic, batched=True
     )
