@@ -4,6 +4,11 @@ from ._cache import configure as configure
 
 configure()
 
+from ._design import DesignResult as DesignResult  # noqa: E402
+from ._design import LevenbergMarquardt as LevenbergMarquardt  # noqa: E402
+from ._design import design as design  # noqa: E402
+from ._design import indentation_depth as indentation_depth  # noqa: E402
+from ._design import meridian_at as meridian_at  # noqa: E402
 from ._mesh import MultipleShooting as MultipleShooting  # noqa: E402
 from ._results import RESULTS as RESULTS  # noqa: E402
 from ._results import SolverError as SolverError  # noqa: E402
