@@ -10,8 +10,11 @@ def central_differences(f, p0, sweep=H_SWEEP):
     """Derivatives (n_out, n_par) of f at p0 and the steps used.
 
     Per parameter, the step is the one of the sweep at which two consecutive estimates
-    agree best (truncation error falls with h, round-off grows as 1/h)."""
+    agree best (truncation error falls with h, round-off grows as 1/h), measured on the
+    outputs whose derivative is above the resolution of the differences (so that a
+    derivative that is zero up to noise does not pull the step up)."""
     p0 = np.asarray(p0, dtype=float)
+    out0 = np.abs(np.asarray(f(p0)))
     D, H = [], []
     for j in range(p0.size):
         scale = max(1.0, abs(p0[j]))
@@ -21,7 +24,8 @@ def central_differences(f, p0, sweep=H_SWEEP):
             e[j] = h * scale
             ests.append((np.asarray(f(p0 + e)) - np.asarray(f(p0 - e))) / (2 * h * scale))
         ests = np.array(ests)
-        change = np.max(np.abs(np.diff(ests, axis=0)) / (np.abs(ests[1:]) + 1e-300), axis=1)
+        noise = 10 * NEWTON_TOL * (1.0 + out0)[None, :] / (np.asarray(sweep)[1:, None] * scale)
+        change = np.max(np.abs(np.diff(ests, axis=0)) / (np.abs(ests[1:]) + noise), axis=1)
         k = int(np.argmin(change)) + 1
         D.append(ests[k])
         H.append(sweep[k] * scale)
