@@ -80,6 +80,13 @@ def _check_value(name: str, v) -> None:
         raise ValueError(f"Scene.{name} must be finite, got {v!r}")
 
 
+def _as_coefficients(c):
+    """Lists and tuples become a float array (one pytree leaf); arrays pass unchanged."""
+    if c is None or isinstance(c, jax.Array | np.ndarray):
+        return c
+    return np.asarray(c, dtype=float)
+
+
 class Scene(eqx.Module):
     """An initially spherical active shell (R0 = kappa = eta = 1).
 
@@ -122,7 +129,7 @@ class Scene(eqx.Module):
     eta_b: float | jax.Array = 1.0
     eta_cb: float | jax.Array = 1e-2
     eta_V: float | jax.Array = 1e-4
-    coefficients: jax.Array | None = None
+    coefficients: jax.Array | None = eqx.field(default=None, converter=_as_coefficients)
     profile: Literal["step", "sigmoid", "gaussian", "sigmoids"] = eqx.field(
         static=True, default="step")
     volume: Literal["free", "fixed"] = eqx.field(static=True, default="free")
