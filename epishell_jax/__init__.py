@@ -7,6 +7,11 @@ configure()
 from ._branch import Branch as Branch  # noqa: E402
 from ._branch import Event as Event  # noqa: E402
 from ._continue import continue_branch as continue_branch  # noqa: E402
+from ._design import DesignResult as DesignResult  # noqa: E402
+from ._design import LevenbergMarquardt as LevenbergMarquardt  # noqa: E402
+from ._design import design as design  # noqa: E402
+from ._design import indentation_depth as indentation_depth  # noqa: E402
+from ._design import meridian_at as meridian_at  # noqa: E402
 from ._diagram import Diagram as Diagram  # noqa: E402
 from ._diagram import phase_diagram as phase_diagram  # noqa: E402
 from ._dynamics import Trajectory as Trajectory  # noqa: E402
