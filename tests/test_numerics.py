@@ -68,6 +68,7 @@ def test_batch_equals_singles_and_failed_lane_is_isolated():
         es.solve_steady(bad, steps=32)
 
 
+@pytest.mark.slow  # tests/test_gradients.py covers dL/dzeta_c (and more) in the default run
 def test_grad_matches_central_difference():
     base = es.solve_steady(BENDING, rtol=1e-9)
 

@@ -19,11 +19,18 @@ CASES = [
     dict(la=1.0, zeta_n=1.0, volume="free"),  # below the fold of this branch
     dict(la=0.5, zeta_n=2.0, volume="fixed"),
     dict(la=1.0, zeta_cn=-2.0, volume="free"),
-    dict(la=1.0, zeta_cn=2.0, volume="fixed"),
+    # nematic bending with fixed volume: a minute of the default run, so slow (the free
+    # volume nematic bending case above stays in the default run)
+    pytest.param(dict(la=1.0, zeta_cn=2.0, volume="fixed"), marks=pytest.mark.slow),
 ]
 
 
-@pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(f"{k}{v}" for k, v in c.items()))
+def _case_id(c):
+    return "-".join(f"{k}{v}" for k, v in c.items())
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: _case_id(c) if isinstance(c, dict)
+                         else None)
 def test_matches_scipy_solve_bvp(case):
     ref = solve_scipy(**case, tol=1e-9, n_sample=101)
     assert ref["success"], ref["message"]
