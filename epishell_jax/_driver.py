@@ -200,7 +200,9 @@ class Driver:
         edges, rho = monitor_density(lane["nodes"], seg_error)
         new = self._mcfg(lane["steps"]).build(self.kind.split,
                                               density_function(edges, rho)).nodes
-        old_mesh = self._mcfg(lane["steps"]).build(self.kind.split, nodes=lane["nodes"])
+        # the stored dense states may come from before the last doubling of the steps
+        n_old = lane["dense"].shape[1] - 1
+        old_mesh = self._mcfg(n_old).build(self.kind.split, nodes=lane["nodes"])
         t_old = old_mesh.grids.copy()
         t_old[-1] = t_old[-1, ::-1]
         Y = transfer(t_old, lane["dense"], self.kind.split, new[1:-2])
