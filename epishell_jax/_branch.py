@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import equinox as eqx
@@ -145,6 +144,3 @@ def rows_to_branch(rows: list[dict], scene, param, stop_reason, events, kind, se
                   stop_reason=stop_reason, events=tuple(events), kind=kind,
                   segments=segments, eps=eps, rtol=rtol)
 
-
-def nan_if_none(v):
-    return math.nan if v is None else float(v)

@@ -49,6 +49,17 @@ def check_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, n
     return start
 
 
+def make_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, neck_stop,
+                 rtol, segments, eps, max_steps_per_segment) -> Options:
+    """Validated continuation `Options` (one place for `continue_branch` and
+    `phase_diagram`)."""
+    check_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments)
+    return Options(param=param, to=float(to), ds=float(ds), ds_min=float(ds_min),
+                   ds_max=float(ds_max), max_steps=max_steps, neck_stop=float(neck_stop),
+                   rtol=float(rtol), segments=segments, eps=float(eps),
+                   max_steps_per_segment=max_steps_per_segment)
+
+
 def continuation_scene(scene: Scene, param: str) -> Scene:
     """The scene with the terms the whole branch needs (a nematic field for a nematic
     control parameter even where it starts at zero)."""
@@ -103,12 +114,9 @@ def continue_branch(
     if scene.batched:
         raise ValueError("scene: continue_branch takes one scene; use phase_diagram for "
                          "batches")
-    check_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments)
+    opts = make_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol,
+                        segments, eps, max_steps_per_segment)
     scene = continuation_scene(scene, param)
-    opts = Options(param=param, to=float(to), ds=float(ds), ds_min=float(ds_min),
-                   ds_max=float(ds_max), max_steps=max_steps, neck_stop=float(neck_stop),
-                   rtol=float(rtol), segments=segments, eps=float(eps),
-                   max_steps_per_segment=max_steps_per_segment)
     drv = Driver([scene], opts)
     drv.run(progress=tqdm_progress(max_steps, f"branch {param}") if progress else None)
     return lane_branch(drv, 0, scene, throw)

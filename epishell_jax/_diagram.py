@@ -10,7 +10,7 @@ import jax
 import numpy as np
 
 from ._branch import ROW_FIELDS, Branch
-from ._continue import check_options, continuation_scene, lane_branch
+from ._continue import continuation_scene, lane_branch, make_options
 from ._driver import Driver, Options, tqdm_progress
 from ._scene import Scene
 
@@ -133,15 +133,12 @@ def phase_diagram(
         raise ValueError(f"la values must be in (0, 1], got {la}")
     if np.any(np.diff(la) <= 0):
         raise ValueError("la must be strictly increasing")
-    check_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments)
+    opts = make_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol,
+                        segments, eps, max_steps_per_segment)
     scenes = [continuation_scene(scene.replace(la=float(v)), param) for v in la]
     if len({s.kind for s in scenes}) != 1:
         raise ValueError("la: with a step profile, la = 1 and la < 1 are different kinds "
                          "of scene; run them as two diagrams")
-    opts = Options(param=param, to=float(to), ds=float(ds), ds_min=float(ds_min),
-                   ds_max=float(ds_max), max_steps=max_steps, neck_stop=float(neck_stop),
-                   rtol=float(rtol), segments=segments, eps=float(eps),
-                   max_steps_per_segment=max_steps_per_segment)
     return run_lanes(scenes, opts, la, checkpoint=checkpoint, resume=resume,
                      progress=progress, callback=callback)
 

@@ -78,13 +78,12 @@ class Driver:
             density = _default_density(self.kind, self.sv[b])
             mesh0 = self._mcfg(steps).build(self.kind.split, density)
             z0 = sphere_guess(prob, self.sv[b], mesh0)
-            sign = 1.0 if opts.to > p0 else -1.0
             tau = np.zeros(self.N + 1)
-            tau[-1] = sign
+            tau[-1] = 1.0 if opts.to > p0 else -1.0
             self.lanes.append(dict(
                 phase="init", u=np.concatenate([z0, [p0]]), tau=tau, ds=opts.ds,
                 natural=True, stop=None, rows=[], events=[], search=None, final=False,
-                fallback=False, sign=sign, steps=steps, nodes=mesh0.nodes, dense=None,
+                fallback=False, steps=steps, nodes=mesh0.nodes, dense=None,
                 saved=None, moves=0,
             ))
 
@@ -213,7 +212,7 @@ class Driver:
         tY = np.stack([np.interp(new[1:-2], lane["nodes"][1:-2], c) for c in tY.T], axis=1)
         tau = np.concatenate([lane["tau"][:head], tY.reshape(-1), lane["tau"][-1:]])
         lane["saved"] = dict(u=lane["u"], tau=lane["tau"], nodes=lane["nodes"],
-                             dense=lane["dense"], phase=lane["phase"])
+                             dense=lane["dense"])
         lane.update(u=u, tau=tau, nodes=new, phase="remesh")
         lane["moves"] += 1
 
