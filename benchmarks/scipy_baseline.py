@@ -43,6 +43,17 @@ def _sigmoid(s0, mu, sigma):
     return f, -f * (1.0 - f) / sigma
 
 
+def _gaussians(s0, width):
+    """The authors' smooth profile: +1 Gaussian at the north pole, -1 at the south pole,
+    both of standard deviation `width` in units of L0 = pi, taken here as functions of
+    the reference arclength s0 (the authors' ode_smooth.m evaluates them on the deformed,
+    normalised arclength instead). Returns chi and d chi / d s0."""
+    r = s0 / math.pi
+    gn = np.exp(-((r - 1.0) ** 2) / (2.0 * width**2))
+    gs = np.exp(-(r**2) / (2.0 * width**2))
+    return gn - gs, (-gn * (r - 1.0) + gs * r) / (width**2 * math.pi)
+
+
 @functools.lru_cache(maxsize=8)
 def _sphere_nematic(lc):
     """Nematic order on the fixed unit sphere (eq:ode_nematic_1/2), q(0) = q(pi) = 0.
@@ -79,8 +90,9 @@ class _Problem:
         self.sc = scene
         self.nematic = any(scene[k] != 0.0 for k in _NEMATIC)
         self.fixed = scene["volume"] == "fixed"
-        if scene["profile"] not in ("step", "sigmoid"):
-            raise ValueError(f"profile must be 'step' or 'sigmoid', got {scene['profile']!r}")
+        if scene["profile"] not in ("step", "sigmoid", "gaussian"):
+            raise ValueError("profile must be 'step', 'sigmoid' or 'gaussian', got "
+                             f"{scene['profile']!r}")
         if scene["volume"] not in ("free", "fixed"):
             raise ValueError(f"volume must be 'free' or 'fixed', got {scene['volume']!r}")
         if not 0.0 < scene["la"] <= 1.0:
@@ -101,6 +113,8 @@ class _Problem:
         """Activity indicator chi and d chi / d s0 on segment seg (0 active, 1 passive)."""
         if self.sc["profile"] == "sigmoid":
             return _sigmoid(s0, self.sc["la"] * math.pi, self.sc["width"] * math.pi)
+        if self.sc["profile"] == "gaussian":
+            return _gaussians(s0, self.sc["la"])
         on = 1.0 if seg == 0 else 0.0
         return np.full_like(s0, on), np.zeros_like(s0)
 
@@ -347,8 +361,9 @@ def solve_scipy(
     """Solve for the steady shape of one scene with scipy's solve_bvp.
 
     Activities are jumps (zeta, zeta_c, zeta_n, zeta_cn) in the active region s0 < la pi
-    on top of backgrounds (zeta0, ...). `profile` is "step" (la = 1: homogeneous) or
-    "sigmoid" (chi = f(s0, la pi, width pi)); `volume` is "free" (P = 0) or "fixed"
+    on top of backgrounds (zeta0, ...). `profile` is "step" (la = 1: homogeneous),
+    "sigmoid" (chi = f(s0, la pi, width pi)) or "gaussian" (the authors' pair of Gaussians
+    of width la at the poles, in s0); `volume` is "free" (P = 0) or "fixed"
     (V = 4 pi / 3). `guess` is a previous result dict used as warm start (its solution is
     remapped onto this scene's layout); by default the unit sphere (with the fixed-sphere
     nematic profile for nematic scenes) is used. solve_bvp runs with tol = bc_tol = tol.

@@ -99,7 +99,10 @@ class Scene(eqx.Module):
     - `zeta0, zeta_c0, zeta_n0, zeta_cn0`: background (passive-region) values.
     - `profile`: "step" (eq:profile), "sigmoid" (eq:sigmoidal, f(s0, la L0, width L0)) or
       "gaussian" (the authors' antisymmetric pair of Gaussians of width la centred on the
-      poles, evaluated on the reference arclength s0).
+      poles, evaluated on the reference arclength s0, so that the activity moves with the
+      material; the authors' ode_smooth.m evaluates the same Gaussians on the deformed,
+      normalised arclength s / L instead, which gives the same sphere but different
+      deformed shapes).
       "sigmoids" is a free-form smooth profile chi(s0) = sum_k c_k f(s0, mu_k, L0 / 2N)
       of N sigmoids (eq:sigmoidal) centred at mu_k = (k + 1/2) L0 / N, with the
       coefficients c_k = `coefficients[k]` (la and width are not used).

@@ -16,6 +16,9 @@ CASES = [
     dict(la=0.3, zeta_c=3.0, volume="fixed"),
     dict(la=0.3, zeta_c=4.0, volume="fixed", profile="sigmoid", width=0.02),
     dict(la=0.5, zeta_c=3.0, volume="free"),
+    # the authors' antisymmetric Gaussians (width la), with a tension and a bending part
+    dict(la=0.2, zeta_c=2.0, volume="fixed", profile="gaussian"),
+    dict(la=0.3, zeta=5.0, zeta_c=1.0, volume="free", profile="gaussian"),
     dict(la=1.0, zeta_n=1.0, volume="free"),  # below the fold of this branch
     dict(la=0.5, zeta_n=2.0, volume="fixed"),
     dict(la=1.0, zeta_cn=-2.0, volume="free"),
