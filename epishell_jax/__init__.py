@@ -17,6 +17,8 @@ from ._diagram import phase_diagram as phase_diagram  # noqa: E402
 from ._dynamics import Trajectory as Trajectory  # noqa: E402
 from ._dynamics import evolve as evolve  # noqa: E402
 from ._mesh import MultipleShooting as MultipleShooting  # noqa: E402
+from ._nematic import NematicField as NematicField  # noqa: E402
+from ._nematic import solve_nematic as solve_nematic  # noqa: E402
 from ._results import RESULTS as RESULTS  # noqa: E402
 from ._results import SolverError as SolverError  # noqa: E402
 from ._scene import Scene as Scene  # noqa: E402

@@ -16,6 +16,13 @@ def sphere():
     return es.solve_steady(es.Scene(), rtol=1e-11)
 
 
+@pytest.fixture(scope="session")
+def nematic_bending_steady():
+    """la = 1, zeta_cn = -2, free volume (error estimate 3e-9): shared by the nematic
+    field tests and the nematic dynamics tests."""
+    return es.solve_steady(es.Scene(zeta_cn=-2.0), rtol=1e-8)
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled_kernels():
     """Free compiled executables after each test module: XLA:CPU maps each one into

@@ -1,0 +1,145 @@
+"""`solve_nematic`: the nematic field on a given shape (eq:ode_nematic_1/2) by Gauss
+collocation, against the scipy sphere profile and the coupled steady solutions."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+import epishell_jax as es
+from epishell_jax import _nematic as N
+from epishell_jax import _velocity as V
+from epishell_jax._nematic_sphere import sphere_nematic
+from epishell_jax._sampling import _halves
+
+LC = 0.1
+
+
+def _steady_q(state, s):
+    """q of a steady state at arclengths s (cubic splines of its dense output)."""
+    lay = state.layout
+    out = np.empty_like(s)
+    L1 = float(state.L1) if state.kind.split else None
+    for k, (ss, yy, _) in enumerate(_halves(state)):
+        sel = np.ones(s.shape, bool) if L1 is None else (s < L1 if k == 0 else s >= L1)
+        out[sel] = CubicSpline(ss, yy[:, lay.i("q")])(s[sel])
+    return out
+
+
+def _sphere_errors(n):
+    """Max |q - q_ref| and |w - w_ref| at the nodes, on the unit sphere with n nodes,
+    against scipy's solve_bvp (tol 1e-8, sampled on 4001 points: n - 1 divides 4000)."""
+    ss, qq, ww, W0, _ = sphere_nematic(LC)
+    f = es.solve_nematic(V.sphere_surface(jnp.linspace(0.0, math.pi, n)), es.Scene(lc=LC))
+    k = 4000 // (n - 1)
+    return (np.max(np.abs(np.asarray(f.q) - qq[::k])), np.max(np.abs(np.asarray(f.w) - ww[::k])),
+            abs(float(f.W0) - W0), f)
+
+
+def test_sphere_matches_scipy_profile():
+    eq, ew, eW, f = _sphere_errors(201)
+    # measured 1.8e-9 (q), 2.7e-5 (w, at the poles), 1.6e-2 (W0 = q''(0) ~ 1e2)
+    assert eq < 5e-9
+    assert ew < 1e-4
+    assert eW < 5e-2
+    assert int(f.steps) <= 4  # Newton from the (interpolated) scipy profile
+    # circumferential order, symmetric about the equator, w(0) = w(L) = 0 to O(h^3)
+    q = np.asarray(f.q)
+    assert q[0] == 0.0 and q[-1] == 0.0 and q.max() > 0.9
+    assert np.max(np.abs(q - q[::-1])) < 1e-10
+    assert abs(float(f.w[0])) < 1e-4 and abs(float(f.w[-1])) < 1e-4
+
+
+def test_collocation_converges_at_fourth_order_in_q():
+    """At the nodes Gauss collocation is O(h^6) for regular problems; the regular-singular
+    poles (cos psi / x ~ 1/s, q ~ s^2: the pole interval's cubic misses the s^4 term)
+    bring it to O(h^4) in q, O(h^3) in w (largest at the poles) and O(h^2) in W0."""
+    ns = (41, 81, 161)
+    e = np.array([_sphere_errors(n)[:3] for n in ns])
+    h = 1.0 / (np.array(ns) - 1.0)
+    order = [np.polyfit(np.log(h), np.log(e[:, k]), 1)[0] for k in range(3)]
+    assert 3.3 < order[0] < 4.5, (e, order)
+    assert 2.7 < order[1] < 3.5, (e, order)
+    assert 1.8 < order[2] < 2.3, (e, order)
+
+
+def test_deformed_steady_shape_matches_coupled_solution(nematic_bending_steady):
+    """la = 1, zeta_cn = -2, free volume: q on the shape equals the q of the coupled
+    solve. Both errors are small: the steady solve's estimate is 3e-9, the collocation's
+    O(h^4) error ~3e-8 at 129 nodes (measured 2.8e-8 at 129, 1.2e-10 at 513)."""
+    st = nematic_bending_steady
+    assert st.success and float(st.error_estimate) < 1e-8
+    errs = {}
+    for n in (129, 513):
+        f = es.solve_nematic(st, nodes=n)
+        s = np.asarray(f.s)
+        assert abs(s[-1] - float(st.L)) < 1e-14
+        errs[n] = np.max(np.abs(np.asarray(f.q) - _steady_q(st, s)))
+    assert errs[129] < 6e-8
+    assert errs[513] < 1e-9
+    # the pole curvatures W0 = q''(0) of both solves (O(h^2) here: 4.8e-3 at 513)
+    f = es.solve_nematic(st, nodes=513)
+    assert abs(float(f.W0) - float(st.W0)) < 1e-2
+    assert abs(float(f.WL) - float(st.WL)) < 1e-2
+
+
+@pytest.mark.slow
+def test_split_fixed_volume_shape_matches_coupled_solution():
+    """la = 0.5, zeta_n = -1, fixed volume (a step profile: C_s^s jumps at L1, so a node
+    sits there). Measured 1.0e-8 at 129 and 1.0e-10 at 513 nodes."""
+    st = es.solve_steady(es.Scene(la=0.5, zeta_n=-1.0, volume="fixed"), rtol=1e-8)
+    f = es.solve_nematic(st, nodes=129)
+    assert np.any(np.abs(np.asarray(f.s) - float(st.L1)) < 1e-14)
+    assert np.max(np.abs(np.asarray(f.q) - _steady_q(st, np.asarray(f.s)))) < 3e-8
+    f = es.solve_nematic(st, nodes=513)
+    assert np.max(np.abs(np.asarray(f.q) - _steady_q(st, np.asarray(f.s)))) < 1e-9
+
+
+def test_core_is_jittable_and_vmaps():
+    """The pure core on node arrays: a batch of two spheres (radii 1 and 1.2) equals the
+    single solves; on radius R the profile is that of the unit sphere with lc / R."""
+    n = 101
+    s1 = np.linspace(0.0, math.pi, n)
+    R = np.array([1.0, 1.2])
+    s = R[:, None] * s1[None]
+    x = R[:, None] * np.sin(s1)[None]
+    x[:, [0, -1]] = 0.0
+    psi = np.broadcast_to(s1, s.shape)
+    q0, w0 = N.sphere_guess(s1, LC)
+    q0 = np.broadcast_to(q0, s.shape)
+    w0 = np.stack([w0, w0 / 1.2])
+    core = jax.jit(jax.vmap(lambda a, b, c, d, e: N.nematic_on_nodes(a, b, c, LC, d, e)))
+    out = core(*map(jnp.asarray, (s, x, psi, q0, w0)))
+    for b in range(2):
+        one = jax.jit(lambda a, b_, c, d, e: N.nematic_on_nodes(a, b_, c, LC, d, e))(
+            *map(jnp.asarray, (s[b], x[b], psi[b], q0[b], w0[b])))
+        assert np.max(np.abs(np.asarray(out.q[b]) - np.asarray(one.q))) < 1e-12
+    scaled = es.solve_nematic(V.sphere_surface(jnp.asarray(s1)), es.Scene(lc=LC / 1.2))
+    assert np.max(np.abs(np.asarray(out.q[1]) - np.asarray(scaled.q))) < 1e-9
+
+
+def test_bad_input_raises_before_compiling(monkeypatch):
+    def boom(*a, **k):
+        raise AssertionError("compiled")
+
+    monkeypatch.setattr(N, "_jit_core", boom)
+    monkeypatch.setattr(N, "_jit_nodes", boom)
+    surf = V.sphere_surface(jnp.linspace(0.0, math.pi, 33))
+    with pytest.raises(ValueError, match="shape"):
+        es.solve_nematic(np.zeros(5), es.Scene())
+    with pytest.raises(ValueError, match="scene"):
+        es.solve_nematic(surf)
+    with pytest.raises(ValueError, match="nodes"):
+        es.solve_nematic(surf, es.Scene(), nodes=65)
+    with pytest.raises(ValueError, match="lc"):
+        es.solve_nematic(surf, es.Scene(lc=0.6))
+    with pytest.raises(ValueError, match="tol"):
+        es.solve_nematic(surf, es.Scene(), tol=0.0)
+    with pytest.raises(ValueError, match="guess"):
+        es.solve_nematic(surf, es.Scene(), guess="sphere")
+    bad = V.Surface(surf.s[::-1], surf.y)
+    with pytest.raises(ValueError, match="shape"):
+        es.solve_nematic(bad, es.Scene())
