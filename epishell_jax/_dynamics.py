@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._equations import IDX, L0, profile_shape
+from ._nematic import nematic_on_nodes, sphere_guess
 from ._observables import neck_radius_of
 from ._scene import Kind, Scene
 from ._stepping import STOP, STOP_REASONS, StepOptions, StepState, advance, ramp, volume_area
@@ -42,8 +43,14 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
         # the conserved volume is the discrete volume of the initial sphere
         return advance(state, t_target, kind, sv, state.V0, opts)
 
-    def observe(surf, t, sv):
-        v = solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t))
+    def observe(surf, t, sv, nem_guess):
+        nem = None
+        extra = {}
+        if kind.nematic:
+            nem = nematic_on_nodes(surf.s, surf.y[:, SF["x"]], surf.y[:, SF["psi"]],
+                                   sv[IDX["lc"]], nem_guess[:, 0], nem_guess[:, 1])
+            extra = dict(q=nem.q, w=nem.w)
+        v = solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t), nematic=nem)
         vol, area = volume_area(surf)
         x = surf.y[:, SF["x"]]
         neck = neck_radius_of(surf.s, x, surf.y[:, SF["psi"]])
@@ -51,12 +58,12 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
             velocity=v.y, P=v.P, fc=v.fc, dVdt=v.dVdt, zc=v.zc, volume=vol, area=area,
             pole_distance=surf.y[-1, SF["z"]] - surf.y[0, SF["z"]],
             equator_radius=jnp.max(x), neck_radius=neck,
-            max_vn=jnp.max(jnp.abs(v.y[:, VF["vn"]])),
+            max_vn=jnp.max(jnp.abs(v.y[:, VF["vn"]])), **extra,
         )
 
     if batched:
         adv = jax.vmap(adv, in_axes=(0, None, 0))
-        observe = jax.vmap(observe, in_axes=(0, 0, 0))
+        observe = jax.vmap(observe, in_axes=(0, 0, 0, 0))
     return jax.jit(adv), jax.jit(observe)
 
 
@@ -68,8 +75,8 @@ class Trajectory:
     - `t`: (.., T) times of the saved states (a stopped lane repeats its last state;
       `saved` (.., T) marks the states that lane really reached).
     - `s`: (.., T, N+1) arclength of the material nodes; `fields[name]`: (.., T, N+1) for
-      x, z, psi, C, dC, Cp, u, s0; `velocity[name]`: (.., T, N+1) for vs, dvs, tns, mss,
-      vn, dvn.
+      x, z, psi, C, dC, Cp, u, s0, and for nematic scenes q, w = d_s q;
+      `velocity[name]`: (.., T, N+1) for vs, dvs, tns, mss, vn, dvn.
     - `observables[name]`: (.., T) for P, fc, dVdt, zc, volume, area, pole_distance,
       equator_radius, neck_radius (NaN without an interior minimum of x), max_vn.
     - `stop_reason`: one of "t_end", "relaxed", "neck", "self_contact", "max_steps",
@@ -142,9 +149,10 @@ def evolve(
 
     **Arguments:**
 
-    - `scene`: a `Scene` (isotropic activities: the nematic field is not implemented in
-      the dynamics yet) with a smooth profile ("sigmoid" or "gaussian"), or "step" with
-      la = 1 (homogeneous); or a stacked batch (`stack_scenes`), run as one vmapped
+    - `scene`: a `Scene` with a smooth profile ("sigmoid" or "gaussian"), or "step" with
+      la = 1 (homogeneous). Nematic scenes (zeta_n, zeta_cn) re-solve q on every shape
+      (`solve_nematic`'s collocation on the material nodes, warm-started from the last
+      q; from the sphere profile at t = 0); or a stacked batch (`stack_scenes`), run as one vmapped
       computation with a stop per lane.
     - `t_end`: final time (units tau_a). `tol_t`: step-doubling tolerance on eps_t.
     - `save_every`: interval between saved states (default t_end / 50).
@@ -186,8 +194,6 @@ def evolve(
     if bad:
         raise ValueError(f"stop: unknown events {bad}; allowed: relaxed, neck, self_contact")
     kind = scene.kind
-    if kind.nematic:
-        raise ValueError("scene: nematic activities are not implemented in evolve yet")
     if kind.split:
         raise ValueError("scene.profile: the dynamics needs a smooth profile ('sigmoid' or "
                          "'gaussian'), or 'step' with la = 1")
@@ -204,9 +210,16 @@ def evolve(
                        extrapolate=bool(extrapolate))
     adv, observe = _kernels(kind, opts, batch is not None)
 
+    if kind.nematic and np.any(np.asarray(sv[..., IDX["lc"]]) >= 0.5):
+        raise ValueError("scene.lc must be < 1/2 for a nematic run (no ordered state)")
+
     def init(svb):
-        surf = sphere_surface(jnp.asarray(initial_nodes(kind, svb, nodes)))
-        return StepState(surf=surf, t=jnp.zeros(()), dt=jnp.asarray(float(dt0)),
+        s0 = initial_nodes(kind, svb, nodes)
+        surf = sphere_surface(jnp.asarray(s0))
+        nem = None
+        if kind.nematic:
+            nem = jnp.asarray(np.stack(sphere_guess(s0, float(svb[IDX["lc"]])), axis=-1))
+        return StepState(surf=surf, t=jnp.zeros(()), dt=jnp.asarray(float(dt0)), nem=nem,
                          steps=jnp.zeros((), jnp.int64), rejected=jnp.zeros((), jnp.int64),
                          stop=jnp.zeros((), jnp.int64), max_vn=jnp.asarray(jnp.inf),
                          V0=volume_area(surf)[0])
@@ -219,7 +232,7 @@ def evolve(
     svj = jnp.asarray(sv)
     n_save = int(math.ceil(t_end / save_every - 1e-9))
     targets = [min(t_end, (k + 1) * save_every) for k in range(n_save)]
-    records = [(state, observe(state.surf, state.t, svj))]
+    records = [(state, observe(state.surf, state.t, svj, state.nem))]
     bar = None
     if progress:
         from tqdm import tqdm
@@ -227,7 +240,7 @@ def evolve(
         bar = tqdm(total=len(targets), desc="evolve", unit="save")
     for tt in targets:
         state = adv(state, jnp.asarray(tt), svj)
-        records.append((state, observe(state.surf, state.t, svj)))
+        records.append((state, observe(state.surf, state.t, svj, state.nem)))
         if bar is not None:
             bar.update(1)
             bar.set_postfix(t=float(np.max(np.asarray(state.t))),
@@ -249,14 +262,46 @@ def evolve(
         saved[..., 1:] = np.diff(t, axis=-1) > 0
     return Trajectory(
         scene=scene, t=t, saved=saved, s=stackr(lambda r: r[0].surf.s),
-        fields={k: stackr(lambda r, i=i: r[0].surf.y[..., i]) for i, k in
-                enumerate(SURFACE_FIELDS)},
+        fields={**{k: stackr(lambda r, i=i: r[0].surf.y[..., i]) for i, k in
+                   enumerate(SURFACE_FIELDS)},
+                **{k: stackr(lambda r, k=k: r[1][k]) for k in ("q", "w") if kind.nematic}},
         velocity={k: stackr(lambda r, i=i: r[1]["velocity"][..., i]) for i, k in
                   enumerate(VEL_FIELDS)},
         observables={k: stackr(lambda r, k=k: r[1][k]) for k in records[0][1]
-                     if k != "velocity"},
+                     if k not in ("velocity", "q", "w")},
         stop_reason=reason, t_stop=np.asarray(state.t), steps=np.asarray(state.steps),
         rejected=np.asarray(state.rejected), options=opts)
+
+
+def surface_from_steady(state, nodes: int = 129) -> Surface:
+    """The `Surface` of a steady state on `nodes` nodes uniform in s (cubic splines of
+    its dense output; C_phi^phi = sin psi / x, C_s^s at the poles; d_s C_k^k from the
+    spline of C). A smooth scene only (no split interval, where C jumps)."""
+    from scipy.interpolate import CubicSpline
+
+    from ._equations import strain
+    from ._sampling import _halves
+
+    if state.batched or state.kind.split:
+        raise ValueError("state: a single steady state of a smooth scene (no split at L1)")
+    if isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 9:
+        raise ValueError(f"nodes must be an integer >= 9, got {nodes!r}")
+    lay = state.layout
+    (ss, yy, region), = _halves(state)
+    s = np.linspace(0.0, float(state.L), nodes)
+    sp = CubicSpline(ss, yy, axis=0)
+    Y = sp(s)
+    d = {k: Y[:, lay.i(k)] for k in ("x", "z", "psi", "C", "s0")}
+    d["x"][[0, -1]] = 0.0
+    d["z"] = d["z"] - d["z"][0]
+    d["dC"] = sp(s, 1)[:, lay.i("C")]
+    d["dC"][[0, -1]] = 0.0
+    pole = np.zeros(nodes, bool)
+    pole[[0, -1]] = True
+    d["Cp"] = np.where(pole, 0.5 * d["C"], np.sin(d["psi"]) / np.where(pole, 1.0, d["x"]))
+    d["u"] = np.asarray(strain(lay, jnp.asarray(Y), region, jnp.asarray(state.scene.values())))
+    return Surface(s=jnp.asarray(s), y=jnp.asarray(np.stack([d[k] for k in SURFACE_FIELDS],
+                                                           axis=-1)))
 
 
 def velocity_on(surface: Surface, scene: Scene, amp: float = 1.0):

@@ -16,7 +16,9 @@ import jax
 import jax.numpy as jnp
 
 from ._equations import IDX
+from ._nematic import nematic_on_nodes
 from ._observables import neck_radius_of, self_intersects_of
+from ._results import RESULTS
 from ._scene import Kind
 from ._velocity import (
     GAUSS_B,
@@ -64,9 +66,14 @@ def node_activity(kind: Kind, sv, surf: Surface, amp):
     return out
 
 
-def euler_update(surf: Surface, vel: Velocity, kind: Kind, sv, amp, dt) -> Surface:
+def euler_update(surf: Surface, vel: Velocity, kind: Kind, sv, amp, dt, nem=None) -> Surface:
     """One explicit Euler step of the surface fields at the material nodes, then the
-    arclength reparametrisation s' = s + dt r_s and d_s' C = (ds/ds') d_s C."""
+    arclength reparametrisation s' = s + dt r_s and d_s' C = (ds/ds') d_s C.
+
+    `nem`: the `NematicField` on `surf` (nematic scenes): eq:bending_constitutive gives
+    eta_cb D C_k^k / Dt = mbar_s^s - 2 kappa C_k^k - zeta_c + zeta_cn q, and its s-derivative
+    (with d_s mbar_s^s = t_n^s + 2 zeta_cn q cos psi / x, eq:dyneq_mss) the update of
+    d_s C_k^k (both only matter for curvature="carried")."""
     g = _node_geometry(surf)
     a = node_activity(kind, sv, surf, amp)
     v = {k: vel.y[:, i] for k, i in VF.items()}
@@ -78,12 +85,18 @@ def euler_update(surf: Surface, vel: Velocity, kind: Kind, sv, amp, dt) -> Surfa
     vs, dvs, tns, mss, vn, dvn = (v[k] for k in ("vs", "dvs", "tns", "mss", "vn", "dvn"))
     # cot v^s -> d_s v^s at the poles (v^s = 0 there)
     cot_vs = jnp.where(pole, dvs, cot * vs)
+    if nem is not None:
+        q, w = nem.q, nem.w
+        m_n = a["zeta_cn"] * q
+        dm_n = 2 * a["zeta_cn"] * q * cot + a["dzeta_cn"] * q + a["zeta_cn"] * w
+    else:
+        m_n = dm_n = 0.0
     new = {
         "x": x + dt * (vn * sinp + vs * cosp),
         "z": g["z"] + dt * (vs * sinp - vn * cosp),
         "psi": psi + dt * (-dvn + vs * Css),
-        "C": C + dt * (mss - 2 * KAPPA * C - a["zeta_c"]) / ecb,
-        "dC": dC + dt * (tns - 2 * KAPPA * dC - a["dzeta_c"]) / ecb,
+        "C": C + dt * (mss - 2 * KAPPA * C - a["zeta_c"] + m_n) / ecb,
+        "dC": dC + dt * (tns - 2 * KAPPA * dC - a["dzeta_c"] + dm_n) / ecb,
         "Cp": Cp + dt * (-dvn * cot - vn * Cp**2 + vs * cot * (Css - Cp)),
         "u": u + dt * (1.0 + u) * (dvs + cot_vs + C * vn),
         "s0": g["s0"],
@@ -206,13 +219,23 @@ class StepState(eqx.Module):
     stop: jax.Array
     max_vn: jax.Array
     V0: jax.Array
+    nem: jax.Array | None = None  # (N+1, 2) nodal (q, w): the next nematic solve's start
 
 
 def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -> StepState:
     """Step until t reaches `t_target` or a stop event; freeze the lane once stopped."""
 
-    def vel(surf, t):
-        return solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t))
+    def nematic(surf, guess):
+        # q is re-solved on every shape (quasi-static, App. "Force and torque balance
+        # equations"), warm-started from the last one: the nodes are material, so the
+        # previous nodal q is within O(dt) of the new one and Newton takes 2-3 steps
+        if not kind.nematic:
+            return None
+        return nematic_on_nodes(surf.s, surf.y[:, SF["x"]], surf.y[:, SF["psi"]],
+                                sv[IDX["lc"]], guess[:, 0], guess[:, 1])
+
+    def vel(surf, t, nem):
+        return solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t), nematic=nem)
 
     def post(surf):
         if kind.fixed_volume and opts.project_volume:
@@ -235,14 +258,19 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -
     def body(st):
         surf, t = st.surf, st.t
         dt = jnp.minimum(jnp.minimum(st.dt, dt_cap), t_target - t)
-        v0 = vel(surf, t)
+        nem0 = nematic(surf, st.nem)
+        v0 = vel(surf, t, nem0)
         amp0 = ramp(t, opts.mu_t, opts.sigma_t)
-        full = euler_update(surf, v0, kind, sv, amp0, dt)
-        half = euler_update(surf, v0, kind, sv, amp0, 0.5 * dt)
-        vh = solve_velocity(half, kind, sv, ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t))
+        full = euler_update(surf, v0, kind, sv, amp0, dt, nem0)
+        half = euler_update(surf, v0, kind, sv, amp0, 0.5 * dt, nem0)
+        nemh = None if nem0 is None else nematic(half, jnp.stack([nem0.q, nem0.w], -1))
+        vh = vel(half, t + 0.5 * dt, nemh)
         two = euler_update(half, vh, kind, sv, ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t),
-                           0.5 * dt)
+                           0.5 * dt, nemh)
         err = step_error(full, two)
+        if nemh is not None:
+            # no converged q on the half-step shape: reject, as for a too large error
+            err = jnp.where(nemh.result == RESULTS.successful, err, jnp.inf)
         ok = err <= opts.tol_t
         fac = 0.9 * jnp.sqrt(opts.tol_t / jnp.maximum(err, 1e-300))
         dt_new = jnp.where(ok, dt * jnp.clip(fac, 0.3, 2.0), dt * jnp.clip(fac, 0.1, 0.7))
@@ -260,6 +288,13 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -
         x, z, psi = surf_n.y[:, SF["x"]], surf_n.y[:, SF["z"]], surf_n.y[:, SF["psi"]]
         max_vn = jnp.max(jnp.abs(v0.y[:, VF["vn"]]))
         finite = jnp.all(jnp.isfinite(surf_n.y)) & jnp.all(jnp.isfinite(surf_n.s))
+        if nem0 is not None:
+            # a nematic Newton that did not converge (lost the q ~ 1 branch) ends the lane
+            finite = finite & (nem0.result == RESULTS.successful)
+            nem_n = jnp.where(ok, jnp.stack([nemh.q, nemh.w], -1),
+                              jnp.stack([nem0.q, nem0.w], -1))
+        else:
+            nem_n = None
         stop = jnp.where(finite, STOP["running"], STOP["failed"])
         stop = jnp.where(dt_new < opts.dt_min, STOP["failed"], stop)
         ramp_done = t > opts.mu_t + 10 * opts.sigma_t
@@ -276,6 +311,6 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -
         stop = jnp.where((stop == 0) & (steps >= opts.max_steps), STOP["max_steps"], stop)
         return StepState(surf=surf_n, t=t_n, dt=dt_new, steps=steps,
                          rejected=st.rejected + (~ok).astype(st.rejected.dtype), stop=stop,
-                         max_vn=max_vn, V0=st.V0)
+                         max_vn=max_vn, V0=st.V0, nem=nem_n)
 
     return jax.lax.while_loop(cond, body, state)

@@ -130,8 +130,9 @@ def linear_coefficients(g, a, sv, zc):
 
     Rows: eq:dyneq_vs (second derivative of v^s), eq:dyneq_tns with t_s^s and
     t_phi^phi - t_s^s substituted, eq:dyneq_mss, eq:dyneq_vn, and the trivial rows.
-    q = 0 (isotropic scenes). Also returns the integrand weights of the two constraints
-    (multiplying v_n).
+    The nematic terms (zeta_n q in t_s^s and t_phi^phi - t_s^s, zeta_cn q in mbar) use
+    q = g["q"], d_s q = g["w"] when the geometry carries them, else q = 0 (isotropic
+    scenes). Also returns the integrand weights of the two constraints (multiplying v_n).
     """
     K, eb, ecb = sv[IDX["K"]], sv[IDX["eta_b"]], sv[IDX["eta_cb"]]
     x, psi, C, dC, Cp, u = g["x"], g["psi"], g["C"], g["dC"], g["Cp"], g["u"]
@@ -139,8 +140,8 @@ def linear_coefficients(g, a, sv, zc):
     cot = cosp / x
     Css = C - Cp
     es = ETA + eb
-    q = jnp.zeros_like(x)
-    w = jnp.zeros_like(x)
+    q = g.get("q", jnp.zeros_like(x))
+    w = g.get("w", jnp.zeros_like(x))
     zeros = jnp.zeros_like(x)
     A = jnp.zeros((*x.shape, 6, 6))
     # v^s' = dv^s ; v_n' = dv_n
@@ -223,18 +224,24 @@ def _interval_maps(h, A, B, gv, a=None):
     return Phi, Gam, c, Sy, St, Sc
 
 
-def solve_velocity(surf: Surface, kind: Kind, sv, amp, method: str = "structured"
-                   ) -> Velocity:
+def solve_velocity(surf: Surface, kind: Kind, sv, amp, method: str = "structured",
+                   nematic=None) -> Velocity:
     """Solve the velocity BVP on `surf` for the scene values `sv` at activity ramp `amp`.
 
     `method`: "structured" (default; O(N), `_structured_solve`) or "dense" (one LU of
-    size 6 (N+1) + 2, kept as a cross-check). vmap over surfaces and scenes.
+    size 6 (N+1) + 2, kept as a cross-check). `nematic`: for nematic scenes, the
+    `NematicField` on this surface (`_nematic.nematic_on_nodes` on the same nodes: its
+    stage values sit at the Gauss points used here). vmap over surfaces and scenes.
     """
     s = surf.s
     n = s.shape[0] - 1
     h = jnp.diff(s)
     sg = s[:-1, None] + h[:, None] * jnp.asarray(GAUSS_C)[None]  # (N,3)
     g = geometry_at(surf, sg)
+    if kind.nematic:
+        if nematic is None:
+            raise ValueError("nematic: a nematic scene needs the NematicField on surf")
+        g["q"], g["w"] = nematic.q_stages, nematic.w_stages
     wq = h[:, None] * jnp.asarray(GAUSS_B)[None]
     # centroid height: int x z / int x
     zc = jnp.sum(wq * g["x"] * g["z"]) / jnp.sum(wq * g["x"])

@@ -175,8 +175,8 @@ def test_bad_input_raises_before_compiling():
         es.evolve(es.Scene(), t_end=1.0, stop=("bogus",))
     with pytest.raises(ValueError, match="profile"):
         es.evolve(es.Scene(la=0.3, zeta_c=1.0), t_end=1.0)
-    with pytest.raises(ValueError, match="nematic"):
-        es.evolve(es.Scene(zeta_n=1.0), t_end=1.0)
+    with pytest.raises(ValueError, match="lc"):  # nematic: no ordered state for lc >= 1/2
+        es.evolve(es.Scene(zeta_n=1.0, lc=0.5), t_end=1.0)
     with pytest.raises(ValueError, match="nodes"):
         es.evolve(es.Scene(), t_end=1.0, nodes=3)
     with pytest.raises(ValueError, match="eta_cb"):
