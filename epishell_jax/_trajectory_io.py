@@ -72,3 +72,58 @@ def plot_snapshots(tr, path: str | None = None, n_panels: int = 5, arrows: bool 
         fig.savefig(path, dpi=120)
         plt.close(fig)
     return fig
+
+
+def write_movie(tr, path: str, fps: int = 10, arrows: bool = True) -> None:
+    """An animated GIF of the meridian section over the saved states (matplotlib's
+    PillowWriter: no ffmpeg needed): active region red, passive blue, flow arrows on one
+    scale for all frames, fixed axes (south pole at z = 0)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    if tr.batched:
+        raise TypeError("index a batched Trajectory first")
+    if not str(path).lower().endswith(".gif"):
+        raise ValueError(f"path must end in .gif (PillowWriter), got {path!r}")
+    if isinstance(fps, bool) or not isinstance(fps, int) or fps < 1:
+        raise ValueError(f"fps must be a positive integer, got {fps!r}")
+    frames = np.flatnonzero(tr.saved)
+    la = float(tr.scene.la) * np.pi
+    z_all = tr.fields["z"][frames] - tr.fields["z"][frames, :1]
+    xmax = float(np.max(tr.fields["x"][frames])) * 1.1
+    zlo, zhi = float(np.min(z_all)), float(np.max(z_all))
+    pad = 0.05 * (zhi - zlo + 2 * xmax)
+    vmax = max(float(np.max(np.hypot(tr.velocity["vn"][frames], tr.velocity["vs"][frames]))),
+               1e-300)
+    fig, ax = plt.subplots(figsize=(4.0, 4.0 * (zhi - zlo + 2 * pad) / (2 * xmax + 2 * pad)))
+    ax.set_xlim(-xmax - pad, xmax + pad)
+    ax.set_ylim(zlo - pad, zhi + pad)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    lines = [ax.plot([], [], color=c)[0] for c in (ACTIVE, ACTIVE, PASSIVE, PASSIVE)]
+    title = ax.set_title("")
+    quiv = []
+
+    def draw(k):
+        x, z, s0 = tr.fields["x"][k], tr.fields["z"][k] - tr.fields["z"][k][0], tr.fields["s0"][k]
+        act = s0 <= la
+        for i, (sign, sel) in enumerate(((1, act), (-1, act), (1, ~act), (-1, ~act))):
+            lines[i].set_data(sign * np.where(sel, x, np.nan), np.where(sel, z, np.nan))
+        while quiv:
+            quiv.pop().remove()
+        if arrows:
+            vn, vs, psi = tr.velocity["vn"][k], tr.velocity["vs"][k], tr.fields["psi"][k]
+            ux = vn * np.sin(psi) + vs * np.cos(psi)
+            uz = vs * np.sin(psi) - vn * np.cos(psi)
+            st = max(1, len(x) // 16)
+            quiv.append(ax.quiver(x[::st], z[::st], ux[::st], uz[::st], color="0.3",
+                                  width=0.006, scale=8.0 * vmax, scale_units="width"))
+        title.set_text(f"t = {tr.t[k]:.3g}")
+        return [*lines, title, *quiv]
+
+    anim = FuncAnimation(fig, draw, frames=list(frames), blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(fig)

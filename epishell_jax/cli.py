@@ -253,6 +253,8 @@ def evolve(
     la: Annotated[float | None, typer.Option(help="active fraction la/L0 in (0, 1]")] = None,
     zeta: Annotated[float | None, typer.Option(help="isotropic tension jump")] = None,
     zeta_c: Annotated[float | None, typer.Option(help="isotropic bending jump")] = None,
+    zeta_n: Annotated[float | None, typer.Option(help="nematic tension jump")] = None,
+    zeta_cn: Annotated[float | None, typer.Option(help="nematic bending jump")] = None,
     zeta0: Annotated[float | None, typer.Option()] = None,
     zeta_c0: Annotated[float | None, typer.Option()] = None,
     profile: Annotated[str | None, typer.Option(help="sigmoid | gaussian | step (la=1)")
@@ -269,13 +271,18 @@ def evolve(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the trajectory")] = None,
     plot: Annotated[str | None, typer.Option(help="PNG of snapshot panels")] = None,
+    movie: Annotated[str | None, typer.Option(help="animated GIF of the saved states")
+                     ] = None,
     progress: Annotated[bool, typer.Option(help="progress bar")] = True,
 ) -> None:
-    """Evolve a shell from the sphere (isotropic activities; default profile sigmoid)."""
+    """Evolve a shell from the sphere (default profile sigmoid)."""
     import epishell_jax as es
 
-    args = dict(la=la, zeta=zeta, zeta_c=zeta_c, zeta0=zeta0, zeta_c0=zeta_c0,
-                profile=profile, width=width, volume=volume, K=K)
+    if movie is not None and not movie.lower().endswith(".gif"):
+        typer.echo(f"error: --movie must end in .gif, got {movie!r}", err=True)
+        raise typer.Exit(2)
+    args = dict(la=la, zeta=zeta, zeta_c=zeta_c, zeta_n=zeta_n, zeta_cn=zeta_cn, zeta0=zeta0,
+                zeta_c0=zeta_c0, profile=profile, width=width, volume=volume, K=K)
     if profile is None and scene is None:
         args["profile"] = "sigmoid" if (la is None or la < 1) else "step"
     try:
@@ -301,6 +308,10 @@ def evolve(
         from ._trajectory_io import plot_snapshots
 
         plot_snapshots(tr, plot)
+    if movie:
+        from ._trajectory_io import write_movie
+
+        write_movie(tr, movie)
     if tr.stop_reason == "failed":
         raise typer.Exit(1)
 

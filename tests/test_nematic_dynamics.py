@@ -107,3 +107,30 @@ def test_nematic_bending_run_relaxes_to_the_steady_shape(nematic_bending_steady)
     assert final[1e-3] < 2.5e-4
     assert final[1e-4] < 1.2e-4
     assert final[1e-4] < 0.8 * final[1e-3]
+
+
+def test_evolve_cli_movie_gif(tmp_path):
+    """`epishell evolve --movie FILE.gif` on a short run of the nematic bending scene
+    above (same compiled kernel): one GIF frame per saved state, the active region red
+    (la = 1: no passive region here)."""
+    import json
+
+    from PIL import Image
+    from typer.testing import CliRunner
+
+    from epishell_jax.cli import app
+
+    gif = tmp_path / "m.gif"
+    res = CliRunner().invoke(app, ["evolve", "--la", "1", "--zeta-cn", "-2", "--t-end", "0.04",
+                                   "--save-every", "0.01", "--nodes", "33", "--tol-t", "1e-3",
+                                   "--json", "--movie", str(gif)])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output.strip().splitlines()[-1])
+    assert summary["stop_reason"] == "t_end"
+    im = Image.open(gif)
+    assert im.n_frames == 5
+    im.seek(im.n_frames - 1)
+    rgb = np.asarray(im.convert("RGB")).reshape(-1, 3).astype(int)
+    assert np.any((rgb[:, 0] > 180) & (rgb[:, 1] < 90) & (rgb[:, 2] < 90))  # active
+    res = CliRunner().invoke(app, ["evolve", "--zeta-n", "-1", "--movie", "m.mp4"])
+    assert res.exit_code == 2 and "gif" in res.output
