@@ -330,8 +330,10 @@ class Driver:
         if lane["natural"] and abs(tp_new) < o.natural_threshold:
             lane["natural"] = False
         it = int(ob["iters"])
-        lane["ds"] = min(o.ds_max, ds * o.grow) if it <= 3 else \
-            (ds if it <= 5 else max(o.ds_min, 0.7 * ds))
+        # a corrector of <= 4 iterations (to newton_tol, from the tangent predictor)
+        # is easy: grow; 5-6: keep; more: shrink
+        lane["ds"] = min(o.ds_max, ds * o.grow) if it <= 4 else \
+            (ds if it <= 6 else max(o.ds_min, 0.7 * ds))
         if lane["final"]:
             lane["stop"] = "reached"
         elif len(lane["rows"]) - 1 >= o.max_steps:

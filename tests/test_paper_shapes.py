@@ -1,0 +1,138 @@
+"""Paper-scale steady shapes (slow): nematic tubes (Fig. NematicBending g) and the
+bilayered disc of homogeneous extensile nematic tension (App. "Active nematic tension
+and bilayered disc")."""
+
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+from scipy.special import jvp
+
+import epishell_jax as es
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+from scipy_baseline import continuation as scipy_continuation  # noqa: E402
+from scipy_baseline import solve_scipy  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+
+def tube_measures(st, la):
+    """Fig. NematicBending g: the tube length s_tube = s(s0 = la L0) and the tube
+    curvature C_phi^phi(s_tube / 2)."""
+    p = st.sample(20001)
+    s_tube = float(np.interp(la * math.pi, p["s0"], p["s"]))
+    cpp = float(np.interp(s_tube / 2, p["s"], p["Cpp"]))
+    return s_tube, cpp, p
+
+
+def cylinder_length(zeta_cn, la):
+    """eq:cylinder_length (R0 = kappa = 1)."""
+    return -zeta_cn / 2 * (1 - math.cos(la * math.pi))
+
+
+@pytest.mark.parametrize("la, to", [(1.0, -15.0), (0.7, -10.0)])
+def test_tube_radius_and_length(la, to):
+    """Free volume, nematic bending: the tube radius follows eq:cylinder_radius to 1e-3
+    and the tube length eq:cylinder_length to 5 %."""
+    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", to, max_steps=300)
+    assert br.stop_reason == "reached"
+    s_tube, cpp, p = tube_measures(br.final, la)
+    assert abs(cpp / (-to / 2) - 1) < 1e-3
+    assert abs(s_tube / cylinder_length(to, la) - 1) < 0.05
+    # the tube is area-preserving (u = 0) and fully ordered (q = 1) at its middle
+    mid = np.argmin(np.abs(p["s"] - s_tube / 2))
+    assert abs(p["u"][mid]) < 1e-6 and abs(p["q"][mid] - 1) < 1e-3
+
+
+def test_tube_la03_against_scipy():
+    """la = 0.3: the radius follows eq:cylinder_radius, but the tube is ~9 % shorter
+    than eq:cylinder_length, because the junction of the tube with the passive sphere
+    (where q drops to ~0.6 and the meridian flares from x = R_c to x ~ 0.3) holds a
+    fixed part of the active area, which eq:cylinder_length neglects. An independent
+    scipy solve_bvp of the same equations gives the same tube to 1e-6, so the deviation
+    belongs to the model at lc = 0.1, not to the numerics."""
+    la, to = 0.3, -12.0
+    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", to, max_steps=300,
+                            rtol=1e-7)
+    assert br.stop_reason == "reached"
+    s_tube, cpp, _ = tube_measures(br.final, la)
+    assert abs(cpp / (-to / 2) - 1) < 1e-3
+    refs = scipy_continuation("zeta_cn", np.linspace(-0.5, to, 24), la=la, tol=1e-7)
+    assert all(r["success"] for r in refs)
+    ref = solve_scipy(la=la, zeta_cn=to, tol=1e-8, guess=refs[-1], n_sample=20001)
+    s_ref = float(np.interp(la * math.pi, ref["s0"], ref["s"]))
+    assert abs(float(br.final.L) - ref["L"]) < 1e-6
+    assert abs(s_tube - s_ref) < 1e-6
+    ratio = s_tube / cylinder_length(to, la)
+    ref_ratio = s_ref / cylinder_length(to, la)
+    print(f"la=0.3 zeta_cn={to}: s_tube/L_c = {ratio:.4f} (scipy {ref_ratio:.4f})")
+
+
+BETA0 = brentq(lambda b: jvp(2, b), 2.5, 3.5)  # smallest positive zero of J_2'
+BETA2 = 1.27  # App. "Active nematic tension and bilayered disc"
+
+
+def disc_measures(st):
+    """Disc radius R_d (the largest x), separation 2h (the pole distance: the poles are
+    the centres of the two flat discs), u_t = u at the rim, and max q."""
+    p = st.sample(4001)
+    i = int(np.argmax(p["x"]))
+    return dict(Rd=float(p["x"][i]), two_h=float(st.pole_distance), ut=float(p["u"][i]),
+                qmax=float(np.max(p["q"])))
+
+
+def flat_nematic_prediction(ut, K, lc):
+    """eq:appendix_flat_nematic_prediction, 2h / R_d (kappa = 1)."""
+    return BETA2 * (2.0 / (abs(ut) * BETA0**2 * K * lc**2)) ** (1.0 / 3.0)
+
+
+def _disc_branch(K, lc=0.1):
+    """la = 1, free volume: zeta_n from 0 to -64 K by continuation (through the collapse
+    of the sphere to the disc); the measures at the rows nearest -16 K, -32 K, -64 K."""
+    sc = es.Scene(la=1.0, volume="free", K=K, lc=lc)
+    br = es.continue_branch(sc, "zeta_n", -64.0 * K, ds_max=8.0 * K, max_steps=400)
+    assert br.stop_reason == "reached"
+    c = np.asarray(br.control)
+    out = {}
+    for f in (16.0, 32.0, 64.0):
+        i = int(np.argmin(np.abs(c + f * K)))
+        assert abs(c[i] / (-f * K) - 1) < 0.15
+        out[-f * K] = dict(disc_measures(br.state(i)), zeta_n=float(c[i]))
+    return out
+
+
+@pytest.fixture(scope="module")
+def discs():
+    return {K: _disc_branch(K) for K in (1e3, 1e4)}
+
+
+@pytest.mark.parametrize("K", [1e3, 1e4])
+def test_bilayer_disc_converges(discs, K):
+    """As zeta_n -> -inf the shape converges (R_d and 2h change by < 1 % when zeta_n
+    doubles) and q -> 0 as 1 / |zeta_n| (q~ = -zeta_n q / 2K stays finite)."""
+    m = discs[K]
+    a, b = m[-32.0 * K], m[-64.0 * K]
+    assert abs(b["Rd"] / a["Rd"] - 1) < 0.01
+    assert abs(b["two_h"] / a["two_h"] - 1) < 0.01
+    assert b["qmax"] < 0.05
+    # q ~ 1 / |zeta_n|
+    assert abs(b["qmax"] * b["zeta_n"] / (a["qmax"] * a["zeta_n"]) - 1) < 0.02
+
+
+def test_bilayer_disc_asymptotics_improve_with_K(discs):
+    """Report R_d against sqrt(2) lc beta0 and 2h / R_d against
+    eq:appendix_flat_nematic_prediction; the prediction for 2h / R_d assumes
+    kappa << K lc^2, and gets closer at K = 1e4 than at K = 1e3."""
+    lc = 0.1
+    rel = {}
+    for K in (1e3, 1e4):
+        b = discs[K][-64.0 * K]
+        pred = flat_nematic_prediction(b["ut"], K, lc)
+        rel[K] = abs(b["two_h"] / b["Rd"] / pred - 1)
+        print(f"K={K:g}: R_d={b['Rd']:.4f} (sqrt2 lc beta0 = {math.sqrt(2) * lc * BETA0:.4f}), "
+              f"2h/R_d={b['two_h'] / b['Rd']:.4f} (prediction {pred:.4f}), u_t={b['ut']:.4f}")
+    assert rel[1e4] < rel[1e3]
