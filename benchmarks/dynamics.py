@@ -2,7 +2,8 @@
 solve_bvp on the same spline surface, in the same run; a short evolve run; a batch of
 scenes against sequential runs; volume drift with and without the projection.
 
-Run: python benchmarks/dynamics.py   (prints one table per part)
+Run: python benchmarks/dynamics.py [velocity evolve volume figh batch]   (one table per
+part; all parts without arguments)
 """
 
 from __future__ import annotations
@@ -103,7 +104,174 @@ def volume_drift():
               f"{np.max(np.abs(zc - zc[0])):.2e}, steps {int(tr.steps)}")
 
 
+FIGH = dict(la=0.1, zeta0=0.0, dzeta=0.0, zeta_c0=0.0, dzeta_c=40.0, width=0.005, K=1000.0,
+            eta_b=1.0, eta_cb=1e-2, eta_V=1e-4)
+
+
+def _fig_h_scene():
+    return es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid", volume="fixed")
+
+
+def _delta_shape(f, st):
+    from scipy.interpolate import CubicSpline
+
+    pr = st.sample(4000)
+    sg = np.linspace(0.0, 1.0, 1000)
+    L = f["s"][-1]
+    xd = CubicSpline(f["s"] / L, f["x"])(sg)
+    zd = CubicSpline(f["s"] / L, f["z"] - f["z"][0])(sg)
+    xs = CubicSpline(pr["s"] / pr["s"][-1], pr["x"])(sg)
+    zs = CubicSpline(pr["s"] / pr["s"][-1], pr["z"])(sg)
+    return float(np.mean(np.hypot(xd - xs, zd - zs)))
+
+
+class _Vel:
+    """The two fields of a Velocity that the Euler update reads."""
+
+    def __init__(self, y, rs):
+        self.y, self.rs = y, rs
+
+
+def _scipy_velocity(surf, amp, tol):
+    """The velocity BVP on the surface by scipy solve_bvp (tests/_velocity_reference.py),
+    cold-started, with r_s = v^s + int_0^s v_n C_s^s ds."""
+    from scipy.integrate import cumulative_trapezoid
+    from scipy.interpolate import CubicSpline
+
+    s, Y = np.asarray(surf.s), np.asarray(surf.y)
+    p = dict(FIGH, dzeta_c=FIGH["dzeta_c"] * float(amp))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref, _ = solve_reference(s, Y, p, True, tol=tol, max_nodes=20000)
+    yv = ref.sol(s)[:6].T
+    fine = np.linspace(0.0, s[-1], 8 * s.size)
+    css = CubicSpline(s, Y[:, V.SF["C"]] - Y[:, V.SF["Cp"]])(fine)
+    rs_f = cumulative_trapezoid(ref.sol(fine)[4] * css, fine, initial=0.0)
+    rs = yv[:, 0] + np.interp(s, fine, rs_f)
+    return _Vel(jnp.asarray(yv), jnp.asarray(rs)), ref
+
+
+def _scipy_scheme(n_steps, nodes, tol_t, bvp_tol):
+    """The same explicit Euler + step doubling as `_stepping.advance` (same error, step
+    control, stability cap, volume projection and curvature reset), with the velocity
+    from scipy at each of the two solves per step.
+    Returns (accepted, rejected, wall, t, surface)."""
+    from epishell_jax import _stepping as S
+    from epishell_jax._dynamics import initial_nodes
+
+    sc = _fig_h_scene()
+    kind, sv = sc.kind, sc.values()
+    opts = S.StepOptions(tol_t=tol_t)
+    surf = V.sphere_surface(jnp.asarray(initial_nodes(kind, np.asarray(sv), nodes)))
+    V0 = S.volume_area(surf)[0]
+    upd = jax.jit(lambda su, y, rs, amp, dt: S.euler_update(su, _Vel(y, rs), kind, sv, amp, dt))
+    post = jax.jit(lambda su: S.curvature_from_shape(S.project_volume(su, V0)))
+    err_f = jax.jit(S.step_error)
+    lam = 2 * 1000.0 / 1.0 + 2 * 1.0 / 1e-2
+    dt_cap = min(opts.dt_max, 1.0 / lam)
+    t, dt, acc, rej = 0.0, 1e-4, 0, 0
+    t0 = time.perf_counter()
+    relaxed = False
+    while acc < n_steps and not relaxed:
+        amp0 = float(S.ramp(t, opts.mu_t, opts.sigma_t))
+        dt = min(dt, dt_cap)
+        v0, _ = _scipy_velocity(surf, amp0, bvp_tol)
+        full = upd(surf, v0.y, v0.rs, amp0, dt)
+        half = upd(surf, v0.y, v0.rs, amp0, 0.5 * dt)
+        amph = float(S.ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t))
+        vh, _ = _scipy_velocity(half, amph, bvp_tol)
+        two = upd(half, vh.y, vh.rs, amph, 0.5 * dt)
+        err = float(err_f(full, two))
+        ok = err <= tol_t
+        fac = 0.9 * math.sqrt(tol_t / max(err, 1e-300))
+        dt_new = dt * (min(max(fac, 0.3), 2.0) if ok else min(max(fac, 0.1), 0.7))
+        if ok:
+            # the relaxation stop of `advance`: max |v_n| of the step's first solve
+            relaxed = (t > opts.mu_t + 10 * opts.sigma_t
+                       and float(np.max(np.abs(np.asarray(v0.y[:, V.VF["vn"]])))) < 1e-4)
+            surf, t, acc = post(two), t + dt, acc + 1
+        else:
+            rej += 1
+        dt = min(dt_new, dt_cap)
+    return acc, rej, time.perf_counter() - t0, t, surf, relaxed
+
+
+def fig_bending_h(n_scipy=100, full_scipy=True):
+    """Fig. Bending h (la = 0.1, zeta_c = 40, sigmoid, conserved volume) to relaxation;
+    Delta_shape against the continued steady state for several tol_t; the same scheme
+    with scipy as the velocity solver for the first n_scipy steps."""
+    sc = _fig_h_scene()
+    print("\nFig. Bending h: la = 0.1, zeta_c = 40, sigmoid, conserved volume, 129 nodes")
+    t0 = time.perf_counter()
+    br = es.continue_branch(es.Scene(la=0.1, profile="sigmoid", volume="fixed"), "zeta_c",
+                            40.0)
+    st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
+    print(f"steady state by continue_branch 0 -> 40 ({br.stop_reason}, {len(br)} rows) + "
+          f"solve_steady: {time.perf_counter() - t0:.1f} s, P = {float(st.P):.5f}")
+    es.evolve(sc, t_end=0.002, nodes=129)  # compile
+    print(f"{'tol_t':>7} {'stop':>8} {'t_relax':>8} {'steps':>6} {'rej':>5} {'wall s':>7} "
+          f"{'ms/step':>8} {'Delta_shape':>12} {'|dP|/P':>9} {'fc/P':>9}")
+    for tol in (1e-3, 3e-4, 1e-4):
+        t0 = time.perf_counter()
+        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=129, tol_t=tol)
+        w = time.perf_counter() - t0
+        P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
+        print(f"{tol:>7.0e} {tr.stop_reason:>8} {float(tr.t_stop):>8.4f} {int(tr.steps):>6} "
+              f"{int(tr.rejected):>5} {w:>7.1f} {1e3 * w / int(tr.steps):>8.2f} "
+              f"{_delta_shape(tr.final(), st):>12.2e} {abs(P - float(st.P)) / P:>9.1e} "
+              f"{fc / P:>9.1e}", flush=True)
+    # the same scheme, first n_scipy accepted steps: ours (max_steps) against scipy
+    es.evolve(sc, t_end=1.0, nodes=129, tol_t=1e-3, max_steps=n_scipy)
+    t0 = time.perf_counter()
+    tr = es.evolve(sc, t_end=1.0, nodes=129, tol_t=1e-3, max_steps=n_scipy)
+    w_ours = time.perf_counter() - t0
+    for bvp_tol in (1e-4,):
+        acc, rej, w_sp, t_sp, su, _ = _scipy_scheme(n_scipy, 129, 1e-3, bvp_tol)
+        f = tr.final()
+        dxz = max(np.max(np.abs(f["x"] - np.asarray(su.y[:, V.SF["x"]]))),
+                  np.max(np.abs(f["z"] - np.asarray(su.y[:, V.SF["z"]]))))
+        print(f"first {n_scipy} steps, tol_t 1e-3: ours {w_ours:.2f} s "
+              f"({int(tr.steps)} accepted, {int(tr.rejected)} rejected, t = "
+              f"{float(tr.t_stop):.2e}); scipy solve_bvp (tol {bvp_tol:.0e}, cold start) "
+              f"{w_sp:.1f} s ({acc} accepted, {rej} rejected, t = {t_sp:.2e}); "
+              f"per step {w_sp / (acc + rej):.2f} s vs {w_ours / int(tr.steps + tr.rejected):.4f}"
+              f" s: {w_sp / w_ours:.0f}x; max |x, z difference| {dxz:.1e}", flush=True)
+    if full_scipy:
+        acc, rej, w_sp, t_sp, su, relaxed = _scipy_scheme(10**6, 129, 1e-3, 1e-4)
+        f = {"s": np.asarray(su.s), "x": np.asarray(su.y[:, V.SF["x"]]),
+             "z": np.asarray(su.y[:, V.SF["z"]])}
+        print(f"full run with scipy solve_bvp, tol_t 1e-3: relaxed {relaxed} at "
+              f"t = {t_sp:.4f}, {acc} steps ({rej} rejected), {w_sp:.1f} s, Delta_shape "
+              f"{_delta_shape(f, st):.2e}", flush=True)
+
+
+def batch_bending(n=16, t_end=0.05):
+    """n Fig. Bending h-type scenes (zeta_c 25..40) as one vmapped run vs n runs."""
+    zs = np.linspace(25.0, 40.0, n)
+    scenes = [es.Scene(la=0.1, zeta_c=float(z), profile="sigmoid", volume="fixed")
+              for z in zs]
+    batch = es.stack_scenes(scenes)
+    kw = dict(t_end=t_end, save_every=t_end, nodes=65, tol_t=1e-3)
+    es.evolve(batch, **kw)
+    es.evolve(scenes[0], **kw)
+    t0 = time.perf_counter()
+    tb = es.evolve(batch, **kw)
+    t_b = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    steps = []
+    for sc in scenes:
+        steps.append(int(es.evolve(sc, **kw).steps))
+    t_s = time.perf_counter() - t0
+    print(f"\n{n} scenes la = 0.1, zeta_c = 25..40, fixed volume, 65 nodes, t_end {t_end}: "
+          f"batch {t_b:.1f} s, sequential {t_s:.1f} s (ratio {t_s / t_b:.2f}); steps per "
+          f"lane {int(np.min(tb.steps))}..{int(np.max(tb.steps))} (sequential "
+          f"{min(steps)}..{max(steps)})")
+
+
 if __name__ == "__main__":
-    velocity_vs_scipy()
-    evolve_runs()
-    volume_drift()
+    parts = sys.argv[1:] or ["velocity", "evolve", "volume", "figh", "batch"]
+    for name, f in (("velocity", velocity_vs_scipy), ("evolve", evolve_runs),
+                    ("volume", volume_drift), ("figh", fig_bending_h),
+                    ("batch", batch_bending)):
+        if name in parts:
+            f()
