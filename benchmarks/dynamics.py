@@ -196,10 +196,11 @@ def _scipy_scheme(n_steps, nodes, tol_t, bvp_tol):
     return acc, rej, time.perf_counter() - t0, t, surf, relaxed
 
 
-def fig_bending_h(n_scipy=100, full_scipy=True):
+def fig_bending_h(n_scipy=100, full_scipy=False):
     """Fig. Bending h (la = 0.1, zeta_c = 40, sigmoid, conserved volume) to relaxation;
     Delta_shape against the continued steady state for several tol_t; the same scheme
-    with scipy as the velocity solver for the first n_scipy steps."""
+    with scipy as the velocity solver for the first n_scipy steps (full_scipy: the whole
+    run; measured not finished after 760 s against our 6.6 s, so off by default)."""
     sc = _fig_h_scene()
     print("\nFig. Bending h: la = 0.1, zeta_c = 40, sigmoid, conserved volume, 129 nodes")
     t0 = time.perf_counter()
