@@ -131,3 +131,26 @@ def test_nematic_bending_negative_self_contact_along_a_circle():
     f = tr.final()
     assert tr.observables["pole_distance"][-1] > 1.0
     assert np.all(f["x"][1:-1] > 0.0)  # not through the axis: a circle
+
+
+def test_convergence_case_relaxes_to_the_steady_state_on_257_nodes():
+    """App. "Numerical convergence to steady state": zeta_c = 80.73 f(s0, la, sigma_s),
+    la = 0.3, conserved volume (the folded shape).
+
+    Measured (tol_t = 1e-3): 257 nodes relaxed at t = 0.0809, 745 steps, 11 s,
+    Delta_shape = 1.5e-4 against solve_steady reached by continue_branch (zeta_c 0 ->
+    80.73, 126 rows, no fold, 59 s), P = 450.53 vs 450.55. On 129 nodes the run stalls
+    at max |v_n| = 2.1e-4 (constant from t = 0.1 to 2, shape fixed to 1e-5, Delta_shape
+    2.9e-4): the peak of |v_n| sits at the sigmoid transition (s0 = 0.275 L0, node
+    spacing 0.025 against sigma_s = 0.016), so the stall is the spatial error of the
+    under-resolved transition, above relax_tol = 1e-4 -- not an oscillation."""
+    sc = es.Scene(la=0.3, zeta_c=80.73, profile="sigmoid", volume="fixed")
+    tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=257, tol_t=1e-3)
+    assert tr.stop_reason == "relaxed"
+    br = es.continue_branch(es.Scene(la=0.3, profile="sigmoid", volume="fixed"),
+                            "zeta_c", 80.73)
+    assert br.stop_reason == "reached"
+    st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
+    assert _delta_shape(tr.final(), st) < 3e-4
+    P = tr.observables["P"][-1]
+    assert abs(P - float(st.P)) < 1e-3 * float(st.P)
