@@ -124,7 +124,8 @@ def test_nematic_bending_negative_self_contact_along_a_circle():
     a circle (the meridian crosses itself away from the axis), not at the poles.
 
     Measured (tol_t = 1e-3, 65 nodes): self_contact at t = 0.0415, 589 steps, 6 s,
-    pole distance 2.79 at contact."""
+    pole distance 2.79 at contact. The doubling is not done: on 129 nodes a step of this
+    nematic scene costs ~0.6 s (t = 0.01 after 185 s, stopped)."""
     sc = es.Scene(la=0.3, zeta_cn=-150.0, profile="sigmoid", volume="fixed")
     tr = es.evolve(sc, t_end=1.0, save_every=0.025, nodes=65, tol_t=1e-3)
     assert tr.stop_reason == "self_contact"
