@@ -50,6 +50,7 @@ def test_bad_optimizer_settings_raise():
         es.LevenbergMarquardt(increase=1.0)
 
 
+@pytest.mark.slow  # the notebook test runs problem 2 too (with 4 iterations)
 def test_problem2_recovers_la_and_zeta_c_from_the_shape():
     """From the meridian of la = 0.37, zeta_c = 6.1 (fixed volume, step), starting at
     (0.3, 4): Levenberg-Marquardt on 64 meridian points at equal s / L."""

@@ -71,6 +71,7 @@ def _deltas(tr, st):
                                    "z": tr.fields["z"][k]}, st) for k in range(len(tr.t))])
 
 
+@pytest.mark.slow  # the steady shape has zero velocity (default run) checks the terms
 def test_nematic_bending_run_approaches_the_steady_shape(nematic_bending_steady):
     """la = 1, zeta_cn = -2, free volume, 33 nodes, t = 0.4: the distance to the steady
     shape falls at every saved state (measured from 0.54 to 0.099), q stays the

@@ -14,13 +14,18 @@ from scipy_baseline import solve_scipy  # noqa: E402
 CASES = [
     dict(la=0.3, zeta=20.0, volume="free"),
     dict(la=0.3, zeta_c=3.0, volume="fixed"),
-    dict(la=0.3, zeta_c=4.0, volume="fixed", profile="sigmoid", width=0.02),
+    # (cases marked slow below keep the default run under 15 min: the sigmoid's d_s zeta
+    # terms are also checked against scipy in test_profiles, nematic tension in the
+    # free-volume case)
+    pytest.param(dict(la=0.3, zeta_c=4.0, volume="fixed", profile="sigmoid", width=0.02),
+                 marks=pytest.mark.slow),
     dict(la=0.5, zeta_c=3.0, volume="free"),
     # the authors' antisymmetric Gaussians (width la), with a tension and a bending part
     dict(la=0.2, zeta_c=2.0, volume="fixed", profile="gaussian"),
-    dict(la=0.3, zeta=5.0, zeta_c=1.0, volume="free", profile="gaussian"),
+    pytest.param(dict(la=0.3, zeta=5.0, zeta_c=1.0, volume="free", profile="gaussian"),
+                 marks=pytest.mark.slow),
     dict(la=1.0, zeta_n=1.0, volume="free"),  # below the fold of this branch
-    dict(la=0.5, zeta_n=2.0, volume="fixed"),
+    pytest.param(dict(la=0.5, zeta_n=2.0, volume="fixed"), marks=pytest.mark.slow),
     dict(la=1.0, zeta_cn=-2.0, volume="free"),
     # nematic bending with fixed volume: a minute of the default run, so slow (the free
     # volume nematic bending case above stays in the default run)
