@@ -96,6 +96,7 @@ def test_matches_scipy_with_the_same_profile(monkeypatch, base):
     assert np.max(np.abs(p["x"] - np.sin(p["s"]))) > 1e-2
 
 
+@pytest.mark.slow  # design problem 3 (notebook test) differentiates the same profile
 def test_gradient_wrt_coefficients_matches_central_differences(base):
     def f(c):
         sol = es.solve_steady(SCENE.replace(coefficients=c), rtol=1e-9, guess=base,

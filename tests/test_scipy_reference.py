@@ -21,7 +21,8 @@ CASES = [
                  marks=pytest.mark.slow),
     dict(la=0.5, zeta_c=3.0, volume="free"),
     # the authors' antisymmetric Gaussians (width la), with a tension and a bending part
-    dict(la=0.2, zeta_c=2.0, volume="fixed", profile="gaussian"),
+    pytest.param(dict(la=0.2, zeta_c=2.0, volume="fixed", profile="gaussian"),
+                 marks=pytest.mark.slow),
     pytest.param(dict(la=0.3, zeta=5.0, zeta_c=1.0, volume="free", profile="gaussian"),
                  marks=pytest.mark.slow),
     dict(la=1.0, zeta_n=1.0, volume="free"),  # below the fold of this branch
