@@ -22,6 +22,7 @@ jax.config.update("jax_enable_x64", True)
 
 import epishell_jax as es  # noqa: E402
 from epishell_jax import _velocity as V  # noqa: E402
+from epishell_jax._dynamics import delta_shape  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 from _velocity_reference import analytic_surface, solve_reference  # noqa: E402
@@ -110,19 +111,6 @@ FIGH = dict(la=0.1, zeta0=0.0, dzeta=0.0, zeta_c0=0.0, dzeta_c=40.0, width=0.005
 
 def _fig_h_scene():
     return es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid", volume="fixed")
-
-
-def _delta_shape(f, st):
-    from scipy.interpolate import CubicSpline
-
-    pr = st.sample(4000)
-    sg = np.linspace(0.0, 1.0, 1000)
-    L = f["s"][-1]
-    xd = CubicSpline(f["s"] / L, f["x"])(sg)
-    zd = CubicSpline(f["s"] / L, f["z"] - f["z"][0])(sg)
-    xs = CubicSpline(pr["s"] / pr["s"][-1], pr["x"])(sg)
-    zs = CubicSpline(pr["s"] / pr["s"][-1], pr["z"])(sg)
-    return float(np.mean(np.hypot(xd - xs, zd - zs)))
 
 
 class _Vel:
@@ -219,7 +207,7 @@ def fig_bending_h(n_scipy=100, full_scipy=False):
         P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
         print(f"{tol:>7.0e} {tr.stop_reason:>8} {float(tr.t_stop):>8.4f} {int(tr.steps):>6} "
               f"{int(tr.rejected):>5} {w:>7.1f} {1e3 * w / int(tr.steps):>8.2f} "
-              f"{_delta_shape(tr.final(), st):>12.2e} {abs(P - float(st.P)) / P:>9.1e} "
+              f"{delta_shape(tr.final(), st):>12.2e} {abs(P - float(st.P)) / P:>9.1e} "
               f"{fc / P:>9.1e}", flush=True)
     # the same scheme, first n_scipy accepted steps: ours (max_steps) against scipy
     es.evolve(sc, t_end=1.0, nodes=129, tol_t=1e-3, max_steps=n_scipy)
@@ -243,7 +231,7 @@ def fig_bending_h(n_scipy=100, full_scipy=False):
              "z": np.asarray(su.y[:, V.SF["z"]])}
         print(f"full run with scipy solve_bvp, tol_t 1e-3: relaxed {relaxed} at "
               f"t = {t_sp:.4f}, {acc} steps ({rej} rejected), {w_sp:.1f} s, Delta_shape "
-              f"{_delta_shape(f, st):.2e}", flush=True)
+              f"{delta_shape(f, st):.2e}", flush=True)
 
 
 def batch_bending(n=16, t_end=0.05):

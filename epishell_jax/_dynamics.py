@@ -307,3 +307,20 @@ def surface_from_steady(state, nodes: int = 129) -> Surface:
 def velocity_on(surface: Surface, scene: Scene, amp: float = 1.0):
     """The velocity BVP on a given surface at full activity (a thin public wrapper)."""
     return solve_velocity(surface, scene.kind, scene.values(), jnp.asarray(amp))
+
+
+def delta_shape(state: dict, steady) -> float:
+    """Delta_shape of App. "Numerical convergence to steady state": the mean distance
+    between a dynamic state (`state`: a dict with s, x, z at the nodes, e.g.
+    `Trajectory.final()`) and a `SteadyState`, on 1000 points uniform in s / L, both
+    south poles at z = 0."""
+    from scipy.interpolate import CubicSpline
+
+    pr = steady.sample(4000)
+    sg = np.linspace(0.0, 1.0, 1000)
+    L = state["s"][-1]
+    xd = CubicSpline(state["s"] / L, state["x"])(sg)
+    zd = CubicSpline(state["s"] / L, state["z"] - state["z"][0])(sg)
+    xs = CubicSpline(pr["s"] / pr["s"][-1], pr["x"])(sg)
+    zs = CubicSpline(pr["s"] / pr["s"][-1], pr["z"])(sg)
+    return float(np.mean(np.hypot(xd - xs, zd - zs)))

@@ -16,25 +16,12 @@ physical event. They need node redistribution (the paper's bvp solver adapts its
 
 import numpy as np
 import pytest
-from scipy.interpolate import CubicSpline
 
 import epishell_jax as es
+from epishell_jax._dynamics import delta_shape
 from epishell_jax._equations import L0
 
 pytestmark = pytest.mark.slow
-
-
-def _delta_shape(f, st):
-    """Delta_shape of App. "Numerical convergence to steady state" on 1000 points of
-    s / L, both south poles at z = 0."""
-    pr = st.sample(4000)
-    sg = np.linspace(0.0, 1.0, 1000)
-    L = f["s"][-1]
-    xd = CubicSpline(f["s"] / L, f["x"])(sg)
-    zd = CubicSpline(f["s"] / L, f["z"] - f["z"][0])(sg)
-    xs = CubicSpline(pr["s"] / pr["s"][-1], pr["x"])(sg)
-    zs = CubicSpline(pr["s"] / pr["s"][-1], pr["z"])(sg)
-    return float(np.mean(np.hypot(xd - xs, zd - zs)))
 
 
 def _neck_node(f):
@@ -75,7 +62,7 @@ def test_bending_la01_fixed_volume_relaxes_to_the_budded_steady_state():
                             "zeta_c", 40.0)
     assert br.stop_reason == "reached"
     st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
-    assert _delta_shape(tr.final(), st) < 3e-4
+    assert delta_shape(tr.final(), st) < 3e-4
     P = tr.observables["P"][-1]
     assert abs(P - float(st.P)) < 1e-3 * float(st.P)
 
@@ -152,6 +139,6 @@ def test_convergence_case_relaxes_to_the_steady_state_on_257_nodes():
                             "zeta_c", 80.73)
     assert br.stop_reason == "reached"
     st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
-    assert _delta_shape(tr.final(), st) < 3e-4
+    assert delta_shape(tr.final(), st) < 3e-4
     P = tr.observables["P"][-1]
     assert abs(P - float(st.P)) < 1e-3 * float(st.P)

@@ -13,6 +13,7 @@ import pytest
 
 import epishell_jax as es
 from epishell_jax import _velocity as V
+from epishell_jax._dynamics import delta_shape
 
 sys.path.insert(0, os.path.dirname(__file__))
 from _velocity_reference import analytic_surface, solve_reference  # noqa: E402
@@ -244,22 +245,6 @@ def test_evolve_cli_netcdf_and_snapshots(tmp_path):
     assert res.exit_code == 2 and "profile" in res.output
 
 
-def _delta_shape(tr, st):
-    """Delta_shape of App. "Numerical convergence to steady state" on 1000 points of
-    s / L, with both south poles at z = 0."""
-    from scipy.interpolate import CubicSpline
-
-    pr = st.sample(4000)
-    f = tr.final()
-    sg = np.linspace(0.0, 1.0, 1000)
-    L = f["s"][-1]
-    xd = CubicSpline(f["s"] / L, f["x"])(sg)
-    zd = CubicSpline(f["s"] / L, f["z"] - f["z"][0])(sg)
-    xs = CubicSpline(pr["s"] / pr["s"][-1], pr["x"])(sg)
-    zs = CubicSpline(pr["s"] / pr["s"][-1], pr["z"])(sg)
-    return float(np.mean(np.hypot(xd - xs, zd - zs)))
-
-
 @pytest.mark.slow
 def test_bending_run_relaxes_to_the_steady_state():
     """la = 0.3, zeta_c = 10 (sigmoid), fixed volume, 129 nodes, tol_t = 1e-4 (~2 min).
@@ -273,7 +258,7 @@ def test_bending_run_relaxes_to_the_steady_state():
     tr = es.evolve(scene, t_end=2.0, save_every=0.05, nodes=129, tol_t=1e-4)
     assert tr.stop_reason == "relaxed"
     st = es.solve_steady(scene, rtol=1e-8)
-    assert _delta_shape(tr, st) < 1e-4
+    assert delta_shape(tr.final(), st) < 1e-4
     P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
     assert abs(P - float(st.P)) < 1e-3 * float(st.P)
     assert abs(fc / P) < 1e-4

@@ -5,12 +5,11 @@ scenes."""
 import jax
 import numpy as np
 import pytest
-from scipy.interpolate import CubicSpline
 
 import epishell_jax as es
 from epishell_jax import _nematic as N
 from epishell_jax import _velocity as V
-from epishell_jax._dynamics import surface_from_steady
+from epishell_jax._dynamics import delta_shape, surface_from_steady
 
 
 def _velocity_on_steady(st, n, zero_q=False):
@@ -53,21 +52,8 @@ def test_steady_nematic_tension_shape_has_zero_velocity():
     assert _max_v(_velocity_on_steady(st, 257)) < 1.5e-8
 
 
-def _delta_shape(f, st):
-    """Delta_shape of App. "Numerical convergence to steady state" between a saved state
-    `f` (s, x, z at the nodes) and a steady state, on 1000 points of s / L."""
-    pr = st.sample(4000)
-    sg = np.linspace(0.0, 1.0, 1000)
-    L = f["s"][-1]
-    xd = CubicSpline(f["s"] / L, f["x"])(sg)
-    zd = CubicSpline(f["s"] / L, f["z"] - f["z"][0])(sg)
-    xs = CubicSpline(pr["s"] / pr["s"][-1], pr["x"])(sg)
-    zs = CubicSpline(pr["s"] / pr["s"][-1], pr["z"])(sg)
-    return float(np.mean(np.hypot(xd - xs, zd - zs)))
-
-
 def _deltas(tr, st):
-    return np.array([_delta_shape({"s": tr.s[k], "x": tr.fields["x"][k],
+    return np.array([delta_shape({"s": tr.s[k], "x": tr.fields["x"][k],
                                    "z": tr.fields["z"][k]}, st) for k in range(len(tr.t))])
 
 
