@@ -26,6 +26,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg as jsl
 import numpy as np
 
 from . import _equations as eq
@@ -99,7 +100,8 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         # tangent: [dR/du; c] t = [0; 1], then W-normalised and oriented along tau0
         Ja = jnp.concatenate([Jx, c[None]], axis=0)
         rhs = jnp.zeros(N + 1).at[N].set(1.0)
-        t = jnp.linalg.solve(Ja, rhs)
+        lu = jsl.lu_factor(Ja)  # one factorisation for the tangent and the error estimate
+        t = jsl.lu_solve(lu, rhs)
         t = t / jnp.sqrt(jnp.sum(W * t * t))
         t = jnp.where(jnp.sum(W * t * tau0) < 0, -t, t)
         z, p = u[:N], u[N]
@@ -110,7 +112,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         # the branch point is well determined by [dR/dz, dR/dp; c]
         local = prob.local_error(z, svp, mesh)
         r = jnp.concatenate([jnp.einsum("rki,ki->r", GE, local), jnp.zeros(1)])
-        du = jnp.linalg.solve(Ja, r)
+        du = jsl.lu_solve(lu, r)
         err = jnp.max(jnp.abs(du) / (1.0 + jnp.abs(u)))
         obs["error_estimate"] = jnp.where(jnp.isfinite(err), err, jnp.inf)
         obs["seg_error"] = jnp.max(jnp.abs(local), axis=-1)
@@ -119,7 +121,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
                                                         RESULTS.invalid_shape),
                                RESULTS.nonlinear_divergence)
         return dict(u=u, tau=t, iters=it, result=result._value, cos=jnp.sum(W * t * tau0),
-                    last_correction=last, cond=jnp.linalg.cond(Ja), **obs)
+                    last_correction=last, **obs)
 
     return jax.jit(jax.vmap(attempt))
 
