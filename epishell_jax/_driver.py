@@ -10,6 +10,7 @@ move, so the unknowns carry over unchanged.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import pickle
@@ -30,7 +31,10 @@ from ._results import RESULTS
 from ._shooting import ShootingProblem
 from ._steady import _default_density, mesh_arrays, solve_steady, sphere_guess
 
+log = logging.getLogger("epishell_jax.continuation")
+
 _OK = int(RESULTS.successful._value)
+_INVALID = int(RESULTS.invalid_shape._value)
 
 
 @dataclass(frozen=True)
@@ -84,7 +88,7 @@ class Driver:
                 phase="init", u=np.concatenate([z0, [p0]]), tau=tau, ds=opts.ds,
                 natural=True, stop=None, rows=[], events=[], search=None, final=False,
                 fallback=False, steps=steps, nodes=mesh0.nodes, dense=None,
-                saved=None, moves=0,
+                saved=None, moves=0, rejected={},
             ))
 
     # ---- mesh -----------------------------------------------------------------------
@@ -300,6 +304,13 @@ class Driver:
         o = self.opts
         ok = int(ob["result"]) == _OK and float(ob["cos"]) > o.cos_min
         if not ok:
+            why = "tangent_turn" if int(ob["result"]) == _OK else \
+                ("invalid_shape" if int(ob["result"]) == _INVALID else "corrector")
+            rej = lane.setdefault("rejected", {})
+            rej[why] = rej.get(why, 0) + 1
+            log.debug("rejected ds=%.3g (%s): iterations %d, last correction %.2e, "
+                      "cos %.4f", ds, why, int(ob["iters"]), float(ob["last_correction"]),
+                      float(ob["cos"]))
             lane["ds"] = 0.5 * ds
             if lane["ds"] < o.ds_min:
                 lane["stop"] = "newton_failed"

@@ -80,7 +80,9 @@ def _run_case(spec, names):
     return scene, J
 
 
-@pytest.mark.parametrize("case", list(CASES))
+# zeta-free (~30 s) runs with -m slow; zeta-fixed, with its Laplace-law checks, by default
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow)
+                                  if c == "zeta-free" else c for c in CASES])
 def test_jacobian_matches_central_differences(case):
     spec, names = CASES[case]
     scene, J = _run_case(spec, names)
