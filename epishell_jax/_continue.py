@@ -103,6 +103,12 @@ def continue_branch(
       step while the branch is a graph over it).
     - `max_steps`: most accepted steps. `neck_stop`: neck radius that ends the branch.
     - `rtol`: error-estimate target of every point (the mesh is refined to meet it).
+    - `segments`: shooting segments (fixed along the branch). Newton's basin shrinks as
+      the linearised modes grow over a segment, like exp(l / R) for a segment of length
+      l on a part of radius R; keep l / R below ~3. Measured for the la = 1 nematic
+      tube (R = 2 / |zeta_cn|, L ~ |zeta_cn|): the step collapses beyond zeta_cn ~ -13
+      with 16 segments, ~ -18 with 48 and ~ -30 with 128. A branch whose steps are
+      mostly rejected by the corrector at small ds warns with this advice.
     - `throw`: raise `SolverError` if not a single point could be computed.
 
     **Returns:** a `Branch`; `stop_reason` in {"reached", "neck", "self_contact",
@@ -132,5 +138,15 @@ def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch | None
                               f"({lane['stop']})")
         return None
     o = drv.opts
+    rejected = lane.get("rejected", {}).get("corrector", 0)
+    if lane["stop"] in ("max_steps", "newton_failed") and lane["ds"] < 0.05 * o.ds_max \
+            and rejected >= max(10, len(lane["rows"]) // 4):
+        import warnings
+
+        warnings.warn(
+            f"continue_branch: {rejected} corrector failures in {len(lane['rows'])} steps, "
+            f"ds down to {lane['ds']:.1e}: the {o.segments} shooting segments are probably "
+            "too long for this shape (e.g. a long thin tube); retry with more segments",
+            RuntimeWarning, stacklevel=3)
     return rows_to_branch(lane["rows"], scene, o.param, lane["stop"], lane["events"],
                           drv.kind, o.segments, o.eps, o.rtol)

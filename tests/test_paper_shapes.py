@@ -34,11 +34,13 @@ def cylinder_length(zeta_cn, la):
     return -zeta_cn / 2 * (1 - math.cos(la * math.pi))
 
 
-@pytest.mark.parametrize("la, to", [(1.0, -15.0)])
-def test_tube_radius_and_length(la, to):
+@pytest.mark.parametrize("la, to, segments", [(1.0, -15.0, 16), (0.7, -15.0, 48)])
+def test_tube_radius_and_length(la, to, segments):
     """Free volume, nematic bending: the tube radius follows eq:cylinder_radius to 1e-3
-    and the tube length eq:cylinder_length to 5 %."""
-    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", to, max_steps=300)
+    and the tube length eq:cylinder_length to 5 %. (With 16 segments the la = 0.7 branch
+    stalls before -10: see `continue_branch`'s `segments`.)"""
+    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", to, max_steps=300,
+                            segments=segments)
     assert br.stop_reason == "reached"
     s_tube, cpp, p = tube_measures(br.final, la)
     assert abs(cpp / (-to / 2) - 1) < 1e-3
@@ -46,6 +48,29 @@ def test_tube_radius_and_length(la, to):
     # the tube is area-preserving (u = 0) and fully ordered (q = 1) at its middle
     mid = np.argmin(np.abs(p["s"] - s_tube / 2))
     assert abs(p["u"][mid]) < 1e-6 and abs(p["q"][mid] - 1) < 1e-3
+
+
+def test_tube_radius_at_minus_40():
+    """Issue 2: la = 1, free volume, zeta_cn = -40 reached by small steps from the
+    sphere; C_phi^phi(L/2) = -zeta_cn/2 (eq:cylinder_radius) within 1e-3. 128 segments
+    (l / R_c ~ 3.5 at -40); with 16 the steps collapse beyond ~ -13."""
+    to = -40.0
+    br = es.continue_branch(es.Scene(la=1.0, volume="free"), "zeta_cn", to, max_steps=400,
+                            segments=128)
+    assert br.stop_reason == "reached"
+    p = br.final.sample(20001)
+    cpp = float(np.interp(float(br.final.L) / 2, p["s"], p["Cpp"]))
+    assert abs(cpp / (-to / 2) - 1) < 1e-3
+
+
+def test_short_segments_warn_in_a_long_tube():
+    """16 segments along the la = 1 tube: beyond zeta_cn ~ -13 most steps fail in the
+    corrector (Newton leaves its basin: the second correction exceeds the first); the
+    branch says so instead of silently crawling."""
+    with pytest.warns(RuntimeWarning, match="more segments"):
+        br = es.continue_branch(es.Scene(la=1.0, volume="free"), "zeta_cn", -20.0,
+                                max_steps=200, throw=False)
+    assert br.stop_reason == "max_steps" and float(br.control[-1]) > -15.0
 
 
 def test_tube_la03_against_scipy():
@@ -69,6 +94,22 @@ def test_tube_la03_against_scipy():
     ratio = s_tube / cylinder_length(to, la)
     ref_ratio = s_ref / cylinder_length(to, la)
     print(f"la=0.3 zeta_cn={to}: s_tube/L_c = {ratio:.4f} (scipy {ref_ratio:.4f})")
+
+
+def test_tube_la03_deficit_is_a_finite_lc_effect():
+    """The la = 0.3 tube's length deficit against eq:cylinder_length shrinks with the
+    nematic coherence length (measured at zeta_cn = -12: s_tube / L_c = 0.9068, 0.9499,
+    0.9613 at lc = 0.1, 0.05, 0.025): it comes from the junction, where q relaxes over
+    ~lc, not from the tube."""
+    la, to = 0.3, -12.0
+    ratios = []
+    for lc in (0.1, 0.05, 0.025):
+        br = es.continue_branch(es.Scene(la=la, volume="free", lc=lc), "zeta_cn", to,
+                                max_steps=400, segments=32)
+        assert br.stop_reason == "reached"
+        ratios.append(tube_measures(br.final, la)[0] / cylinder_length(to, la))
+    assert ratios[0] < 0.92 and ratios[1] > ratios[0] + 0.03 and ratios[2] > ratios[1]
+    assert ratios[2] > 0.95
 
 
 BETA0 = brentq(lambda b: jvp(2, b), 2.5, 3.5)  # smallest positive zero of J_2'
