@@ -134,7 +134,10 @@ def _disc_branch(K, lc=0.1):
     """la = 1, free volume: zeta_n from 0 to -64 K by continuation (through the collapse
     of the sphere to the disc); the measures at the rows nearest -16 K, -32 K, -64 K."""
     sc = es.Scene(la=1.0, volume="free", K=K, lc=lc)
-    br = es.continue_branch(sc, "zeta_n", -64.0 * K, ds_max=8.0 * K, max_steps=400)
+    # 32 segments: with 16 the K = 1e4 branch crawled (600 rows to -6355, the thin rim
+    # shrinks Newton's basin as in the tubes); with 32 it takes 209 rows, ~45 s
+    br = es.continue_branch(sc, "zeta_n", -64.0 * K, ds_max=8.0 * K, max_steps=400,
+                            segments=32)
     assert br.stop_reason == "reached"
     c = np.asarray(br.control)
     out = {}
@@ -147,10 +150,10 @@ def _disc_branch(K, lc=0.1):
 
 @pytest.fixture(scope="module")
 def discs():
-    return {K: _disc_branch(K) for K in (1e3,)}
+    return {K: _disc_branch(K) for K in (1e3, 1e4)}
 
 
-@pytest.mark.parametrize("K", [1e3])
+@pytest.mark.parametrize("K", [1e3, 1e4])
 def test_bilayer_disc_converges(discs, K):
     """As zeta_n -> -inf the shape converges (R_d and 2h change by < 1 % when zeta_n
     doubles) and q -> 0 as 1 / |zeta_n| (q~ = -zeta_n q / 2K stays finite)."""
@@ -161,3 +164,18 @@ def test_bilayer_disc_converges(discs, K):
     assert b["qmax"] < 0.05
     # q ~ 1 / |zeta_n|
     assert abs(b["qmax"] * b["zeta_n"] / (a["qmax"] * a["zeta_n"]) - 1) < 0.02
+
+
+def test_disc_asymptotics_improve_with_K(discs):
+    """App. "Active nematic tension and bilayered disc", Fig. supplementaryfigdisk b: R_d
+    against sqrt(2) lc beta0 and 2h / R_d against eq:appendix_flat_nematic_prediction,
+    at zeta_n = -64 K; both approach the asymptotics as K grows (measured: R_d -17.9 %
+    / -8.2 %, 2h / R_d +19.8 % / +7.7 % at K = 1e3 / 1e4)."""
+    dev = {}
+    for K, m in discs.items():
+        d = m[-64.0 * K]
+        dev[K] = (d["Rd"] / (math.sqrt(2) * 0.1 * BETA0) - 1,
+                  d["two_h"] / d["Rd"] / flat_nematic_prediction(d["ut"], K, 0.1) - 1)
+        print(f"K={K:g}: R_d {dev[K][0]:+.2%}, 2h/R_d {dev[K][1]:+.2%}")
+    assert abs(dev[1e4][0]) < 0.6 * abs(dev[1e3][0])
+    assert abs(dev[1e4][1]) < 0.6 * abs(dev[1e3][1])
