@@ -8,7 +8,8 @@ One *attempt* solves the augmented system
 by Newton from a predictor, where (c, g) = (e_p, dp) for a natural-parameter step and
 (W tau0, ds) for a pseudo-arclength step (W: the weights of the arclength norm, tau0: the
 tangent at u0). The tangent at the new point is the null vector of [dR/dz, dR/dp]
-(computed from the Jacobian, `jax.jacfwd` per segment and one `jax.jvp` for dR/dp),
+(computed from the Jacobian, `jax.jacfwd` per segment and one `jax.jvp` for dR/dp,
+factored by block elimination along the meridian, `_blocksolve`),
 normalised in the W-norm and oriented along tau0. Every attempt of every lane is one call
 of the same compiled, vmapped kernel, so a whole shape diagram is one batched computation;
 the step-size control, events and refinement of events are done per lane between calls
@@ -26,10 +27,10 @@ import math
 
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 import numpy as np
 
 from . import _equations as eq
+from ._blocksolve import factor
 from ._equations import Layout
 from ._results import RESULTS
 from ._scene import Kind
@@ -61,12 +62,14 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         return sv.at[param_index].set(p)
 
     def lin(u, sv, mesh):
+        """Residual, the factored Jacobian [dR/dz, dR/dp] (block elimination, the control
+        parameter as one more global column) and the segment ends."""
         z, p = u[:N], u[N]
         svp = with_param(sv, p)
-        F, Jz, GE = prob.linearise(z, svp, mesh)
         e = jnp.zeros_like(sv).at[param_index].set(1.0)
         _, Jp = jax.jvp(lambda s: prob.residual(z, s, mesh), (svp,), (e,))
-        return F, jnp.concatenate([Jz, Jp[:, None]], axis=1), GE
+        F, bs, E = prob.linearise_blocks(z, svp, mesh, extra=Jp[:, None])
+        return F, factor(bs), E
 
     def attempt(u_pred, u0, tau0, c, g, sv, mesh):
         scale = 1.0 + jnp.abs(u0)
@@ -77,10 +80,9 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
 
         def body(carry):
             u, it, prev, _, _, _, _ = carry
-            F, Jx, GE = lin(u, sv, mesh)
-            Fa = jnp.concatenate([F, jnp.atleast_1d(c @ (u - u0) - g)])
-            Ja = jnp.concatenate([Jx, c[None]], axis=0)
-            du = jnp.linalg.solve(Ja, Fa)
+            F, fac, E = lin(u, sv, mesh)
+            # [dR/du; c] du = [F; c . (u - u0) - g]
+            du = fac.solve_bordered(F, c, c @ (u - u0) - g)
             size = jnp.max(jnp.abs(du) / scale)
             finite = jnp.isfinite(size)
             u_new = jnp.where(finite, u - du, u)
@@ -88,20 +90,18 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
             theta = size / prev
             fail = (~finite) | ((it >= 1) & (theta > 1.0) & (size > 100 * newton_tol))
             done = finite & (size <= newton_tol)
-            return u_new, it + 1, size, done, fail, Jx, GE
+            return u_new, it + 1, size, done, fail, fac, E
 
-        # Jacobians of the last iteration (at the converged point up to newton_tol): they
-        # give the tangent and the error estimate without another linearisation
-        _, Jx0, GE0 = jax.eval_shape(lin, u_pred, sv, mesh)
+        # the factored Jacobian of the last iteration (at the converged point up to
+        # newton_tol) gives the tangent and the error estimate without another one
+        _, fac0, E0 = jax.eval_shape(lin, u_pred, sv, mesh)
+        zeros = lambda t: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), t)
         init = (u_pred, jnp.array(0), jnp.array(jnp.inf), jnp.array(False),
-                jnp.array(False), jnp.zeros(Jx0.shape), jnp.zeros(GE0.shape))
-        u, it, last, done, fail, Jx, GE = jax.lax.while_loop(cond, body, init)
+                jnp.array(False), zeros(fac0), zeros(E0))
+        u, it, last, done, fail, fac, E = jax.lax.while_loop(cond, body, init)
         converged = done & ~fail
         # tangent: [dR/du; c] t = [0; 1], then W-normalised and oriented along tau0
-        Ja = jnp.concatenate([Jx, c[None]], axis=0)
-        rhs = jnp.zeros(N + 1).at[N].set(1.0)
-        lu = jsl.lu_factor(Ja)  # one factorisation for the tangent and the error estimate
-        t = jsl.lu_solve(lu, rhs)
+        t = fac.solve_bordered(jnp.zeros(prob.rows), c, 1.0)
         t = t / jnp.sqrt(jnp.sum(W * t * t))
         t = jnp.where(jnp.sum(W * t * tau0) < 0, -t, t)
         z, p = u[:N], u[N]
@@ -111,8 +111,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         # error estimate through the augmented system: at a fold dR/dz is singular, but
         # the branch point is well determined by [dR/dz, dR/dp; c]
         local = prob.local_error(z, svp, mesh)
-        r = jnp.concatenate([jnp.einsum("rki,ki->r", GE, local), jnp.zeros(1)])
-        du = jsl.lu_solve(lu, r)
+        du = fac.solve_bordered(prob.propagate_local(z, E, svp, local), c, 0.0)
         err = jnp.max(jnp.abs(du) / (1.0 + jnp.abs(u)))
         obs["error_estimate"] = jnp.where(jnp.isfinite(err), err, jnp.inf)
         obs["seg_error"] = jnp.max(jnp.abs(local), axis=-1)

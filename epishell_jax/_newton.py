@@ -20,7 +20,6 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 import optimistix as optx
 from jaxtyping import Array, PyTree
 
@@ -40,7 +39,8 @@ class DampedNewton(optx.AbstractRootFinder):
 
     - `rtol`, `atol`: termination when the last full Newton correction satisfies
       |dy_i| <= atol + rtol |y_i| for every component.
-    - `linearise`: `(y, args) -> (F, J)`, the residual and its dense Jacobian.
+    - `linearise`: `(y, args) -> (F, op)`, the residual and its factored Jacobian: an
+      object whose `op.solve(b)` returns J^-1 b (e.g. `_blocksolve.BlockFactors`).
     - `max_halvings`: damping factors tried: 1, 1/2, ..., 2^-max_halvings.
     """
 
@@ -58,9 +58,8 @@ class DampedNewton(optx.AbstractRootFinder):
 
     def step(self, fn, y, args, options, state, tags):
         del options, tags
-        F, J = self.linearise(y, args)
-        lu = jsl.lu_factor(J)
-        dy = jsl.lu_solve(lu, F)
+        F, op = self.linearise(y, args)
+        dy = op.solve(F)
         w = 1.0 + jnp.abs(y)
         n0 = jnp.sqrt(jnp.mean((dy / w) ** 2))
         # a full step already at the termination level is taken without a test
@@ -70,7 +69,7 @@ class DampedNewton(optx.AbstractRootFinder):
         def trial(lam):
             yt = y - lam * dy
             Ft, _ = fn(yt, args)
-            dbar = jsl.lu_solve(lu, Ft)
+            dbar = op.solve(Ft)
             n1 = jnp.sqrt(jnp.mean((dbar / w) ** 2))
             ok = jnp.isfinite(n1) & ((n1 <= (1.0 - 0.25 * lam) * n0) | (n1 < 1e-14))
             return ok
@@ -141,6 +140,6 @@ def _implicit_root_jvp(residual, linearise, primals, tangents):
     # `root` enters stop-gradiented: its tangent is zero and only `args` carries one.
     root, args = primals
     _, t_args = tangents
-    _, J = linearise(root, args)
+    _, op = linearise(root, args)
     _, dF = jax.jvp(lambda a: residual(root, a), (args,), (t_args,))
-    return root, -jnp.linalg.solve(J, dF)
+    return root, -op.solve(dF)

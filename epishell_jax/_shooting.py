@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _equations as eq
+from ._blocksolve import BlockSystem, factor
 from ._equations import IDX, L0, Layout
 
 UNROLL = 1
@@ -66,6 +67,11 @@ class ShootingProblem:
     def size(self) -> int:
         return self.p + self.n_pole + (self.segments - 2) * self.n
 
+    @property
+    def rows(self) -> int:
+        """Number of residual equations (== size)."""
+        return (self.segments - 1) * self.n + (1 if self.layout.kind.split else 0)
+
     @cached_property
     def split_node(self) -> int:
         return self.segments // 2 if self.layout.kind.split else -1
@@ -97,17 +103,28 @@ class ShootingProblem:
             return (half == 0).astype(jnp.float64)
         return jnp.ones(half.shape, jnp.float64)
 
+    def start_south(self, south, theta, sv, mesh):
+        """Start state of the south-pole segment (the series at s = eps)."""
+        half = mesh["half"]
+        scale = self.seg_scale(theta, half)
+        reg = self.regions(half)
+        e_s = mesh["grids"][0, 0] * scale[0]
+        return eq.south_series(self.layout, south, theta, e_s, reg[0], sv)
+
+    def start_north(self, north, theta, sv, mesh):
+        """Start state of the north-pole segment (the series at s = L - eps)."""
+        half = mesh["half"]
+        scale = self.seg_scale(theta, half)
+        reg = self.regions(half)
+        T = 2.0 if self.layout.kind.split else 1.0
+        e_n = (T - mesh["grids"][-1, 0]) * scale[-1]
+        return eq.north_series(self.layout, north, theta, e_n, reg[-1], sv)
+
     def starts(self, z, sv, mesh):
         """Start state of every segment, (M, n)."""
         theta, south, north, Y = self.unpack(z)
-        grids, half = mesh["grids"], mesh["half"]
-        scale = self.seg_scale(theta, half)
-        reg = self.regions(half)
-        e_s = (grids[0, 0] - 0.0) * scale[0]
-        T = 2.0 if self.layout.kind.split else 1.0
-        e_n = (T - grids[-1, 0]) * scale[-1]
-        y_s = eq.south_series(self.layout, south, theta, e_s, reg[0], sv)
-        y_n = eq.north_series(self.layout, north, theta, e_n, reg[-1], sv)
+        y_s = self.start_south(south, theta, sv, mesh)
+        y_n = self.start_north(north, theta, sv, mesh)
         return jnp.concatenate([y_s[None], Y, y_n[None]], axis=0)
 
     def rhs_t(self, y, theta, scale, region, sv):
@@ -191,6 +208,61 @@ class ShootingProblem:
         J = Gz + jnp.einsum("rki,kiN->rN", GE, dE)
         return F, J, GE
 
+    def linearise_blocks(self, z, sv, mesh, extra=None):
+        """Residual, the Jacobian as a `BlockSystem` and the segment end states.
+
+        `extra` (rows, e): further columns of the Jacobian (derivatives with respect to
+        parameters outside z, e.g. the continuation parameter), appended to theta's.
+        Every segment's flow is differentiated with respect to its own start state and
+        theta only; the pole series and the C jump are differentiated apart.
+        """
+        theta, south, north, Y = self.unpack(z)
+        M, n, p = self.segments, self.n, self.p
+        S = self.starts(z, sv, mesh)
+
+        def flow_jac(y0, grid, half):
+            f = lambda a, b: self.flow_end(a, b, grid, half, sv)
+            E = f(y0, theta)
+            A, B = jax.jacfwd(f, argnums=(0, 1))(y0, theta)
+            return E, A, B
+
+        E, A, B = self.map_segments(flow_jac, S, mesh)
+        Ss_u, Ss_t = jax.jacfwd(self.start_south, argnums=(0, 1))(south, theta, sv, mesh)
+        Sn_u, Sn_t = jax.jacfwd(self.start_north, argnums=(0, 1))(north, theta, sv, mesh)
+        # d E_k / d theta, with the pole segments' starts depending on theta
+        dE_t = B.at[0].add(A[0] @ Ss_t).at[-1].add(A[-1] @ Sn_t)
+        C0 = A[0] @ Ss_u
+        Ak = A[1:-1]
+        T = dE_t[:-1]
+        if self.layout.kind.split:
+            k = self.split_node - 1  # the segment that ends at the split node
+            Jj = jax.jacfwd(lambda y: eq.jump_C(self.layout, y, sv))(E[k])
+            if k == 0:
+                C0 = Jj @ C0
+            else:
+                Ak = Ak.at[k - 1].set(Jj @ Ak[k - 1])
+            T = T.at[k].set(Jj @ T[k])
+        # the meeting row block: E_{M-2} - E_{M-1}
+        T = T.at[M - 2].add(-dE_t[-1])
+        D = -(A[-1] @ Sn_u)
+        split_u = split_t = None
+        if self.layout.kind.split:
+            split_u = jnp.zeros(n).at[self.layout.i("s0")].set(1.0)
+            split_t = jnp.zeros(p)
+        F = self.algebraic(z, E, sv)
+        if extra is not None:
+            e = extra.shape[1]
+            T = jnp.concatenate([T, extra[: (M - 1) * n].reshape(M - 1, n, e)], axis=2)
+            if self.layout.kind.split:
+                split_t = jnp.concatenate([split_t, extra[-1]])
+        bs = BlockSystem(C0=C0, A=Ak, D=D, T=T, split_u=split_u, split_t=split_t,
+                         ks=self.split_node if self.layout.kind.split else -1, p=p)
+        return F, bs, E
+
+    def propagate_local(self, z, E, sv, local):
+        """The residual change from the segment end-state changes `local` (M, n)."""
+        return jax.jvp(lambda e: self.algebraic(z, e, sv), (E,), (local,))[1]
+
     def error_estimate(self, z, sv, mesh):
         """Global error estimate of z by step halving: delta z = J^-1 G_E (16/15)(E_h - E_h/2).
 
@@ -200,9 +272,8 @@ class ShootingProblem:
         stability region for the pole's singular modes.)
         """
         local = self.local_error(z, sv, mesh)
-        _, J, GE = self.linearise(z, sv, mesh)
-        r = jnp.einsum("rki,ki->r", GE, local)
-        dz = jnp.linalg.solve(J, r)
+        _, bs, E = self.linearise_blocks(z, sv, mesh)
+        dz = factor(bs).solve(self.propagate_local(z, E, sv, local))
         return dz, local
 
     def local_error(self, z, sv, mesh):

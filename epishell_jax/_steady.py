@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _equations as eq
+from ._blocksolve import factor
 from ._equations import L0, V0, Layout
 from ._mesh import MultipleShooting
 from ._newton import newton_solve
@@ -31,7 +32,10 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
     def single(z0, sv, mesh):
         args = (sv, mesh)
         res = lambda z, a: prob.residual(z, *a)
-        lin = lambda z, a: prob.linearise(z, *a)[:2]
+        def lin(z, a):
+            F, bs, _ = prob.linearise_blocks(z, *a)
+            return F, factor(bs)
+
         sol = newton_solve(res, lin, z0, args, rtol=newton_tol, atol=newton_tol,
                            max_steps=max_steps)
         z = sol.value
@@ -384,8 +388,8 @@ def solve_steady(
         need = ok & (err > rtol)
         if not np.any(need) or mcfg.steps >= max_steps_per_segment:
             break
-        factor = float(np.max((err[need] / rtol) ** 0.25)) * 1.3
-        grow = 2 ** max(1, math.ceil(math.log2(factor)))
+        shortfall = float(np.max((err[need] / rtol) ** 0.25)) * 1.3
+        grow = 2 ** max(1, math.ceil(math.log2(shortfall)))
         new_steps = min(max_steps_per_segment, mcfg.steps * grow)
         state = _assemble(out, scene, kind, mcfg, mesh, batch)
         cur_guess = state

@@ -1,0 +1,220 @@
+"""The multiple-shooting linear system solved in O(segments) by orthogonal elimination.
+
+The Jacobian of the shooting residual (`ShootingProblem`) is block bidiagonal in the node
+unknowns, bordered by the global unknowns theta:
+
+    row block 0      :  C0 u_0   - u_1     + T_0 theta = f_0     (u_0: south pole, 2)
+    row block k      :  A_k u_k  - u_{k+1} + T_k theta = f_k     (k = 1 .. M-3)
+    row block M-2    :  A_{M-2} u_{M-2} + D u_{M-1} + T_{M-2} theta = f_{M-2}  (meeting)
+    split row        :  a . u_ks + t . theta = f_s                (split interval only)
+
+with u_{M-1} the north-pole unknowns (4). The node blocks are eliminated in order of s by
+Householder QR of the stacked rows that involve them (the rows carried over from the
+previous node and the node's own row block), so the elimination is backward stable even
+when the segment maps A_k are badly conditioned (long tubes: they grow like exp(l / R)).
+That is Gaussian elimination's job in the dense solve, at O(M n^3) instead of
+O((M n)^3): 256 segments of the nematic system are a 2300 x 2300 dense LU (3.7 s a step on
+this machine) but 256 QRs of 20 x 11.
+
+What is left after the last node is a small system for (u_{M-1}, theta): square for a
+steady solve, one column more than rows when a continuation parameter is appended to
+theta; then the solve takes a bordering row c (the arclength condition) and combines a
+particular solution with the null vector of that small system (`solve_bordered`), which
+is well defined at folds, where the square system for the shape alone is singular.
+
+The factors are an `equinox.Module`, so they vmap, live in `lax.while_loop` carries and
+are constants under differentiation (every solve is linear in its right-hand side, so JAX
+transposes it for reverse mode).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+from jaxtyping import Array
+
+
+class BlockSystem(eqx.Module):
+    """The blocks of the shooting Jacobian (see the module docstring)."""
+
+    C0: Array  # (n, 2)
+    A: Array  # (M-2, n, n): row block k on u_k, k = 1 .. M-2
+    D: Array  # (n, 4)
+    T: Array  # (M-1, n, q)
+    split_u: Array | None  # (n,)
+    split_t: Array | None  # (q,)
+    ks: int = eqx.field(static=True)  # node of the split row (-1: none)
+    p: int = eqx.field(static=True)  # theta columns that belong to z
+
+
+class BlockFactors(eqx.Module):
+    """The orthogonal factors of a `BlockSystem` (one scan over the nodes 1 .. M-2)."""
+
+    Q0T: Array  # (n, n)
+    R0: Array  # (2, 2)
+    S0: Array  # (2, n)
+    Tt0: Array  # (2, q)
+    QT: Array  # (M-2, r, r): node k's orthogonal factor, r = n + carried rows
+    R: Array  # (M-2, n, n)
+    S: Array  # (M-2, n, n): on the next node's unknowns (north's padded to n)
+    Tt: Array  # (M-2, n, q)
+    final: Array  # (c, 4 + q): the small system left for (u_{M-1}, theta)
+    final_lu: tuple | None
+    n: int = eqx.field(static=True)
+    p: int = eqx.field(static=True)
+    split: bool = eqx.field(static=True)
+
+    @property
+    def M(self) -> int:
+        return self.QT.shape[0] + 2
+
+    # ---- the two sweeps -------------------------------------------------------------------
+    def _forward(self, F):
+        """Apply the orthogonal factors to F: the pivot parts g (per node) and the right-
+        hand side left for the final system."""
+        n, M = self.n, self.M
+        f = F[: (M - 1) * n].reshape(M - 1, n)
+        rho = self.Q0T @ f[0]
+        g0, carry = rho[:2], rho[2:]
+        if self.split:
+            carry = jnp.concatenate([carry, F[(M - 1) * n:]])
+
+        def body(c, inp):
+            Q, fk = inp
+            r = Q @ jnp.concatenate([fk, c])
+            return r[n:], r[:n]
+
+        carry, g = jax.lax.scan(body, carry, (self.QT, f[1:]))
+        return g0, g, carry
+
+    def _backward(self, g0, g, uN, theta):
+        n = self.n
+        nxt = jnp.zeros(n).at[:4].set(uN)
+
+        def body(u_next, inp):
+            Rk, Sk, Tk, gk = inp
+            u = jsl.solve_triangular(Rk, gk - Sk @ u_next - Tk @ theta, lower=False)
+            return u, u
+
+        u1, us = jax.lax.scan(body, nxt, (self.R, self.S, self.Tt, g), reverse=True)
+        u0 = jsl.solve_triangular(self.R0, g0 - self.S0 @ u1 - self.Tt0 @ theta,
+                                  lower=False)
+        return u0, us
+
+    def _to_z(self, u0, us, uN, theta):
+        """(theta[:p], south, north, Y) followed by the extra columns of theta."""
+        return jnp.concatenate([theta[: self.p], u0, uN, us.reshape(-1), theta[self.p:]])
+
+    # ---- solves ---------------------------------------------------------------------------
+    def solve(self, F):
+        """J^-1 F for the square system (no extra columns), in the ordering of z."""
+        g0, g, rhs = self._forward(F)
+        x = jsl.lu_solve(self.final_lu, rhs)
+        u0, us = self._backward(g0, g, x[:4], x[4:])
+        return self._to_z(u0, us, x[:4], x[4:])
+
+    def null_and_particular(self, F):
+        """With one extra column: a solution of J x = F and a null vector of J (both in
+        the ordering of (z, extra)), from the complete QR of the final system's
+        transpose (the minimum-norm solution there, and its null vector)."""
+        g0, g, rhs = self._forward(F)
+        c = self.final.shape[0]
+        Qf, Rf = jnp.linalg.qr(self.final.T, mode="complete")  # (c+1, c+1), (c+1, c)
+        xp = Qf[:, :c] @ jsl.solve_triangular(Rf[:c].T, rhs, lower=True)
+        xn = Qf[:, c]
+        u0, us = self._backward(g0, g, xp[:4], xp[4:])
+        n0, ns = self._backward(jnp.zeros_like(g0), jnp.zeros_like(g), xn[:4], xn[4:])
+        return self._to_z(u0, us, xp[:4], xp[4:]), self._to_z(n0, ns, xn[:4], xn[4:])
+
+    def solve_bordered(self, F, c, b):
+        """Solve [J; c^T] x = [F; b] (one extra column) without forming it."""
+        xp, xn = self.null_and_particular(F)
+        return xp + ((b - c @ xp) / (c @ xn)) * xn
+
+
+def factor(bs: BlockSystem) -> BlockFactors:
+    """Orthogonal elimination of the node blocks; see the module docstring.
+
+    The split row (a row on u_ks and theta) waits as the last carried row until node ks.
+    Before that its coefficients on the node being eliminated are exactly zero, so the
+    Householder reflections of those nodes leave it untouched (their vectors are zero in
+    that row) and it is carried unchanged; its coefficient on u_ks is put in when the
+    carried rows are written over u_ks. So one scan serves every position of the split.
+    """
+    n = bs.C0.shape[0]
+    M = bs.A.shape[0] + 2
+    split = bs.ks >= 0
+    eye = jnp.eye(n)
+    Q0, _ = jnp.linalg.qr(bs.C0, mode="complete")
+    Q0T = Q0.T
+    nx0 = -Q0T  # Q0^T (-I): row block 0 on u_1
+    th0 = Q0T @ bs.T[0]
+    R0, S0, Tt0 = jnp.triu((Q0T @ bs.C0)[:2]), nx0[:2], th0[:2]
+    cu, ct = nx0[2:], th0[2:]  # the rows carried to node 1
+    ks = jnp.asarray(bs.ks)
+    if split:
+        cu = jnp.concatenate([cu, jnp.where(ks == 1, bs.split_u, 0.0)[None]])
+        ct = jnp.concatenate([ct, bs.split_t[None]])
+    # the coefficient of each node's row block on the next node: -I, then north's (D)
+    D = jnp.zeros((n, n)).at[:, :4].set(bs.D)
+    nexts = jnp.concatenate([jnp.broadcast_to(-eye, (M - 3, n, n)), D[None]], axis=0)
+    c = cu.shape[0]
+
+    def body(carry, inp):
+        cu, ct = carry
+        k, Ak, Nk, Tk = inp
+        Wl = jnp.concatenate([Ak, cu], axis=0)
+        Wn = jnp.concatenate([Nk, jnp.zeros((c, n))], axis=0)
+        if split:  # the waiting split row, written over the next node if that is ks
+            Wn = Wn.at[-1].set(jnp.where(k + 1 == ks, bs.split_u, 0.0))
+        Wt = jnp.concatenate([Tk, ct], axis=0)
+        Q, _ = jnp.linalg.qr(Wl, mode="complete")
+        QT = Q.T
+        U, V, Th = QT @ Wl, QT @ Wn, QT @ Wt
+        return (V[n:], Th[n:]), (QT, jnp.triu(U[:n]), V[:n], Th[:n])
+
+    ks_idx = jnp.arange(1, M - 1)
+    (cu, ct), (QT, R, S, Tt) = jax.lax.scan(body, (cu, ct), (ks_idx, bs.A, nexts, bs.T[1:]))
+    final = jnp.concatenate([cu[:, :4], ct], axis=1)
+    final_lu = jsl.lu_factor(final) if final.shape[0] == final.shape[1] else None
+    return BlockFactors(Q0T=Q0T, R0=R0, S0=S0, Tt0=Tt0, QT=QT, R=R, S=S, Tt=Tt,
+                        final=final, final_lu=final_lu, n=n, p=bs.p, split=split)
+
+
+def dense(bs: BlockSystem):
+    """The Jacobian as a dense matrix in the ordering of (z, extra): for tests."""
+    n = bs.C0.shape[0]
+    M = bs.A.shape[0] + 2
+    p, q = bs.p, bs.T.shape[-1]
+    rows = (M - 1) * n + (1 if bs.ks >= 0 else 0)
+    N = p + 6 + (M - 2) * n + (q - p)
+    J = jnp.zeros((rows, N))
+
+    def col_u(k):  # first column of node k
+        if k == 0:
+            return p
+        if k == M - 1:
+            return p + 2
+        return p + 6 + (k - 1) * n
+
+    theta_cols = jnp.concatenate([jnp.arange(p), jnp.arange(N - (q - p), N)])
+    for k in range(M - 1):
+        r = slice(k * n, (k + 1) * n)
+        if k == 0:
+            J = J.at[r, p:p + 2].set(bs.C0)
+        else:
+            c = col_u(k)
+            J = J.at[r, c:c + n].set(bs.A[k - 1])
+        if k < M - 2:
+            c = col_u(k + 1)
+            J = J.at[r, c:c + n].add(-jnp.eye(n))
+        else:
+            J = J.at[r, p + 2:p + 6].set(bs.D)
+        J = J.at[r, theta_cols].set(bs.T[k])
+    if bs.ks >= 0:
+        c = col_u(bs.ks)
+        J = J.at[-1, c:c + n].set(bs.split_u)
+        J = J.at[-1, theta_cols].set(bs.split_t)
+    return J
