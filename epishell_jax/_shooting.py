@@ -7,7 +7,8 @@ Residual: E_k - Y_{k+1} (with the C jump at L1), E_{M-2} - E_{M-1} at the meetin
 and s0(L1) = la L0 for a split interval.
 
 The Jacobian is structured: each segment's flow is differentiated with respect to its own
-start state and theta only (vmapped over segments), the cheap algebraic parts densely.
+start state and theta only (vmapped over segments); `linearise_blocks` returns it as the
+blocks that `_blocksolve` factors in O(segments). `linearise` (dense) is kept for tests.
 """
 
 from __future__ import annotations
