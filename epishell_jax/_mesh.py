@@ -13,6 +13,7 @@ equations have rates ~ 1/s.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,11 @@ def _pole_ratio(n: int) -> float:
 
 def _pole_grid(eps: float, h: float, n: int) -> np.ndarray:
     """n steps from eps: geometric (ratio 2^(16/n)) up to step h, then uniform steps h."""
+    return _pole_grid_cached(float(eps), float(h), int(n)).copy()
+
+
+@functools.lru_cache(maxsize=4096)
+def _pole_grid_cached(eps: float, h: float, n: int) -> np.ndarray:
     r = _pole_ratio(n)
     p = [eps]
     for _ in range(n):
@@ -37,6 +43,13 @@ def _pole_grid(eps: float, h: float, n: int) -> np.ndarray:
 
 def _fit_pole_grid(eps: float, length: float, n: int) -> np.ndarray:
     """Offsets (from the start) of a pole grid of n steps covering `length`."""
+    return _fit_pole_grid_cached(float(eps), float(length), int(n)).copy()
+
+
+# meshes are rebuilt for every solve (warm starts included): without the caches the
+# bisection below was ~4 ms of a 9 ms warm solve
+@functools.lru_cache(maxsize=4096)
+def _fit_pole_grid_cached(eps: float, length: float, n: int) -> np.ndarray:
     lo, hi = 0.0, length
     for _ in range(200):
         h = 0.5 * (lo + hi)

@@ -49,7 +49,16 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
                                RESULTS.where(obs.pop("valid"), RESULTS.successful,
                                              RESULTS.invalid_shape),
                                nres)
-        return dict(z=z, result=result, steps=sol.stats["num_steps"], **obs)
+        lay = prob.layout
+        zero = jnp.zeros_like(z[0])
+        named = dict(
+            L=z[lay.p("L")], fc=z[lay.p("fc")],
+            P=z[lay.p("P")] if kind.fixed_volume else zero,
+            L1=z[lay.p("L1")] if kind.split else zero,
+            W0=z[lay.p("W0")] if kind.nematic else zero,
+            WL=z[lay.p("WL")] if kind.nematic else zero,
+            pole_distance=z[len(lay.params) + 5])
+        return dict(z=z, result=result, steps=sol.stats["num_steps"], **named, **obs)
 
     fn = jax.vmap(single, in_axes=(0, 0, None)) if batched else single
     return jax.jit(fn)
@@ -406,25 +415,19 @@ def solve_steady(
 
 
 def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
-    lay = Layout(kind)
-    z = out["z"]
-    p = lambda name: z[..., lay.p(name)]
-    pz = jnp.asarray(mesh.grids)
-    t_grid = pz.at[-1].set(pz[-1, ::-1])
+    # the named unknowns come out of the kernel: slicing z here cost ~2 ms of dispatch
+    t_grid = np.array(mesh.grids)
+    t_grid[-1] = t_grid[-1, ::-1]
     if batch is not None:
-        t_grid = jnp.broadcast_to(t_grid, (batch, *t_grid.shape))
-    n_free = len(lay.params) + 2
-    zL = z[..., n_free + 3]
-    zero = jnp.zeros_like(z[..., 0])
+        t_grid = np.broadcast_to(t_grid, (batch, *t_grid.shape))
     return SteadyState(
-        result=out["result"], scene=scene, z=z, L=p("L"),
-        L1=p("L1") if kind.split else None,
-        P=p("P") if kind.fixed_volume else zero, fc=p("fc"),
-        W0=p("W0") if kind.nematic else None, WL=p("WL") if kind.nematic else None,
-        volume=out["volume"], area=out["area"], pole_distance=zL,
+        result=out["result"], scene=scene, z=out["z"], L=out["L"],
+        L1=out["L1"] if kind.split else None, P=out["P"], fc=out["fc"],
+        W0=out["W0"] if kind.nematic else None, WL=out["WL"] if kind.nematic else None,
+        volume=out["volume"], area=out["area"], pole_distance=out["pole_distance"],
         neck_radius_array=out["neck_radius"], self_intersects=out["self_intersects"],
         error_estimate=out["error_estimate"], newton_steps=out["steps"],
-        t_grid=t_grid, s_grid=out["s"], y_grid=out["y"], y_south=out["y0"],
+        t_grid=jnp.asarray(t_grid), s_grid=out["s"], y_grid=out["y"], y_south=out["y0"],
         y_north=out["yL"], kind=kind, mesh=mcfg, batched=batch is not None,
     )
 

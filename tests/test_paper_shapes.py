@@ -50,15 +50,17 @@ def test_tube_radius_and_length(la, to, segments):
     assert abs(p["u"][mid]) < 1e-6 and abs(p["q"][mid] - 1) < 1e-3
 
 
-def test_tube_radius_at_minus_40():
-    """Issue 2: la = 1, free volume, zeta_cn = -40 reached by small steps from the
-    sphere; C_phi^phi(L/2) = -zeta_cn/2 (eq:cylinder_radius) within 1e-3. 128 segments
-    (l / R_c ~ 3.5 at -40); with 16 the steps collapse beyond ~ -13."""
-    to = -40.0
-    br = es.continue_branch(es.Scene(la=1.0, volume="free"), "zeta_cn", to, max_steps=400,
-                            segments=128)
+@pytest.mark.parametrize(("to", "segments"), [(-40.0, 128), (-60.0, 512)])
+def test_tube_radius_at_large_activity(to, segments):
+    """Issue 2: la = 1, free volume, zeta_cn = -40 and -60 reached by small steps from
+    the sphere; C_phi^phi(L/2) = -zeta_cn/2 (eq:cylinder_radius) within 1e-3. The
+    segments keep l / R_c ~ 3.5 (with 16 the steps collapse beyond ~ -13); 512 of them are
+    affordable because the shooting system is factored block by block (measured: -40 in
+    301 rows / 91 s, -60 in 91 rows / 170 s, C_phi(L/2) to 1.2e-7 and 2.6e-8)."""
+    br = es.continue_branch(es.Scene(la=1.0, volume="free"), "zeta_cn", to, max_steps=600,
+                            segments=segments)
     assert br.stop_reason == "reached"
-    p = br.final.sample(20001)
+    p = br.final.sample(40001)
     cpp = float(np.interp(float(br.final.L) / 2, p["s"], p["Cpp"]))
     assert abs(cpp / (-to / 2) - 1) < 1e-3
 
