@@ -59,10 +59,11 @@ def test_blocks_are_the_jacobian_and_solve_like_dense(name, M):
     rng = np.random.default_rng(1)
     r = rng.standard_normal(F.shape)
     x_dense = np.linalg.solve(J, r)
-    x_block = np.asarray(factor(bs).solve(jnp.asarray(r)))
-    backward = np.linalg.norm(J @ x_block - r) / (np.linalg.norm(J) * np.linalg.norm(x_block))
-    assert backward < 1e-14
-    _agree(x_block, x_dense, J)
+    for method in ("block", "dense"):
+        x = np.asarray(factor(bs, method).solve(jnp.asarray(r)))
+        backward = np.linalg.norm(J @ x - r) / (np.linalg.norm(J) * np.linalg.norm(x))
+        assert backward < 1e-14
+        _agree(x, x_dense, J)
     # one extra column and a bordering row: the continuation's augmented system
     e = rng.standard_normal((F.shape[0], 1))
     n = prob.n
@@ -73,12 +74,18 @@ def test_blocks_are_the_jacobian_and_solve_like_dense(name, M):
     c = rng.standard_normal(J.shape[1] + 1)
     Ja = np.concatenate([np.concatenate([J, e], 1), c[None]], 0)
     xa = np.linalg.solve(Ja, np.concatenate([r, [0.7]]))
-    fac2 = factor(bs2)
-    xb = np.asarray(fac2.solve_bordered(jnp.asarray(r), jnp.asarray(c), 0.7))
-    _agree(xb, xa, Ja)
+    fac2 = factor(bs2, "block")
+    for fac in (fac2, factor(bs2, "dense")):
+        xb = np.asarray(fac.solve_bordered(jnp.asarray(r), jnp.asarray(c), 0.7))
+        _agree(xb, xa, Ja)
     _, xn = fac2.null_and_particular(jnp.asarray(r))
     Jx = np.concatenate([J, e], 1)
     assert np.linalg.norm(Jx @ np.asarray(xn)) < 1e-12 * np.linalg.norm(Jx) * np.linalg.norm(xn)
+
+
+def test_bad_method():
+    with pytest.raises(ValueError, match="method"):
+        factor(None, "qr")
 
 
 def test_block_elimination_is_stable_where_condensing_is_not():
@@ -100,7 +107,7 @@ def test_block_elimination_is_stable_where_condensing_is_not():
     J = np.asarray(dense(bs))
     assert J.shape[0] == J.shape[1] == p + 6 + (M - 2) * n
     F = rng.standard_normal(J.shape[0])
-    x = np.asarray(jax.jit(lambda b, f: factor(b).solve(f))(bs, jnp.asarray(F)))
+    x = np.asarray(jax.jit(lambda b, f: factor(b, "block").solve(f))(bs, jnp.asarray(F)))
     backward = np.linalg.norm(J @ x - F) / (np.linalg.norm(J) * np.linalg.norm(x))
     assert backward < 1e-14
     x_lu = np.linalg.solve(J, F)
