@@ -38,13 +38,15 @@ def _agree(x, x_ref, J):
 
 
 # M = 4 puts the split row at the meeting node, M = 6 just before it (the nematic
-# system's modes grow like exp(l / lc): 4 segments of 16 RK4 steps overflow)
+# system's modes grow like exp(l / lc): 4 segments of 16 RK4 steps overflow). The default
+# run keeps two cases (every other test solves through the block elimination too).
 SLOW = pytest.mark.slow
 
 
 @pytest.mark.parametrize(("name", "M"), [
-    pytest.param("free", 4, marks=SLOW), ("free", 12), ("fixed-split", 4),
-    pytest.param("fixed-split", 6, marks=SLOW), ("fixed-split", 12),
+    pytest.param("free", 4, marks=SLOW), pytest.param("free", 12, marks=SLOW),
+    ("fixed-split", 4), pytest.param("fixed-split", 6, marks=SLOW),
+    pytest.param("fixed-split", 12, marks=SLOW),
     pytest.param("nematic-fixed-split", 6, marks=SLOW), ("nematic-fixed-split", 12)])
 def test_blocks_are_the_jacobian_and_solve_like_dense(name, M):
     prob, z, sv, mesh = _problem(SCENES[name], M)
