@@ -254,6 +254,18 @@ def _is_traced(scene: Scene) -> bool:
     return any(isinstance(v, jax.core.Tracer) for v in leaves)
 
 
+def _default_steps(kind: Kind, sv: np.ndarray, segments: int) -> int:
+    """Initial RK4 steps per segment: 16, or more where the nematic coherence length is
+    short. The q equation relaxes over lc, so a step of the undeformed sphere's arclength
+    (pi / (segments steps)) above ~0.4 lc makes Newton's first iterations from the sphere
+    guess diverge (lc = 0.02: 16 steps fail, 32 converge; measured)."""
+    if not kind.nematic:
+        return 16
+    lc = float(np.min(np.asarray(sv[..., eq.IDX["lc"]])))
+    need = math.pi / (segments * 0.4 * lc)
+    return max(16, 2 ** math.ceil(math.log2(need)))
+
+
 def _default_density(kind: Kind, sv: np.ndarray):
     """Initial node density: concentrate nodes at a sigmoid's transition."""
     if kind.profile != "sigmoid":
@@ -335,7 +347,8 @@ def solve_steady(
     - `rtol`: target for the error estimate (max over unknowns of |error| / (1 + |value|)).
       The mesh (RK4 steps per segment) is refined outside jit until it is met.
     - `guess`: a previous `SteadyState` (continuation / warm start); default the sphere.
-    - `segments`, `steps`: the initial mesh (default: the guess's mesh, else 16 x 16).
+    - `segments`, `steps`: the initial mesh (default: the guess's mesh, else 16 segments
+      of 16 RK4 steps, more steps for a nematic coherence length lc below ~0.03).
     - `eps`: pole cut-off as a fraction of the interval length.
     - `throw`: raise `SolverError` on failure (single, untraced solves only).
 
@@ -359,7 +372,8 @@ def solve_steady(
     if segments is None:
         segments = guess.mesh.segments if guess is not None else 16
     if steps is None:
-        steps = guess.mesh.steps if guess is not None else 16
+        steps = guess.mesh.steps if guess is not None else \
+            _default_steps(kind, sv_np, segments) if sv_np is not None else 16
     mcfg = MultipleShooting(segments=segments, steps=steps, eps=eps)
     newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
     if traced and guess is None:

@@ -56,3 +56,17 @@ def test_isotropic_threshold_lc_half():
     assert abs(lc_c - 0.5) < 0.005, lc_c
     above = es.solve_steady(es.Scene(nematic=True, lc=0.6), steps=32, guess=guess)
     assert np.max(np.abs(above.sample(101)["q"])) < 1e-6
+
+
+@pytest.mark.slow
+def test_short_coherence_length_converges_from_the_sphere():
+    """lc = 0.02 (issue 2's stiff list): from the sphere guess with the default mesh.
+    Before the initial steps scaled with 1/lc, Newton's damping failed at 16 steps."""
+    s = es.solve_steady(es.Scene(la=1.0, zeta_cn=-1.0, lc=0.02))
+    assert s.mesh.steps >= 32
+    assert float(s.error_estimate) <= 1e-6
+    assert abs(float(s.fc)) <= float(s.error_estimate)
+    p = s.sample(4001)
+    mid = np.argmin(np.abs(p["s"] - float(s.L) / 2))
+    assert abs(p["q"][mid] - 1.0) < 1e-2  # ordered bulk at lc << R
+    assert abs(p["q"][0]) < 1e-8 and abs(p["q"][-1]) < 1e-8  # defects at the poles
