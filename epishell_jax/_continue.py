@@ -107,7 +107,10 @@ def continue_branch(
       the linearised modes grow over a segment, like exp(l / R) for a segment of length
       l on a part of radius R; keep l / R below ~3. Measured for the la = 1 nematic
       tube (R = 2 / |zeta_cn|, L ~ |zeta_cn|): the step collapses beyond zeta_cn ~ -13
-      with 16 segments, ~ -18 with 48 and ~ -30 with 128. A branch whose steps are
+      with 16 segments, ~ -18 with 48 and ~ -30 with 128 (-40 takes 128, -60 512).
+      Many segments are cheap: the linear algebra is linear in their number (block
+      elimination), so the cost per step grows like the total RK4 steps; the -60 tube
+      with 512 segments is a ~3 minute branch on 2 CPU cores. A branch whose steps are
       mostly rejected by the corrector at small ds warns with this advice.
     - `throw`: raise `SolverError` if not a single point could be computed.
 
