@@ -210,22 +210,15 @@ class Scene(eqx.Module):
         """The numeric fields as one float64 array (..., len(NUMERIC_FIELDS) + N), the N
         coefficients of a "sigmoids" profile last."""
         vals = [getattr(self, f) for f in NUMERIC_FIELDS]
-        if self.coefficients is not None:
-            vals.append(self.coefficients)
-        if not any(isinstance(v, jax.core.Tracer) for v in vals):
-            # concrete fields: one host array and one transfer (not ~20 dispatched ops,
-            # ~1.5 ms of a warm solve)
-            v = np.stack([np.asarray(x, dtype=np.float64) for x in vals[:len(NUMERIC_FIELDS)]],
-                         axis=-1)
-            if self.coefficients is not None:
-                v = np.concatenate([v, np.asarray(self.coefficients, dtype=np.float64)], axis=-1)
-            return jnp.asarray(v)
-        v = jnp.stack(
-            [jnp.asarray(getattr(self, f), dtype=jnp.float64) for f in NUMERIC_FIELDS], axis=-1
-        )
-        if self.coefficients is None:
-            return v
-        return jnp.concatenate([v, jnp.asarray(self.coefficients, dtype=jnp.float64)], axis=-1)
+        coef = self.coefficients
+        # concrete fields: one host array and one transfer (not ~20 dispatched ops,
+        # ~1.5 ms of a warm solve); traced ones stay in jnp
+        traced = any(isinstance(x, jax.core.Tracer) for x in [*vals, coef])
+        xp = jnp if traced else np
+        v = xp.stack([xp.asarray(x, dtype=xp.float64) for x in vals], axis=-1)
+        if coef is not None:
+            v = xp.concatenate([v, xp.asarray(coef, dtype=xp.float64)], axis=-1)
+        return jnp.asarray(v)
 
     def replace(self, **changes) -> Scene:
         """A copy with some fields changed (validated again)."""

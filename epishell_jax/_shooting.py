@@ -189,11 +189,9 @@ class ShootingProblem:
         E = self.ends(self.starts(z, sv, mesh), theta, sv, mesh)
         return self.algebraic(z, E, sv)
 
-    def linearise(self, z, sv, mesh):
-        """Residual and its Jacobian, assembled from per-segment flow derivatives."""
-        theta = z[: self.p]
-        S = self.starts(z, sv, mesh)
-        dS = jax.jacfwd(self.starts)(z, sv, mesh)  # (M, n, N): cheap, no integration
+    def segment_flows(self, S, theta, sv, mesh):
+        """Every segment's end state E (M, n) and its derivatives with respect to the
+        segment's own start, A (M, n, n), and to theta, B (M, n, p)."""
 
         def flow_jac(y0, grid, half):
             f = lambda a, b: self.flow_end(a, b, grid, half, sv)
@@ -201,7 +199,15 @@ class ShootingProblem:
             A, B = jax.jacfwd(f, argnums=(0, 1))(y0, theta)
             return E, A, B
 
-        E, A, B = self.map_segments(flow_jac, S, mesh)
+        return self.map_segments(flow_jac, S, mesh)
+
+    def linearise(self, z, sv, mesh):
+        """Residual and its Jacobian, assembled from per-segment flow derivatives."""
+        theta = z[: self.p]
+        S = self.starts(z, sv, mesh)
+        dS = jax.jacfwd(self.starts)(z, sv, mesh)  # (M, n, N): cheap, no integration
+
+        E, A, B = self.segment_flows(S, theta, sv, mesh)
         dtheta = jnp.eye(self.p, self.size)
         dE = jnp.einsum("kij,kjN->kiN", A, dS) + jnp.einsum("kij,jN->kiN", B, dtheta)
         F = self.algebraic(z, E, sv)
@@ -221,13 +227,7 @@ class ShootingProblem:
         M, n, p = self.segments, self.n, self.p
         S = self.starts(z, sv, mesh)
 
-        def flow_jac(y0, grid, half):
-            f = lambda a, b: self.flow_end(a, b, grid, half, sv)
-            E = f(y0, theta)
-            A, B = jax.jacfwd(f, argnums=(0, 1))(y0, theta)
-            return E, A, B
-
-        E, A, B = self.map_segments(flow_jac, S, mesh)
+        E, A, B = self.segment_flows(S, theta, sv, mesh)
         Ss_u, Ss_t = jax.jacfwd(self.start_south, argnums=(0, 1))(south, theta, sv, mesh)
         Sn_u, Sn_t = jax.jacfwd(self.start_north, argnums=(0, 1))(north, theta, sv, mesh)
         # d E_k / d theta, with the pole segments' starts depending on theta
