@@ -2,7 +2,7 @@
 solve_bvp on the same spline surface, in the same run; a short evolve run; a batch of
 scenes against sequential runs; volume drift with and without the projection.
 
-Run: python benchmarks/dynamics.py [velocity evolve volume figh batch]   (one table per
+Run: python benchmarks/dynamics.py [velocity evolve volume figh order batch]   (one table per
 part; all parts without arguments)
 """
 
@@ -234,6 +234,31 @@ def fig_bending_h(n_scipy=100, full_scipy=False):
               f"{delta_shape(f, st):.2e}", flush=True)
 
 
+def order_and_remesh():
+    """Fig. Bending h to relaxation (129 nodes): explicit Euler against its Richardson
+    extrapolation (`evolve(extrapolate=True)`, second order), with node redistribution
+    (default) and with material nodes only: Delta_shape against wall time, per tol_t."""
+    sc = _fig_h_scene()
+    print("\nFig. Bending h, 129 nodes: time scheme and remeshing, Delta_shape vs wall time")
+    br = es.continue_branch(es.Scene(la=0.1, profile="sigmoid", volume="fixed"), "zeta_c",
+                            40.0)
+    st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
+    print(f"{'scheme':>12} {'remesh':>6} {'tol_t':>7} {'stop':>8} {'t_relax':>8} "
+          f"{'steps':>6} {'rej':>5} {'moves':>5} {'wall s':>7} {'Delta_shape':>12}")
+    for extrapolate, remesh in ((False, 1.5), (True, 1.5), (False, None)):
+        es.evolve(sc, t_end=0.002, nodes=129, extrapolate=extrapolate, remesh=remesh)
+        for tol in (1e-3, 3e-4, 1e-4):
+            t0 = time.perf_counter()
+            tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=129, tol_t=tol,
+                           extrapolate=extrapolate, remesh=remesh)
+            w = time.perf_counter() - t0
+            name = "Richardson" if extrapolate else "Euler"
+            print(f"{name:>12} {str(remesh):>6} {tol:>7.0e} {tr.stop_reason:>8} "
+                  f"{float(tr.t_stop):>8.4f} {int(tr.steps):>6} {int(tr.rejected):>5} "
+                  f"{int(tr.remeshes):>5} {w:>7.1f} {delta_shape(tr.final(), st):>12.2e}",
+                  flush=True)
+
+
 def batch_bending(n=16, t_end=0.05):
     """n Fig. Bending h-type scenes (zeta_c 25..40) as one vmapped run vs n runs."""
     zs = np.linspace(25.0, 40.0, n)
@@ -258,9 +283,9 @@ def batch_bending(n=16, t_end=0.05):
 
 
 if __name__ == "__main__":
-    parts = sys.argv[1:] or ["velocity", "evolve", "volume", "figh", "batch"]
+    parts = sys.argv[1:] or ["velocity", "evolve", "volume", "figh", "order", "batch"]
     for name, f in (("velocity", velocity_vs_scipy), ("evolve", evolve_runs),
                     ("volume", volume_drift), ("figh", fig_bending_h),
-                    ("batch", batch_bending)):
+                    ("order", order_and_remesh), ("batch", batch_bending)):
         if name in parts:
             f()

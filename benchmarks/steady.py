@@ -18,8 +18,9 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-import epishell_jax as es  # noqa: E402
 from scipy_baseline import solve_scipy  # noqa: E402
+
+import epishell_jax as es  # noqa: E402
 
 SCENES = {
     "tension": dict(la=0.3, zeta=20.0, volume="free"),
@@ -62,13 +63,13 @@ def work_precision(quick: bool):
             t0 = time.perf_counter()
             es.solve_steady(sc, guess=base_j, steps=steps, rtol=1.0)  # compile (or cache)
             t_first = time.perf_counter() - t0
-            t, sol = _best(lambda sc=sc, st=steps: es.solve_steady(sc, guess=base_j, steps=st,
-                                                                   rtol=1.0))
+            t, sol = _best(lambda sc=sc, st=steps, g=base_j: es.solve_steady(
+                sc, guess=g, steps=st, rtol=1.0))
             rows.append((name, f"jax steps={steps}", _err(float(sol.L), float(sol.P), ref), t,
                          t_first - t, float(sol.error_estimate)))
         for tol in (1e-4, 1e-6) if quick else (1e-4, 1e-6, 1e-8):
-            t, r = _best(lambda tol=tol: solve_scipy(**case, tol=tol, guess=base_s,
-                                                     max_nodes=20000), 3)
+            t, r = _best(lambda tol=tol, c=case, g=base_s: solve_scipy(
+                **c, tol=tol, guess=g, max_nodes=20000), 3)
             rows.append((name, f"scipy tol={tol:g}", _err(r["L"], r["P"], ref), t, 0.0,
                          float("nan")))
     print("\n## Work-precision (warm-started solves; error = max rel. error of L, P)")
@@ -113,10 +114,12 @@ def extremes():
           "zeta_cn=-1)")
     for K in (10.0, 1e3, 1e5):
         s = es.solve_steady(es.Scene(la=0.3, zeta_c=2.0, volume="fixed", K=K), throw=False)
-        print(f"K={K:g}: {s.message[:40]:<40} steps={s.mesh.steps} est={float(s.error_estimate):.1e}")
+        print(f"K={K:g}: {s.message[:40]:<40} steps={s.mesh.steps} "
+              f"est={float(s.error_estimate):.1e}")
     for lc in (0.02, 0.1, 0.6):
         s = es.solve_steady(es.Scene(la=1.0, zeta_cn=-1.0, lc=lc), throw=False)
-        print(f"lc={lc:g}: {s.message[:40]:<40} steps={s.mesh.steps} est={float(s.error_estimate):.1e}")
+        print(f"lc={lc:g}: {s.message[:40]:<40} steps={s.mesh.steps} "
+              f"est={float(s.error_estimate):.1e}")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._equations import IDX, L0, profile_shape
+from ._equations import IDX, L0
 from ._nematic import nematic_on_nodes, sphere_guess
 from ._observables import neck_radius_of
 from ._scene import Kind, Scene
@@ -20,21 +20,31 @@ from ._velocity import SF, SURFACE_FIELDS, VEL_FIELDS, VF, Surface, solve_veloci
 
 
 def initial_nodes(kind: Kind, sv: np.ndarray, n_nodes: int) -> np.ndarray:
-    """Reference arclengths s0 of the material nodes on the sphere: uniform, plus a
-    concentration (8x denser) at a sigmoid's transition so that the source terms in
-    d_s zeta are resolved; the nodes then move with the material, and the transition
-    with them."""
-    t = np.linspace(0.0, L0, 40001)
-    if kind.profile == "sigmoid":
-        w = float(sv[IDX["width"]]) * L0
-        _, dchi = profile_shape(kind, jnp.asarray(t), 1.0, jnp.asarray(sv))
-        rho = 1.0 + 7.0 * 4.0 * w * np.abs(np.asarray(dchi))
-    else:
-        rho = np.ones_like(t)
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(t))])
-    nodes = np.interp(np.linspace(0.0, cum[-1], n_nodes), cum, t)
-    nodes[0], nodes[-1] = 0.0, L0
-    return nodes
+    """Reference arclengths s0 of the nodes on the sphere: the equidistribution of the
+    redistribution monitor (`_stepping.mesh_weights`) on the undeformed sphere, i.e.
+    uniform for a step profile, and for a sigmoid ~8x denser at the transition (so that
+    the source terms in d_s zeta are resolved) with graded spacing around it. The nodes
+    then move with the material (and are redistributed when `evolve(remesh=...)` sees
+    them drift from the monitor)."""
+    s = np.linspace(0.0, L0, n_nodes)
+    if kind.profile != "sigmoid":
+        return s
+    return np.asarray(_sphere_equidistribution(kind, n_nodes)(jnp.asarray(sv)))
+
+
+@functools.lru_cache(maxsize=16)
+def _sphere_equidistribution(kind: Kind, n_nodes: int):
+    from ._stepping import equidistributed, mesh_weights
+
+    def f(sv):
+        def it(s, _):
+            sf, W = mesh_weights(kind, sv, sphere_surface(s))
+            return equidistributed(sf, W, n_nodes), None
+
+        s, _ = jax.lax.scan(it, jnp.linspace(0.0, L0, n_nodes), None, length=12)
+        return s
+
+    return jax.jit(f)
 
 
 @functools.lru_cache(maxsize=16)
@@ -80,7 +90,8 @@ class Trajectory:
     - `observables[name]`: (.., T) for P, fc, dVdt, zc, volume, area, pole_distance,
       equator_radius, neck_radius (NaN without an interior minimum of x), max_vn.
     - `stop_reason`: one of "t_end", "relaxed", "neck", "self_contact", "max_steps",
-      "failed" (a list for a batch); `t_stop`, `steps`, `rejected`.
+      "failed" (a list for a batch); `t_stop`, `steps`, `rejected`, `remeshes` (node
+      redistributions; 0 with `evolve(remesh=None)`).
     """
 
     scene: Scene
@@ -94,6 +105,7 @@ class Trajectory:
     t_stop: np.ndarray
     steps: np.ndarray
     rejected: np.ndarray
+    remeshes: np.ndarray | None = None
     options: StepOptions = field(repr=False, default=None)
 
     @property
@@ -109,7 +121,8 @@ class Trajectory:
             velocity={k: v[i] for k, v in self.velocity.items()},
             observables={k: v[i] for k, v in self.observables.items()},
             stop_reason=self.stop_reason[i], t_stop=self.t_stop[i], steps=self.steps[i],
-            rejected=self.rejected[i], options=self.options)
+            rejected=self.rejected[i],
+            remeshes=None if self.remeshes is None else self.remeshes[i], options=self.options)
 
     def final(self) -> dict:
         """The last saved state: s and the fields (numpy)."""
@@ -143,6 +156,7 @@ def evolve(
     project_volume: bool = True,
     curvature: str = "geometric",
     extrapolate: bool = False,
+    remesh: float | None = 1.5,
     progress: bool = False,
 ) -> Trajectory:
     """Evolve `scene` from the undeformed sphere until `t_end` or a stop event.
@@ -167,6 +181,13 @@ def evolve(
       psi after each step, see `_stepping.curvature_from_shape`) or "carried" (the
       paper's separate updates of C_k^k and d_s C_k^k).
     - `extrapolate`: Richardson-extrapolate the two half steps (second order).
+    - `remesh`: a factor > 1 (default 1.5), or None for material nodes throughout.
+      After an accepted
+      step, when some interval holds more than `remesh` times (or less than 1 / `remesh`
+      of) its share of int rho ds, the nodes are redistributed to equidistribute it
+      (`_stepping.node_density`: curvature plus the sigmoid transition) and the fields
+      carried over by their splines. Needed where material nodes drain out of a
+      constricting neck or a thin tube.
     - `progress`: show a tqdm progress bar over the saved states.
 
     **Returns:** a `Trajectory`.
@@ -186,6 +207,9 @@ def evolve(
     _check_positive("sigma_t", sigma_t)
     if not isinstance(nodes, int) or nodes < 9:
         raise ValueError(f"nodes must be an integer >= 9, got {nodes!r}")
+    if remesh is not None and (isinstance(remesh, bool) or not isinstance(remesh, int | float)
+                               or not math.isfinite(remesh) or remesh <= 1.0):
+        raise ValueError(f"remesh must be None or a finite factor > 1, got {remesh!r}")
     if curvature not in ("geometric", "carried"):
         raise ValueError(f"curvature must be 'geometric' or 'carried', got {curvature!r}")
     if isinstance(stop, str):
@@ -207,7 +231,8 @@ def evolve(
                        relax_tol=float(relax_tol), neck_threshold=float(neck_threshold),
                        stops=tuple(stop), dt_max=float(dt_max), max_steps=int(max_steps),
                        project_volume=bool(project_volume), curvature=curvature,
-                       extrapolate=bool(extrapolate))
+                       extrapolate=bool(extrapolate),
+                       remesh=0.0 if remesh is None else math.log(float(remesh)))
     adv, observe = _kernels(kind, opts, batch is not None)
 
     if kind.nematic and np.any(np.asarray(sv[..., IDX["lc"]]) >= 0.5):
@@ -222,6 +247,7 @@ def evolve(
         return StepState(surf=surf, t=jnp.zeros(()), dt=jnp.asarray(float(dt0)), nem=nem,
                          steps=jnp.zeros((), jnp.int64), rejected=jnp.zeros((), jnp.int64),
                          stop=jnp.zeros((), jnp.int64), max_vn=jnp.asarray(jnp.inf),
+                         remeshes=jnp.zeros((), jnp.int64),
                          V0=volume_area(surf)[0])
 
     if batch is None:
@@ -270,7 +296,7 @@ def evolve(
         observables={k: stackr(lambda r, k=k: r[1][k]) for k in records[0][1]
                      if k not in ("velocity", "q", "w")},
         stop_reason=reason, t_stop=np.asarray(state.t), steps=np.asarray(state.steps),
-        rejected=np.asarray(state.rejected), options=opts)
+        rejected=np.asarray(state.rejected), remeshes=np.asarray(state.remeshes), options=opts)
 
 
 def surface_from_steady(state, nodes: int = 129) -> Surface:

@@ -177,6 +177,95 @@ def project_volume(surf: Surface, V0) -> Surface:
     return Surface(s=s, y=jnp.stack([new[k] for k in SF], axis=-1))
 
 
+def mesh_weights(kind: Kind, sv, surf: Surface, sub: int = 4, grade: float = 0.5):
+    """The mesh monitor of the node redistribution on a fine grid: `sub` points per node
+    interval, fields from the surface's splines. Returns (sf, W): the fine grid and the
+    weight int rho ds of each fine interval.
+
+    rho = 1 + (|C_s^s| + |C_phi^phi|) / 2 (2 on the unit sphere; ~ 1 / r in a neck or
+    tube of radius r, so that such a feature gets nodes in proportion to its curvature),
+    plus for a sigmoid profile the transition weight 56 w |Delta chi(s0)| (exact per
+    interval; the 8x concentration of `initial_nodes` relative to the sphere's 2). The
+    implied spacing h ~ 1 / rho is then limited to |dh/ds| <= `grade` (h in units of the
+    real node spacing), so that neighbouring intervals differ by a factor of at most
+    ~(1 + grade / 2) / (1 - grade / 2) (5/3 at the default 0.5)."""
+    from ._equations import L0, profile_shape
+
+    s = surf.s
+    n = s.shape[0] - 1
+    frac = jnp.arange(sub) / sub
+    sf = jnp.concatenate([(s[:-1, None] + jnp.diff(s)[:, None] * frac[None]).ravel(), s[-1:]])
+    y = surf.spline()(sf)
+    Cp = y[:, SF["Cp"]]
+    Css = y[:, SF["C"]] - Cp
+    rho = 1.0 + 0.5 * (jnp.abs(Css) + jnp.abs(Cp))
+    hf = jnp.diff(sf)
+    W = hf * 0.5 * (rho[1:] + rho[:-1])
+    if kind.profile == "sigmoid":
+        w = sv[IDX["width"]] * L0
+        chi, _ = profile_shape(kind, y[:, SF["s0"]], 1.0, sv)
+        W = W + 2.0 * 7.0 * 4.0 * w * jnp.abs(jnp.diff(chi))
+    # grading: h_i <= h_j + c |s_i - s_j| with h = hf / W (the local spacing up to the
+    # normalisation) and c = grade * n / sum(W) (so that the bound is `grade` in units
+    # of the real spacing, sum(W) / n per unit weight)
+    h0 = hf / W
+    mid = 0.5 * (hf[1:] + hf[:-1])
+
+    def sweep(h, step, c):
+        def f(prev, xs):
+            hi, d = xs
+            hi = jnp.minimum(hi, prev + c * d)
+            return hi, hi
+
+        first, rest = h[0], h[1:]
+        _, out = jax.lax.scan(f, first, (rest, step))
+        return jnp.concatenate([first[None], out])
+
+    # the limit raises sum(W), which tightens c: a few rounds from the unlimited h0
+    hloc = h0
+    for _ in range(3):
+        c = grade * n / jnp.sum(hf / hloc)
+        hloc = sweep(h0, mid, c)
+        hloc = sweep(hloc[::-1], mid[::-1], c)[::-1]
+    return sf, hf / hloc
+
+
+def mesh_imbalance(W, sub: int = 4):
+    """max over node intervals of |log(W_i / mean)| (W_i the weight of interval i, from
+    `mesh_weights`): 0 for an equidistributed mesh."""
+    Wi = W.reshape(-1, sub).sum(axis=1)
+    return jnp.max(jnp.abs(jnp.log(Wi / jnp.mean(Wi))))
+
+
+def equidistributed(sf, W, n_nodes: int):
+    """Arclengths of `n_nodes` nodes with equal shares of the weights W on the grid sf."""
+    cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(W)])
+    s_new = jnp.interp(jnp.linspace(0.0, 1.0, n_nodes) * cum[-1], cum, sf)
+    return s_new.at[0].set(sf[0]).at[-1].set(sf[-1])
+
+
+def redistribute(surf: Surface, s_new, nem=None):
+    """Carry every field to the nodes `s_new` (same count, poles kept) by the surface's
+    cubic splines (`Surface.spline`: x, z clamped to the pole slopes, the rest
+    not-a-knot). The reference arclength s0 is one of the fields, so the activity
+    profile stays attached to the material. `nem` (N+1, 2) nodal (q, w), the start of
+    the next nematic solve, is carried by a cubic spline. Returns (surface, nem)."""
+    s = surf.s
+    y = surf.spline()(s_new)
+    n = s.shape[0]
+    pole = jnp.zeros(n, bool).at[0].set(True).at[-1].set(True)
+    y = y.at[:, SF["x"]].set(jnp.where(pole, 0.0, y[:, SF["x"]]))
+    y = y.at[:, SF["psi"]].set(y[:, SF["psi"]].at[0].set(0.0).at[-1].set(jnp.pi))
+    for k in ("z", "s0"):
+        y = y.at[:, SF[k]].set(y[:, SF[k]].at[0].set(surf.y[0, SF[k]])
+                               .at[-1].set(surf.y[-1, SF[k]]))
+    if nem is not None:
+        with jax.numpy_dtype_promotion("standard"):
+            nem = interpax.CubicSpline(s, nem, axis=0, check=False)(s_new)
+        nem = nem.at[0, 0].set(0.0).at[-1, 0].set(0.0)
+    return Surface(s=s_new, y=y), nem
+
+
 def step_error(a: Surface, b: Surface):
     """The relative step-doubling error eps_t of App. "Time update of the surface":
     max over interior nodes of |x1 - x2| / |x1|, |z1 - z2| / |z1| and the same for
@@ -208,6 +297,8 @@ class StepOptions(eqx.Module):
     project_volume: bool = eqx.field(static=True, default=True)
     curvature: str = eqx.field(static=True, default="geometric")
     extrapolate: bool = eqx.field(static=True, default=False)
+    #: redistribute the nodes when `mesh_imbalance` exceeds this (0: material nodes only)
+    remesh: float = eqx.field(static=True, default=0.0)
 
 
 class StepState(eqx.Module):
@@ -220,6 +311,7 @@ class StepState(eqx.Module):
     max_vn: jax.Array
     V0: jax.Array
     nem: jax.Array | None = None  # (N+1, 2) nodal (q, w): the next nematic solve's start
+    remeshes: jax.Array | None = None  # number of node redistributions so far
 
 
 def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -> StepState:
@@ -284,8 +376,6 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -
         nxt = post(nxt)
         surf_n = jax.tree.map(lambda a, b: jnp.where(ok, a, b), nxt, surf)
         t_n = jnp.where(ok, t + dt, t)
-        # the stop events, on the accepted state
-        x, z, psi = surf_n.y[:, SF["x"]], surf_n.y[:, SF["z"]], surf_n.y[:, SF["psi"]]
         max_vn = jnp.max(jnp.abs(v0.y[:, VF["vn"]]))
         finite = jnp.all(jnp.isfinite(surf_n.y)) & jnp.all(jnp.isfinite(surf_n.s))
         if nem0 is not None:
@@ -295,6 +385,22 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -
                               jnp.stack([nem0.q, nem0.w], -1))
         else:
             nem_n = None
+        remeshes = st.remeshes
+        if opts.remesh > 0:
+            # the nodes stop being material where the shape concentrates curvature (a
+            # neck, a tube): move them back to an equidistribution of `node_density`
+            sf, W = mesh_weights(kind, sv, surf_n)
+            need = ok & finite & (mesh_imbalance(W) > opts.remesh)
+
+            def move(args):
+                sn, nm = args
+                sn, nm = redistribute(sn, equidistributed(sf, W, sn.s.shape[0]), nm)
+                return post(sn), nm
+
+            surf_n, nem_n = jax.lax.cond(need, move, lambda a: a, (surf_n, nem_n))
+            remeshes = remeshes + need.astype(remeshes.dtype)
+        # the stop events, on the accepted state
+        x, z, psi = surf_n.y[:, SF["x"]], surf_n.y[:, SF["z"]], surf_n.y[:, SF["psi"]]
         stop = jnp.where(finite, STOP["running"], STOP["failed"])
         stop = jnp.where(dt_new < opts.dt_min, STOP["failed"], stop)
         ramp_done = t > opts.mu_t + 10 * opts.sigma_t
@@ -311,6 +417,6 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -
         stop = jnp.where((stop == 0) & (steps >= opts.max_steps), STOP["max_steps"], stop)
         return StepState(surf=surf_n, t=t_n, dt=dt_new, steps=steps,
                          rejected=st.rejected + (~ok).astype(st.rejected.dtype), stop=stop,
-                         max_vn=max_vn, V0=st.V0, nem=nem_n)
+                         max_vn=max_vn, V0=st.V0, nem=nem_n, remeshes=remeshes)
 
     return jax.lax.while_loop(cond, body, state)

@@ -13,8 +13,10 @@ from ._plot import ACTIVE, PASSIVE
 
 
 def trajectory_to_xarray(tr) -> xr.Dataset:
-    """Dims (time, node): the material nodes keep their index; their arclength `s` is a
-    variable of (time, node). Observables are variables of (time,)."""
+    """Dims (time, node): `s` is a variable of (time, node). The nodes are material
+    between redistributions (`evolve(remesh=...)`, counted in the `remeshes` attribute);
+    the reference arclength `s0` of each node tells where its material came from.
+    Observables are variables of (time,)."""
     if tr.batched:
         raise TypeError("index a batched Trajectory first")
     data = {"s": (("time", "node"), tr.s)}
@@ -25,6 +27,7 @@ def trajectory_to_xarray(tr) -> xr.Dataset:
     ds = xr.Dataset(data, coords={"time": tr.t, "node": np.arange(tr.s.shape[-1])})
     ds.attrs.update(stop_reason=tr.stop_reason, t_stop=float(tr.t_stop),
                     steps=int(tr.steps), rejected=int(tr.rejected),
+                    remeshes=int(tr.remeshes if tr.remeshes is not None else 0),
                     scene=json.dumps(scene_to_dict(tr.scene)))
     return ds
 

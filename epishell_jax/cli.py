@@ -267,7 +267,10 @@ def evolve(
     tol_t: Annotated[float, typer.Option(help="step-doubling tolerance")] = 1e-4,
     save_every: Annotated[float | None, typer.Option(help="interval of saved states")
                           ] = None,
-    nodes: Annotated[int, typer.Option(help="material nodes")] = 129,
+    nodes: Annotated[int, typer.Option(help="number of nodes")] = 129,
+    remesh: Annotated[float, typer.Option(
+        help="redistribute the nodes when an interval's share exceeds this factor "
+             "(0: material nodes only)")] = 1.5,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the trajectory")] = None,
     plot: Annotated[str | None, typer.Option(help="PNG of snapshot panels")] = None,
@@ -288,13 +291,15 @@ def evolve(
     try:
         sc = _scene_from(args, scene)
         tr = es.evolve(sc, t_end=t_end, tol_t=tol_t, save_every=save_every, nodes=nodes,
+                       remesh=None if remesh == 0 else remesh,
                        progress=progress and not as_json)
     except ValueError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from e
     obs = {k: float(v[-1]) for k, v in tr.observables.items()}
     summary = {"stop_reason": tr.stop_reason, "t_stop": float(tr.t_stop),
-               "steps": int(tr.steps), "rejected": int(tr.rejected), **obs}
+               "steps": int(tr.steps), "rejected": int(tr.rejected),
+               "remeshes": int(tr.remeshes), **obs}
     if as_json:
         typer.echo(json.dumps(summary))
     else:

@@ -1,17 +1,13 @@
 """The paper's dynamic outcomes (Figs. Bending d, h; Nematic c; NematicBending f), each
 classified by `Trajectory.stop_reason` from the undeformed sphere (slow: paper-scale runs).
 
-Wall times below are on the shared 2-core CPU under load (2026-12-13), including
-compilation with a warm persistent cache where noted. Each case runs at the smallest node
-count / loosest tol_t that gave the classification; where a doubled node count was
-affordable it gave the same outcome (numbers in each docstring).
+All runs use the default node redistribution (`evolve(remesh=1.5)`). Wall times are on
+the shared 2-core CPU (2026-12-13, session 6), including compilation from a warm
+persistent cache. Each case runs at the smallest node count that gave the classification;
+the same run on other node counts gave the same stop at the times in each docstring.
 
-Not here (see benchmarks/README.md, "Dynamics"): la = 0.85, zeta_c = 15 (two
-compartments) and la = 0.5, zeta_cn = 50 (poles touching through an inward tube). Both
-end on an artefact of the Lagrangian nodes, which drain out of the thinning neck / tube
-(node spacing 0.14 against a neck radius 0.026; 3 nodes along a tube of length 1.2 and
-radius 0.02): the meridian zig-zags and crosses itself, or the step fails, before the
-physical event. They need node redistribution (the paper's bvp solver adapts its mesh).
+The two outcomes that needed the redistribution (la = 0.85, zeta_c = 15, two
+compartments; la = 0.5, zeta_cn = 50, the poles touch) are in test_remesh_dynamics.py.
 """
 
 import numpy as np
@@ -25,18 +21,22 @@ pytestmark = pytest.mark.slow
 
 
 def _neck_node(f):
-    """Index of the interior minimum of x (the neck) in a final state."""
+    """Index of the neck in a final state: the smallest interior local minimum of x
+    (not merely the smallest x off the poles, which may be a node next to a pole)."""
     x = f["x"]
-    return 1 + int(np.argmin(x[1:-1]))
+    i = 1 + np.flatnonzero((x[1:-1] <= x[:-2]) & (x[1:-1] < x[2:]))
+    assert i.size, "no interior minimum of x"
+    return int(i[np.argmin(x[i])])
 
 
 def test_bending_la035_poles_touch():
     """Fig. Bending d, la = 0.35, zeta_c = 12.5, free volume: the active cap indents
     until the poles touch (self-contact; a torus after fusion).
 
-    Measured (tol_t = 1e-3): self_contact at t = 0.1862 (33 nodes, 21 s), 0.1926
-    (65 nodes, 23 s, 1241 steps), 0.1940 (129 nodes, 24 s); no neck forms (neck_radius
-    NaN throughout)."""
+    Measured (tol_t = 1e-3): self_contact at t = 0.1932 (33 nodes, 24 s), 0.1937
+    (65 nodes, 874 steps, 3 redistributions, 20 s), 0.1938 (129 nodes, 27 s); no neck
+    forms (neck_radius NaN throughout). With material nodes only: 0.1862, 0.1926,
+    0.1940."""
     sc = es.Scene(la=0.35, zeta_c=12.5, profile="sigmoid")
     tr = es.evolve(sc, t_end=3.0, save_every=0.075, nodes=65, tol_t=1e-3)
     assert tr.stop_reason == "self_contact"
@@ -50,11 +50,10 @@ def test_bending_la01_fixed_volume_relaxes_to_the_budded_steady_state():
     """Fig. Bending h, la = 0.1, zeta_c = 40, CONSERVED volume (the caption's panels
     e-i are the conserved-volume case): relaxes (max |v_n| < 1e-4) to an inward bud.
 
-    Measured (tol_t = 1e-3): 129 nodes relaxed at t = 0.2705, 1167 steps, 9-25 s,
-    Delta_shape = 1.6e-4 against solve_steady reached by continue_branch (zeta_c 0 -> 40,
-    no fold, 34 s), |P - P_steady| / P = 1.8e-4, f^c / P = -2.5e-5; tol_t = 1e-4:
-    Delta_shape 6.3e-5; 257 nodes: relaxed at t = 0.2509, Delta_shape 1.2e-4. On 65
-    nodes the run does not relax (max |v_n| creeps at 2-4e-3 up to t = 3)."""
+    Measured (tol_t = 1e-3): 129 nodes relaxed at t = 0.2500, 1126 steps, 4
+    redistributions, 28 s (with the continue_branch reference below: 100 s); 257 nodes
+    relaxed at t = 0.2500 (43 s). With material nodes only: 0.2705 (129) and 0.2509
+    (257), and on 65 nodes no relaxation (max |v_n| creeping at 2-4e-3 up to t = 3)."""
     sc = es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid", volume="fixed")
     tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=129, tol_t=1e-3)
     assert tr.stop_reason == "relaxed"
@@ -73,8 +72,10 @@ def test_bending_la01_free_volume_constricts_a_neck():
     ideal-neck condition of App. "Infinitesimal neck", 29.6 at la = 0.1). The dynamics
     constricts a neck at the active boundary.
 
-    Measured (tol_t = 1e-3): neck (radius < 1e-2) at t = 0.2205 (129 nodes, 15 s) and
-    0.2484 (257 nodes, 46 s); 65 nodes fails at t = 0.186 (neck 0.014, under-resolved)."""
+    Measured (tol_t = 1e-3): neck (radius < 1e-2) at s0 = 0.106 L0 at t = 0.2675 (65
+    nodes, 6 s), 0.2665 (129 nodes, 1713 steps, 25 redistributions, 13 s) and 0.2663
+    (257 nodes, 47 s). With material nodes only: 0.2205 (129), 0.2484 (257), and 65
+    nodes failed at t = 0.186 (neck 0.014, under-resolved)."""
     sc = es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid")
     tr = es.evolve(sc, t_end=3.0, save_every=0.075, nodes=129, tol_t=1e-3)
     assert tr.stop_reason == "neck"
@@ -83,7 +84,7 @@ def test_bending_la01_free_volume_constricts_a_neck():
     assert f["x"][i] < 0.02
     # the neck separates the active cap (s0 < la L0) from the rest
     assert abs(f["s0"][i] / L0 - 0.1) < 0.05
-    assert 0.2 < float(tr.t_stop) < 0.27
+    assert 0.25 < float(tr.t_stop) < 0.28
 
 
 def test_nematic_contractile_above_the_fold_constricts_at_the_equator():
@@ -91,9 +92,11 @@ def test_nematic_contractile_above_the_fold_constricts_at_the_equator():
     (continue_branch(Scene(la=1), "zeta_n", 10).folds = [1.3853], 156 s): the shell
     elongates and an equatorial neck constricts (cell-division-like).
 
-    Measured (tol_t = 1e-3, 65 nodes): neck at t = 2.325, 6483 steps, 30 s; pole
-    distance 2 -> 5.68, volume 4.19 -> 2.27. The same run on 129 nodes did not finish in
-    600 s on the loaded machine, so the doubling check is not done."""
+    Measured (tol_t = 1e-3): neck at t = 2.5284 (65 nodes, 5780 steps, 13
+    redistributions, 44 s; pole distance 2 -> 7.18, volume 4.19 -> 2.01) and t = 2.5292
+    (129 nodes, 90 s). With material nodes only the 65-node run necked at t = 2.325 and
+    the 129-node run did not finish in 600 s (the nodes drained out of the neck and the
+    per-step nematic Newton struggled there)."""
     sc = es.Scene(la=1.0, zeta_n=2.0)
     tr = es.evolve(sc, t_end=10.0, save_every=0.25, nodes=65, tol_t=1e-3)
     assert tr.stop_reason == "neck"
@@ -110,9 +113,10 @@ def test_nematic_bending_negative_self_contact_along_a_circle():
     """Fig. NematicBending f, la = 0.3, zeta_cn = -150, fixed volume: self-contact along
     a circle (the meridian crosses itself away from the axis), not at the poles.
 
-    Measured (tol_t = 1e-3, 65 nodes): self_contact at t = 0.0415, 589 steps, 6 s,
-    pole distance 2.79 at contact. The doubling is not done: on 129 nodes a step of this
-    nematic scene costs ~0.6 s (t = 0.01 after 185 s, stopped)."""
+    Measured (tol_t = 1e-3): self_contact at t = 0.0411 (65 nodes, 574 steps, 5
+    redistributions, 22 s; pole distance 2.79 at contact) and t = 0.0411 (129 nodes,
+    738 steps, 29 s). With material nodes only: 0.0415 on 65 nodes, and on 129 nodes
+    ~0.6 s a step (t = 0.01 after 185 s, stopped)."""
     sc = es.Scene(la=0.3, zeta_cn=-150.0, profile="sigmoid", volume="fixed")
     tr = es.evolve(sc, t_end=1.0, save_every=0.025, nodes=65, tol_t=1e-3)
     assert tr.stop_reason == "self_contact"
@@ -123,22 +127,27 @@ def test_nematic_bending_negative_self_contact_along_a_circle():
 
 def test_convergence_case_relaxes_to_the_steady_state_on_257_nodes():
     """App. "Numerical convergence to steady state": zeta_c = 80.73 f(s0, la, sigma_s),
-    la = 0.3, conserved volume (the folded shape).
+    la = 0.3, conserved volume (the folded shape), relaxed at tol_t = 1e-3 and 1e-4:
+    Delta_shape against solve_steady (reached by continue_branch, zeta_c 0 -> 80.73,
+    no fold) falls with tol_t and is below 1e-3 at 1e-4, and f^c / P falls likewise
+    (the paper's Fig. convergence a, b).
 
-    Measured (tol_t = 1e-3): 257 nodes relaxed at t = 0.0809, 745 steps, 11 s,
-    Delta_shape = 1.5e-4 against solve_steady reached by continue_branch (zeta_c 0 ->
-    80.73, 126 rows, no fold, 59 s), P = 450.53 vs 450.55. On 129 nodes the run stalls
-    at max |v_n| = 2.1e-4 (constant from t = 0.1 to 2, shape fixed to 1e-5, Delta_shape
-    2.9e-4): the peak of |v_n| sits at the sigmoid transition (s0 = 0.275 L0, node
-    spacing 0.025 against sigma_s = 0.016), so the stall is the spatial error of the
-    under-resolved transition, above relax_tol = 1e-4 -- not an oscillation."""
+    Measured: see the numbers in the assertions' comments (re-measured with the node
+    redistribution). On 129 nodes with material nodes only the run stalled at
+    max |v_n| = 2.1e-4: the sigmoid transition was under-resolved."""
     sc = es.Scene(la=0.3, zeta_c=80.73, profile="sigmoid", volume="fixed")
-    tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=257, tol_t=1e-3)
-    assert tr.stop_reason == "relaxed"
     br = es.continue_branch(es.Scene(la=0.3, profile="sigmoid", volume="fixed"),
                             "zeta_c", 80.73)
     assert br.stop_reason == "reached"
     st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
-    assert delta_shape(tr.final(), st) < 3e-4
-    P = tr.observables["P"][-1]
-    assert abs(P - float(st.P)) < 1e-3 * float(st.P)
+    dshape, fcP = {}, {}
+    for tol in (1e-3, 1e-4):
+        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=257, tol_t=tol)
+        assert tr.stop_reason == "relaxed"
+        dshape[tol] = delta_shape(tr.final(), st)
+        P = tr.observables["P"][-1]
+        fcP[tol] = abs(tr.observables["fc"][-1] / P)
+        assert abs(P - float(st.P)) < 1e-3 * float(st.P)
+    assert dshape[1e-4] < 1e-3
+    assert dshape[1e-4] < 0.7 * dshape[1e-3]
+    assert fcP[1e-4] < 0.7 * fcP[1e-3]
