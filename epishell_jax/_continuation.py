@@ -110,7 +110,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         obs.pop("s")
         # error estimate through the augmented system: at a fold dR/dz is singular, but
         # the branch point is well determined by [dR/dz, dR/dp; c]
-        local = prob.local_error(z, svp, mesh)
+        local, E = prob.local_error(z, svp, mesh, E=obs.pop("ends"))
         du = fac.solve_bordered(prob.propagate_local(z, E, svp, local), c, 0.0)
         err = jnp.max(jnp.abs(du) / (1.0 + jnp.abs(u)))
         obs["error_estimate"] = jnp.where(jnp.isfinite(err), err, jnp.inf)

@@ -30,6 +30,7 @@ class _DampedNewtonState(eqx.Module):
     lam: Array
     fnorm: Array
     result: optx.RESULTS
+    op: Any  # the last factored Jacobian (zeros before the first step)
 
 
 class DampedNewton(optx.AbstractRootFinder):
@@ -51,10 +52,12 @@ class DampedNewton(optx.AbstractRootFinder):
     max_halvings: int = 12
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
-        del fn, args, options, f_struct, aux_struct, tags
+        del fn, options, f_struct, aux_struct, tags
         inf = jnp.array(jnp.inf, dtype=y.dtype)
+        op_struct = jax.eval_shape(lambda: self.linearise(y, args)[1])
+        op = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), op_struct)
         return _DampedNewtonState(step=jnp.array(0), diffsize=inf, lam=jnp.array(1.0),
-                                  fnorm=inf, result=optx.RESULTS.successful)
+                                  fnorm=inf, result=optx.RESULTS.successful, op=op)
 
     def step(self, fn, y, args, options, state, tags):
         del options, tags
@@ -72,28 +75,37 @@ class DampedNewton(optx.AbstractRootFinder):
             dbar = op.solve(Ft)
             n1 = jnp.sqrt(jnp.mean((dbar / w) ** 2))
             ok = jnp.isfinite(n1) & ((n1 <= (1.0 - 0.25 * lam) * n0) | (n1 < 1e-14))
-            return ok
+            return ok, dbar
 
         def cond(c):
-            lam, ok, it = c
+            lam, ok, it, _ = c
             return (~ok) & (it <= self.max_halvings)
 
         def body(c):
-            lam, _, it = c
-            ok = trial(lam)
-            return jnp.where(ok, lam, 0.5 * lam), ok, it + 1
+            lam, _, it, _ = c
+            ok, dbar = trial(lam)
+            return jnp.where(ok, lam, 0.5 * lam), ok, it + 1, dbar
 
         lam0 = jnp.array(1.0, dtype=y.dtype)
-        lam, ok, _ = jax.lax.while_loop(cond, body, (lam0, tiny, jnp.array(0)))
+        lam, ok, it, dbar = jax.lax.while_loop(
+            cond, body, (lam0, tiny, jnp.array(0), jnp.full_like(y, jnp.inf)))
         ok = ok & finite0
         lam = jnp.where(ok, lam, 0.0)
         new_y = y - lam * dy
         scale = self.atol + self.rtol * jnp.abs(new_y)
         diffsize = jnp.where(lam == 1.0, self.norm(dy / scale), jnp.inf)
+        # simplified Newton: after a full step the monotonicity test's correction dbar =
+        # J^-1 F(y - dy) (old Jacobian) is the next correction to within O(|dy| |dbar|);
+        # once it is at the termination level, take it and stop without linearising again
+        # (one linearisation fewer per solve)
+        dsize = self.norm(dbar / scale)
+        simplified = ok & (lam == 1.0) & (it > 0) & jnp.all(jnp.isfinite(dbar)) & (dsize <= 1.0)
+        new_y = jnp.where(simplified, new_y - dbar, new_y)
+        diffsize = jnp.where(simplified, dsize, diffsize)
         result = optx.RESULTS.where(ok, optx.RESULTS.successful,
                                      optx.RESULTS.nonlinear_divergence)
         new_state = _DampedNewtonState(step=state.step + 1, diffsize=diffsize, lam=lam,
-                                       fnorm=self.norm(F), result=result)
+                                       fnorm=self.norm(F), result=result, op=op)
         return new_y, new_state, None
 
     def terminate(self, fn, y, args, options, state, tags):
@@ -104,6 +116,12 @@ class DampedNewton(optx.AbstractRootFinder):
 
     def postprocess(self, fn, y, aux, args, options, state, tags, result):
         return y, aux, {"lam": state.lam, "diffsize": state.diffsize}
+
+
+def last_factor(sol):
+    """The factored Jacobian of the last Newton step of a `newton_solve` solution (at the
+    iterate before the root, so within the last correction of J at the root)."""
+    return sol.state.op
 
 
 def newton_solve(residual: Callable, linearise: Callable, y0, args, *, rtol: float,

@@ -264,64 +264,44 @@ class ShootingProblem:
         """The residual change from the segment end-state changes `local` (M, n)."""
         return jax.jvp(lambda e: self.algebraic(z, e, sv), (E,), (local,))[1]
 
-    def error_estimate(self, z, sv, mesh):
+    def error_estimate(self, z, sv, mesh, op=None, E=None):
         """Global error estimate of z by step halving: delta z = J^-1 G_E (16/15)(E_h - E_h/2).
 
         The per-segment flow error of RK4 at step h is (Phi_h - Phi_h/2) 16 / 15; it is
         propagated to the unknowns through the linearised shooting system. (Halving, not
         doubling: the doubled steps of the geometric pole grids would leave RK4's
         stability region for the pole's singular modes.)
+
+        `op`: a factored Jacobian near z to use for J^-1 (Newton's last one); without it
+        the Jacobian at z is assembled and factored here. `E`: the segment end states at
+        z if already integrated (`dense_pass`). Returns (delta z, local error (M, n)).
         """
-        local = self.local_error(z, sv, mesh)
-        _, bs, E = self.linearise_blocks(z, sv, mesh)
-        dz = factor(bs).solve(self.propagate_local(z, E, sv, local))
+        local, E = self.local_error(z, sv, mesh, E=E)
+        if op is None:
+            _, bs, _ = self.linearise_blocks(z, sv, mesh)
+            op = factor(bs)
+        dz = op.solve(self.propagate_local(z, E, sv, local))
         return dz, local
 
-    def local_error(self, z, sv, mesh):
-        """Per-segment RK4 error of the end states, (Phi_h - Phi_h/2) 16 / 15, (M, n)."""
+    def local_error(self, z, sv, mesh, E=None):
+        """Per-segment RK4 error of the end states, (Phi_h - Phi_h/2) 16 / 15, (M, n), and
+        the end states E = Phi_h (integrated here unless given)."""
         theta = z[: self.p]
         S = self.starts(z, sv, mesh)
-        E_f = self.ends(S, theta, sv, mesh)
+        if E is None:
+            E = self.ends(S, theta, sv, mesh)
         E_r = self.ends(S, theta, sv, mesh, refined=True)
-        return (E_f - E_r) * (16.0 / 15.0)
+        return (E - E_r) * (16.0 / 15.0), E
 
     # ---- dense output -------------------------------------------------------------------
-    def dense(self, z, sv, mesh):
-        """States at all integration points, ordered by increasing s.
+    def dense_pass(self, z, sv, mesh):
+        """One integration of every segment on its own grid, with the area and volume
+        integrands 2 pi x and pi x^2 sin psi appended to the state (RK4 alongside the
+        shape, so the y-part is the shooting flow itself).
 
-        Returns (s (M, n+1), y (M, n+1, dim), area and volume increments (M,)).
+        Returns (s (M, n+1), y (M, n+1, dim) at all integration points ordered by
+        increasing s, area, volume, E (M, n) the segment end states as `ends` gives them).
         """
-        theta = z[: self.p]
-        S = self.starts(z, sv, mesh)
-
-        def path(y0, grid, half):
-            return self.flow_path(y0, theta, grid, half, sv)
-
-        ys = self.map_segments(path, S, mesh, stride=True)
-        grids = mesh["grids"]
-        # the last segment runs backward: flip it
-        ys = ys.at[-1].set(ys[-1, ::-1])
-        grids = grids.at[-1].set(grids[-1, ::-1])
-        s = self.t_to_s(grids, theta)
-        return s, ys
-
-    def t_to_s(self, t, theta):
-        L = theta[self.layout.p("L")]
-        if not self.layout.kind.split:
-            return L * t
-        L1 = theta[self.layout.p("L1")]
-        return jnp.where(t <= 1.0, L1 * t, L1 + (L - L1) * (t - 1.0))
-
-    def pole_values(self, z, sv):
-        """Full states at s = 0 and s = L."""
-        theta, south, north, _ = self.unpack(z)
-        lay = self.layout
-        y0 = eq.south_series(lay, south, theta, 0.0, 1.0, sv)
-        yL = eq.north_series(lay, north, theta, 0.0, 0.0 if lay.kind.split else 1.0, sv)
-        return y0, yL
-
-    def quadratures(self, z, sv, mesh):
-        """Area and enclosed volume, integrated with RK4 alongside the shape."""
         theta, south, north, _ = self.unpack(z)
         S = self.starts(z, sv, mesh)
         lay = self.layout
@@ -338,10 +318,17 @@ class ShootingProblem:
                 return jnp.concatenate([self.rhs_t(y, theta, scale, region, sv),
                                         scale * extra])
 
-            ya0 = jnp.concatenate([y0, jnp.zeros(2)])
-            return rk4_path(rhs, ya0, grid)[-1, -2:]
+            return rk4_path(rhs, jnp.concatenate([y0, jnp.zeros(2)]), grid)
 
-        inc = self.map_segments(path, S, mesh)
+        P = self.map_segments(path, S, mesh, stride=True)  # (M, n+1, dim + 2)
+        E, inc = P[:, -1, :-2], P[:, -1, -2:]
+        ys = P[..., :-2]
+        grids = mesh["grids"]
+        # the last segment runs backward: flip it
+        ys = ys.at[-1].set(ys[-1, ::-1])
+        grids = grids.at[-1].set(grids[-1, ::-1])
+        s = self.t_to_s(grids, theta)
+        # the pole caps not covered by the segments (series: x ~ eps, C0 at the pole)
         scale = self.seg_scale(theta, mesh["half"])
         T = 2.0 if lay.kind.split else 1.0
         e_s = mesh["grids"][0, 0] * scale[0]
@@ -349,4 +336,20 @@ class ShootingProblem:
         C0, CL = south[1], north[2]
         caps = jnp.stack([jnp.pi * (e_s**2 + e_n**2), jnp.pi * (C0 * e_s**4 + CL * e_n**4) / 8])
         total = inc[:-1].sum(axis=0) - inc[-1] + caps
-        return total[0], total[1]
+        return s, ys, total[0], total[1], E
+
+    def t_to_s(self, t, theta):
+        L = theta[self.layout.p("L")]
+        if not self.layout.kind.split:
+            return L * t
+        L1 = theta[self.layout.p("L1")]
+        return jnp.where(t <= 1.0, L1 * t, L1 + (L - L1) * (t - 1.0))
+
+    def pole_values(self, z, sv):
+        """Full states at s = 0 and s = L."""
+        theta, south, north, _ = self.unpack(z)
+        lay = self.layout
+        y0 = eq.south_series(lay, south, theta, 0.0, 1.0, sv)
+        yL = eq.north_series(lay, north, theta, 0.0, 0.0 if lay.kind.split else 1.0, sv)
+        return y0, yL
+

@@ -14,7 +14,7 @@ from . import _equations as eq
 from ._blocksolve import factor
 from ._equations import L0, V0, Layout
 from ._mesh import MultipleShooting
-from ._newton import newton_solve
+from ._newton import last_factor, newton_solve
 from ._observables import neck_radius_of, self_intersects_of
 from ._results import RESULTS, SolverError
 from ._scene import ACTIVITY_FIELDS, Kind, Scene
@@ -39,7 +39,8 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
         sol = newton_solve(res, lin, z0, args, rtol=newton_tol, atol=newton_tol,
                            max_steps=max_steps)
         z = sol.value
-        obs = observe(prob, z, sv, mesh, with_error=estimate)
+        obs = observe(prob, z, sv, mesh, with_error=estimate, op=last_factor(sol))
+        obs.pop("ends")
         if not estimate:
             obs.update(error_estimate=jnp.array(jnp.nan), seg_error=jnp.full((M,), jnp.nan))
         nres = RESULTS.promote(sol.result)
@@ -64,20 +65,20 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
     return jax.jit(fn)
 
 
-def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True) -> dict:
+def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None) -> dict:
     """Everything a converged z gives (inside jit, vmappable): the error estimate, area,
     volume, the dense meridian, pole states, neck radius, self-intersection, max |C_k^k|
-    and whether the shape is valid (x > 0 inside, all finite)."""
+    and whether the shape is valid (x > 0 inside, all finite). `op`: Newton's last
+    factored Jacobian, reused for the error estimate (else one is assembled at z)."""
     lay = prob.layout
     out = {}
+    s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
     if with_error:
-        dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh))
+        dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh, op=op, E=E))
         zs = jax.lax.stop_gradient(z)
         err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(zs)))
         err = jnp.where(jnp.isfinite(err), err, jnp.inf)
         out = dict(error_estimate=err, seg_error=jnp.max(jnp.abs(local), axis=-1))
-    area, volume = prob.quadratures(z, sv, mesh)
-    s, ys = prob.dense(z, sv, mesh)
     y0, yL = prob.pole_values(z, sv)
     _, _, north, _ = prob.unpack(z)
     x = ys[..., lay.i("x")]
@@ -89,7 +90,7 @@ def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True) -> dict
     inter = self_intersects_of(flat_y[:, lay.i("x")], flat_y[:, lay.i("z")], north[3])
     max_c = jnp.max(jnp.abs(flat_y[:, lay.i("C")]))
     return dict(out, area=area, volume=volume, s=s, y=ys, y0=y0, yL=yL, neck_radius=neck,
-                self_intersects=inter, max_abs_C=max_c, valid=valid)
+                self_intersects=inter, max_abs_C=max_c, valid=valid, ends=E)
 
 
 def sphere_guess(prob: ShootingProblem, sv: np.ndarray, mesh) -> np.ndarray:
