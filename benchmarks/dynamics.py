@@ -2,8 +2,8 @@
 solve_bvp on the same spline surface, in the same run; a short evolve run; a batch of
 scenes against sequential runs; volume drift with and without the projection.
 
-Run: python benchmarks/dynamics.py [velocity evolve volume figh order batch]   (one table per
-part; all parts without arguments)
+Run: python benchmarks/dynamics.py [velocity evolve volume figh order convergence batch]
+(one table per part; all parts without arguments)
 """
 
 from __future__ import annotations
@@ -210,9 +210,10 @@ def fig_bending_h(n_scipy=100, full_scipy=False):
               f"{delta_shape(tr.final(), st):>12.2e} {abs(P - float(st.P)) / P:>9.1e} "
               f"{fc / P:>9.1e}", flush=True)
     # the same scheme, first n_scipy accepted steps: ours (max_steps) against scipy
-    es.evolve(sc, t_end=1.0, nodes=129, tol_t=1e-3, max_steps=n_scipy)
+    # (material nodes, as in the scipy scheme; no move is due in these steps anyway)
+    es.evolve(sc, t_end=1.0, nodes=129, tol_t=1e-3, max_steps=n_scipy, remesh=None)
     t0 = time.perf_counter()
-    tr = es.evolve(sc, t_end=1.0, nodes=129, tol_t=1e-3, max_steps=n_scipy)
+    tr = es.evolve(sc, t_end=1.0, nodes=129, tol_t=1e-3, max_steps=n_scipy, remesh=None)
     w_ours = time.perf_counter() - t0
     for bvp_tol in (1e-4,):
         acc, rej, w_sp, t_sp, su, _ = _scipy_scheme(n_scipy, 129, 1e-3, bvp_tol)
@@ -259,6 +260,32 @@ def order_and_remesh():
                   flush=True)
 
 
+def convergence_case():
+    """App. "Numerical convergence to steady state": zeta_c = 80.73 f(s0, la, sigma_s),
+    la = 0.3, conserved volume, 257 nodes: Delta_shape, |P - P_steady| / P and f^c / P
+    at relaxation for several tol_t (the paper's Fig. convergence)."""
+    sc = es.Scene(la=0.3, zeta_c=80.73, profile="sigmoid", volume="fixed")
+    print("\nconvergence case: la = 0.3, zeta_c = 80.73, sigmoid, conserved volume, 257 nodes")
+    t0 = time.perf_counter()
+    br = es.continue_branch(es.Scene(la=0.3, profile="sigmoid", volume="fixed"), "zeta_c",
+                            80.73)
+    st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
+    print(f"steady state by continue_branch 0 -> 80.73 ({br.stop_reason}, {len(br)} rows) + "
+          f"solve_steady: {time.perf_counter() - t0:.1f} s, P = {float(st.P):.5f}")
+    es.evolve(sc, t_end=0.002, nodes=257)  # compile
+    print(f"{'tol_t':>7} {'stop':>8} {'t_relax':>8} {'steps':>6} {'rej':>5} {'moves':>5} "
+          f"{'wall s':>7} {'Delta_shape':>12} {'|dP|/P':>9} {'fc/P':>9}")
+    for tol in (1e-3, 3e-4, 1e-4):
+        t0 = time.perf_counter()
+        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=257, tol_t=tol)
+        w = time.perf_counter() - t0
+        P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
+        print(f"{tol:>7.0e} {tr.stop_reason:>8} {float(tr.t_stop):>8.4f} {int(tr.steps):>6} "
+              f"{int(tr.rejected):>5} {int(tr.remeshes):>5} {w:>7.1f} "
+              f"{delta_shape(tr.final(), st):>12.2e} {abs(P - float(st.P)) / P:>9.1e} "
+              f"{fc / P:>9.1e}", flush=True)
+
+
 def batch_bending(n=16, t_end=0.05):
     """n Fig. Bending h-type scenes (zeta_c 25..40) as one vmapped run vs n runs."""
     zs = np.linspace(25.0, 40.0, n)
@@ -283,9 +310,11 @@ def batch_bending(n=16, t_end=0.05):
 
 
 if __name__ == "__main__":
-    parts = sys.argv[1:] or ["velocity", "evolve", "volume", "figh", "order", "batch"]
+    parts = sys.argv[1:] or ["velocity", "evolve", "volume", "figh", "order", "convergence",
+                             "batch"]
     for name, f in (("velocity", velocity_vs_scipy), ("evolve", evolve_runs),
                     ("volume", volume_drift), ("figh", fig_bending_h),
-                    ("order", order_and_remesh), ("batch", batch_bending)):
+                    ("order", order_and_remesh), ("convergence", convergence_case),
+                    ("batch", batch_bending)):
         if name in parts:
             f()

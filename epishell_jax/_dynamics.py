@@ -3,6 +3,7 @@ dynamics of active shells"), one scene or a stacked batch in one vmapped run."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -49,9 +50,9 @@ def _sphere_equidistribution(kind: Kind, n_nodes: int):
 
 @functools.lru_cache(maxsize=16)
 def _kernels(kind: Kind, opts: StepOptions, batched: bool):
-    def adv(state, t_target, sv):
+    def adv(state, t_target, sv, tol_t):
         # the conserved volume is the discrete volume of the initial sphere
-        return advance(state, t_target, kind, sv, state.V0, opts)
+        return advance(state, t_target, kind, sv, state.V0, opts, tol_t=tol_t)
 
     def observe(surf, t, sv, nem_guess):
         nem = None
@@ -72,7 +73,7 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
         )
 
     if batched:
-        adv = jax.vmap(adv, in_axes=(0, None, 0))
+        adv = jax.vmap(adv, in_axes=(0, None, 0, None))
         observe = jax.vmap(observe, in_axes=(0, 0, 0, 0))
     return jax.jit(adv), jax.jit(observe)
 
@@ -233,7 +234,8 @@ def evolve(
                        project_volume=bool(project_volume), curvature=curvature,
                        extrapolate=bool(extrapolate),
                        remesh=0.0 if remesh is None else math.log(float(remesh)))
-    adv, observe = _kernels(kind, opts, batch is not None)
+    # tol_t enters the kernel traced: one compilation serves every tolerance
+    adv, observe = _kernels(kind, dataclasses.replace(opts, tol_t=0.0), batch is not None)
 
     if kind.nematic and np.any(np.asarray(sv[..., IDX["lc"]]) >= 0.5):
         raise ValueError("scene.lc must be < 1/2 for a nematic run (no ordered state)")
@@ -265,7 +267,7 @@ def evolve(
 
         bar = tqdm(total=len(targets), desc="evolve", unit="save")
     for tt in targets:
-        state = adv(state, jnp.asarray(tt), svj)
+        state = adv(state, jnp.asarray(tt), svj, jnp.asarray(float(tol_t)))
         records.append((state, observe(state.surf, state.t, svj, state.nem)))
         if bar is not None:
             bar.update(1)

@@ -314,8 +314,13 @@ class StepState(eqx.Module):
     remeshes: jax.Array | None = None  # number of node redistributions so far
 
 
-def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -> StepState:
-    """Step until t reaches `t_target` or a stop event; freeze the lane once stopped."""
+def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions,
+            tol_t=None) -> StepState:
+    """Step until t reaches `t_target` or a stop event; freeze the lane once stopped.
+
+    `tol_t` (a traced scalar, so that one compiled kernel serves every tolerance)
+    overrides `opts.tol_t`."""
+    tol = opts.tol_t if tol_t is None else tol_t
 
     def nematic(surf, guess):
         # q is re-solved on every shape (quasi-static, App. "Force and torque balance
@@ -363,8 +368,8 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions) -
         if nemh is not None:
             # no converged q on the half-step shape: reject, as for a too large error
             err = jnp.where(nemh.result == RESULTS.successful, err, jnp.inf)
-        ok = err <= opts.tol_t
-        fac = 0.9 * jnp.sqrt(opts.tol_t / jnp.maximum(err, 1e-300))
+        ok = err <= tol
+        fac = 0.9 * jnp.sqrt(tol / jnp.maximum(err, 1e-300))
         dt_new = jnp.where(ok, dt * jnp.clip(fac, 0.3, 2.0), dt * jnp.clip(fac, 0.1, 0.7))
         # a step shortened to land on t_target does not shrink the next one
         dt_new = jnp.where(ok & (dt < st.dt), jnp.maximum(dt_new, st.dt), dt_new)
