@@ -89,11 +89,15 @@ def test_branch_to_xarray(fold_branches, tmp_path):
     ds.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("la", [0.85])
 def test_ideal_neck_law_single(la):
     """Free volume: the neck-constriction value of zeta_c, extrapolated to zero neck
     radius, agrees with the analytic ideal-neck curve (App. "Analytical solution for
-    the free volume case") within 1 % (measured: 5e-6)."""
+    the free volume case") within 1 % (measured: 5e-6). Slow since session 6 (43-56 s
+    in the default run, which had reached 16 min 48 s on a slow day);
+    tests/test_diagram.py::test_ideal_neck_law_diagram covers la = 0.1, 0.15, 0.85,
+    0.9 in one batched diagram."""
     br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_c", 25.0)
     assert br.stop_reason == "neck"
     nr, c = np.asarray(br.neck_radius), np.asarray(br.control)
