@@ -184,6 +184,35 @@ def _scipy_scheme(n_steps, nodes, tol_t, bvp_tol):
     return acc, rej, time.perf_counter() - t0, t, surf, relaxed
 
 
+def _steady_reference(sc):
+    """The steady state of `sc` (a zeta_c scene) by continue_branch from zeta_c = 0, then
+    solve_steady(rtol 1e-8); prints how it was reached."""
+    to = float(sc.zeta_c)
+    t0 = time.perf_counter()
+    br = es.continue_branch(sc.replace(zeta_c=0.0), "zeta_c", to)
+    st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
+    print(f"steady state by continue_branch 0 -> {to:g} ({br.stop_reason}, {len(br)} rows) + "
+          f"solve_steady: {time.perf_counter() - t0:.1f} s, P = {float(st.P):.5f}")
+    return st
+
+
+def _relaxation_table(sc, st, nodes, tols=(1e-3, 3e-4, 1e-4)):
+    """Runs to relaxation for each tol_t: steps, moves, wall, Delta_shape against `st`,
+    |P - P_steady| / P and f^c / P (one compilation first: tol_t is traced)."""
+    es.evolve(sc, t_end=0.002, nodes=nodes)  # compile
+    print(f"{'tol_t':>7} {'stop':>8} {'t_relax':>8} {'steps':>6} {'rej':>5} {'moves':>5} "
+          f"{'wall s':>7} {'ms/step':>8} {'Delta_shape':>12} {'|dP|/P':>9} {'fc/P':>9}")
+    for tol in tols:
+        t0 = time.perf_counter()
+        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=nodes, tol_t=tol)
+        w = time.perf_counter() - t0
+        P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
+        print(f"{tol:>7.0e} {tr.stop_reason:>8} {float(tr.t_stop):>8.4f} {int(tr.steps):>6} "
+              f"{int(tr.rejected):>5} {int(tr.remeshes):>5} {w:>7.1f} "
+              f"{1e3 * w / int(tr.steps):>8.2f} {delta_shape(tr.final(), st):>12.2e} "
+              f"{abs(P - float(st.P)) / P:>9.1e} {fc / P:>9.1e}", flush=True)
+
+
 def fig_bending_h(n_scipy=100, full_scipy=False):
     """Fig. Bending h (la = 0.1, zeta_c = 40, sigmoid, conserved volume) to relaxation;
     Delta_shape against the continued steady state for several tol_t; the same scheme
@@ -191,24 +220,8 @@ def fig_bending_h(n_scipy=100, full_scipy=False):
     run; measured not finished after 760 s against our 6.6 s, so off by default)."""
     sc = _fig_h_scene()
     print("\nFig. Bending h: la = 0.1, zeta_c = 40, sigmoid, conserved volume, 129 nodes")
-    t0 = time.perf_counter()
-    br = es.continue_branch(es.Scene(la=0.1, profile="sigmoid", volume="fixed"), "zeta_c",
-                            40.0)
-    st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
-    print(f"steady state by continue_branch 0 -> 40 ({br.stop_reason}, {len(br)} rows) + "
-          f"solve_steady: {time.perf_counter() - t0:.1f} s, P = {float(st.P):.5f}")
-    es.evolve(sc, t_end=0.002, nodes=129)  # compile
-    print(f"{'tol_t':>7} {'stop':>8} {'t_relax':>8} {'steps':>6} {'rej':>5} {'wall s':>7} "
-          f"{'ms/step':>8} {'Delta_shape':>12} {'|dP|/P':>9} {'fc/P':>9}")
-    for tol in (1e-3, 3e-4, 1e-4):
-        t0 = time.perf_counter()
-        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=129, tol_t=tol)
-        w = time.perf_counter() - t0
-        P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
-        print(f"{tol:>7.0e} {tr.stop_reason:>8} {float(tr.t_stop):>8.4f} {int(tr.steps):>6} "
-              f"{int(tr.rejected):>5} {w:>7.1f} {1e3 * w / int(tr.steps):>8.2f} "
-              f"{delta_shape(tr.final(), st):>12.2e} {abs(P - float(st.P)) / P:>9.1e} "
-              f"{fc / P:>9.1e}", flush=True)
+    st = _steady_reference(sc)
+    _relaxation_table(sc, st, 129)
     # the same scheme, first n_scipy accepted steps: ours (max_steps) against scipy
     # (material nodes, as in the scipy scheme; no move is due in these steps anyway)
     es.evolve(sc, t_end=1.0, nodes=129, tol_t=1e-3, max_steps=n_scipy, remesh=None)
@@ -241,9 +254,7 @@ def order_and_remesh():
     (default) and with material nodes only: Delta_shape against wall time, per tol_t."""
     sc = _fig_h_scene()
     print("\nFig. Bending h, 129 nodes: time scheme and remeshing, Delta_shape vs wall time")
-    br = es.continue_branch(es.Scene(la=0.1, profile="sigmoid", volume="fixed"), "zeta_c",
-                            40.0)
-    st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
+    st = _steady_reference(sc)
     print(f"{'scheme':>12} {'remesh':>6} {'tol_t':>7} {'stop':>8} {'t_relax':>8} "
           f"{'steps':>6} {'rej':>5} {'moves':>5} {'wall s':>7} {'Delta_shape':>12}")
     for extrapolate, remesh in ((False, 1.5), (True, 1.5), (False, None)):
@@ -266,24 +277,7 @@ def convergence_case():
     at relaxation for several tol_t (the paper's Fig. convergence)."""
     sc = es.Scene(la=0.3, zeta_c=80.73, profile="sigmoid", volume="fixed")
     print("\nconvergence case: la = 0.3, zeta_c = 80.73, sigmoid, conserved volume, 257 nodes")
-    t0 = time.perf_counter()
-    br = es.continue_branch(es.Scene(la=0.3, profile="sigmoid", volume="fixed"), "zeta_c",
-                            80.73)
-    st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
-    print(f"steady state by continue_branch 0 -> 80.73 ({br.stop_reason}, {len(br)} rows) + "
-          f"solve_steady: {time.perf_counter() - t0:.1f} s, P = {float(st.P):.5f}")
-    es.evolve(sc, t_end=0.002, nodes=257)  # compile
-    print(f"{'tol_t':>7} {'stop':>8} {'t_relax':>8} {'steps':>6} {'rej':>5} {'moves':>5} "
-          f"{'wall s':>7} {'Delta_shape':>12} {'|dP|/P':>9} {'fc/P':>9}")
-    for tol in (1e-3, 3e-4, 1e-4):
-        t0 = time.perf_counter()
-        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=257, tol_t=tol)
-        w = time.perf_counter() - t0
-        P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
-        print(f"{tol:>7.0e} {tr.stop_reason:>8} {float(tr.t_stop):>8.4f} {int(tr.steps):>6} "
-              f"{int(tr.rejected):>5} {int(tr.remeshes):>5} {w:>7.1f} "
-              f"{delta_shape(tr.final(), st):>12.2e} {abs(P - float(st.P)) / P:>9.1e} "
-              f"{fc / P:>9.1e}", flush=True)
+    _relaxation_table(sc, _steady_reference(sc), 257)
 
 
 def batch_bending(n=16, t_end=0.05):

@@ -63,24 +63,24 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
 
     def lin(u, sv, mesh):
         """Residual, the factored Jacobian [dR/dz, dR/dp] (block elimination, the control
-        parameter as one more global column) and the segment ends."""
+        parameter as one more global column)."""
         z, p = u[:N], u[N]
         svp = with_param(sv, p)
         e = jnp.zeros_like(sv).at[param_index].set(1.0)
         _, Jp = jax.jvp(lambda s: prob.residual(z, s, mesh), (svp,), (e,))
-        F, bs, E = prob.linearise_blocks(z, svp, mesh, extra=Jp[:, None])
-        return F, factor(bs), E
+        F, bs, _ = prob.linearise_blocks(z, svp, mesh, extra=Jp[:, None])
+        return F, factor(bs)
 
     def attempt(u_pred, u0, tau0, c, g, sv, mesh):
         scale = 1.0 + jnp.abs(u0)
 
         def cond(carry):
-            _, it, _, done, fail, _, _ = carry
+            _, it, _, done, fail, _ = carry
             return (~done) & (~fail) & (it < max_iter)
 
         def body(carry):
-            u, it, prev, _, _, _, _ = carry
-            F, fac, E = lin(u, sv, mesh)
+            u, it, prev, _, _, _ = carry
+            F, fac = lin(u, sv, mesh)
             # [dR/du; c] du = [F; c . (u - u0) - g]
             du = fac.solve_bordered(F, c, c @ (u - u0) - g)
             size = jnp.max(jnp.abs(du) / scale)
@@ -90,15 +90,15 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
             theta = size / prev
             fail = (~finite) | ((it >= 1) & (theta > 1.0) & (size > 100 * newton_tol))
             done = finite & (size <= newton_tol)
-            return u_new, it + 1, size, done, fail, fac, E
+            return u_new, it + 1, size, done, fail, fac
 
         # the factored Jacobian of the last iteration (at the converged point up to
         # newton_tol) gives the tangent and the error estimate without another one
-        _, fac0, E0 = jax.eval_shape(lin, u_pred, sv, mesh)
+        _, fac0 = jax.eval_shape(lin, u_pred, sv, mesh)
         zeros = lambda t: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), t)
         init = (u_pred, jnp.array(0), jnp.array(jnp.inf), jnp.array(False),
-                jnp.array(False), zeros(fac0), zeros(E0))
-        u, it, last, done, fail, fac, E = jax.lax.while_loop(cond, body, init)
+                jnp.array(False), zeros(fac0))
+        u, it, last, done, fail, fac = jax.lax.while_loop(cond, body, init)
         converged = done & ~fail
         # tangent: [dR/du; c] t = [0; 1], then W-normalised and oriented along tau0
         t = fac.solve_bordered(jnp.zeros(prob.rows), c, 1.0)

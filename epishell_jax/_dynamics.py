@@ -183,12 +183,11 @@ def evolve(
       paper's separate updates of C_k^k and d_s C_k^k).
     - `extrapolate`: Richardson-extrapolate the two half steps (second order).
     - `remesh`: a factor > 1 (default 1.5), or None for material nodes throughout.
-      After an accepted
-      step, when some interval holds more than `remesh` times (or less than 1 / `remesh`
-      of) its share of int rho ds, the nodes are redistributed to equidistribute it
-      (`_stepping.node_density`: curvature plus the sigmoid transition) and the fields
-      carried over by their splines. Needed where material nodes drain out of a
-      constricting neck or a thin tube.
+      After an accepted step, when some interval holds more than `remesh` times (or
+      less than 1 / `remesh` of) its share of int rho ds, the nodes are redistributed
+      to equidistribute it (`_stepping.mesh_weights`: curvature plus the sigmoid
+      transition) and the fields carried over by their splines. Needed where material
+      nodes drain out of a constricting neck or a thin tube.
     - `progress`: show a tqdm progress bar over the saved states.
 
     **Returns:** a `Trajectory`.

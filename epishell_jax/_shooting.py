@@ -136,11 +136,6 @@ class ShootingProblem:
         region = self.regions(half)
         return rk4_path(lambda y: self.rhs_t(y, theta, scale, region, sv), y0, grid)[-1]
 
-    def flow_path(self, y0, theta, grid, half, sv):
-        scale = self.seg_scale(theta, half)
-        region = self.regions(half)
-        return rk4_path(lambda y: self.rhs_t(y, theta, scale, region, sv), y0, grid)
-
     @staticmethod
     def _refine(grids):
         """Insert the midpoint of every step."""

@@ -230,10 +230,11 @@ def mesh_weights(kind: Kind, sv, surf: Surface, sub: int = 4, grade: float = 0.5
     return sf, hf / hloc
 
 
-def mesh_imbalance(W, sub: int = 4):
-    """max over node intervals of |log(W_i / mean)| (W_i the weight of interval i, from
-    `mesh_weights`): 0 for an equidistributed mesh."""
-    Wi = W.reshape(-1, sub).sum(axis=1)
+def mesh_imbalance(W, n_intervals: int):
+    """max over the `n_intervals` node intervals of |log(W_i / mean)| (W_i the weight of
+    interval i, summed from the fine weights of `mesh_weights`): 0 for an
+    equidistributed mesh."""
+    Wi = W.reshape(n_intervals, -1).sum(axis=1)
     return jnp.max(jnp.abs(jnp.log(Wi / jnp.mean(Wi))))
 
 
@@ -395,7 +396,7 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions,
             # the nodes stop being material where the shape concentrates curvature (a
             # neck, a tube): move them back to an equidistribution of `node_density`
             sf, W = mesh_weights(kind, sv, surf_n)
-            need = ok & finite & (mesh_imbalance(W) > opts.remesh)
+            need = ok & finite & (mesh_imbalance(W, surf_n.s.shape[0] - 1) > opts.remesh)
 
             def move(args):
                 sn, nm = args

@@ -10,6 +10,9 @@ The two outcomes that needed the redistribution (la = 0.85, zeta_c = 15, two
 compartments; la = 0.5, zeta_cn = 50, the poles touch) are in test_remesh_dynamics.py.
 """
 
+import os
+import sys
+
 import numpy as np
 import pytest
 
@@ -17,16 +20,10 @@ import epishell_jax as es
 from epishell_jax._dynamics import delta_shape
 from epishell_jax._equations import L0
 
+sys.path.insert(0, os.path.dirname(__file__))
+from _shapes import neck_node  # noqa: E402
+
 pytestmark = pytest.mark.slow
-
-
-def _neck_node(f):
-    """Index of the neck in a final state: the smallest interior local minimum of x
-    (not merely the smallest x off the poles, which may be a node next to a pole)."""
-    x = f["x"]
-    i = 1 + np.flatnonzero((x[1:-1] <= x[:-2]) & (x[1:-1] < x[2:]))
-    assert i.size, "no interior minimum of x"
-    return int(i[np.argmin(x[i])])
 
 
 def test_bending_la035_poles_touch():
@@ -80,7 +77,7 @@ def test_bending_la01_free_volume_constricts_a_neck():
     tr = es.evolve(sc, t_end=3.0, save_every=0.075, nodes=129, tol_t=1e-3)
     assert tr.stop_reason == "neck"
     f = tr.final()
-    i = _neck_node(f)
+    i = neck_node(f)
     assert f["x"][i] < 0.02
     # the neck separates the active cap (s0 < la L0) from the rest
     assert abs(f["s0"][i] / L0 - 0.1) < 0.05
@@ -101,7 +98,7 @@ def test_nematic_contractile_above_the_fold_constricts_at_the_equator():
     tr = es.evolve(sc, t_end=10.0, save_every=0.25, nodes=65, tol_t=1e-3)
     assert tr.stop_reason == "neck"
     f = tr.final()
-    i = _neck_node(f)
+    i = neck_node(f)
     # at the equator, by the up-down symmetry of the homogeneous scene
     assert abs(f["s"][i] / f["s"][-1] - 0.5) < 0.05
     zrel = (f["z"][i] - f["z"][0]) / (f["z"][-1] - f["z"][0])

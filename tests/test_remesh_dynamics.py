@@ -4,6 +4,8 @@ nodes alone could not reach (slow: la = 0.85, zeta_c = 15, two compartments; la 
 zeta_cn = 50, the poles touch)."""
 
 import math
+import os
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -24,6 +26,9 @@ from epishell_jax._stepping import (
     volume_area,
 )
 from epishell_jax._velocity import SF, SURFACE_FIELDS, Surface, sphere_surface
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _shapes import neck_node  # noqa: E402
 
 
 def _necked_meridian(depth=0.8, n_dense=200001):
@@ -61,12 +66,12 @@ def test_initial_nodes_are_equidistributed():
         sv = jnp.asarray(sc.values())
         surf = sphere_surface(jnp.asarray(initial_nodes(sc.kind, np.asarray(sv), n)))
         _, W = mesh_weights(sc.kind, sv, surf)
-        assert float(mesh_imbalance(W)) < 1e-4
+        assert float(mesh_imbalance(W, n - 1)) < 1e-4
     # uniform nodes are far from it (the transition needs 8x the density)
     surf = sphere_surface(jnp.linspace(0.0, math.pi, 65))
     sc = es.Scene(la=0.3, zeta_c=5.0, profile="sigmoid")
     _, W = mesh_weights(sc.kind, jnp.asarray(sc.values()), surf)
-    assert float(mesh_imbalance(W)) > math.log(1.5)
+    assert float(mesh_imbalance(W, 64)) > math.log(1.5)
 
 
 def test_redistribution_concentrates_nodes_in_a_neck_and_keeps_the_shape():
@@ -86,7 +91,7 @@ def test_redistribution_concentrates_nodes_in_a_neck_and_keeps_the_shape():
     for n in (129, 257):
         uni = _surface_on(sp, L, np.linspace(0.0, L, n), s0_of)
         sf, W = mesh_weights(kind, sv, uni)
-        assert float(mesh_imbalance(W)) > math.log(1.5)  # uniform nodes do not resolve it
+        assert float(mesh_imbalance(W, n - 1)) > math.log(1.5)  # uniform nodes: unresolved
         s = np.asarray(equidistributed(sf, W, n))
         h = np.diff(s)
         x_mid = sp["x"](0.5 * (s[1:] + s[:-1]))
@@ -117,7 +122,7 @@ def test_redistribution_concentrates_nodes_in_a_neck_and_keeps_the_shape():
         imb = []
         for _ in range(4):
             sf, W = mesh_weights(kind, sv, eq)
-            imb.append(float(mesh_imbalance(W)))
+            imb.append(float(mesh_imbalance(W, n - 1)))
             eq = _surface_on(sp, L, np.asarray(equidistributed(sf, W, n)), s0_of)
         assert imb[-1] < 0.02 and imb[-1] < imb[0] / 10, imb
     assert errs[129] < 1e-5
@@ -156,15 +161,6 @@ def test_bad_remesh_raises_before_compiling(bad):
 # the two outcomes that need moving nodes (slow)
 
 
-def _neck_node(f):
-    """Index of the neck in a final state: the smallest interior local minimum of x
-    (not merely the smallest x off the poles, which may be a node next to a pole)."""
-    x = f["x"]
-    i = 1 + np.flatnonzero((x[1:-1] <= x[:-2]) & (x[1:-1] < x[2:]))
-    assert i.size, "no interior minimum of x"
-    return int(i[np.argmin(x[i])])
-
-
 @pytest.mark.slow
 def test_bending_la085_neck_separates_two_compartments():
     """Fig. Bending d, la = 0.85, zeta_c = 15, free volume: a neck constricts at the
@@ -182,7 +178,7 @@ def test_bending_la085_neck_separates_two_compartments():
     assert int(tr.remeshes) > 0
     assert 1.25 < float(tr.t_stop) < 1.45
     f = tr.final()
-    i = _neck_node(f)
+    i = neck_node(f)
     assert f["x"][i] < 0.0102
     assert abs(f["s0"][i] / L0 - 0.85) < 0.03  # at the active boundary
     # two compartments: on each side of the neck the meridian bulges out well beyond it
