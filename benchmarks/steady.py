@@ -56,9 +56,11 @@ def work_precision(quick: bool):
         tight = es.solve_steady(es.Scene(**case), steps=128, rtol=1.0)
         ref = {"L": float(tight.L), "P": float(tight.P)}
         print(f"{name}: reference error estimate {float(tight.error_estimate):.1e}", flush=True)
-        base_j = es.solve_steady(es.Scene(**_near(case)), steps=32)
         base_s = solve_scipy(**_near(case), tol=1e-6)
         for steps in (16, 32) if quick else (16, 32, 64):
+            # the warm start is the nearby solution on the same mesh (as along a branch):
+            # its own last Jacobian starts Newton's chord steps
+            base_j = es.solve_steady(es.Scene(**_near(case)), steps=steps, rtol=1.0)
             sc = es.Scene(**case)
             t0 = time.perf_counter()
             es.solve_steady(sc, guess=base_j, steps=steps, rtol=1.0)  # compile (or cache)

@@ -5,7 +5,12 @@ steps. Multiple shooting wants (i) the Jacobian assembled from per-segment flow
 derivatives, and (ii) damping: far from the solution full Newton steps throw the shape
 out of the domain of the equations (x < 0). We use Deuflhard's natural monotonicity test:
 a step of length lam is accepted if the simplified Newton correction J^-1 F(y - lam dy)
-is smaller than (1 - lam/4) |dy|, otherwise lam is halved. Being an
+is smaller than (1 - lam/4) |dy|, otherwise lam is halved. With `chord=True` a factored
+Jacobian is kept while it contracts well (Deuflhard's Jacobian reuse: after a full step
+whose contraction |J^-1 F(y - dy)| / |dy| is <= `reuse_theta`, the next steps are chord
+steps with the same factors, a residual and a solve instead of a linearisation); a chord
+step that does not contract by `reuse_theta` is not taken and the Jacobian is refreshed.
+The first factors may come from outside (a warm start's own last Jacobian). Being an
 `optimistix.AbstractRootFinder`, it runs inside `optimistix.root_find` and so gets its
 result codes and `max_steps`; derivatives of the root come from the implicit function
 theorem with the structured Jacobian (`newton_solve`).
@@ -31,6 +36,9 @@ class _DampedNewtonState(eqx.Module):
     fnorm: Array
     result: optx.RESULTS
     op: Any  # the last factored Jacobian (zeros before the first step)
+    reuse: Array  # whether the next step is a chord step with `op`
+    F: Array  # the residual at the current iterate, when `F_valid` (the last trial's)
+    F_valid: Array
 
 
 class DampedNewton(optx.AbstractRootFinder):
@@ -43,6 +51,10 @@ class DampedNewton(optx.AbstractRootFinder):
     - `linearise`: `(y, args) -> (F, op)`, the residual and its factored Jacobian: an
       object whose `op.solve(b)` returns J^-1 b (e.g. `_blocksolve.BlockFactors`).
     - `max_halvings`: damping factors tried: 1, 1/2, ..., 2^-max_halvings.
+    - `chord`: reuse factored Jacobians while they contract by `reuse_theta` or better.
+      Off under `vmap` (batched solves): there a per-lane `lax.cond` becomes a select that
+      runs the linearisation anyway. `options={"op0": op, "reuse0": flag}` (through
+      `optimistix.root_find`) starts with chord steps on the given factors.
     """
 
     rtol: float
@@ -50,18 +62,37 @@ class DampedNewton(optx.AbstractRootFinder):
     linearise: Callable = eqx.field(static=True)
     norm: Callable[[PyTree], Array] = optx.max_norm
     max_halvings: int = 12
+    chord: bool = eqx.field(static=True, default=False)
+    reuse_theta: float = 0.25
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
-        del fn, options, f_struct, aux_struct, tags
+        del fn, aux_struct, tags
         inf = jnp.array(jnp.inf, dtype=y.dtype)
-        op_struct = jax.eval_shape(lambda: self.linearise(y, args)[1])
-        op = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), op_struct)
+        options = options or {}
+        if options.get("op0") is not None:
+            op = options["op0"]
+            reuse = jnp.asarray(options["reuse0"], bool) & self.chord
+        else:
+            op_struct = jax.eval_shape(lambda: self.linearise(y, args)[1])
+            op = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), op_struct)
+            reuse = jnp.array(False)
+        F = jnp.zeros(f_struct.shape, f_struct.dtype)
         return _DampedNewtonState(step=jnp.array(0), diffsize=inf, lam=jnp.array(1.0),
-                                  fnorm=inf, result=optx.RESULTS.successful, op=op)
+                                  fnorm=inf, result=optx.RESULTS.successful, op=op,
+                                  reuse=reuse, F=F, F_valid=jnp.array(False))
 
     def step(self, fn, y, args, options, state, tags):
         del options, tags
-        F, op = self.linearise(y, args)
+        if self.chord:
+            # a chord step needs the residual only, and the last trial often has it
+            chord = state.reuse
+            branch = jnp.where(chord, jnp.where(state.F_valid, 0, 1), 2)
+            F, op = jax.lax.switch(branch, [lambda: (state.F, state.op),
+                                            lambda: (fn(y, args)[0], state.op),
+                                            lambda: self.linearise(y, args)])
+        else:
+            chord = jnp.array(False)
+            F, op = self.linearise(y, args)
         dy = op.solve(F)
         w = 1.0 + jnp.abs(y)
         n0 = jnp.sqrt(jnp.mean((dy / w) ** 2))
@@ -69,27 +100,34 @@ class DampedNewton(optx.AbstractRootFinder):
         tiny = self.norm(dy / (self.atol + self.rtol * jnp.abs(y))) <= 1.0
         finite0 = jnp.all(jnp.isfinite(dy))
 
+        # a chord step must contract by reuse_theta and is never damped: otherwise the
+        # Jacobian is refreshed (the step is not taken)
+        max_h = jnp.where(chord, 0, self.max_halvings)
+
         def trial(lam):
             yt = y - lam * dy
             Ft, _ = fn(yt, args)
             dbar = op.solve(Ft)
             n1 = jnp.sqrt(jnp.mean((dbar / w) ** 2))
-            ok = jnp.isfinite(n1) & ((n1 <= (1.0 - 0.25 * lam) * n0) | (n1 < 1e-14))
-            return ok, dbar
+            thr = jnp.where(chord, self.reuse_theta, 1.0 - 0.25 * lam)
+            ok = jnp.isfinite(n1) & ((n1 <= thr * n0) | (n1 < 1e-14))
+            return ok, dbar, n1, Ft
 
         def cond(c):
-            lam, ok, it, _ = c
-            return (~ok) & (it <= self.max_halvings)
+            lam, ok, it = c[:3]
+            return (~ok) & (it <= max_h)
 
         def body(c):
-            lam, _, it, _ = c
-            ok, dbar = trial(lam)
-            return jnp.where(ok, lam, 0.5 * lam), ok, it + 1, dbar
+            lam, _, it = c[:3]
+            ok, dbar, n1, Ft = trial(lam)
+            return jnp.where(ok, lam, 0.5 * lam), ok, it + 1, dbar, n1, Ft
 
         lam0 = jnp.array(1.0, dtype=y.dtype)
-        lam, ok, it, dbar = jax.lax.while_loop(
-            cond, body, (lam0, tiny, jnp.array(0), jnp.full_like(y, jnp.inf)))
+        lam, ok, it, dbar, n1, Ft = jax.lax.while_loop(
+            cond, body, (lam0, tiny, jnp.array(0), jnp.full_like(y, jnp.inf),
+                         jnp.array(jnp.inf, dtype=y.dtype), jnp.zeros_like(F)))
         ok = ok & finite0
+        refresh = chord & ~ok  # a chord step that failed: linearise at y next
         lam = jnp.where(ok, lam, 0.0)
         new_y = y - lam * dy
         scale = self.atol + self.rtol * jnp.abs(new_y)
@@ -102,10 +140,15 @@ class DampedNewton(optx.AbstractRootFinder):
         simplified = ok & (lam == 1.0) & (it > 0) & jnp.all(jnp.isfinite(dbar)) & (dsize <= 1.0)
         new_y = jnp.where(simplified, new_y - dbar, new_y)
         diffsize = jnp.where(simplified, dsize, diffsize)
-        result = optx.RESULTS.where(ok, optx.RESULTS.successful,
+        result = optx.RESULTS.where(ok | refresh, optx.RESULTS.successful,
                                      optx.RESULTS.nonlinear_divergence)
-        new_state = _DampedNewtonState(step=state.step + 1, diffsize=diffsize, lam=lam,
-                                       fnorm=self.norm(F), result=result, op=op)
+        reuse = self.chord & ok & (lam == 1.0) & (it > 0) & (n1 <= self.reuse_theta * n0)
+        # the accepted trial point is the new iterate: its residual is known
+        F_valid = ok & (it > 0) & ~simplified
+        new_state = _DampedNewtonState(step=state.step + 1, diffsize=diffsize,
+                                       lam=jnp.where(refresh, 1.0, lam), fnorm=self.norm(F),
+                                       result=result, op=op, reuse=reuse, F=Ft,
+                                       F_valid=F_valid)
         return new_y, new_state, None
 
     def terminate(self, fn, y, args, options, state, tags):
@@ -125,7 +168,8 @@ def last_factor(sol):
 
 
 def newton_solve(residual: Callable, linearise: Callable, y0, args, *, rtol: float,
-                 atol: float, max_steps: int) -> Any:
+                 atol: float, max_steps: int, chord: bool = False, op0=None,
+                 reuse0=False) -> Any:
     """Run `DampedNewton` through `optimistix.root_find` (throw=False) and attach the
     implicit-function-theorem derivative of the root.
 
@@ -137,11 +181,15 @@ def newton_solve(residual: Callable, linearise: Callable, y0, args, *, rtol: flo
     `jax.custom_jvp` that is linear in the tangents, so `jax.jacfwd`, `jax.grad` (JAX
     transposes the linear solve) and `vmap` all work; the Newton iterations themselves are
     never differentiated.
+
+    `chord`: Jacobian reuse (see `DampedNewton`); `op0`, `reuse0`: factors to start with
+    and whether to use them (e.g. a warm start's last Jacobian).
     """
-    solver = DampedNewton(rtol=rtol, atol=atol, linearise=linearise)
+    solver = DampedNewton(rtol=rtol, atol=atol, linearise=linearise, chord=chord)
+    options = None if op0 is None else {"op0": jax.lax.stop_gradient(op0), "reuse0": reuse0}
     sol = optx.root_find(
         residual, solver, jax.lax.stop_gradient(y0), jax.lax.stop_gradient(args),
-        max_steps=max_steps, throw=False,
+        options=options, max_steps=max_steps, throw=False,
     )
     value = _implicit_root(residual, linearise, jax.lax.stop_gradient(sol.value), args)
     return eqx.tree_at(lambda s: s.value, sol, value)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -27,9 +28,12 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
     # `estimate=False` (solves under tracing, which refine nothing) leaves out the error
     # estimate: a linearisation and two integrations less to compile and to run per
     # derivative evaluation
+    # `op0`, `reuse0`: a factored Jacobian to start Newton's chord steps with (a warm
+    # start's own last one, same mesh), and whether there is one. Batched kernels take no
+    # chord steps (under vmap the per-lane choice would run the linearisation anyway).
     prob = ShootingProblem(Layout(kind), M, n)
 
-    def single(z0, sv, mesh):
+    def single(z0, sv, mesh, op0, reuse0):
         args = (sv, mesh)
         res = lambda z, a: prob.residual(z, *a)
         def lin(z, a):
@@ -37,9 +41,11 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
             return F, factor(bs)
 
         sol = newton_solve(res, lin, z0, args, rtol=newton_tol, atol=newton_tol,
-                           max_steps=max_steps)
+                           max_steps=max_steps, chord=not batched, op0=op0,
+                           reuse0=reuse0)
         z = sol.value
-        obs = observe(prob, z, sv, mesh, with_error=estimate, op=last_factor(sol))
+        op = last_factor(sol)
+        obs = observe(prob, z, sv, mesh, with_error=estimate, op=op)
         obs.pop("ends")
         if not estimate:
             obs.update(error_estimate=jnp.array(jnp.nan), seg_error=jnp.full((M,), jnp.nan))
@@ -59,10 +65,24 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
             W0=z[lay.p("W0")] if kind.nematic else zero,
             WL=z[lay.p("WL")] if kind.nematic else zero,
             pole_distance=z[len(lay.params) + 5])
-        return dict(z=z, result=result, steps=sol.stats["num_steps"], **named, **obs)
+        return dict(z=z, result=result, steps=sol.stats["num_steps"], jac=op, **named, **obs)
 
-    fn = jax.vmap(single, in_axes=(0, 0, None)) if batched else single
+    fn = jax.vmap(single, in_axes=(0, 0, None, None, None)) if batched else single
     return jax.jit(fn)
+
+
+@functools.lru_cache(maxsize=64)
+def _zero_factors(kind: Kind, M: int, n: int, n_sv: int):
+    """Zeros in the structure of the factored Jacobian (the kernels' `op0` when there is
+    no Jacobian to reuse)."""
+    prob = ShootingProblem(Layout(kind), M, n)
+    mcfg = MultipleShooting(segments=M, steps=n)
+    mesh = mesh_arrays(mcfg.build(kind.split, None, pole_substeps=8 if kind.nematic else 1))
+    z = jax.ShapeDtypeStruct((prob.size,), jnp.float64)
+    sv = jax.ShapeDtypeStruct((n_sv,), jnp.float64)
+    st = jax.eval_shape(lambda z, sv, m: factor(prob.linearise_blocks(z, sv, m)[1]), z, sv,
+                        mesh)
+    return jax.tree.map(lambda a: np.zeros(a.shape, a.dtype), st)
 
 
 def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None) -> dict:
@@ -176,6 +196,7 @@ class SteadyState(eqx.Module):
     self_intersects: jax.Array
     error_estimate: jax.Array
     newton_steps: jax.Array
+    jac: Any  # Newton's last factored Jacobian (a warm start on the same mesh reuses it)
     t_grid: jax.Array  # (..., M, n+1) normalised coordinate of the dense points
     s_grid: jax.Array  # (..., M, n+1) arclength of the dense points
     y_grid: jax.Array  # (..., M, n+1, dim) states at the dense points
@@ -348,6 +369,9 @@ def solve_steady(
     - `rtol`: target for the error estimate (max over unknowns of |error| / (1 + |value|)).
       The mesh (RK4 steps per segment) is refined outside jit until it is met.
     - `guess`: a previous `SteadyState` (continuation / warm start); default the sphere.
+      On the same mesh its own last factored Jacobian is reused: Newton starts with
+      chord steps (a residual and a solve each, no linearisation) and linearises again
+      only when they contract by less than 1/4.
     - `segments`, `steps`: the initial mesh (default: the guess's mesh, else 16 segments
       of 16 RK4 steps, more steps for a nematic coherence length lc below ~0.03).
     - `eps`: pole cut-off as a fraction of the interval length.
@@ -404,7 +428,8 @@ def solve_steady(
                            cur_guess, batch)
         kern = _kernel(kind, mcfg.segments, mcfg.steps, newton_tol, max_newton_steps,
                        batch is not None, not traced)
-        out = kern(jnp.asarray(z0), sv, mesh_arrays(mesh))
+        op0, reuse0 = _start_factors(kind, mcfg, cur_guess, batch, sv.shape[-1])
+        out = kern(jnp.asarray(z0), sv, mesh_arrays(mesh), op0, reuse0)
         if traced:
             break
         err = np.asarray(out["error_estimate"])
@@ -429,6 +454,14 @@ def solve_steady(
     return state
 
 
+def _start_factors(kind, mcfg, guess, batch, n_sv):
+    """Newton's first factors: the guess's own last Jacobian when it is a single solution
+    on the same mesh (its chord steps then need no linearisation), else zeros (unused)."""
+    if batch is None and guess is not None and not guess.batched and guess.mesh == mcfg:
+        return guess.jac, True
+    return _zero_factors(kind, mcfg.segments, mcfg.steps, n_sv), False
+
+
 def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
     # the named unknowns come out of the kernel: slicing z here cost ~2 ms of dispatch
     t_grid = np.array(mesh.grids)
@@ -441,7 +474,7 @@ def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
         W0=out["W0"] if kind.nematic else None, WL=out["WL"] if kind.nematic else None,
         volume=out["volume"], area=out["area"], pole_distance=out["pole_distance"],
         neck_radius_array=out["neck_radius"], self_intersects=out["self_intersects"],
-        error_estimate=out["error_estimate"], newton_steps=out["steps"],
+        error_estimate=out["error_estimate"], newton_steps=out["steps"], jac=out["jac"],
         t_grid=jnp.asarray(t_grid), s_grid=out["s"], y_grid=out["y"], y_south=out["y0"],
         y_north=out["yL"], kind=kind, mesh=mcfg, batched=batch is not None,
     )
@@ -463,7 +496,8 @@ def solve_from_unknowns(scene: Scene, z: np.ndarray, mcfg: MultipleShooting,
     mesh = mcfg.build(kind.split, _default_density(kind, np.asarray(sv)),
                       pole_substeps=8 if kind.nematic else 1, nodes=nodes)
     kern = _kernel(kind, mcfg.segments, mcfg.steps, newton_tol, 60, False)
-    out = kern(jnp.asarray(z), sv, mesh_arrays(mesh))
+    op0, reuse0 = _start_factors(kind, mcfg, None, None, sv.shape[-1])
+    out = kern(jnp.asarray(z), sv, mesh_arrays(mesh), op0, reuse0)
     state = _assemble(out, scene, kind, mcfg, mesh, None)
     if bool(state.success) and float(state.error_estimate) > rtol:
         state = eqx.tree_at(lambda s: s.result, state,

@@ -60,10 +60,13 @@ def test_batch_equals_singles_and_failed_lane_is_isolated():
     ok = np.asarray(sols.success)
     assert not ok[3] and ok[[0, 1, 2, 4, 5, 6, 7]].all()
     assert sols[3].result != es.RESULTS.successful
+    # a single solve takes chord steps (Jacobian reuse) where the vmapped lanes take full
+    # Newton steps, so the two stop at different iterates, both within Newton's tolerance
+    # (1e-3 rtol = 1e-9 relative) of the same discrete root (measured: |dL| 8e-12)
     for i, sc in zip([0, 1, 2, 4, 5, 6, 7], scenes, strict=True):
         single = es.solve_steady(sc, steps=32, rtol=1e-6)
-        assert abs(float(sols[i].L) - float(single.L)) < 1e-12
-        assert abs(float(sols[i].P) - float(single.P)) < 1e-10
+        assert abs(float(sols[i].L) - float(single.L)) < 1e-10
+        assert abs(float(sols[i].P) - float(single.P)) < 1e-9 * (1 + abs(float(single.P)))
     with pytest.raises(es.SolverError):
         es.solve_steady(bad, steps=32)
 
