@@ -1,6 +1,6 @@
 """Work-precision of `solve_steady` against scipy `solve_bvp` (same equations), same run.
 
-    python benchmarks/steady.py [--quick]
+    python benchmarks/steady.py [--quick] [--only work|batch|extremes|cold]
 
 Prints, for one scene per active effect: the error against a tight reference versus the
 wall time of a warm-started solve, for our solver at several meshes and for scipy at
@@ -124,10 +124,50 @@ def extremes():
               f"est={float(s.error_estimate):.1e}")
 
 
+_COLD = """
+import time, sys
+t0 = time.perf_counter()
+import epishell_jax as es
+t1 = time.perf_counter()
+s = es.solve_steady(es.Scene(**{case!r}))
+t2 = time.perf_counter()
+print(f"{{t1 - t0:.3f}} {{t2 - t1:.3f}} {{float(s.L)!r}}")
+"""
+
+
+def cold():
+    """First solve in a fresh process, per scene kind: from an empty cache (compile), then
+    from the cache, with the stored exported kernels (default) and with the persistent
+    compilation cache only (EPISHELL_JAX_EXPORT=0, the behaviour before session 7)."""
+    import subprocess
+    import tempfile
+
+    print("\n## First solve in a fresh process (import apart) [s]")
+    print(f"{'scene':<16} {'empty cache':>12} {'cache+export':>13} {'cache only':>11} "
+          f"{'import':>7}")
+    for name, case in SCENES.items():
+        code = _COLD.format(case=case)
+        times = {}
+        with tempfile.TemporaryDirectory() as d:
+            for label, export in (("empty", "1"), ("export", "1"), ("empty0", "0"),
+                                  ("jit", "0")):
+                env = dict(os.environ, EPISHELL_JAX_CACHE=d, EPISHELL_JAX_EXPORT=export)
+                r = subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                                   capture_output=True, text=True)
+                imp, first, L = r.stdout.split()
+                times[label] = (float(imp), float(first), L)
+        assert len({v[2] for v in times.values()}) == 1, times  # same L every way
+        print(f"{name:<16} {times['empty'][1]:12.2f} {times['export'][1]:13.2f} "
+              f"{times['jit'][1]:11.2f} {times['export'][0]:7.2f}")
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", choices=("work", "batch", "extremes", "cold"))
     a = ap.parse_args()
-    work_precision(a.quick)
-    batch(a.quick)
-    extremes()
+    parts = {"work": lambda: work_precision(a.quick), "batch": lambda: batch(a.quick),
+             "extremes": extremes, "cold": cold}
+    for k, f in parts.items():
+        if a.only in (None, k):
+            f()

@@ -57,7 +57,8 @@ REUSE_THETA = 0.3
 def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
                 max_iter: int):
     """The compiled attempt for a batch of lanes (every argument, the mesh included, has
-    a leading lane axis): (u_pred, u0, tau0, c, g, sv, mesh, fac0, have) -> dict.
+    a leading lane axis): (u_pred, u0, tau0, c, g, sv, mesh, fac0, have) -> dict
+    (`fac0`, "fac": the leaves of the factors).
 
     The corrector is a chord iteration: it solves with factored augmented Jacobians
     `fac0` (lanes with `have`; the lane's last point's, which the previous attempt
@@ -124,6 +125,10 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
                     last_correction=last, **obs)
 
     def attempts(u_pred, u0, tau0, c, g, sv, mesh, fac0, have):
+        # fac0 and the returned "fac" are the factors' leaves (no custom pytree crosses
+        # the kernel's boundary: it can be exported, see _exported)
+        fac_def = jax.tree.structure(jax.eval_shape(vlin, u_pred, sv, mesh))
+        fac0 = jax.tree.unflatten(fac_def, fac0)
         B = u_pred.shape[0]
         scale = 1.0 + jnp.abs(u0)
         fac = refreshed(~have, u_pred, sv, mesh, fac0)
@@ -166,7 +171,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         converged = done & ~fail
         fac = vlin(u, sv, mesh)
         out = jax.vmap(finish)(u, it, last, converged, tau0, c, sv, mesh, fac)
-        out["fac"] = fac
+        out["fac"] = jax.tree.leaves(fac)
         return out
 
     return jax.jit(attempts)
@@ -192,7 +197,7 @@ def factor_zeros(kind: Kind, M: int, n: int, param_index: int, n_sv: int):
 
     st = jax.eval_shape(fac_of, jax.ShapeDtypeStruct((prob.size + 1,), jnp.float64),
                         jax.ShapeDtypeStruct((n_sv,), jnp.float64))
-    return jax.tree.map(lambda a: np.zeros(a.shape, a.dtype), st)
+    return [np.zeros(a.shape, a.dtype) for a in jax.tree.leaves(st)]
 
 
 def param_index(param: str) -> int:

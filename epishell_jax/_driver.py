@@ -19,10 +19,10 @@ import tempfile
 import time
 from dataclasses import dataclass
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _exported
 from ._branch import Event
 from ._continuation import factor_zeros, param_index, secant_point, step_kernel, weights
 from ._equations import Layout
@@ -109,6 +109,18 @@ class Driver:
         return step_kernel(self.kind, self.opts.segments, steps, self.pidx, newton_tol,
                            self.opts.max_iter)
 
+    def _call(self, steps, args):
+        """One kernel call; through its stored export (no tracing in a fresh process)
+        unless the lanes are sharded over several devices."""
+        kern = self._kernel(steps)
+        if self.place is not None:
+            return kern(*args)
+        o = self.opts
+        newton_tol = float(np.clip(1e-3 * o.rtol, 1e-12, 1e-9))
+        tag = f"step|{self.kind}|{o.segments}|{steps}|{self.pidx}|{newton_tol!r}|{o.max_iter}"
+        entry = _exported.load(tag, (args[0], args[5], args[6]), lambda: (kern, args))
+        return (entry.call if entry is not None else kern)(*args)
+
     @property
     def done(self) -> bool:
         return all(lane["stop"] is not None for lane in self.lanes)
@@ -166,15 +178,15 @@ class Driver:
             facs, have = self._factors(rows, steps, [reqs[b][5][0] for b in rows])
             args = [stack(0), stack(1), stack(2), stack(3), g, self.sv[rows]]
             put = self.place or jnp.asarray
-            out = self._kernel(steps)(*[put(a) for a in args],
-                                      {k: put(v) for k, v in mesh.items()},
-                                      jax.tree.map(put, facs), put(have))
-            fac_out = jax.tree.map(np.asarray, out.pop("fac"))
+            args = [*[put(a) for a in args], {k: put(v) for k, v in mesh.items()},
+                    [put(f) for f in facs], put(have)]
+            out = self._call(steps, args)
+            fac_out = [np.asarray(f) for f in out.pop("fac")]
             out = {k: np.asarray(v) for k, v in out.items()}
             for j, b in enumerate(group):
                 lane = self.lanes[b]
                 ob = {k: v[j] for k, v in out.items()}
-                ob["fac"] = jax.tree.map(lambda a, j=j: a[j], fac_out)
+                ob["fac"] = [a[j] for a in fac_out]
                 meta = reqs[b][5]
                 if meta[0] == "init":
                     self._init_done(b, lane, ob)
@@ -199,7 +211,7 @@ class Driver:
             facs.append(lane["fac"] if ok else zeros)
             # an idle lane's output is dropped: never make the batch linearise for it
             have.append(ok or phase == "idle")
-        return jax.tree.map(lambda *a: np.stack(a), *facs), np.array(have)
+        return [np.stack(a) for a in zip(*facs, strict=True)], np.array(have)
 
     def _keep_factors(self, lane, ob) -> None:
         lane["fac"], lane["fac_key"] = ob["fac"], (lane["steps"], lane["nodes"])

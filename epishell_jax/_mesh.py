@@ -97,9 +97,14 @@ class MultipleShooting:
         so that each interior segment holds an equal share of its integral. `nodes`
         (optional, (M + 1,)) gives the node positions directly (e.g. moved nodes).
         """
-        M, n, eps = self.segments, self.steps, self.eps
         if nodes is not None:
             return self._grids(np.asarray(nodes, dtype=float), split, pole_substeps)
+        # warm solves rebuild the same mesh every call: built meshes are cached (their
+        # arrays are read-only); `density` is keyed by identity (see _steady)
+        return _built(self, bool(split), density, int(pole_substeps))
+
+    def _build(self, split: bool, density, pole_substeps: int) -> MeshArrays:
+        M, n, eps = self.segments, self.steps, self.eps
         halves = [(0.0, 1.0)] if not split else [(0.0, 1.0), (1.0, 2.0)]
         m_half = M // len(halves)
         nodes: list[float] = []
@@ -152,6 +157,14 @@ class MultipleShooting:
                          _subdivide(grids[-1], pole_substeps, nodes_arr[-1] + eps)])
         return MeshArrays(nodes=nodes_arr, grids=grids, pole_grids=pole, half=half, T=T,
                           split=split, split_node=M // 2 if split else -1)
+
+
+@functools.lru_cache(maxsize=256)
+def _built(mcfg: MultipleShooting, split: bool, density, pole_substeps: int) -> MeshArrays:
+    mesh = mcfg._build(split, density, pole_substeps)
+    for a in (mesh.nodes, mesh.grids, mesh.pole_grids, mesh.half):
+        a.setflags(write=False)
+    return mesh
 
 
 def _subdivide(g: np.ndarray, k: int, pole: float) -> np.ndarray:

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _equations as eq
+from . import _exported
 from ._blocksolve import factor
 from ._equations import L0, V0, Layout
 from ._mesh import MultipleShooting
@@ -40,9 +41,12 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
             F, bs, _ = prob.linearise_blocks(z, *a)
             return F, factor(bs)
 
+        # op0 and the returned "jac" are the factors' leaves (no custom pytree crosses
+        # the kernel's boundary: it can be exported, see _exported)
+        op_def = jax.tree.structure(jax.eval_shape(lambda: lin(z0, args)[1]))
         sol = newton_solve(res, lin, z0, args, rtol=newton_tol, atol=newton_tol,
-                           max_steps=max_steps, chord=not batched, op0=op0,
-                           reuse0=reuse0)
+                           max_steps=max_steps, chord=not batched,
+                           op0=jax.tree.unflatten(op_def, op0), reuse0=reuse0)
         z = sol.value
         op = last_factor(sol)
         obs = observe(prob, z, sv, mesh, with_error=estimate, op=op)
@@ -65,7 +69,8 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
             W0=z[lay.p("W0")] if kind.nematic else zero,
             WL=z[lay.p("WL")] if kind.nematic else zero,
             pole_distance=z[len(lay.params) + 5])
-        return dict(z=z, result=result, steps=sol.stats["num_steps"], jac=op, **named, **obs)
+        return dict(z=z, result=result._value, steps=sol.stats["num_steps"],
+                    jac=jax.tree.leaves(op), **named, **obs)
 
     fn = jax.vmap(single, in_axes=(0, 0, None, None, None)) if batched else single
     return jax.jit(fn)
@@ -82,7 +87,7 @@ def _zero_factors(kind: Kind, M: int, n: int, n_sv: int):
     sv = jax.ShapeDtypeStruct((n_sv,), jnp.float64)
     st = jax.eval_shape(lambda z, sv, m: factor(prob.linearise_blocks(z, sv, m)[1]), z, sv,
                         mesh)
-    return jax.tree.map(lambda a: np.zeros(a.shape, a.dtype), st)
+    return [np.zeros(a.shape, a.dtype) for a in jax.tree.leaves(st)]
 
 
 def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None) -> dict:
@@ -196,7 +201,8 @@ class SteadyState(eqx.Module):
     self_intersects: jax.Array
     error_estimate: jax.Array
     newton_steps: jax.Array
-    jac: Any  # Newton's last factored Jacobian (a warm start on the same mesh reuses it)
+    jac: Any  # Newton's last factored Jacobian, as its leaves (a warm start on the same
+    # mesh reuses it)
     t_grid: jax.Array  # (..., M, n+1) normalised coordinate of the dense points
     s_grid: jax.Array  # (..., M, n+1) arclength of the dense points
     y_grid: jax.Array  # (..., M, n+1, dim) states at the dense points
@@ -294,6 +300,12 @@ def _default_density(kind: Kind, sv: np.ndarray):
         return None
     la = float(np.asarray(sv[..., eq.IDX["la"]]).mean())
     w = float(np.asarray(sv[..., eq.IDX["width"]]).mean())
+    return _sigmoid_density(la, w)
+
+
+@functools.lru_cache(maxsize=256)
+def _sigmoid_density(la: float, w: float):
+    # one function object per (la, width): the mesh cache keys on it
     return lambda t: 1.0 + 6.0 / np.cosh((t - la) / (4.0 * w)) ** 2
 
 
@@ -313,7 +325,7 @@ def _guess_vector(prob, mesh, mcfg, sv, guess, batch):
         return np.stack([_guess_vector(prob, mesh, mcfg, sv[b], guess, None)
                          for b in range(batch)])
     if guess.mesh == mcfg:
-        return np.asarray(guess.z)
+        return guess.z  # stays on the device
     if guess.batched:
         return np.stack([_guess_vector(prob, mesh, mcfg, sv[b], guess[b], None)
                          for b in range(batch)])
@@ -426,14 +438,12 @@ def solve_steady(
         z0 = _guess_vector(prob, mesh, mcfg, sv_np if sv_np is not None else
                            np.asarray(jax.lax.stop_gradient(cur_guess.scene.values())),
                            cur_guess, batch)
-        kern = _kernel(kind, mcfg.segments, mcfg.steps, newton_tol, max_newton_steps,
-                       batch is not None, not traced)
-        op0, reuse0 = _start_factors(kind, mcfg, cur_guess, batch, sv.shape[-1])
-        out = kern(jnp.asarray(z0), sv, mesh_arrays(mesh), op0, reuse0)
+        out = _run_kernel(kind, mcfg, newton_tol, max_newton_steps, batch, not traced,
+                          jnp.asarray(z0), sv, mesh_arrays(mesh), cur_guess)
         if traced:
             break
         err = np.asarray(out["error_estimate"])
-        ok = np.asarray(out["result"]._value) == RESULTS.successful._value
+        ok = np.asarray(out["result"]) == RESULTS.successful._value
         need = ok & (err > rtol)
         if not np.any(need) or mcfg.steps >= max_steps_per_segment:
             break
@@ -445,37 +455,59 @@ def solve_steady(
         mcfg = MultipleShooting(segments=mcfg.segments, steps=new_steps, eps=eps)
     state = _assemble(out, scene, kind, mcfg, mesh, batch)
     if not traced:
-        bad_tol = np.asarray(state.success) & (np.asarray(state.error_estimate) > rtol)
+        # `ok` and `err` (numpy) are the last kernel call's
+        bad_tol = ok & (err > rtol)
         if np.any(bad_tol):
             res = RESULTS.where(jnp.asarray(bad_tol), RESULTS.tolerance_not_met, state.result)
             state = eqx.tree_at(lambda s: s.result, state, res)
-        if throw and batch is None and not bool(state.success):
+        if throw and batch is None and not bool(np.all(ok & ~bad_tol)):
             raise SolverError(f"solve_steady failed: {state.message}")
     return state
 
 
-def _start_factors(kind, mcfg, guess, batch, n_sv):
-    """Newton's first factors: the guess's own last Jacobian when it is a single solution
-    on the same mesh (its chord steps then need no linearisation), else zeros (unused)."""
+def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh, guess):
+    """One call of the solve kernel, through its stored export when concrete.
+
+    Newton's first factors are the guess's own last Jacobian when it is a single
+    solution on the same mesh (its chord steps then need no linearisation), else zeros
+    (unused)."""
+    M, n = mcfg.segments, mcfg.steps
+    kern = _kernel(kind, M, n, newton_tol, max_steps, batch is not None, estimate)
+    traced = any(isinstance(a, jax.core.Tracer) for a in (z0, sv))
+    entry = None
+    if not traced:
+        tag = f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batch is not None}|{estimate}"
+        entry = _exported.load(tag, (z0, sv, mesh), lambda: (
+            kern, (z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]), np.asarray(False))))
     if batch is None and guess is not None and not guess.batched and guess.mesh == mcfg:
-        return guess.jac, True
-    return _zero_factors(kind, mcfg.segments, mcfg.steps, n_sv), False
+        op0, reuse0 = guess.jac, np.asarray(True)
+    else:
+        op0 = entry.zeros(3) if entry is not None else _zero_factors(kind, M, n, sv.shape[-1])
+        reuse0 = np.asarray(False)
+    return (entry.call if entry is not None else kern)(z0, sv, mesh, op0, reuse0)
+
+
+def _result_item(value):
+    """A RESULTS item from the kernels' integer code."""
+    return jax.tree.unflatten(_RESULT_DEF, [value])
+
+
+_RESULT_DEF = jax.tree.structure(RESULTS.successful)
 
 
 def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
     # the named unknowns come out of the kernel: slicing z here cost ~2 ms of dispatch
-    t_grid = np.array(mesh.grids)
-    t_grid[-1] = t_grid[-1, ::-1]
+    t_grid = _t_grid(mesh)
     if batch is not None:
-        t_grid = np.broadcast_to(t_grid, (batch, *t_grid.shape))
+        t_grid = jnp.broadcast_to(t_grid, (batch, *t_grid.shape))
     return SteadyState(
-        result=out["result"], scene=scene, z=out["z"], L=out["L"],
+        result=_result_item(out["result"]), scene=scene, z=out["z"], L=out["L"],
         L1=out["L1"] if kind.split else None, P=out["P"], fc=out["fc"],
         W0=out["W0"] if kind.nematic else None, WL=out["WL"] if kind.nematic else None,
         volume=out["volume"], area=out["area"], pole_distance=out["pole_distance"],
         neck_radius_array=out["neck_radius"], self_intersects=out["self_intersects"],
         error_estimate=out["error_estimate"], newton_steps=out["steps"], jac=out["jac"],
-        t_grid=jnp.asarray(t_grid), s_grid=out["s"], y_grid=out["y"], y_south=out["y0"],
+        t_grid=t_grid, s_grid=out["s"], y_grid=out["y"], y_south=out["y0"],
         y_north=out["yL"], kind=kind, mesh=mcfg, batched=batch is not None,
     )
 
@@ -495,9 +527,8 @@ def solve_from_unknowns(scene: Scene, z: np.ndarray, mcfg: MultipleShooting,
     sv = scene.values()
     mesh = mcfg.build(kind.split, _default_density(kind, np.asarray(sv)),
                       pole_substeps=8 if kind.nematic else 1, nodes=nodes)
-    kern = _kernel(kind, mcfg.segments, mcfg.steps, newton_tol, 60, False)
-    op0, reuse0 = _start_factors(kind, mcfg, None, None, sv.shape[-1])
-    out = kern(jnp.asarray(z), sv, mesh_arrays(mesh), op0, reuse0)
+    out = _run_kernel(kind, mcfg, newton_tol, 60, None, True, jnp.asarray(z), sv,
+                      mesh_arrays(mesh), None)
     state = _assemble(out, scene, kind, mcfg, mesh, None)
     if bool(state.success) and float(state.error_estimate) > rtol:
         state = eqx.tree_at(lambda s: s.result, state,
@@ -506,6 +537,26 @@ def solve_from_unknowns(scene: Scene, z: np.ndarray, mcfg: MultipleShooting,
 
 
 def mesh_arrays(mesh) -> dict:
-    """The traced part of a built mesh, as the kernels take it."""
-    return {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half),
-            "pole_grids": jnp.asarray(mesh.pole_grids)}
+    """The traced part of a built mesh, as the kernels take it (on the device once per
+    cached mesh)."""
+    cached = mesh.__dict__.get("_device")
+    if cached is not None:
+        return cached
+    out = {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half),
+           "pole_grids": jnp.asarray(mesh.pole_grids)}
+    if not mesh.grids.flags.writeable:  # a cached mesh (read-only arrays)
+        object.__setattr__(mesh, "_device", out)
+    return out
+
+
+def _t_grid(mesh):
+    """The normalised coordinate of the dense points, every segment in increasing s."""
+    cached = mesh.__dict__.get("_t_grid")
+    if cached is not None:
+        return cached
+    t = np.array(mesh.grids)
+    t[-1] = t[-1, ::-1]
+    t = jnp.asarray(t)
+    if not mesh.grids.flags.writeable:
+        object.__setattr__(mesh, "_t_grid", t)
+    return t

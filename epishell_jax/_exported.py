@@ -1,0 +1,122 @@
+"""Serialised kernels: a fresh process runs a kernel without tracing it again.
+
+JAX's persistent compilation cache skips XLA's compilation, but every new process still
+traces the Python function and lowers it to StableHLO before the cache is even looked
+up: for the steady kernels that is 1.5-2 s of the ~2.3-3.4 s a first solve took from the
+cache. `call` exports a kernel once (`jax.export`), writes the serialised module next to
+the compilation cache (atomically), and later processes deserialise it (milliseconds)
+and call it; the compilation of the deserialised module is then a persistent-cache hit.
+
+A stored module is found by a key made of the kernel's tag, the shapes and dtypes of its
+arguments, and a fingerprint of this package's source files, the JAX and jaxlib
+versions, the backend, the float64 flag and XLA_FLAGS: changing any of them makes a new
+key, so a stale module is never called. Only concrete calls go through here; under
+tracing (`jax.grad`, `vmap` of a solve) the kernels are called as plain jitted functions.
+Set EPISHELL_JAX_EXPORT=0 to turn it off.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import tempfile
+
+import jax
+import jaxlib
+import numpy as np
+
+_loaded: dict[str, object] = {}
+
+
+@functools.lru_cache(maxsize=1)
+def _fingerprint() -> str:
+    h = hashlib.sha256()
+    pkg = os.path.dirname(os.path.abspath(__file__))
+    for name in sorted(os.listdir(pkg)):
+        if name.endswith(".py"):
+            h.update(name.encode())
+            with open(os.path.join(pkg, name), "rb") as f:
+                h.update(f.read())
+    for part in (jax.__version__, jaxlib.__version__, jax.default_backend(),
+                 str(jax.config.jax_enable_x64), os.environ.get("XLA_FLAGS", "")):
+        h.update(part.encode())
+    return h.hexdigest()
+
+
+def _folder() -> str | None:
+    if os.environ.get("EPISHELL_JAX_EXPORT", "1") == "0":
+        return None
+    d = jax.config.jax_compilation_cache_dir
+    return os.path.join(d, "exported") if d else None
+
+
+def _key(tag: str, args) -> str:
+    leaves, tree = jax.tree.flatten(args)
+    spec = [(tuple(getattr(a, "shape", ())), str(getattr(a, "dtype", type(a).__name__)))
+            for a in leaves]
+    h = hashlib.sha256(f"{_fingerprint()}|{tag}|{tree}|{spec}".encode())
+    return h.hexdigest()[:32]
+
+
+def _write(path: str, data: bytes) -> None:
+    folder = os.path.dirname(path)
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+class Entry:
+    """A loaded (or freshly exported) kernel: `call(*args)` runs it."""
+
+    def __init__(self, ex):
+        self.ex = ex
+        self.call = jax.jit(ex.call)
+        self._zeros = {}
+
+    def zeros(self, i: int):
+        """Zeros shaped like positional argument i of the export (numpy)."""
+        z = self._zeros.get(i)
+        if z is None:
+            args, _ = jax.tree.unflatten(self.ex.in_tree, list(self.ex.in_avals))
+            z = jax.tree.map(lambda a: np.zeros(a.shape, a.dtype), args[i])
+            self._zeros[i] = z
+        return z
+
+
+def load(tag: str, key_args, build) -> Entry | None:
+    """The stored kernel `tag` for arguments shaped like `key_args` (the arguments that,
+    with `tag`, determine all others). `build()` -> (jitted fn, full example args) is
+    called only when it has to be exported. None when exporting is off."""
+    folder = _folder()
+    if folder is None:
+        return None
+    key = _key(tag, key_args)
+    got = _loaded.get(key)
+    if got is not None:
+        return got
+    path = os.path.join(folder, key + ".jaxexport")
+    ex = None
+    if os.path.exists(path):
+        try:
+            with open(path, "rb") as f:
+                ex = jax.export.deserialize(bytearray(f.read()))
+        except Exception:  # a damaged or foreign file: export again
+            ex = None
+    if ex is None:
+        fn, args = build()
+        ex = jax.export.export(fn)(*args)
+        try:
+            _write(path, ex.serialize())
+        except OSError:  # read-only cache: keep it in this process only
+            pass
+    got = Entry(ex)
+    _loaded[key] = got
+    return got

@@ -1,0 +1,79 @@
+"""Serialised kernels (`_exported`): stored once, called again without tracing, never
+stale, and a damaged file is replaced."""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import epishell_jax as es
+from epishell_jax import _exported
+
+
+@pytest.fixture
+def folder(tmp_path, monkeypatch):
+    monkeypatch.setattr(_exported, "_folder", lambda: str(tmp_path))
+    monkeypatch.setattr(_exported, "_loaded", {})
+    return tmp_path
+
+
+def _fn():
+    return jax.jit(lambda x, d: {"y": jnp.sin(x) * d["a"], "n": [x.sum(), d["a"] * 2]})
+
+
+def test_stored_then_loaded_without_building(folder):
+    x, d = jnp.linspace(0.0, 1.0, 5), {"a": jnp.asarray(3.0)}
+    built = []
+
+    def build():
+        built.append(1)
+        return _fn(), (x, d)
+
+    e1 = _exported.load("toy", (x,), build)
+    files = os.listdir(folder)
+    assert built == [1] and len(files) == 1 and files[0].endswith(".jaxexport")
+    _exported._loaded.clear()
+    e2 = _exported.load("toy", (x,), build)  # from the file: nothing traced or built
+    assert built == [1] and e2 is not e1
+    out, ref = e2.call(x, d), _fn()(x, d)
+    np.testing.assert_array_equal(out["y"], ref["y"])
+    np.testing.assert_array_equal(out["n"][1], ref["n"][1])
+    # the stored module knows its argument shapes (zeros for a missing factor)
+    z = e2.zeros(1)
+    assert z["a"].shape == () and float(z["a"]) == 0.0
+
+
+def test_key_changes_with_tag_shape_and_source(folder, monkeypatch):
+    x = jnp.zeros(5)
+    k = _exported._key("toy", (x,))
+    assert _exported._key("toy2", (x,)) != k
+    assert _exported._key("toy", (jnp.zeros(6),)) != k
+    assert _exported._key("toy", (jnp.zeros(5, jnp.int32),)) != k
+    # another version of the package's source gives another key (never a stale module)
+    monkeypatch.setattr(_exported, "_fingerprint", lambda: "another source")
+    assert _exported._key("toy", (x,)) != k
+
+
+def test_damaged_file_is_exported_again(folder):
+    x, d = jnp.linspace(0.0, 1.0, 5), {"a": jnp.asarray(3.0)}
+    _exported.load("toy", (x,), lambda: (_fn(), (x, d)))
+    (path,) = [folder / f for f in os.listdir(folder)]
+    path.write_bytes(b"not a module")
+    _exported._loaded.clear()
+    built = []
+    e = _exported.load("toy", (x,), lambda: (built.append(1), (_fn(), (x, d)))[1])
+    assert built == [1]
+    np.testing.assert_allclose(e.call(x, d)["y"], 3.0 * np.sin(np.asarray(x)), rtol=1e-15)
+    assert path.read_bytes() != b"not a module"
+
+
+def test_solve_goes_through_the_stored_kernel_and_matches_jit(folder, monkeypatch):
+    sc = es.Scene(la=0.3, zeta=5.0, volume="free")
+    a = es.solve_steady(sc)
+    assert any(f.endswith(".jaxexport") for f in os.listdir(folder))
+    monkeypatch.setenv("EPISHELL_JAX_EXPORT", "0")
+    monkeypatch.setattr(_exported, "_folder", lambda: None)
+    b = es.solve_steady(sc)
+    assert float(a.L) == float(b.L) and float(a.error_estimate) == float(b.error_estimate)
