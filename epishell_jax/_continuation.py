@@ -49,25 +49,11 @@ def weights(prob: ShootingProblem) -> np.ndarray:
     return w
 
 
-#: a chord corrector iteration that contracts worse than this asks for a fresh Jacobian
-REUSE_THETA = 0.3
-
-
 @functools.lru_cache(maxsize=32)
 def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
                 max_iter: int):
-    """The compiled attempt for a batch of lanes (every argument, the mesh included, has
-    a leading lane axis): (u_pred, u0, tau0, c, g, sv, mesh, fac0, have) -> dict
-    (`fac0`, "fac": the leaves of the factors).
-
-    The corrector is a chord iteration: it solves with factored augmented Jacobians
-    `fac0` (lanes with `have`; the lane's last point's, which the previous attempt
-    returned) and linearises afresh only where a lane's corrections contract by less
-    than `REUSE_THETA` (or it has none). The choice is made for the whole batch
-    (`lax.cond` on "any lane needs one", outside `vmap`), so an iteration without a
-    request costs residuals only. After the corrector one linearisation at the new
-    points gives the tangents, the error estimates and the next attempt's factors
-    (returned as "fac")."""
+    """The compiled attempt, vmapped over lanes (every argument, the mesh included, has
+    a leading lane axis): (u_pred, u0, tau0, c, g, sv, mesh) -> dict."""
     prob = ShootingProblem(Layout(kind), M, n)
     N = prob.size
     W = jnp.asarray(weights(prob))
@@ -85,23 +71,35 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         F, bs, _ = prob.linearise_blocks(z, svp, mesh, extra=Jp[:, None])
         return F, factor(bs)
 
-    def res(u, sv, mesh):
-        return prob.residual(u[:N], with_param(sv, u[N]), mesh)
+    def attempt(u_pred, u0, tau0, c, g, sv, mesh):
+        scale = 1.0 + jnp.abs(u0)
 
-    vlin = jax.vmap(lambda u, sv, mesh: lin(u, sv, mesh)[1])
-    vres = jax.vmap(res)
-    vsolve = jax.vmap(lambda f, F, c, b: f.solve_bordered(F, c, b))
+        def cond(carry):
+            _, it, _, done, fail, _ = carry
+            return (~done) & (~fail) & (it < max_iter)
 
-    def select(mask, a, b):
-        return jax.tree.map(
-            lambda x, y: jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, y),
-            a, b)
+        def body(carry):
+            u, it, prev, _, _, _ = carry
+            F, fac = lin(u, sv, mesh)
+            # [dR/du; c] du = [F; c . (u - u0) - g]
+            du = fac.solve_bordered(F, c, c @ (u - u0) - g)
+            size = jnp.max(jnp.abs(du) / scale)
+            finite = jnp.isfinite(size)
+            u_new = jnp.where(finite, u - du, u)
+            # a corrector that does not contract is heading for another branch (or none)
+            theta = size / prev
+            fail = (~finite) | ((it >= 1) & (theta > 1.0) & (size > 100 * newton_tol))
+            done = finite & (size <= newton_tol)
+            return u_new, it + 1, size, done, fail, fac
 
-    def refreshed(need, u, sv, mesh, fac):
-        return jax.lax.cond(jnp.any(need), lambda: select(need, vlin(u, sv, mesh), fac),
-                            lambda: fac)
-
-    def finish(u, it, last, converged, tau0, c, sv, mesh, fac):
+        # the factored Jacobian of the last iteration (at the converged point up to
+        # newton_tol) gives the tangent and the error estimate without another one
+        _, fac0 = jax.eval_shape(lin, u_pred, sv, mesh)
+        zeros = lambda t: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), t)
+        init = (u_pred, jnp.array(0), jnp.array(jnp.inf), jnp.array(False),
+                jnp.array(False), zeros(fac0))
+        u, it, last, done, fail, fac = jax.lax.while_loop(cond, body, init)
+        converged = done & ~fail
         # tangent: [dR/du; c] t = [0; 1], then W-normalised and oriented along tau0
         t = fac.solve_bordered(jnp.zeros(prob.rows), c, 1.0)
         t = t / jnp.sqrt(jnp.sum(W * t * t))
@@ -124,80 +122,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         return dict(u=u, tau=t, iters=it, result=result._value, cos=jnp.sum(W * t * tau0),
                     last_correction=last, **obs)
 
-    def attempts(u_pred, u0, tau0, c, g, sv, mesh, fac0, have):
-        # fac0 and the returned "fac" are the factors' leaves (no custom pytree crosses
-        # the kernel's boundary: it can be exported, see _exported)
-        fac_def = jax.tree.structure(jax.eval_shape(vlin, u_pred, sv, mesh))
-        fac0 = jax.tree.unflatten(fac_def, fac0)
-        B = u_pred.shape[0]
-        scale = 1.0 + jnp.abs(u0)
-        fac = refreshed(~have, u_pred, sv, mesh, fac0)
-        false = jnp.zeros(B, bool)
-
-        def cond(carry):
-            _, k, _, _, done, fail, _, _, _ = carry
-            return jnp.any(~done & ~fail) & (k < 2 * max_iter)
-
-        def body(carry):
-            u, k, it, prev, done, fail, fac, need, fresh = carry
-            active = ~done & ~fail
-            need = need & active
-            fac = refreshed(need, u, sv, mesh, fac)
-            fresh = fresh | need  # the lane's factors are at its current iterate
-            F = vres(u, sv, mesh)
-            # [dR/du; c] du = [F; c . (u - u0) - g]
-            du = vsolve(fac, F, c, jnp.sum(c * (u - u0), axis=1) - g)
-            size = jnp.max(jnp.abs(du) / scale, axis=1)
-            finite = jnp.isfinite(size)
-            theta = size / prev
-            grows = (it >= 1) & (theta > 1.0) & (size > 100 * newton_tol)
-            # a corrector whose Newton step (fresh factors) does not contract is heading
-            # for another branch (or none); a chord step that does not is undone and
-            # retried with fresh factors
-            fail_new = active & ((~finite) | (grows & fresh))
-            back = active & finite & grows & ~fresh
-            take = active & finite & ~back
-            u_new = jnp.where(take[:, None], u - du, u)
-            done_new = done | (take & (size <= newton_tol))
-            slow = take & (it >= 1) & (theta > REUSE_THETA) & (size > newton_tol)
-            prev = jnp.where(take, size, prev)
-            it = it + active.astype(it.dtype)
-            return (u_new, k + 1, it, prev, done_new, fail | fail_new, fac, back | slow,
-                    fresh & ~take)
-
-        init = (u_pred, jnp.array(0), jnp.zeros(B, jnp.int32), jnp.full(B, jnp.inf), false,
-                false, fac, false, ~have)
-        u, _, it, last, done, fail, _, _, _ = jax.lax.while_loop(cond, body, init)
-        converged = done & ~fail
-        fac = vlin(u, sv, mesh)
-        out = jax.vmap(finish)(u, it, last, converged, tau0, c, sv, mesh, fac)
-        out["fac"] = jax.tree.leaves(fac)
-        return out
-
-    return jax.jit(attempts)
-
-
-@functools.lru_cache(maxsize=32)
-def factor_zeros(kind: Kind, M: int, n: int, param_index: int, n_sv: int):
-    """Zeros in the structure of one lane's factored augmented Jacobian (the attempt
-    kernel's `fac0` for lanes without factors; numpy)."""
-    from ._mesh import MultipleShooting
-    from ._steady import mesh_arrays
-
-    prob = ShootingProblem(Layout(kind), M, n)
-    mesh = mesh_arrays(MultipleShooting(segments=M, steps=n).build(
-        kind.split, None, pole_substeps=8 if kind.nematic else 1))
-
-    def fac_of(u, sv):
-        z, p = u[: prob.size], u[prob.size]
-        svp = sv.at[param_index].set(p)
-        e = jnp.zeros_like(sv).at[param_index].set(1.0)
-        _, Jp = jax.jvp(lambda s: prob.residual(z, s, mesh), (svp,), (e,))
-        return factor(prob.linearise_blocks(z, svp, mesh, extra=Jp[:, None])[1])
-
-    st = jax.eval_shape(fac_of, jax.ShapeDtypeStruct((prob.size + 1,), jnp.float64),
-                        jax.ShapeDtypeStruct((n_sv,), jnp.float64))
-    return [np.zeros(a.shape, a.dtype) for a in jax.tree.leaves(st)]
+    return jax.jit(jax.vmap(attempt))
 
 
 def param_index(param: str) -> int:

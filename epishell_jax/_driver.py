@@ -24,7 +24,7 @@ import numpy as np
 
 from . import _exported
 from ._branch import Event
-from ._continuation import factor_zeros, param_index, secant_point, step_kernel, weights
+from ._continuation import param_index, secant_point, step_kernel, weights
 from ._equations import Layout
 from ._mesh import MultipleShooting
 from ._remesh import density_function, monitor_density, transfer, uneven
@@ -89,7 +89,7 @@ class Driver:
                 phase="init", u=np.concatenate([z0, [p0]]), tau=tau, ds=opts.ds,
                 natural=True, stop=None, rows=[], events=[], search=None, final=False,
                 fallback=False, steps=steps, nodes=mesh0.nodes, dense=None,
-                saved=None, moves=0, rejected={}, fac=None, fac_key=None,
+                saved=None, moves=0, rejected={},
             ))
 
     # ---- mesh -----------------------------------------------------------------------
@@ -175,18 +175,14 @@ class Driver:
             g = np.array([reqs[b][4] for b in rows], dtype=float)
             meshes = [mesh_arrays(self._mesh(b, steps)) for b in rows]
             mesh = {k: np.stack([np.asarray(m[k]) for m in meshes]) for k in meshes[0]}
-            facs, have = self._factors(rows, steps, [reqs[b][5][0] for b in rows])
             args = [stack(0), stack(1), stack(2), stack(3), g, self.sv[rows]]
             put = self.place or jnp.asarray
-            args = [*[put(a) for a in args], {k: put(v) for k, v in mesh.items()},
-                    [put(f) for f in facs], put(have)]
-            out = self._call(steps, args)
-            fac_out = [np.asarray(f) for f in out.pop("fac")]
+            out = self._call(steps, [*[put(a) for a in args],
+                                     {k: put(v) for k, v in mesh.items()}])
             out = {k: np.asarray(v) for k, v in out.items()}
             for j, b in enumerate(group):
                 lane = self.lanes[b]
                 ob = {k: v[j] for k, v in out.items()}
-                ob["fac"] = [a[j] for a in fac_out]
                 meta = reqs[b][5]
                 if meta[0] == "init":
                     self._init_done(b, lane, ob)
@@ -197,24 +193,6 @@ class Driver:
                 else:
                     self._step_done(lane, ob, meta[1])
         self.iterations += 1
-
-    def _factors(self, rows, steps, phases):
-        """The corrector's starting factors for each row: the lane's last point's (if on
-        this mesh), else zeros with have = False (the kernel linearises there)."""
-        zeros = factor_zeros(self.kind, self.opts.segments, steps, self.pidx,
-                             self.sv.shape[1])
-        facs, have = [], []
-        for b, phase in zip(rows, phases, strict=True):
-            lane = self.lanes[b]
-            key = lane["fac_key"]
-            ok = lane["fac"] is not None and key[0] == steps and key[1] is lane["nodes"]
-            facs.append(lane["fac"] if ok else zeros)
-            # an idle lane's output is dropped: never make the batch linearise for it
-            have.append(ok or phase == "idle")
-        return [np.stack(a) for a in zip(*facs, strict=True)], np.array(have)
-
-    def _keep_factors(self, lane, ob) -> None:
-        lane["fac"], lane["fac_key"] = ob["fac"], (lane["steps"], lane["nodes"])
 
     def _refine_mesh(self, lane, ob, move: bool = True) -> bool:
         """If the point misses rtol: move the nodes (equidistributing the error) when the
@@ -261,7 +239,6 @@ class Driver:
         if int(ob["result"]) == _OK and float(ob["cos"]) > self.opts.cos_min:
             lane.update(u=ob["u"].copy(), tau=ob["tau"].copy(), dense=ob["y"].copy(),
                         phase="step")
-            self._keep_factors(lane, ob)
             return
         # the moved mesh did not work out: back to the old nodes, more steps instead
         lane.update(u=saved["u"], tau=saved["tau"], nodes=saved["nodes"],
@@ -319,7 +296,6 @@ class Driver:
                 return
             lane["u"], lane["tau"] = ob["u"].copy(), ob["tau"].copy()
             lane["dense"] = ob["y"].copy()
-            self._keep_factors(lane, ob)
             lane["rows"].append(self._row(lane, ob, 0.0))
             lane["phase"] = "step"
             return
@@ -372,17 +348,16 @@ class Driver:
         # accept
         lane["u"], lane["tau"] = ob["u"].copy(), ob["tau"].copy()
         lane["dense"] = ob["y"].copy()
-        self._keep_factors(lane, ob)
         lane["moves"] = 0
         lane["rows"].append(self._row(lane, ob, ds))
         tp_old, tp_new = float(t0[-1]), float(ob["tau"][-1])
         if lane["natural"] and abs(tp_new) < o.natural_threshold:
             lane["natural"] = False
         it = int(ob["iters"])
-        # a chord corrector of <= 6 iterations (to newton_tol, from the tangent
-        # predictor) is easy: grow; 7-9: keep; more: shrink
-        lane["ds"] = min(o.ds_max, ds * o.grow) if it <= 6 else \
-            (ds if it <= 9 else max(o.ds_min, 0.7 * ds))
+        # a corrector of <= 4 iterations (to newton_tol, from the tangent predictor)
+        # is easy: grow; 5-6: keep; more: shrink
+        lane["ds"] = min(o.ds_max, ds * o.grow) if it <= 4 else \
+            (ds if it <= 6 else max(o.ds_min, 0.7 * ds))
         if lane["final"]:
             lane["stop"] = "reached"
         elif len(lane["rows"]) - 1 >= o.max_steps:
@@ -477,8 +452,6 @@ class Driver:
             raise
 
     def snapshot(self) -> dict:
-        # the factors are saved too (a resumed run takes the same steps); their key holds
-        # the nodes by identity, which pickle keeps within one dump
         return dict(opts=self.opts, sv=self.sv, lanes=self.lanes,
                     iterations=self.iterations, version=1)
 

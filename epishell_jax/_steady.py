@@ -325,7 +325,9 @@ def _guess_vector(prob, mesh, mcfg, sv, guess, batch):
         return np.stack([_guess_vector(prob, mesh, mcfg, sv[b], guess, None)
                          for b in range(batch)])
     if guess.mesh == mcfg:
-        return guess.z  # stays on the device
+        # numpy, like a sphere guess: a kernel's (committed) output array as input would
+        # make jit lower and compile the kernel a second time
+        return np.asarray(guess.z)
     if guess.batched:
         return np.stack([_guess_vector(prob, mesh, mcfg, sv[b], guess[b], None)
                          for b in range(batch)])
@@ -480,7 +482,8 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
         entry = _exported.load(tag, (z0, sv, mesh), lambda: (
             kern, (z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]), np.asarray(False))))
     if batch is None and guess is not None and not guess.batched and guess.mesh == mcfg:
-        op0, reuse0 = guess.jac, np.asarray(True)
+        # numpy (uncommitted) like the zeros: see _guess_vector
+        op0, reuse0 = [np.asarray(a) for a in guess.jac], np.asarray(True)
     else:
         op0 = entry.zeros(3) if entry is not None else _zero_factors(kind, M, n, sv.shape[-1])
         reuse0 = np.asarray(False)

@@ -4,10 +4,14 @@ import os
 import runpy
 
 import numpy as np
+import pytest
 
 NOTEBOOK = os.path.join(os.path.dirname(__file__), "..", "notebooks", "inverse_design.py")
 
 
+# slow: 139 s of the default run (mostly compiling three design problems), which went
+# over 15 min (15:36 measured in session 7); tests/test_design.py covers the API
+@pytest.mark.slow
 def test_inverse_design_notebook_runs(tmp_path, monkeypatch):
     monkeypatch.setenv("EPISHELL_DESIGN_STEPS", "4")
     monkeypatch.setenv("EPISHELL_FIGURES", str(tmp_path))
