@@ -104,10 +104,13 @@ class Driver:
         return self._mcfg(steps).build(self.kind.split, nodes=self.lanes[b]["nodes"],
                                        pole_substeps=8 if self.kind.nematic else 1)
 
+    @property
+    def _newton_tol(self) -> float:
+        return float(np.clip(1e-3 * self.opts.rtol, 1e-12, 1e-9))
+
     def _kernel(self, steps):
-        newton_tol = float(np.clip(1e-3 * self.opts.rtol, 1e-12, 1e-9))
-        return step_kernel(self.kind, self.opts.segments, steps, self.pidx, newton_tol,
-                           self.opts.max_iter)
+        return step_kernel(self.kind, self.opts.segments, steps, self.pidx,
+                           self._newton_tol, self.opts.max_iter)
 
     def _call(self, steps, args):
         """One kernel call; through its stored export (no tracing in a fresh process)
@@ -116,8 +119,8 @@ class Driver:
         if self.place is not None:
             return kern(*args)
         o = self.opts
-        newton_tol = float(np.clip(1e-3 * o.rtol, 1e-12, 1e-9))
-        tag = f"step|{self.kind}|{o.segments}|{steps}|{self.pidx}|{newton_tol!r}|{o.max_iter}"
+        tag = (f"step|{self.kind}|{o.segments}|{steps}|{self.pidx}|{self._newton_tol!r}|"
+               f"{o.max_iter}")
         entry = _exported.load(tag, (args[0], args[5], args[6]), lambda: (kern, args))
         return (entry.call if entry is not None else kern)(*args)
 

@@ -3,7 +3,7 @@
 JAX's persistent compilation cache skips XLA's compilation, but every new process still
 traces the Python function and lowers it to StableHLO before the cache is even looked
 up: for the steady kernels that is 1.5-2 s of the ~2.3-3.4 s a first solve took from the
-cache. `call` exports a kernel once (`jax.export`), writes the serialised module next to
+cache. `load` exports a kernel once (`jax.export`), writes the serialised module next to
 the compilation cache (atomically), and later processes deserialise it (milliseconds)
 and call it; the compilation of the deserialised module is then a persistent-cache hit.
 

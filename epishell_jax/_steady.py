@@ -539,27 +539,29 @@ def solve_from_unknowns(scene: Scene, z: np.ndarray, mcfg: MultipleShooting,
     return state
 
 
+def _per_mesh(mesh, name: str, make):
+    """`make()`, kept on a cached (read-only) mesh under `name` (computed once per mesh)."""
+    got = mesh.__dict__.get(name)
+    if got is None:
+        got = make()
+        if not mesh.grids.flags.writeable:  # a cached mesh (see _mesh._built)
+            object.__setattr__(mesh, name, got)
+    return got
+
+
 def mesh_arrays(mesh) -> dict:
     """The traced part of a built mesh, as the kernels take it (on the device once per
     cached mesh)."""
-    cached = mesh.__dict__.get("_device")
-    if cached is not None:
-        return cached
-    out = {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half),
-           "pole_grids": jnp.asarray(mesh.pole_grids)}
-    if not mesh.grids.flags.writeable:  # a cached mesh (read-only arrays)
-        object.__setattr__(mesh, "_device", out)
-    return out
+    return _per_mesh(mesh, "_device", lambda: {
+        "grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half),
+        "pole_grids": jnp.asarray(mesh.pole_grids)})
 
 
 def _t_grid(mesh):
     """The normalised coordinate of the dense points, every segment in increasing s."""
-    cached = mesh.__dict__.get("_t_grid")
-    if cached is not None:
-        return cached
-    t = np.array(mesh.grids)
-    t[-1] = t[-1, ::-1]
-    t = jnp.asarray(t)
-    if not mesh.grids.flags.writeable:
-        object.__setattr__(mesh, "_t_grid", t)
-    return t
+    def make():
+        t = np.array(mesh.grids)
+        t[-1] = t[-1, ::-1]
+        return jnp.asarray(t)
+
+    return _per_mesh(mesh, "_t_grid", make)
