@@ -51,23 +51,29 @@ def _best(fn, repeat=5):
 def work_precision(quick: bool):
     rows = []
     for name, case in SCENES.items():
-        # tight reference: our solver at 128 RK4 steps a segment (its error estimate is
-        # printed; scipy at tol 1e-8 is in the table as the independent check)
+        # tight reference: our solver at 128 RK4 steps a segment, extrapolated (the RK4
+        # solution's error estimate is printed; it bounds the extrapolated one's; scipy
+        # at tol 1e-8 is in the table as the independent check)
         tight = es.solve_steady(es.Scene(**case), steps=128, rtol=1.0)
         ref = {"L": float(tight.L), "P": float(tight.P)}
         print(f"{name}: reference error estimate {float(tight.error_estimate):.1e}", flush=True)
         base_s = solve_scipy(**_near(case), tol=1e-6)
-        for steps in (16, 32) if quick else (16, 32, 64):
+        for steps, extrap in [(n, e) for n in ((8, 16) if quick else (8, 16, 32, 64))
+                              for e in (True, False)]:
+            if steps < 16 and ("zeta_n" in case or "zeta_cn" in case):
+                continue  # nematic at 8 steps: slower than at 16 (Newton took 10 steps)
             # the warm start is the nearby solution on the same mesh (as along a branch):
             # its own last Jacobian starts Newton's chord steps
             base_j = es.solve_steady(es.Scene(**_near(case)), steps=steps, rtol=1.0)
             sc = es.Scene(**case)
             t0 = time.perf_counter()
-            es.solve_steady(sc, guess=base_j, steps=steps, rtol=1.0)  # compile (or cache)
+            es.solve_steady(sc, guess=base_j, steps=steps, rtol=1.0,
+                            extrapolate=extrap)  # compile (or cache)
             t_first = time.perf_counter() - t0
-            t, sol = _best(lambda sc=sc, st=steps, g=base_j: es.solve_steady(
-                sc, guess=g, steps=st, rtol=1.0))
-            rows.append((name, f"jax steps={steps}", _err(float(sol.L), float(sol.P), ref), t,
+            t, sol = _best(lambda sc=sc, st=steps, g=base_j, e=extrap: es.solve_steady(
+                sc, guess=g, steps=st, rtol=1.0, extrapolate=e))
+            label = f"jax steps={steps}" + ("" if extrap else " RK4")
+            rows.append((name, label, _err(float(sol.L), float(sol.P), ref), t,
                          t_first - t, float(sol.error_estimate)))
         for tol in (1e-4, 1e-6) if quick else (1e-4, 1e-6, 1e-8):
             t, r = _best(lambda tol=tol, c=case, g=base_s: solve_scipy(
@@ -96,19 +102,24 @@ def batch(quick: bool):
     zs = np.linspace(0.5, 4.0, B)
     scenes = [es.Scene(la=0.3, zeta_c=float(z), volume="fixed") for z in zs]
     stacked = es.stack_scenes(scenes)
-    t0 = time.perf_counter()
-    es.solve_steady(stacked, steps=32, rtol=1.0)
-    t_compile = time.perf_counter() - t0
-    t_j, sols = _best(lambda: es.solve_steady(stacked, steps=32, rtol=1.0), 3)
+    # tight reference: the same batch at 128 steps (extrapolated)
+    tight = es.solve_steady(stacked, steps=128, rtol=1.0)
+    tight = [{"L": float(tight[i].L), "P": float(tight[i].P)} for i in range(B)]
+    print(f"\n## Batch of {B} scenes from the sphere (bending, la=0.3, zeta_c 0.5..4, fixed V)")
     t0 = time.perf_counter()
     refs = [solve_scipy(la=0.3, zeta_c=float(z), volume="fixed", tol=1e-6) for z in zs]
     t_s = time.perf_counter() - t0
-    err = max(_err(float(sols[i].L), float(sols[i].P), refs[i]) for i in range(B))
-    print(f"\n## Batch of {B} scenes from the sphere (bending, la=0.3, zeta_c 0.5..4, fixed V)")
-    print(f"vmapped jax (32 steps): {t_j:.3f} s  (first call incl. compile {t_compile:.1f} s), "
-          f"all ok: {bool(np.all(np.asarray(sols.success)))}, max error vs scipy {err:.1e}")
-    print(f"sequential scipy tol=1e-6: {t_s:.3f} s")
-    print(f"throughput ratio: {t_s / t_j:.1f}x")
+    err_s = max(_err(refs[i]["L"], refs[i]["P"], tight[i]) for i in range(B))
+    print(f"sequential scipy tol=1e-6: {t_s:.3f} s, max error {err_s:.1e}")
+    for steps in (16, 32):
+        t0 = time.perf_counter()
+        es.solve_steady(stacked, steps=steps, rtol=1.0)
+        t_compile = time.perf_counter() - t0
+        t_j, sols = _best(lambda st=steps: es.solve_steady(stacked, steps=st, rtol=1.0), 3)
+        err = max(_err(float(sols[i].L), float(sols[i].P), tight[i]) for i in range(B))
+        print(f"vmapped jax ({steps} steps): {t_j:.3f} s  (first call incl. compile "
+              f"{t_compile:.1f} s), all ok: {bool(np.all(np.asarray(sols.success)))}, "
+              f"max error {err:.1e}; throughput ratio {t_s / t_j:.1f}x")
 
 
 def extremes():

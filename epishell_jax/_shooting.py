@@ -259,23 +259,31 @@ class ShootingProblem:
         """The residual change from the segment end-state changes `local` (M, n)."""
         return jax.jvp(lambda e: self.algebraic(z, e, sv), (E,), (local,))[1]
 
-    def error_estimate(self, z, sv, mesh, op=None, E=None):
+    def error_estimate(self, z, sv, mesh, op=None, E=None, refine: int = 0):
         """Global error estimate of z by step halving: delta z = J^-1 G_E (16/15)(E_h - E_h/2).
 
         The per-segment flow error of RK4 at step h is (Phi_h - Phi_h/2) 16 / 15; it is
         propagated to the unknowns through the linearised shooting system. (Halving, not
         doubling: the doubled steps of the geometric pole grids would leave RK4's
-        stability region for the pole's singular modes.)
+        stability region for the pole's singular modes.) z + delta z is the Richardson
+        extrapolation of the discrete solution: the root of the shooting system whose
+        flows are the extrapolated Phi_h - (16/15)(Phi_h - Phi_h/2), to first order.
 
         `op`: a factored Jacobian near z to use for J^-1 (Newton's last one); without it
         the Jacobian at z is assembled and factored here. `E`: the segment end states at
-        z if already integrated (`dense_pass`). Returns (delta z, local error (M, n)).
+        z if already integrated (`dense_pass`). `refine`: chord iterations on the
+        extrapolated system, F(z + dz) - G_E local = 0 (a residual and a solve each), which
+        remove the error of a stale `op` (e.g. a warm start's chord steps) and of Newton's
+        tolerance from delta z. Returns (delta z, local error (M, n)).
         """
         local, E = self.local_error(z, sv, mesh, E=E)
         if op is None:
             _, bs, _ = self.linearise_blocks(z, sv, mesh)
             op = factor(bs)
-        dz = op.solve(self.propagate_local(z, E, sv, local))
+        b = self.propagate_local(z, E, sv, local)
+        dz = op.solve(b)
+        for _ in range(refine):
+            dz = dz - op.solve(self.residual(z + dz, sv, mesh) - b)
         return dz, local
 
     def local_error(self, z, sv, mesh, E=None):

@@ -26,15 +26,18 @@ from ._shooting import ShootingProblem
 @functools.lru_cache(maxsize=64)
 def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batched: bool,
             estimate: bool = True):
+    # `extrap` (an argument, so that both choices share the kernel): return the
+    # Richardson-extrapolated unknowns z + dz (dz from the error estimate) rather than
+    # the RK4 solution z.
     # `estimate=False` (solves under tracing, which refine nothing) leaves out the error
-    # estimate: a linearisation and two integrations less to compile and to run per
+    # estimate and the extrapolation: two integrations less to compile and to run per
     # derivative evaluation
     # `op0`, `reuse0`: a factored Jacobian to start Newton's chord steps with (a warm
     # start's own last one, same mesh), and whether there is one. Batched kernels take no
     # chord steps (under vmap the per-lane choice would run the linearisation anyway).
     prob = ShootingProblem(Layout(kind), M, n)
 
-    def single(z0, sv, mesh, op0, reuse0):
+    def single(z0, sv, mesh, op0, reuse0, extrap):
         args = (sv, mesh)
         res = lambda z, a: prob.residual(z, *a)
         def lin(z, a):
@@ -49,9 +52,20 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
                            op0=jax.tree.unflatten(op_def, op0), reuse0=reuse0)
         z = sol.value
         op = last_factor(sol)
-        obs = observe(prob, z, sv, mesh, with_error=estimate, op=op)
+        # single solves refine the extrapolation once: their last factors may be a warm
+        # start's (chord steps), a few per cent off the Jacobian at z; a batched solve's
+        # are Newton's last full step's
+        obs = observe(prob, z, sv, mesh, with_error=estimate, op=op,
+                      refine=0 if batched else 1)
         obs.pop("ends")
-        if not estimate:
+        if estimate:
+            # Richardson extrapolation (see ShootingProblem.error_estimate): the unknowns
+            # returned are z + dz; the dense shape, area and volume stay RK4's at z
+            dz = obs.pop("dz")
+            # only in the asymptotic range: on a mesh far too coarse (estimate ~0.1)
+            # the extrapolation can be worse than the RK4 solution
+            z = jnp.where(extrap & (obs["error_estimate"] <= 1e-3), z + dz, z)
+        else:
             obs.update(error_estimate=jnp.array(jnp.nan), seg_error=jnp.full((M,), jnp.nan))
         nres = RESULTS.promote(sol.result)
         nres = RESULTS.where((nres == RESULTS.nonlinear_divergence) & (sol.stats["lam"] == 0),
@@ -72,7 +86,7 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
         return dict(z=z, result=result._value, steps=sol.stats["num_steps"],
                     jac=jax.tree.leaves(op), **named, **obs)
 
-    fn = jax.vmap(single, in_axes=(0, 0, None, None, None)) if batched else single
+    fn = jax.vmap(single, in_axes=(0, 0, None, None, None, None)) if batched else single
     return jax.jit(fn)
 
 
@@ -90,20 +104,27 @@ def _zero_factors(kind: Kind, M: int, n: int, n_sv: int):
     return [np.zeros(a.shape, a.dtype) for a in jax.tree.leaves(st)]
 
 
-def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None) -> dict:
-    """Everything a converged z gives (inside jit, vmappable): the error estimate, area,
-    volume, the dense meridian, pole states, neck radius, self-intersection, max |C_k^k|
-    and whether the shape is valid (x > 0 inside, all finite). `op`: Newton's last
-    factored Jacobian, reused for the error estimate (else one is assembled at z)."""
+def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None,
+            refine: int = 0) -> dict:
+    """Everything a converged z gives (inside jit, vmappable): the error estimate and the
+    extrapolation `dz` (z + dz is the Richardson-extrapolated solution), area, volume, the
+    dense meridian, pole states, neck radius, self-intersection, max |C_k^k| and whether
+    the shape is valid (x > 0 inside, all finite). `op`: Newton's last factored Jacobian,
+    reused for the error estimate (else one is assembled at z); `refine`: chord
+    iterations on the extrapolated system (see `ShootingProblem.error_estimate`)."""
     lay = prob.layout
     out = {}
     s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
     if with_error:
-        dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh, op=op, E=E))
+        dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh, op=op, E=E,
+                                                              refine=refine))
         zs = jax.lax.stop_gradient(z)
         err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(zs)))
-        err = jnp.where(jnp.isfinite(err), err, jnp.inf)
-        out = dict(error_estimate=err, seg_error=jnp.max(jnp.abs(local), axis=-1))
+        # a failed extrapolation (non-finite) is no correction, and no estimate
+        ok = jnp.all(jnp.isfinite(dz))
+        err = jnp.where(ok & jnp.isfinite(err), err, jnp.inf)
+        out = dict(error_estimate=err, seg_error=jnp.max(jnp.abs(local), axis=-1),
+                   dz=jnp.where(ok, dz, 0.0))
     y0, yL = prob.pole_values(z, sv)
     _, _, north, _ = prob.unpack(z)
     x = ys[..., lay.i("x")]
@@ -372,6 +393,7 @@ def solve_steady(
     eps: float = 1e-5,
     max_newton_steps: int = 60,
     max_steps_per_segment: int = 256,
+    extrapolate: bool = True,
     throw: bool = True,
 ) -> SteadyState:
     """Steady shape of `scene` by multiple shooting and damped Newton.
@@ -382,6 +404,8 @@ def solve_steady(
       computation where failed lanes are marked by their result code (never raised).
     - `rtol`: target for the error estimate (max over unknowns of |error| / (1 + |value|)).
       The mesh (RK4 steps per segment) is refined outside jit until it is met.
+      `error_estimate` is that of the RK4 solution: with `extrapolate` it bounds the
+      returned values' error conservatively (measured: 1e3-1e6 times smaller).
     - `guess`: a previous `SteadyState` (continuation / warm start); default the sphere.
       On the same mesh its own last factored Jacobian is reused: Newton starts with
       chord steps (a residual and a solve each, no linearisation) and linearises again
@@ -389,11 +413,18 @@ def solve_steady(
     - `segments`, `steps`: the initial mesh (default: the guess's mesh, else 16 segments
       of 16 RK4 steps, more steps for a nematic coherence length lc below ~0.03).
     - `eps`: pole cut-off as a fraction of the interval length.
+    - `extrapolate`: return the Richardson extrapolation of the unknowns (L, L1, P, fc,
+      W0, WL, the node states, pole_distance): the step-halving error estimate delta z
+      is added to the RK4 solution z, which raises the order from 4 to >= 5 (measured on
+      the four benchmark scenes: 2.8e-7 -> 3e-13 at 16 steps for bending). The dense
+      shape (`sample`), `area` and `volume` stay the RK4 solution's. `False`: the RK4
+      solution itself. Only where the estimate is <= 1e-3 (the asymptotic range).
     - `throw`: raise `SolverError` on failure (single, untraced solves only).
 
     Under tracing (e.g. `jax.grad`) no refinement happens: pass `guess=` a solution
     from a concrete solve so that its (adequate) mesh is reused; `error_estimate` is then
-    NaN (not computed: check the guess's).
+    NaN (not computed: check the guess's), and the values are the RK4 solution's (no
+    extrapolation: they differ from a concrete solve's by about its error estimate).
 
     **Returns:** a `SteadyState`.
     """
@@ -403,6 +434,8 @@ def solve_steady(
     _check_tolerance("eps", eps)
     if not isinstance(max_newton_steps, int) or max_newton_steps < 1:
         raise ValueError(f"max_newton_steps must be a positive integer, got {max_newton_steps}")
+    if not isinstance(extrapolate, bool | np.bool_):
+        raise ValueError(f"extrapolate must be a bool, got {extrapolate!r}")
     kind = scene.kind
     batch = scene.batch_size
     traced = _is_traced(scene)
@@ -428,7 +461,8 @@ def solve_steady(
                  for f in ACTIVITY_FIELDS}
         pre = solve_steady(scene.replace(**quiet, nematic=True), rtol=rtol, segments=segments,
                            steps=steps, eps=eps, max_newton_steps=max_newton_steps,
-                           max_steps_per_segment=max_steps_per_segment, throw=False)
+                           max_steps_per_segment=max_steps_per_segment,
+                           extrapolate=extrapolate, throw=False)
         if bool(np.all(np.asarray(pre.success))):
             cur_guess = pre
             mcfg = pre.mesh
@@ -441,7 +475,7 @@ def solve_steady(
                            np.asarray(jax.lax.stop_gradient(cur_guess.scene.values())),
                            cur_guess, batch)
         out = _run_kernel(kind, mcfg, newton_tol, max_newton_steps, batch, not traced,
-                          jnp.asarray(z0), sv, mesh_arrays(mesh), cur_guess)
+                          jnp.asarray(z0), sv, mesh_arrays(mesh), cur_guess, extrapolate)
         if traced:
             break
         err = np.asarray(out["error_estimate"])
@@ -467,7 +501,8 @@ def solve_steady(
     return state
 
 
-def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh, guess):
+def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh, guess,
+                extrapolate=True):
     """One call of the solve kernel, through its stored export when concrete.
 
     Newton's first factors are the guess's own last Jacobian when it is a single
@@ -480,14 +515,16 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
     if not traced:
         tag = f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batch is not None}|{estimate}"
         entry = _exported.load(tag, (z0, sv, mesh), lambda: (
-            kern, (z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]), np.asarray(False))))
+            kern, (z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]), np.asarray(False),
+                   np.asarray(True))))
     if batch is None and guess is not None and not guess.batched and guess.mesh == mcfg:
         # numpy (uncommitted) like the zeros: see _guess_vector
         op0, reuse0 = [np.asarray(a) for a in guess.jac], np.asarray(True)
     else:
         op0 = entry.zeros(3) if entry is not None else _zero_factors(kind, M, n, sv.shape[-1])
         reuse0 = np.asarray(False)
-    return (entry.call if entry is not None else kern)(z0, sv, mesh, op0, reuse0)
+    return (entry.call if entry is not None else kern)(z0, sv, mesh, op0, reuse0,
+                                                       np.asarray(bool(extrapolate)))
 
 
 def _result_item(value):

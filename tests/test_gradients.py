@@ -60,8 +60,10 @@ def _setup(spec, names):
 
     def f(p):
         s = scene.replace(**{n: p[i] for i, n in enumerate(names)})
+        # extrapolate=False: the finite differences (concrete solves) are then of the
+        # RK4 solution, which is what a traced solve returns and differentiates
         sol = es.solve_steady(s, rtol=RTOL, guess=base, max_steps_per_segment=STEPS,
-                              throw=False)
+                              extrapolate=False, throw=False)
         return observables(sol)
 
     return scene, base, p0, f

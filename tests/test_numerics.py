@@ -18,25 +18,41 @@ def test_fixed_volume_invariants():
     assert float(sol.error_estimate) <= 1e-8
 
 
-def test_convergence_order_is_four():
+def test_convergence_orders():
+    """The RK4 solution (extrapolate=False) converges at order 4; the Richardson-
+    extrapolated unknowns (the default) at order >= 5, and >= 1000x closer to the
+    reference on the same mesh (measured: 2.3e-8, 6.1e-10, 1.6e-11 against 1.3e-4,
+    6.2e-6, 3.9e-7 at 8, 16, 32 steps; slope 5.2)."""
     ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14,
                           throw=False)
-    errs, hs = [], []
+    errs, raw_errs, hs = [], [], []
     for n in (8, 16, 32):
-        sol = es.solve_steady(BENDING, steps=n, max_steps_per_segment=n, rtol=1.0)
-        errs.append(abs(float(sol.L) - float(ref.L)) + abs(float(sol.P) - float(ref.P)))
+        for ex, out in ((False, raw_errs), (True, errs)):
+            sol = es.solve_steady(BENDING, steps=n, max_steps_per_segment=n, rtol=1.0,
+                                  extrapolate=ex)
+            out.append(abs(float(sol.L) - float(ref.L)) + abs(float(sol.P) - float(ref.P)))
         hs.append(1.0 / n)
+    slope = np.polyfit(np.log(hs), np.log(raw_errs), 1)[0]
+    assert 3.5 < slope < 4.6, (slope, raw_errs)
     slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
-    assert 3.5 < slope < 4.6, (slope, errs)
+    assert 4.8 < slope < 7.0, (slope, errs)
+    assert all(e < r / 1000 for e, r in zip(errs, raw_errs, strict=True)), (errs, raw_errs)
 
 
 def test_error_estimate_bounds_the_true_error():
+    """The estimate is the RK4 solution's error (within 2x, not 50x pessimistic), and so a
+    conservative bound for the extrapolated values."""
     ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14,
                           throw=False)
-    sol = es.solve_steady(BENDING, steps=16, max_steps_per_segment=16, rtol=1.0)
+    sol = es.solve_steady(BENDING, steps=16, max_steps_per_segment=16, rtol=1.0,
+                          extrapolate=False)
     true = abs(float(sol.P) - float(ref.P)) / (1 + abs(float(ref.P)))
     assert true <= 2 * float(sol.error_estimate)
     assert float(sol.error_estimate) < 50 * true
+    ex = es.solve_steady(BENDING, steps=16, max_steps_per_segment=16, rtol=1.0)
+    assert float(ex.error_estimate) == pytest.approx(float(sol.error_estimate), rel=1e-6)
+    true_ex = abs(float(ex.P) - float(ref.P)) / (1 + abs(float(ref.P)))
+    assert true_ex <= float(ex.error_estimate) / 100
 
 
 def test_independent_of_pole_cutoff():
