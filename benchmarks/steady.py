@@ -111,7 +111,7 @@ def batch(quick: bool):
     t_s = time.perf_counter() - t0
     err_s = max(_err(refs[i]["L"], refs[i]["P"], tight[i]) for i in range(B))
     print(f"sequential scipy tol=1e-6: {t_s:.3f} s, max error {err_s:.1e}")
-    for steps in (16, 32):
+    for steps in (8, 16, 32):
         t0 = time.perf_counter()
         es.solve_steady(stacked, steps=steps, rtol=1.0)
         t_compile = time.perf_counter() - t0

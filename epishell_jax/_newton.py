@@ -52,9 +52,12 @@ class DampedNewton(optx.AbstractRootFinder):
       object whose `op.solve(b)` returns J^-1 b (e.g. `_blocksolve.BlockFactors`).
     - `max_halvings`: damping factors tried: 1, 1/2, ..., 2^-max_halvings.
     - `chord`: reuse factored Jacobians while they contract by `reuse_theta` or better.
-      Off under `vmap` (batched solves): there a per-lane `lax.cond` becomes a select that
-      runs the linearisation anyway. `options={"op0": op, "reuse0": flag}` (through
-      `optimistix.root_find`) starts with chord steps on the given factors.
+      `options={"op0": op, "reuse0": flag}` (through `optimistix.root_find`) starts with
+      chord steps on the given factors.
+    - `axis_name`: under `vmap(..., axis_name=...)`, the name of the batch axis: the
+      choice between a chord step and a linearisation is then made for the whole batch
+      (linearise if any lane still iterating needs it), since a per-lane `lax.switch`
+      under vmap becomes a select that runs the linearisation for every lane anyway.
     """
 
     rtol: float
@@ -64,6 +67,7 @@ class DampedNewton(optx.AbstractRootFinder):
     max_halvings: int = 12
     chord: bool = eqx.field(static=True, default=False)
     reuse_theta: float = 0.25
+    axis_name: str | None = eqx.field(static=True, default=None)
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
         del fn, aux_struct, tags
@@ -87,6 +91,16 @@ class DampedNewton(optx.AbstractRootFinder):
             # a chord step needs the residual only, and the last trial often has it
             chord = state.reuse
             branch = jnp.where(chord, jnp.where(state.F_valid, 0, 1), 2)
+            if self.axis_name is not None:
+                # under vmap (axis `axis_name`): one branch for the whole batch, the
+                # costliest one a lane still iterating needs. (A per-lane index would turn
+                # the switch into a select that runs every branch, the linearisation
+                # included.) A lane that wanted a chord step and gets fresh factors takes
+                # a full, damped Newton step.
+                done = ((state.step > 0) & (state.diffsize <= 1.0)) | \
+                    (state.result != optx.RESULTS.successful)
+                branch = jax.lax.pmax(jnp.where(done, 0, branch), self.axis_name)
+                chord = chord & (branch != 2)
             F, op = jax.lax.switch(branch, [lambda: (state.F, state.op),
                                             lambda: (fn(y, args)[0], state.op),
                                             lambda: self.linearise(y, args)])
@@ -169,7 +183,7 @@ def last_factor(sol):
 
 def newton_solve(residual: Callable, linearise: Callable, y0, args, *, rtol: float,
                  atol: float, max_steps: int, chord: bool = False, op0=None,
-                 reuse0=False) -> Any:
+                 reuse0=False, axis_name: str | None = None) -> Any:
     """Run `DampedNewton` through `optimistix.root_find` (throw=False) and attach the
     implicit-function-theorem derivative of the root.
 
@@ -183,9 +197,11 @@ def newton_solve(residual: Callable, linearise: Callable, y0, args, *, rtol: flo
     never differentiated.
 
     `chord`: Jacobian reuse (see `DampedNewton`); `op0`, `reuse0`: factors to start with
-    and whether to use them (e.g. a warm start's last Jacobian).
+    and whether to use them (e.g. a warm start's last Jacobian); `axis_name`: the vmap
+    axis of a batched solve (one chord/linearise choice for the batch).
     """
-    solver = DampedNewton(rtol=rtol, atol=atol, linearise=linearise, chord=chord)
+    solver = DampedNewton(rtol=rtol, atol=atol, linearise=linearise, chord=chord,
+                          axis_name=axis_name)
     options = None if op0 is None else {"op0": jax.lax.stop_gradient(op0), "reuse0": reuse0}
     sol = optx.root_find(
         residual, solver, jax.lax.stop_gradient(y0), jax.lax.stop_gradient(args),

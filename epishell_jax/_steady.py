@@ -33,8 +33,8 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
     # estimate and the extrapolation: two integrations less to compile and to run per
     # derivative evaluation
     # `op0`, `reuse0`: a factored Jacobian to start Newton's chord steps with (a warm
-    # start's own last one, same mesh), and whether there is one. Batched kernels take no
-    # chord steps (under vmap the per-lane choice would run the linearisation anyway).
+    # start's own last one, same mesh), and whether there is one. Batched kernels choose
+    # chord steps or a linearisation for the whole batch (DampedNewton's `axis_name`).
     prob = ShootingProblem(Layout(kind), M, n)
 
     def single(z0, sv, mesh, op0, reuse0, extrap):
@@ -48,15 +48,14 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
         # the kernel's boundary: it can be exported, see _exported)
         op_def = jax.tree.structure(jax.eval_shape(lambda: lin(z0, args)[1]))
         sol = newton_solve(res, lin, z0, args, rtol=newton_tol, atol=newton_tol,
-                           max_steps=max_steps, chord=not batched,
+                           max_steps=max_steps, chord=True,
+                           axis_name="lanes" if batched else None,
                            op0=jax.tree.unflatten(op_def, op0), reuse0=reuse0)
         z = sol.value
         op = last_factor(sol)
-        # single solves refine the extrapolation once: their last factors may be a warm
-        # start's (chord steps), a few per cent off the Jacobian at z; a batched solve's
-        # are Newton's last full step's
-        obs = observe(prob, z, sv, mesh, with_error=estimate, op=op,
-                      refine=0 if batched else 1)
+        # the extrapolation is refined once: after chord steps the last factors may be
+        # a few per cent off the Jacobian at z (a warm start's)
+        obs = observe(prob, z, sv, mesh, with_error=estimate, op=op, refine=1)
         obs.pop("ends")
         if estimate:
             # Richardson extrapolation (see ShootingProblem.error_estimate): the unknowns
@@ -86,7 +85,8 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
         return dict(z=z, result=result._value, steps=sol.stats["num_steps"],
                     jac=jax.tree.leaves(op), **named, **obs)
 
-    fn = jax.vmap(single, in_axes=(0, 0, None, None, None, None)) if batched else single
+    fn = jax.vmap(single, in_axes=(0, 0, None, None, None, None), axis_name="lanes") \
+        if batched else single
     return jax.jit(fn)
 
 
