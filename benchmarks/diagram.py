@@ -22,6 +22,12 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
+# `--host-devices N`: N CPU devices (XLA_FLAGS, read when JAX starts), over which batches
+# and diagrams shard their lanes: one core each
+if "--host-devices" in sys.argv:
+    _n = sys.argv[sys.argv.index("--host-devices") + 1]
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               f" --xla_force_host_platform_device_count={_n}").strip()
 from scipy_baseline import solve_scipy  # noqa: E402
 
 import epishell_jax as es  # noqa: E402
@@ -34,6 +40,8 @@ def main():
     ap.add_argument("--volume", default="fixed")
     ap.add_argument("--max-steps", type=int, default=200)
     ap.add_argument("--quick", action="store_true", help="4 la, zeta_c to 6")
+    ap.add_argument("--host-devices", type=int, default=1,
+                    help="CPU devices to shard batches over (one core each)")
     a = ap.parse_args()
     n_la, to = (4, 6.0) if a.quick else (a.n_la, a.to)
     la = np.round(np.linspace(0.05, 0.95, n_la), 4)
@@ -46,7 +54,10 @@ def main():
     d = es.phase_diagram(scene, "zeta_c", la, to, max_steps=a.max_steps, progress=False)
     t_warm = time.perf_counter() - t
     rows = sum(len(b) for b in d.branches if b is not None)
-    print(f"phase_diagram: {n_la} la, zeta_c 0 -> {to}, {a.volume} volume")
+    import jax
+
+    print(f"phase_diagram: {n_la} la, zeta_c 0 -> {to}, {a.volume} volume, "
+          f"{jax.device_count()} device(s)")
     print(f"  accepted points {rows}; cold {t_cold:.1f} s (compile {t_cold - t_warm:.1f} s), "
           f"warm {t_warm:.1f} s = {rows / t_warm:.2f} points/s")
     print(f"  stop reasons: {dict(zip(la.tolist(), d.stop_reasons, strict=True))}")

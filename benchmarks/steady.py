@@ -18,6 +18,12 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
+# `--host-devices N`: N CPU devices (XLA_FLAGS, read when JAX starts), over which batches
+# and diagrams shard their lanes: one core each
+if "--host-devices" in sys.argv:
+    _n = sys.argv[sys.argv.index("--host-devices") + 1]
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               f" --xla_force_host_platform_device_count={_n}").strip()
 from scipy_baseline import solve_scipy  # noqa: E402
 
 import epishell_jax as es  # noqa: E402
@@ -105,7 +111,10 @@ def batch(quick: bool):
     # tight reference: the same batch at 128 steps (extrapolated)
     tight = es.solve_steady(stacked, steps=128, rtol=1.0)
     tight = [{"L": float(tight[i].L), "P": float(tight[i].P)} for i in range(B)]
-    print(f"\n## Batch of {B} scenes from the sphere (bending, la=0.3, zeta_c 0.5..4, fixed V)")
+    import jax
+
+    print(f"\n## Batch of {B} scenes from the sphere (bending, la=0.3, zeta_c 0.5..4, fixed V), "
+          f"{jax.device_count()} device(s)")
     t0 = time.perf_counter()
     refs = [solve_scipy(la=0.3, zeta_c=float(z), volume="fixed", tol=1e-6) for z in zs]
     t_s = time.perf_counter() - t0
@@ -176,6 +185,8 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", choices=("work", "batch", "extremes", "cold"))
+    ap.add_argument("--host-devices", type=int, default=1,
+                    help="CPU devices to shard batches over (one core each)")
     a = ap.parse_args()
     parts = {"work": lambda: work_precision(a.quick), "batch": lambda: batch(a.quick),
              "extremes": extremes, "cold": cold}

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 
-import jax
 import numpy as np
 
 from ._branch import ROW_FIELDS, Branch
 from ._continue import continuation_scene, lane_branch, make_options
 from ._driver import Driver, Options, tqdm_progress
 from ._scene import Scene
+from ._steady import lane_sharding
 
 EVENT_KINDS = ("fold", "neck", "self_contact")
 
@@ -71,19 +70,6 @@ class Diagram:
         from ._io import write_netcdf_atomic
 
         write_netcdf_atomic(self.dataset, str(path))
-
-
-def _lane_sharding(n_lanes: int):
-    """Shard the lane axis over all devices when there are several (else None)."""
-    devices = jax.devices()
-    if len(devices) < 2:
-        return None, n_lanes
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    mesh = Mesh(np.array(devices), ("lanes",))
-    sharding = NamedSharding(mesh, PartitionSpec("lanes"))
-    padded = int(math.ceil(n_lanes / len(devices)) * len(devices))
-    return (lambda a: jax.device_put(np.asarray(a), sharding)), padded
 
 
 def phase_diagram(
@@ -148,7 +134,7 @@ def run_lanes(scenes, opts: Options, la, *, checkpoint=None, resume=True, progre
     """Run the lanes of `scenes` (same kind) to their ends and collect a `Diagram`."""
     import pickle
 
-    place, padded = _lane_sharding(len(scenes))
+    place, padded = lane_sharding(len(scenes))
     drv = Driver(scenes, opts)
     drv.place = place
     drv.pad_to = padded

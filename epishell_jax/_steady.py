@@ -511,6 +511,19 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
     M, n = mcfg.segments, mcfg.steps
     kern = _kernel(kind, M, n, newton_tol, max_steps, batch is not None, estimate)
     traced = any(isinstance(a, jax.core.Tracer) for a in (z0, sv))
+    extrap = np.asarray(bool(extrapolate))
+    if batch is not None and not traced:
+        place, padded = lane_sharding(batch)
+        if place is not None:
+            # several devices (e.g. XLA_FLAGS=--xla_force_host_platform_device_count=2 on
+            # a 2-core CPU): the lanes are sharded over them, padded with copies of lane 0
+            # to a multiple of their number; jit, not the stored export (which is for one
+            # device)
+            pad = lambda a: np.concatenate([a, np.repeat(a[:1], padded - batch, 0)])
+            z0, sv = place(pad(np.asarray(z0))), place(pad(np.asarray(sv)))
+            out = kern(z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]),
+                       np.asarray(False), extrap)
+            return jax.tree.map(lambda a: a[:batch], out)
     entry = None
     if not traced:
         tag = f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batch is not None}|{estimate}"
@@ -523,8 +536,21 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
     else:
         op0 = entry.zeros(3) if entry is not None else _zero_factors(kind, M, n, sv.shape[-1])
         reuse0 = np.asarray(False)
-    return (entry.call if entry is not None else kern)(z0, sv, mesh, op0, reuse0,
-                                                       np.asarray(bool(extrapolate)))
+    return (entry.call if entry is not None else kern)(z0, sv, mesh, op0, reuse0, extrap)
+
+
+def lane_sharding(n_lanes: int):
+    """(place, padded): `place` puts a lane-stacked array on all devices, sharded along
+    its first axis, and `padded` is n_lanes rounded up to a multiple of the device count;
+    (None, n_lanes) with a single device."""
+    devices = jax.devices()
+    if len(devices) < 2:
+        return None, n_lanes
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    sharding = NamedSharding(Mesh(np.array(devices), ("lanes",)), PartitionSpec("lanes"))
+    padded = int(math.ceil(n_lanes / len(devices)) * len(devices))
+    return (lambda a: jax.device_put(np.asarray(a), sharding)), padded
 
 
 def _result_item(value):

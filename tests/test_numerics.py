@@ -1,5 +1,7 @@
 """Convergence order, pole cut-off independence, batches, gradients, invariants."""
 
+import os
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -76,15 +78,52 @@ def test_batch_equals_singles_and_failed_lane_is_isolated():
     ok = np.asarray(sols.success)
     assert not ok[3] and ok[[0, 1, 2, 4, 5, 6, 7]].all()
     assert sols[3].result != es.RESULTS.successful
-    # a single solve takes chord steps (Jacobian reuse) where the vmapped lanes take full
-    # Newton steps, so the two stop at different iterates, both within Newton's tolerance
-    # (1e-3 rtol = 1e-9 relative) of the same discrete root (measured: |dL| 8e-12)
+    # the vmapped lanes choose chord steps or linearisations for the whole batch, a
+    # single solve for itself, so the two stop at different iterates, both within
+    # Newton's tolerance (1e-3 rtol = 1e-9 relative) of the same discrete root
     for i, sc in zip([0, 1, 2, 4, 5, 6, 7], scenes, strict=True):
         single = es.solve_steady(sc, steps=32, rtol=1e-6)
         assert abs(float(sols[i].L) - float(single.L)) < 1e-10
         assert abs(float(sols[i].P) - float(single.P)) < 1e-9 * (1 + abs(float(single.P)))
     with pytest.raises(es.SolverError):
         es.solve_steady(bad, steps=32)
+
+
+SHARDED = """
+import sys, numpy as np, jax, epishell_jax as es
+assert jax.device_count() == 4
+zs = [0.5, 1.0, 1.5, 2.0, 2.5]
+scenes = [es.Scene(la=0.3, zeta_c=z, volume="fixed") for z in zs]
+bad = es.Scene(la=0.3, zeta_c=1.0, zeta=2500.0, volume="fixed")
+sols = es.solve_steady(es.stack_scenes([*scenes[:2], bad, *scenes[2:]]), steps=16,
+                       rtol=1.0)
+assert len(sols.L.sharding.device_set) == 4  # the lanes were sharded
+np.save(sys.argv[1], np.stack([np.asarray(sols.L), np.asarray(sols.P),
+                               np.asarray(sols.result._value)]))
+"""
+
+
+def test_batch_sharded_over_four_host_devices(tmp_path):
+    """With 4 (host) devices a batch of 6 lanes is sharded (padded to 8); every lane,
+    the failed one included, equals the one-device batch."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "sharded.npy"
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    subprocess.run([sys.executable, "-c", SHARDED, str(out)], check=True, env=env,
+                   timeout=900)
+    zs = [0.5, 1.0, 1.5, 2.0, 2.5]
+    scenes = [es.Scene(la=0.3, zeta_c=z, volume="fixed") for z in zs]
+    bad = es.Scene(la=0.3, zeta_c=1.0, zeta=2500.0, volume="fixed")
+    sols = es.solve_steady(es.stack_scenes([*scenes[:2], bad, *scenes[2:]]), steps=16,
+                           rtol=1.0)
+    L, P, res = np.load(out)
+    ok = res == es.RESULTS.successful._value
+    assert not ok[2] and ok[[0, 1, 3, 4, 5]].all()
+    np.testing.assert_array_equal(res, np.asarray(sols.result._value))
+    np.testing.assert_allclose(L[ok], np.asarray(sols.L)[ok], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(P[ok], np.asarray(sols.P)[ok], rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.slow  # tests/test_gradients.py covers dL/dzeta_c (and more) in the default run
