@@ -13,6 +13,12 @@ versions, the backend, the float64 flag and XLA_FLAGS: changing any of them make
 key, so a stale module is never called. Only concrete calls go through here; under
 tracing (`jax.grad`, `vmap` of a solve) the kernels are called as plain jitted functions.
 Set EPISHELL_JAX_EXPORT=0 to turn it off.
+
+File names begin with the first 12 hex digits of the fingerprint. Loading a file
+refreshes its modification time; whenever a new module is written, files of other
+fingerprints (older package sources or JAX versions) unused for `MAX_AGE_DAYS` are
+removed, so the folder does not grow with every upgrade. (Not at once: two environments
+sharing a cache would otherwise delete each other's modules.)
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import jaxlib
 import numpy as np
 
 _loaded: dict[str, object] = {}
+MAX_AGE_DAYS = 7.0
 
 
 @functools.lru_cache(maxsize=1)
@@ -102,7 +109,7 @@ def load(tag: str, key_args, build) -> Entry | None:
     got = _loaded.get(key)
     if got is not None:
         return got
-    path = os.path.join(folder, key + ".jaxexport")
+    path = os.path.join(folder, f"{_fingerprint()[:12]}-{key}.jaxexport")
     ex = None
     if os.path.exists(path):
         try:
@@ -110,6 +117,11 @@ def load(tag: str, key_args, build) -> Entry | None:
                 ex = jax.export.deserialize(bytearray(f.read()))
         except Exception:  # a damaged or foreign file: export again
             ex = None
+        else:
+            try:
+                os.utime(path)  # in use (see _prune)
+            except OSError:
+                pass
     if ex is None:
         fn, args = build()
         ex = jax.export.export(fn)(*args)
@@ -117,6 +129,29 @@ def load(tag: str, key_args, build) -> Entry | None:
             _write(path, ex.serialize())
         except OSError:  # read-only cache: keep it in this process only
             pass
+        else:
+            _prune(folder)
     got = Entry(ex)
     _loaded[key] = got
     return got
+
+
+def _prune(folder: str) -> None:
+    """Remove stored modules of other fingerprints unused for MAX_AGE_DAYS."""
+    import time
+
+    mine = _fingerprint()[:12] + "-"
+    limit = time.time() - MAX_AGE_DAYS * 86400.0
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return
+    for name in names:
+        if not name.endswith(".jaxexport") or name.startswith(mine):
+            continue
+        path = os.path.join(folder, name)
+        try:
+            if os.path.getmtime(path) < limit:
+                os.remove(path)
+        except OSError:  # removed meanwhile by another process, or read-only
+            pass

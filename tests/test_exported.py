@@ -77,3 +77,25 @@ def test_solve_goes_through_the_stored_kernel_and_matches_jit(folder, monkeypatc
     monkeypatch.setattr(_exported, "_folder", lambda: None)
     b = es.solve_steady(sc)
     assert float(a.L) == float(b.L) and float(a.error_estimate) == float(b.error_estimate)
+
+
+def test_stale_modules_of_other_fingerprints_are_pruned(folder):
+    """Writing a module removes other fingerprints' files unused for MAX_AGE_DAYS, and
+    keeps recent ones (another environment may share the cache) and this fingerprint's."""
+    import time
+
+    mine = _exported._fingerprint()[:12]
+    old = time.time() - (_exported.MAX_AGE_DAYS + 1) * 86400.0
+    names = {"other_old": "0123456789ab-aa.jaxexport", "other_new": "0123456789ab-bb.jaxexport",
+             "legacy_old": "cc.jaxexport", "mine_old": f"{mine}-dd.jaxexport",
+             "unrelated_old": "notes.txt"}
+    for k, n in names.items():
+        (folder / n).write_bytes(b"x")
+        if k.endswith("_old"):
+            os.utime(folder / n, (old, old))
+    x, d = jnp.linspace(0.0, 1.0, 5), {"a": jnp.asarray(3.0)}
+    _exported.load("toy", (x,), lambda: (_fn(), (x, d)))
+    left = set(os.listdir(folder))
+    assert names["other_old"] not in left and names["legacy_old"] not in left
+    assert {names["other_new"], names["mine_old"], names["unrelated_old"]} <= left
+    assert any(n.startswith(mine) and n != names["mine_old"] for n in left)  # the new one
