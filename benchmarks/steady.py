@@ -64,23 +64,23 @@ def work_precision(quick: bool):
         ref = {"L": float(tight.L), "P": float(tight.P)}
         print(f"{name}: reference error estimate {float(tight.error_estimate):.1e}", flush=True)
         base_s = solve_scipy(**_near(case), tol=1e-6)
-        for steps, extrap in [(n, e) for n in ((8, 16) if quick else (8, 16, 32, 64))
-                              for e in (True, False)]:
+        sc = es.Scene(**case)
+        for steps in (8, 16) if quick else (8, 16, 32, 64):
             if steps < 16 and ("zeta_n" in case or "zeta_cn" in case):
                 continue  # nematic at 8 steps: slower than at 16 (Newton took 10 steps)
             # the warm start is the nearby solution on the same mesh (as along a branch):
             # its own last Jacobian starts Newton's chord steps
             base_j = es.solve_steady(es.Scene(**_near(case)), steps=steps, rtol=1.0)
-            sc = es.Scene(**case)
-            t0 = time.perf_counter()
-            es.solve_steady(sc, guess=base_j, steps=steps, rtol=1.0,
-                            extrapolate=extrap)  # compile (or cache)
-            t_first = time.perf_counter() - t0
-            t, sol = _best(lambda sc=sc, st=steps, g=base_j, e=extrap: es.solve_steady(
-                sc, guess=g, steps=st, rtol=1.0, extrapolate=e))
-            label = f"jax steps={steps}" + ("" if extrap else " RK4")
-            rows.append((name, label, _err(float(sol.L), float(sol.P), ref), t,
-                         t_first - t, float(sol.error_estimate)))
+            for extrap in (True, False):
+                t0 = time.perf_counter()
+                es.solve_steady(sc, guess=base_j, steps=steps, rtol=1.0,
+                                extrapolate=extrap)  # compile (or cache)
+                t_first = time.perf_counter() - t0
+                t, sol = _best(lambda sc=sc, st=steps, g=base_j, e=extrap: es.solve_steady(
+                    sc, guess=g, steps=st, rtol=1.0, extrapolate=e))
+                label = f"jax steps={steps}" + ("" if extrap else " RK4")
+                rows.append((name, label, _err(float(sol.L), float(sol.P), ref), t,
+                             t_first - t, float(sol.error_estimate)))
         for tol in (1e-4, 1e-6) if quick else (1e-4, 1e-6, 1e-8):
             t, r = _best(lambda tol=tol, c=case, g=base_s: solve_scipy(
                 **c, tol=tol, guess=g, max_nodes=20000), 3)

@@ -97,9 +97,7 @@ class DampedNewton(optx.AbstractRootFinder):
                 # the switch into a select that runs every branch, the linearisation
                 # included.) A lane that wanted a chord step and gets fresh factors takes
                 # a full, damped Newton step.
-                done = ((state.step > 0) & (state.diffsize <= 1.0)) | \
-                    (state.result != optx.RESULTS.successful)
-                branch = jax.lax.pmax(jnp.where(done, 0, branch), self.axis_name)
+                branch = jax.lax.pmax(jnp.where(_finished(state), 0, branch), self.axis_name)
                 chord = chord & (branch != 2)
             F, op = jax.lax.switch(branch, [lambda: (state.F, state.op),
                                             lambda: (fn(y, args)[0], state.op),
@@ -167,12 +165,16 @@ class DampedNewton(optx.AbstractRootFinder):
 
     def terminate(self, fn, y, args, options, state, tags):
         del fn, y, args, options, tags
-        converged = (state.step > 0) & (state.diffsize <= 1.0)
-        failed = state.result != optx.RESULTS.successful
-        return converged | failed, state.result
+        return _finished(state), state.result
 
     def postprocess(self, fn, y, aux, args, options, state, tags, result):
         return y, aux, {"lam": state.lam, "diffsize": state.diffsize}
+
+
+def _finished(state: _DampedNewtonState):
+    """Converged (the last full correction at the termination level) or failed."""
+    converged = (state.step > 0) & (state.diffsize <= 1.0)
+    return converged | (state.result != optx.RESULTS.successful)
 
 
 def last_factor(sol):
