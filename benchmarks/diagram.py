@@ -40,6 +40,10 @@ def main():
     ap.add_argument("--volume", default="fixed")
     ap.add_argument("--max-steps", type=int, default=200)
     ap.add_argument("--quick", action="store_true", help="4 la, zeta_c to 6")
+    ap.add_argument("--rtol", type=float, default=1e-6,
+                    help="our error-estimate target (scipy runs at tol 1e-6)")
+    ap.add_argument("--no-extrapolate", action="store_true",
+                    help="RK4 rows (the session 8 solver) instead of extrapolated ones")
     ap.add_argument("--host-devices", type=int, default=1,
                     help="CPU devices to shard batches over (one core each)")
     a = ap.parse_args()
@@ -47,17 +51,23 @@ def main():
     la = np.round(np.linspace(0.05, 0.95, n_la), 4)
     scene = es.Scene(volume=a.volume)
 
+    kw = dict(max_steps=a.max_steps, progress=False, rtol=a.rtol,
+              extrapolate=not a.no_extrapolate)
     t = time.perf_counter()
-    d = es.phase_diagram(scene, "zeta_c", la, to, max_steps=a.max_steps, progress=False)
+    d = es.phase_diagram(scene, "zeta_c", la, to, **kw)
     t_cold = time.perf_counter() - t
     t = time.perf_counter()
-    d = es.phase_diagram(scene, "zeta_c", la, to, max_steps=a.max_steps, progress=False)
+    d = es.phase_diagram(scene, "zeta_c", la, to, **kw)
     t_warm = time.perf_counter() - t
     rows = sum(len(b) for b in d.branches if b is not None)
     import jax
 
     print(f"phase_diagram: {n_la} la, zeta_c 0 -> {to}, {a.volume} volume, "
-          f"{jax.device_count()} device(s)")
+          f"{jax.device_count()} device(s), rtol {a.rtol:g}, "
+          f"{'RK4' if a.no_extrapolate else 'extrapolated'} rows")
+    steps = sorted({int(m) for b in d.branches if b is not None for m in b.mesh_steps})
+    print(f"  RK4 steps per segment used: {steps}; max error estimate "
+          f"{max(float(np.max(b.error_estimate)) for b in d.branches if b is not None):.1e}")
     print(f"  accepted points {rows}; cold {t_cold:.1f} s (compile {t_cold - t_warm:.1f} s), "
           f"warm {t_warm:.1f} s = {rows / t_warm:.2f} points/s")
     print(f"  stop reasons: {dict(zip(la.tolist(), d.stop_reasons, strict=True))}")
@@ -92,6 +102,20 @@ def main():
     print(f"scipy solve_bvp (tol 1e-6), sequential: {n_pts} points in {t_sp:.1f} s = "
           f"{n_pts / t_sp:.2f} points/s ({n_fail} failed)")
     print(f"  max |L_scipy - L_ours| = {max(dev):.2e}")
+    # accuracy of both against a tight reference (scipy at tol 1e-9) at the last point
+    # of every lane: relative errors of L and P, max(|dv| / (1 + |v|))
+    e_ours, e_sp = [], []
+    for lv, br in zip(la, d.branches, strict=True):
+        if br is None:
+            continue
+        c = float(br.control[-1])
+        r6 = solve_scipy(la=float(lv), zeta_c=c, volume=a.volume, tol=1e-6)
+        ref = solve_scipy(la=float(lv), zeta_c=c, volume=a.volume, tol=1e-9, guess=r6)
+        rel = lambda v, w: abs(v - w) / (1 + abs(w))
+        e_ours.append(max(rel(float(br.L[-1]), ref["L"]), rel(float(br.P[-1]), ref["P"])))
+        e_sp.append(max(rel(r6["L"], ref["L"]), rel(r6["P"], ref["P"])))
+    print(f"  error at each lane's last point against scipy tol 1e-9 (max over L, P, "
+          f"relative): ours {max(e_ours):.1e}, scipy tol 1e-6 {max(e_sp):.1e}")
     ours_rate = rows / t_warm
     print(f"throughput ratio (warm ours / scipy): {ours_rate / (n_pts / t_sp):.1f}x; "
           f"including compilation: {rows / t_cold / (n_pts / t_sp):.1f}x")

@@ -39,11 +39,13 @@ class Branch(eqx.Module):
     without a split interval), P (0 for free volume), fc, W0, WL (NaN without a nematic
     field), volume, area, pole distance, neck radius (NaN without a neck), max |C_k^k|,
     the error estimate, d param / d arclength, the step length, Newton iterations, RK4
-    steps per segment, and the result code (int, `RESULTS`). `z` (n_rows, N) holds the
-    shooting unknowns and `nodes` (n_rows, segments + 1) the node positions (they move to
-    follow necks and tubes), from which `state(i)` rebuilds the full `SteadyState`;
-    `meridian` (n_rows, 64, 3) is a light copy of each shape (x, z, s0 uniform in s).
-    `stop_reason` is one of `STOP_REASONS`; `events` lists the located events.
+    steps per segment, and the result code (int, `RESULTS`). With `extrapolate` (the
+    default of `continue_branch`) the row values and their error estimate are those of
+    the Richardson extrapolation of each point. `z` (n_rows, N) holds the RK4 shooting
+    unknowns the row values come from and `nodes` (n_rows, segments + 1) the node
+    positions (they move to follow necks and tubes), from which `state(i)` rebuilds the
+    full `SteadyState`; `meridian` (n_rows, 64, 3) is a light copy of each shape (x, z,
+    s0 uniform in s). `stop_reason` is one of `STOP_REASONS`; `events` lists the located events.
     """
 
     control: jax.Array
@@ -75,6 +77,7 @@ class Branch(eqx.Module):
     segments: int = eqx.field(static=True)
     eps: float = eqx.field(static=True)
     rtol: float = eqx.field(static=True)
+    extrapolate: bool = eqx.field(static=True, default=True)
 
     def __len__(self) -> int:
         return int(self.control.shape[0])
@@ -99,7 +102,8 @@ class Branch(eqx.Module):
         mcfg = MultipleShooting(segments=self.segments, steps=int(self.mesh_steps[i]),
                                 eps=self.eps)
         return solve_from_unknowns(self.scene_at(i), np.asarray(self.z[i]), mcfg, self.rtol,
-                                   nodes=np.asarray(self.nodes[i]))
+                                   nodes=np.asarray(self.nodes[i]),
+                                   extrapolate=self.extrapolate)
 
     @property
     def final(self):
@@ -119,6 +123,7 @@ class Branch(eqx.Module):
             events=";".join(f"{e.kind}@{e.value!r}@{e.row}@{int(e.terminal)}"
                             for e in self.events),
             segments=self.segments, eps=self.eps, rtol=self.rtol,
+            extrapolate=int(self.extrapolate),
             **{f"scene_{k}": v for k, v in scene_to_dict(self.scene).items()},
         )
         return ds
@@ -130,7 +135,7 @@ class Branch(eqx.Module):
 
 
 def rows_to_branch(rows: list[dict], scene, param, stop_reason, events, kind, segments,
-                   eps, rtol) -> Branch:
+                   eps, rtol, extrapolate=True) -> Branch:
     def col(f):
         v = [r[f] for r in rows]
         dt = np.int32 if f in ("newton_steps", "mesh_steps", "result") else np.float64
@@ -142,5 +147,5 @@ def rows_to_branch(rows: list[dict], scene, param, stop_reason, events, kind, se
     meridian = jnp.asarray(np.stack([r["meridian"] for r in rows]))
     return Branch(**fields, z=z, nodes=nodes, meridian=meridian, scene=scene, param=param,
                   stop_reason=stop_reason, events=tuple(events), kind=kind,
-                  segments=segments, eps=eps, rtol=rtol)
+                  segments=segments, eps=eps, rtol=rtol, extrapolate=extrapolate)
 

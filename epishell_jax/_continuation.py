@@ -35,7 +35,7 @@ from ._equations import Layout
 from ._results import RESULTS
 from ._scene import Kind
 from ._shooting import ShootingProblem
-from ._steady import observe
+from ._steady import _rel_max, shape_observables
 
 
 def weights(prob: ShootingProblem) -> np.ndarray:
@@ -53,7 +53,9 @@ def weights(prob: ShootingProblem) -> np.ndarray:
 def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
                 max_iter: int):
     """The compiled attempt, vmapped over lanes (every argument, the mesh included, has
-    a leading lane axis): (u_pred, u0, tau0, c, g, sv, mesh) -> dict."""
+    a leading lane axis, but `extrap`, a boolean for all lanes):
+    (u_pred, u0, tau0, c, g, sv, mesh, extrap) -> dict. With `extrap` the returned row
+    values (`ux`, the observables, `error_estimate`) are the Richardson extrapolation's."""
     prob = ShootingProblem(Layout(kind), M, n)
     N = prob.size
     W = jnp.asarray(weights(prob))
@@ -71,7 +73,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         F, bs, _ = prob.linearise_blocks(z, svp, mesh, extra=Jp[:, None])
         return F, factor(bs)
 
-    def attempt(u_pred, u0, tau0, c, g, sv, mesh):
+    def attempt(u_pred, u0, tau0, c, g, sv, mesh, extrap):
         scale = 1.0 + jnp.abs(u0)
 
         def cond(carry):
@@ -89,7 +91,11 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
             # a corrector that does not contract is heading for another branch (or none)
             theta = size / prev
             fail = (~finite) | ((it >= 1) & (theta > 1.0) & (size > 100 * newton_tol))
-            done = finite & (size <= newton_tol)
+            # converged when this correction is small, or when the contraction theta
+            # bounds the error left after it, theta |du| / (1 - theta) (Deuflhard)
+            done = finite & ((size <= newton_tol) |
+                             ((it >= 1) & (theta < 0.5) &
+                              (theta * size <= (1.0 - theta) * newton_tol)))
             return u_new, it + 1, size, done, fail, fac
 
         # the factored Jacobian of the last iteration (at the converged point up to
@@ -106,15 +112,32 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         t = jnp.where(jnp.sum(W * t * tau0) < 0, -t, t)
         z, p = u[:N], u[N]
         svp = with_param(sv, p)
-        obs = observe(prob, z, svp, mesh, with_error=False)
-        obs.pop("s")
         # error estimate through the augmented system: at a fold dR/dz is singular, but
         # the branch point is well determined by [dR/dz, dR/dp; c]
-        local, E = prob.local_error(z, svp, mesh, E=obs.pop("ends"))
-        du = fac.solve_bordered(prob.propagate_local(z, E, svp, local), c, 0.0)
-        err = jnp.max(jnp.abs(du) / (1.0 + jnp.abs(u)))
-        obs["error_estimate"] = jnp.where(jnp.isfinite(err), err, jnp.inf)
-        obs["seg_error"] = jnp.max(jnp.abs(local), axis=-1)
+        Fx, local = prob.residual_x(z, svp, mesh)
+        du = -fac.solve_bordered(Fx, c, 0.0)
+        err = _rel_max(du, u)
+        seg = jnp.max(jnp.abs(local), axis=-1)
+        # the row: the Richardson extrapolation u + du (on the same constraint plane), its
+        # dense shape, area, volume and its own error estimate (a third level of steps);
+        # the branch itself (u, tau) stays on the RK4 discretisation, where the corrector
+        # and the tangent live. Only in the asymptotic range (RK4 estimate <= 1e-3).
+        use = extrap & jnp.all(jnp.isfinite(du)) & (err <= 1e-3)
+        ux = jnp.where(use, u + jnp.where(jnp.isfinite(du), du, 0.0), u)
+        # one chord iteration more on the (nonlinear) extrapolated system
+        d = -fac.solve_bordered(prob.residual_x(ux[:N], with_param(sv, ux[N]), mesh)[0], c,
+                                0.0)
+        ux = jnp.where(use & jnp.all(jnp.isfinite(d)), ux + d, ux)
+        zx, svx = ux[:N], with_param(sv, ux[N])
+        R = prob.richardson(zx, svx, mesh)
+        pick = lambda k: jnp.where(use, R[k], R[k + "_h"])
+        dux = fac.solve_bordered(prob.propagate_local(zx, R["E"], svx, R["local"]), c, 0.0)
+        obs = shape_observables(prob, zx, svx, R["s"], pick("y"))
+        obs.update(area=pick("area"), volume=pick("volume"))
+        obs.pop("s")
+        obs["error_estimate"] = jnp.where(use, _rel_max(dux, ux), err)
+        obs["seg_error"] = jnp.where(use, jnp.max(jnp.abs(R["local"]), axis=-1), seg)
+        obs["ux"] = ux
         valid = obs.pop("valid") & jnp.all(jnp.isfinite(t))
         result = RESULTS.where(converged, RESULTS.where(valid, RESULTS.successful,
                                                         RESULTS.invalid_shape),
@@ -122,7 +145,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         return dict(u=u, tau=t, iters=it, result=result._value, cos=jnp.sum(W * t * tau0),
                     last_correction=last, **obs)
 
-    return jax.jit(jax.vmap(attempt))
+    return jax.jit(jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None)))
 
 
 def param_index(param: str) -> int:

@@ -50,13 +50,15 @@ def check_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, n
 
 
 def make_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, neck_stop,
-                 rtol, segments, eps, max_steps_per_segment) -> Options:
+                 rtol, segments, eps, max_steps_per_segment, extrapolate=True) -> Options:
     """Validated continuation `Options` (one place for `continue_branch` and
     `phase_diagram`)."""
     check_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments)
-    return Options(param=param, to=float(to), ds=float(ds), ds_min=float(ds_min),
-                   ds_max=float(ds_max), max_steps=max_steps, neck_stop=float(neck_stop),
-                   rtol=float(rtol), segments=segments, eps=float(eps),
+    if not isinstance(extrapolate, bool | np.bool_):
+        raise ValueError(f"extrapolate must be a bool, got {extrapolate!r}")
+    return Options(extrapolate=bool(extrapolate), param=param, to=float(to), ds=float(ds),
+                   ds_min=float(ds_min), ds_max=float(ds_max), max_steps=max_steps,
+                   neck_stop=float(neck_stop), rtol=float(rtol), segments=segments, eps=float(eps),
                    max_steps_per_segment=max_steps_per_segment)
 
 
@@ -82,6 +84,7 @@ def continue_branch(
     segments: int = 16,
     eps: float = 1e-5,
     max_steps_per_segment: int = 256,
+    extrapolate: bool = True,
     progress: bool = False,
     throw: bool = True,
 ) -> Branch:
@@ -112,6 +115,11 @@ def continue_branch(
       elimination), so the cost per step grows like the total RK4 steps; the -60 tube
       with 512 segments is a ~3 minute branch on 2 CPU cores. A branch whose steps are
       mostly rejected by the corrector at small ds warns with this advice.
+    - `extrapolate`: every row is the Richardson extrapolation of its point (from the
+      RK4 flows at steps h and h/2; order ~5-6 instead of 4), its error estimate the
+      extrapolation's own (from a third level, h/4); the branch is followed on the RK4
+      discretisation, and branches start at 8 RK4 steps a segment instead of 32 (16 for
+      nematic kinds). `False`: RK4 rows and estimates.
     - `throw`: raise `SolverError` if not a single point could be computed.
 
     **Returns:** a `Branch`; `stop_reason` in {"reached", "neck", "self_contact",
@@ -124,7 +132,7 @@ def continue_branch(
         raise ValueError("scene: continue_branch takes one scene; use phase_diagram for "
                          "batches")
     opts = make_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol,
-                        segments, eps, max_steps_per_segment)
+                        segments, eps, max_steps_per_segment, extrapolate)
     scene = continuation_scene(scene, param)
     drv = Driver([scene], opts)
     drv.run(progress=tqdm_progress(max_steps, f"branch {param}") if progress else None)
@@ -152,4 +160,4 @@ def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch | None
             "too long for this shape (e.g. a long thin tube); retry with more segments",
             RuntimeWarning, stacklevel=3)
     return rows_to_branch(lane["rows"], scene, o.param, lane["stop"], lane["events"],
-                          drv.kind, o.segments, o.eps, o.rtol)
+                          drv.kind, o.segments, o.eps, o.rtol, o.extrapolate)

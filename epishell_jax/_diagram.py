@@ -87,6 +87,7 @@ def phase_diagram(
     segments: int = 16,
     eps: float = 1e-5,
     max_steps_per_segment: int = 256,
+    extrapolate: bool = True,
     checkpoint: str | os.PathLike | None = None,
     resume: bool = True,
     progress: bool = True,
@@ -120,7 +121,7 @@ def phase_diagram(
     if np.any(np.diff(la) <= 0):
         raise ValueError("la must be strictly increasing")
     opts = make_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol,
-                        segments, eps, max_steps_per_segment)
+                        segments, eps, max_steps_per_segment, extrapolate)
     scenes = [continuation_scene(scene.replace(la=float(v)), param) for v in la]
     if len({s.kind for s in scenes}) != 1:
         raise ValueError("la: with a step profile, la = 1 and la < 1 are different kinds "

@@ -3,9 +3,10 @@
 Each iteration builds one request per lane (an attempted step, a point of an event
 search, or an idle repeat for a finished lane), makes one call of the vmapped attempt
 kernel for all lanes, and then updates every lane in numpy: accept or reject the step,
-adapt its length, detect and locate events, stop. The mesh (RK4 steps per segment) is
-shared by the lanes and doubled when an accepted point misses `rtol`; the nodes do not
-move, so the unknowns carry over unchanged.
+adapt its length, detect and locate events, stop. A lane whose point misses `rtol`
+first moves its nodes (equidistributing the error, when it is unevenly spread) and
+then doubles its RK4 steps per segment; the live lanes share the finest such mesh (one
+kernel call per iteration), and the unknowns carry over unchanged.
 """
 
 from __future__ import annotations
@@ -30,7 +31,12 @@ from ._mesh import MultipleShooting
 from ._remesh import density_function, monitor_density, transfer, uneven
 from ._results import RESULTS
 from ._shooting import ShootingProblem
-from ._steady import _default_density, mesh_arrays, solve_steady, sphere_guess
+from ._steady import (
+    _default_density,
+    _default_steps,
+    solve_steady,
+    sphere_guess,
+)
 
 log = logging.getLogger("epishell_jax.continuation")
 
@@ -51,6 +57,7 @@ class Options:
     segments: int
     eps: float
     max_steps_per_segment: int
+    extrapolate: bool = True
     natural_threshold: float = 0.5  # switch to arclength once |dp/ds| falls below
     max_iter: int = 10
     grow: float = 1.5
@@ -61,17 +68,21 @@ class Options:
 class Driver:
     """State and loop of a batch of branches (the state is plain numpy, so it pickles)."""
 
-    def __init__(self, scenes, opts: Options, steps: int = 32):
+    def __init__(self, scenes, opts: Options, steps: int | None = None):
         self.scenes = list(scenes)
         self.opts = opts
         kind = self.scenes[0].kind
         self.kind = kind
         self.layout = Layout(kind)
         self.B = len(self.scenes)
+        self.sv = np.stack([np.asarray(s.values()) for s in self.scenes])
+        if steps is None:
+            steps = initial_steps(kind, opts, self.sv)
         self.steps = steps  # initial RK4 steps per segment (each lane refines its own)
         self.place = None  # optional: places a stacked lane array on devices (sharding)
         self.pad_to = self.B  # lanes per kernel call (a multiple of the device count)
-        self.sv = np.stack([np.asarray(s.values()) for s in self.scenes])
+        self.shared_mesh = True  # all live lanes on the finest mesh any of them needs
+        self._mesh_cache = {}  # lane -> (key, its mesh arrays)
         self.pidx = param_index(opts.param)
         self.iterations = 0
         prob = self._prob(steps)
@@ -103,6 +114,19 @@ class Driver:
         """Lane b's mesh: its own (possibly moved) nodes, `steps` RK4 steps each."""
         return self._mcfg(steps).build(self.kind.split, nodes=self.lanes[b]["nodes"],
                                        pole_substeps=8 if self.kind.nematic else 1)
+
+    def _mesh_np(self, b, steps) -> dict:
+        """Lane b's mesh as the kernel takes it (numpy), kept until its nodes or steps
+        change (building it on every call was ~10 % of a warm diagram)."""
+        nodes = self.lanes[b]["nodes"]
+        key = (steps, np.asarray(nodes).tobytes())
+        hit = self._mesh_cache.get(b)
+        if hit is None or hit[0] != key:
+            m = self._mesh(b, steps)
+            hit = (key, {"grids": np.asarray(m.grids), "half": np.asarray(m.half),
+                         "pole_grids": np.asarray(m.pole_grids)})
+            self._mesh_cache[b] = hit
+        return hit[1]
 
     @property
     def _newton_tol(self) -> float:
@@ -153,10 +177,43 @@ class Driver:
         if tp != 0 and (p + ds * tp - o.to) * (p - o.to) < 0:
             lane["final"] = True
             dp = o.to - p
-            return u + tau * (dp / tp), u, tau, ep, dp, ("step", ds)
+            return self._predict_p(lane, dp), u, tau, ep, dp, ("step", ds)
         if lane["natural"]:
-            return u + ds * tau, u, tau, ep, ds * tp, ("step", ds)
-        return u + ds * tau, u, tau, W * tau, ds, ("step", ds)
+            return self._predict_p(lane, ds * tp), u, tau, ep, ds * tp, ("step", ds)
+        return self._predict_s(lane, ds), u, tau, W * tau, ds, ("step", ds)
+
+    # Second-order predictors: the tangent's change since the previous accepted point
+    # (same nodes) adds the curvature term, so the corrector starts O(ds^3) from the
+    # branch instead of O(ds^2) (one Newton iteration fewer on most steps).
+    def _prev(self, lane):
+        prev = lane.get("prev")
+        if prev is None or not np.array_equal(prev[2], lane["nodes"]):
+            return None
+        return prev
+
+    def _predict_p(self, lane, dp):
+        """u at param + dp, quadratic in the parameter: u + dp v + dp^2 a / 2 with
+        v = tau / tau_p and a the change of v per unit param."""
+        u, tau = lane["u"], lane["tau"]
+        v = tau / tau[-1]
+        prev = self._prev(lane)
+        if prev is None or prev[1][-1] == 0 or prev[0][-1] == u[-1]:
+            return u + dp * v
+        a = (v - prev[1] / prev[1][-1]) / (u[-1] - prev[0][-1])
+        a[-1] = 0.0
+        return u + dp * v + 0.5 * dp**2 * a
+
+    def _predict_s(self, lane, ds):
+        """u at arclength ds along the branch: u + ds tau + ds^2 tau' / 2, tau' the
+        change of the tangent per unit arclength (W-norm) since the previous point."""
+        u, tau = lane["u"], lane["tau"]
+        prev = self._prev(lane)
+        if prev is None:
+            return u + ds * tau
+        sig = math.sqrt(float(np.sum(self.W * (u - prev[0]) ** 2)))
+        if not sig > 0:
+            return u + ds * tau
+        return u + ds * tau + 0.5 * ds**2 * (tau - prev[1]) / sig
 
     # ---- one iteration ------------------------------------------------------------------
     def iterate(self) -> None:
@@ -164,6 +221,13 @@ class Driver:
         batch with idle copies (fixed shapes, so one compiled kernel per mesh)."""
         reqs = [self._request(lane) for lane in self.lanes]
         live = [b for b in range(self.B) if reqs[b][5][0] != "idle"]
+        # one mesh for all live lanes, the finest any of them needs: every kernel call
+        # costs a full (padded) batch, so two meshes would cost two calls; the unknowns
+        # carry over unchanged (same nodes)
+        if self.shared_mesh and live:
+            top = max(self.lanes[b]["steps"] for b in live)
+            for b in live:
+                self.lanes[b]["steps"] = top
         # groups fixed before any lane is updated (an update may change a lane's mesh)
         groups = {}
         for b in live:
@@ -176,12 +240,13 @@ class Driver:
                 return np.stack([np.asarray(reqs[b][k], dtype=float) for b in rows])
 
             g = np.array([reqs[b][4] for b in rows], dtype=float)
-            meshes = [mesh_arrays(self._mesh(b, steps)) for b in rows]
-            mesh = {k: np.stack([np.asarray(m[k]) for m in meshes]) for k in meshes[0]}
+            meshes = [self._mesh_np(b, steps) for b in rows]
+            mesh = {k: np.stack([m[k] for m in meshes]) for k in meshes[0]}
             args = [stack(0), stack(1), stack(2), stack(3), g, self.sv[rows]]
             put = self.place or jnp.asarray
             out = self._call(steps, [*[put(a) for a in args],
-                                     {k: put(v) for k, v in mesh.items()}])
+                                     {k: put(v) for k, v in mesh.items()},
+                                     np.asarray(self.opts.extrapolate)])
             out = {k: np.asarray(v) for k, v in out.items()}
             for j, b in enumerate(group):
                 lane = self.lanes[b]
@@ -250,7 +315,7 @@ class Driver:
 
     def _row(self, lane, ob, ds, result=None):
         lay, N = self.layout, self.N
-        u = ob["u"]
+        u = ob["ux"]  # the extrapolated point (= ob["u"] without extrapolation)
         th = lambda k: float(u[lay.p(k)]) if k in lay.params else math.nan
         res = int(ob["result"]) if result is None else result
         if res == _OK and float(ob["error_estimate"]) > self.opts.rtol:
@@ -263,7 +328,7 @@ class Driver:
             pole_distance=float(u[n_free + 3]), neck_radius=float(ob["neck_radius"]),
             max_abs_C=float(ob["max_abs_C"]), error_estimate=float(ob["error_estimate"]),
             dparam_ds=float(ob["tau"][N]), ds=float(ds), newton_steps=int(ob["iters"]),
-            mesh_steps=lane["steps"], result=res, z=np.asarray(u[:N]).copy(),
+            mesh_steps=lane["steps"], result=res, z=np.asarray(ob["u"][:N]).copy(),
             nodes=np.asarray(lane["nodes"]).copy(), meridian=self._meridian(lane, ob),
             self_intersects=bool(ob["self_intersects"]),
         )
@@ -272,10 +337,10 @@ class Driver:
         """(k, 3): x, z, s0 at k points uniform in s (a light copy of the shape, for
         diagrams and plots without re-solving)."""
         lay = self.layout
-        mesh = self._mcfg(lane["steps"]).build(self.kind.split, nodes=lane["nodes"])
-        t = mesh.grids.copy()
+        b = next(i for i, la in enumerate(self.lanes) if la is lane)
+        t = self._mesh_np(b, lane["steps"])["grids"].copy()
         t[-1] = t[-1, ::-1]
-        u = ob["u"]
+        u = ob["ux"]
         L = float(u[lay.p("L")])
         if self.kind.split:
             L1 = float(u[lay.p("L1")])
@@ -349,6 +414,7 @@ class Driver:
                                (sig, neck - o.neck_stop, self._row(lane, ob, ds)))
             return
         # accept
+        lane["prev"] = (u0, t0, np.asarray(lane["nodes"]).copy())
         lane["u"], lane["tau"] = ob["u"].copy(), ob["tau"].copy()
         lane["dense"] = ob["y"].copy()
         lane["moves"] = 0
@@ -465,6 +531,16 @@ class Driver:
                              "or options); delete it or pass resume=False")
         self.lanes = snap["lanes"]
         self.iterations = snap["iterations"]
+
+
+def initial_steps(kind, opts: Options, sv: np.ndarray) -> int:
+    """RK4 steps per segment a branch starts with (refined where a point misses rtol).
+    With extrapolated rows (order ~5-6, error ~1e-8 at 8 steps on the bending scenes)
+    8 for non-nematic kinds and `solve_steady`'s default (16, more for a short lc) for
+    nematic ones; RK4 rows start at 32."""
+    if not opts.extrapolate:
+        return 32
+    return 8 if not kind.nematic else _default_steps(kind, sv, opts.segments)
 
 
 def tqdm_progress(total: int, desc: str):

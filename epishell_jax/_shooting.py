@@ -143,12 +143,13 @@ class ShootingProblem:
         out = jnp.stack([grids[:, :-1], mid], axis=-1).reshape(grids.shape[0], -1)
         return jnp.concatenate([out, grids[:, -1:]], axis=1)
 
-    def map_segments(self, fn, starts, mesh, refined: bool = False, stride: bool = False):
+    def map_segments(self, fn, starts, mesh, refined: int = 0, stride: bool = False):
         """Apply fn(y0, grid, half) to every segment (vmapped; the two pole segments use
-        their substepped grids). With `stride`, per-point outputs of the pole segments
-        are subsampled back to the segment grid."""
+        their substepped grids). `refined`: how many times every step is halved. With
+        `stride`, per-point outputs of the pole segments are subsampled back to the
+        segment grid."""
         grids, pole = mesh["grids"], mesh["pole_grids"]
-        if refined:
+        for _ in range(int(refined)):
             grids, pole = self._refine(grids), self._refine(pole)
         half = mesh["half"]
         inner = jax.vmap(fn)(starts[1:-1], grids[1:-1], half[1:-1])
@@ -159,7 +160,7 @@ class ShootingProblem:
         return jax.tree.map(
             lambda e, i: jnp.concatenate([e[:1], i, e[1:]], axis=0), ends_, inner)
 
-    def ends(self, starts, theta, sv, mesh, refined: bool = False):
+    def ends(self, starts, theta, sv, mesh, refined: int = 0):
         return self.map_segments(lambda y0, g, h: self.flow_end(y0, theta, g, h, sv),
                                  starts, mesh, refined)
 
@@ -296,13 +297,54 @@ class ShootingProblem:
         E_r = self.ends(S, theta, sv, mesh, refined=True)
         return (E - E_r) * (16.0 / 15.0), E
 
+    def residual_x(self, z, sv, mesh):
+        """The residual of the extrapolated shooting system, whose flows are the
+        Richardson extrapolations E_h/2 + (E_h/2 - E_h) / 15 (two integrations, h and
+        h/2), and the RK4 flow error at h, (16/15)(E_h - E_h/2) (M, n). At the RK4 root
+        -J^-1 of it is `error_estimate`'s delta z (to first order)."""
+        S = self.starts(z, sv, mesh)
+        theta = z[: self.p]
+        E1 = self.ends(S, theta, sv, mesh)
+        E2 = self.ends(S, theta, sv, mesh, refined=1)
+        return self.algebraic(z, E2 + (E2 - E1) / 15.0, sv), (E1 - E2) * (16.0 / 15.0)
+
+    def richardson(self, z, sv, mesh) -> dict:
+        """The Richardson-extrapolated integration at z (three integrations: steps h, h/2,
+        h/4).
+
+        Dense states, area and volume from h and h/2 combined at the segment grid's points
+        as y_h/2 + (y_h/2 - y_h) / 15 (keys `s`, `y`, `area`, `volume`); the RK4 values at
+        h alongside (`y_h`, `area_h`, `volume_h`) and the end states `E` = E_h; `local`:
+        the flow error of the extrapolated flows E^x_h = E_h/2 + (E_h/2 - E_h) / 15,
+        estimated with the third level as E^x_h - E^x_h/2 (M, n). The extrapolated
+        flows' leading error is O(h^5), so the third level is 32x more accurate and the
+        estimate is 31/32 of the error it estimates."""
+        s, y1, a1, v1, E1 = self.dense_pass(z, sv, mesh)
+        _, y2, a2, v2, E2 = self.dense_pass(z, sv, mesh, refined=1)
+        E4 = self.ends(self.starts(z, sv, mesh), z[: self.p], sv, mesh, refined=2)
+        rich = lambda a, b: b + (b - a) / 15.0
+        local = rich(E1, E2) - rich(E2, E4)
+        # Asymptotic range check, per segment and component: RK4's differences must
+        # shrink by ~16 from h to h/2 (accepted: 8 to 32, i.e. an observed order 3 to 5,
+        # or already at rounding). Where they do not (e.g. the graded pole grid at 8
+        # steps, order ~5.4 seen) the three-level estimate can miss the extrapolation's
+        # error (12x measured), so there it is at least the RK4 error at h/2.
+        d1, d2 = jnp.abs(E1 - E2), jnp.abs(E2 - E4)
+        asym = (d1 <= 1e-13 * (1.0 + jnp.abs(E1))) | ((d1 >= 8 * d2) & (d1 <= 32 * d2))
+        local = jnp.where(asym, local,
+                          jnp.where(local < 0, -1.0, 1.0) *
+                          jnp.maximum(jnp.abs(local), d2 * (16.0 / 15.0)))
+        return dict(s=s, y=rich(y1, y2), area=rich(a1, a2), volume=rich(v1, v2), y_h=y1,
+                    area_h=a1, volume_h=v1, E=E1, local=local)
+
     # ---- dense output -------------------------------------------------------------------
-    def dense_pass(self, z, sv, mesh):
+    def dense_pass(self, z, sv, mesh, refined: int = 0):
         """One integration of every segment on its own grid, with the area and volume
         integrands 2 pi x and pi x^2 sin psi appended to the state (RK4 alongside the
-        shape, so the y-part is the shooting flow itself).
+        shape, so the y-part is the shooting flow itself). `refined`: every step halved
+        that many times (the states are still returned at the segment grid's points).
 
-        Returns (s (M, n+1), y (M, n+1, dim) at all integration points ordered by
+        Returns (s (M, n+1), y (M, n+1, dim) at the segment grid's points ordered by
         increasing s, area, volume, E (M, n) the segment end states as `ends` gives them).
         """
         theta, south, north, _ = self.unpack(z)
@@ -323,7 +365,8 @@ class ShootingProblem:
 
             return rk4_path(rhs, jnp.concatenate([y0, jnp.zeros(2)]), grid)
 
-        P = self.map_segments(path, S, mesh, stride=True)  # (M, n+1, dim + 2)
+        P = self.map_segments(path, S, mesh, refined=refined, stride=True)
+        P = P[:, :: 2 ** int(refined)]  # (M, n+1, dim + 2)
         E, inc = P[:, -1, :-2], P[:, -1, -2:]
         ys = P[..., :-2]
         grids = mesh["grids"]

@@ -55,15 +55,13 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
         op = last_factor(sol)
         # the extrapolation is refined once: after chord steps the last factors may be
         # a few per cent off the Jacobian at z (a warm start's)
-        obs = observe(prob, z, sv, mesh, with_error=estimate, op=op, refine=1)
+        # with `extrap` everything returned is the Richardson extrapolation's: the
+        # unknowns z + dz, the dense shape, area, volume and their error estimate
+        obs = observe(prob, z, sv, mesh, with_error=estimate, op=op, refine=1,
+                      extrap=extrap if estimate else None)
         obs.pop("ends")
         if estimate:
-            # Richardson extrapolation (see ShootingProblem.error_estimate): the unknowns
-            # returned are z + dz; the dense shape, area and volume stay RK4's at z
-            dz = obs.pop("dz")
-            # only in the asymptotic range: on a mesh far too coarse (estimate ~0.1)
-            # the extrapolation can be worse than the RK4 solution
-            z = jnp.where(extrap & (obs["error_estimate"] <= 1e-3), z + dz, z)
+            z = obs.pop("z")
         else:
             obs.update(error_estimate=jnp.array(jnp.nan), seg_error=jnp.full((M,), jnp.nan))
         nres = RESULTS.promote(sol.result)
@@ -105,26 +103,71 @@ def _zero_factors(kind: Kind, M: int, n: int, n_sv: int):
 
 
 def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None,
-            refine: int = 0) -> dict:
-    """Everything a converged z gives (inside jit, vmappable): the error estimate and the
-    extrapolation `dz` (z + dz is the Richardson-extrapolated solution), area, volume, the
-    dense meridian, pole states, neck radius, self-intersection, max |C_k^k| and whether
-    the shape is valid (x > 0 inside, all finite). `op`: Newton's last factored Jacobian,
-    reused for the error estimate (else one is assembled at z); `refine`: chord
-    iterations on the extrapolated system (see `ShootingProblem.error_estimate`)."""
-    lay = prob.layout
+            refine: int = 0, extrap=None) -> dict:
+    """Everything a converged z gives (inside jit, vmappable): the error estimate, area,
+    volume, the dense meridian, pole states, neck radius, self-intersection, max |C_k^k|
+    and whether the shape is valid (x > 0 inside, all finite). `op`: Newton's last
+    factored Jacobian, reused for the error estimates (else one is assembled at z);
+    `refine`: chord iterations on the extrapolated system (see
+    `ShootingProblem.error_estimate`).
+
+    `extrap` (None: off; else a boolean, traced or not): return everything for the
+    Richardson-extrapolated solution `z` = z + dz instead of the RK4 solution: the
+    unknowns, the dense states, area and volume extrapolated (`ShootingProblem.richardson`
+    at z + dz) and `error_estimate` the extrapolated solution's own, from a third level
+    of steps. Only in the asymptotic range: where the RK4 estimate exceeds 1e-3 (the
+    extrapolation can then be worse than the RK4 solution) everything stays RK4's.
+    Without `extrap` the estimate is the RK4 solution's."""
     out = {}
-    s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
     if with_error:
-        dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh, op=op, E=E,
-                                                              refine=refine))
+        if op is None:
+            op = factor(prob.linearise_blocks(z, sv, mesh)[1])
         zs = jax.lax.stop_gradient(z)
-        err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(zs)))
+        if extrap is None:
+            s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
+            dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh, op=op, E=E,
+                                                                  refine=refine))
+        else:
+            # chord iterations on the extrapolated system from the RK4 root: the first
+            # correction is the RK4 solution's error estimate
+            Fx, local = jax.lax.stop_gradient(prob.residual_x(zs, sv, mesh))
+            dz = -op.solve(Fx)
+        err = _rel_max(dz, zs)
         # a failed extrapolation (non-finite) is no correction, and no estimate
         ok = jnp.all(jnp.isfinite(dz))
-        err = jnp.where(ok & jnp.isfinite(err), err, jnp.inf)
-        out = dict(error_estimate=err, seg_error=jnp.max(jnp.abs(local), axis=-1),
-                   dz=jnp.where(ok, dz, 0.0))
+        seg = jnp.max(jnp.abs(local), axis=-1)
+        if extrap is not None:
+            use = jnp.asarray(extrap) & ok & (err <= 1e-3)
+            z = jnp.where(use, z + jnp.where(ok, dz, 0.0), z)
+            # the extrapolated system is nonlinear in z through the flows: one chord
+            # iteration from z + dz took a measured error from 1.4e-9 to 1.0e-10 (the
+            # three-level estimate's value) on the tension scene at 8 steps
+            for _ in range(refine):
+                d = -op.solve(jax.lax.stop_gradient(prob.residual_x(z, sv, mesh)[0]))
+                z = jnp.where(use & jnp.all(jnp.isfinite(d)), z + d, z)
+            R = prob.richardson(z, sv, mesh)
+            pick = lambda k: jnp.where(use, R[k], R[k + "_h"])
+            s, ys, area, volume, E = R["s"], pick("y"), pick("area"), pick("volume"), R["E"]
+            dzx = jax.lax.stop_gradient(op.solve(prob.propagate_local(z, E, sv, R["local"])))
+            err = jnp.where(use, _rel_max(dzx, jax.lax.stop_gradient(z)), err)
+            seg = jnp.where(use, jnp.max(jnp.abs(R["local"]), axis=-1), seg)
+        out = dict(error_estimate=err, seg_error=seg, z=z)
+    else:
+        s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
+    return dict(out, **shape_observables(prob, z, sv, s, ys), area=area, volume=volume,
+                ends=E)
+
+
+def _rel_max(dz, z):
+    """max |dz| / (1 + |z|), inf where not finite."""
+    err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(z)))
+    return jnp.where(jnp.isfinite(err), err, jnp.inf)
+
+
+def shape_observables(prob: ShootingProblem, z, sv, s, ys) -> dict:
+    """The pole states, neck radius, self-intersection, max |C_k^k| and validity of the
+    dense meridian (s, ys) of the unknowns z."""
+    lay = prob.layout
     y0, yL = prob.pole_values(z, sv)
     _, _, north, _ = prob.unpack(z)
     x = ys[..., lay.i("x")]
@@ -135,8 +178,8 @@ def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None
     neck = neck_radius_of(flat_s, flat_y[:, lay.i("x")], flat_y[:, lay.i("psi")])
     inter = self_intersects_of(flat_y[:, lay.i("x")], flat_y[:, lay.i("z")], north[3])
     max_c = jnp.max(jnp.abs(flat_y[:, lay.i("C")]))
-    return dict(out, area=area, volume=volume, s=s, y=ys, y0=y0, yL=yL, neck_radius=neck,
-                self_intersects=inter, max_abs_C=max_c, valid=valid, ends=E)
+    return dict(s=s, y=ys, y0=y0, yL=yL, neck_radius=neck, self_intersects=inter,
+                max_abs_C=max_c, valid=valid)
 
 
 def sphere_guess(prob: ShootingProblem, sv: np.ndarray, mesh) -> np.ndarray:
@@ -584,7 +627,7 @@ def _has_activity(scene: Scene) -> bool:
 
 
 def solve_from_unknowns(scene: Scene, z: np.ndarray, mcfg: MultipleShooting,
-                        rtol: float, nodes=None) -> SteadyState:
+                        rtol: float, nodes=None, extrapolate: bool = True) -> SteadyState:
     """One Newton solve on a given mesh (optionally with given node positions) from given
     unknowns (e.g. a stored branch row); no refinement. The result code says whether it
     converged and met `rtol`."""
@@ -594,7 +637,7 @@ def solve_from_unknowns(scene: Scene, z: np.ndarray, mcfg: MultipleShooting,
     mesh = mcfg.build(kind.split, _default_density(kind, np.asarray(sv)),
                       pole_substeps=8 if kind.nematic else 1, nodes=nodes)
     out = _run_kernel(kind, mcfg, newton_tol, 60, None, True, jnp.asarray(z), sv,
-                      mesh_arrays(mesh), None)
+                      mesh_arrays(mesh), None, extrapolate)
     state = _assemble(out, scene, kind, mcfg, mesh, None)
     if bool(state.success) and float(state.error_estimate) > rtol:
         state = eqx.tree_at(lambda s: s.result, state,

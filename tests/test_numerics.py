@@ -10,6 +10,7 @@ import pytest
 import epishell_jax as es
 
 BENDING = es.Scene(la=0.3, zeta_c=2.0, volume="fixed")
+TENSION = es.Scene(la=0.3, zeta=20.0, volume="free")
 
 
 def test_fixed_volume_invariants():
@@ -41,20 +42,34 @@ def test_convergence_orders():
     assert all(e < r / 1000 for e, r in zip(errs, raw_errs, strict=True)), (errs, raw_errs)
 
 
-def test_error_estimate_bounds_the_true_error():
-    """The estimate is the RK4 solution's error (within 2x, not 50x pessimistic), and so a
-    conservative bound for the extrapolated values."""
-    ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14,
+def _named_error(sol, ref):
+    """max |v - v_ref| / (1 + |v_ref|) over the named unknowns (the estimate's measure)."""
+    out = 0.0
+    for f in ("L", "L1", "P", "pole_distance"):
+        a, b = getattr(sol, f), getattr(ref, f)
+        if a is not None:
+            out = max(out, abs(float(a) - float(b)) / (1 + abs(float(b))))
+    return out
+
+
+@pytest.mark.parametrize("scene,steps", [(BENDING, 16), (BENDING, 8), (TENSION, 8)])
+def test_error_estimate_bounds_the_true_error(scene, steps):
+    """RK4 (extrapolate=False): the estimate is the solution's error within 2x and not
+    50x pessimistic. Extrapolated: the estimate (three levels of steps) bounds the
+    extrapolated solution's error, is >= 100x below the RK4 estimate and within 100x
+    of the true error. (TENSION at 8 steps is the case where one chord iteration on the
+    extrapolated system was needed: without it the error was 16x the estimate.)"""
+    ref = es.solve_steady(scene, steps=128, max_steps_per_segment=128, rtol=1e-14,
                           throw=False)
-    sol = es.solve_steady(BENDING, steps=16, max_steps_per_segment=16, rtol=1.0,
+    sol = es.solve_steady(scene, steps=steps, max_steps_per_segment=steps, rtol=1.0,
                           extrapolate=False)
-    true = abs(float(sol.P) - float(ref.P)) / (1 + abs(float(ref.P)))
+    true = _named_error(sol, ref)
     assert true <= 2 * float(sol.error_estimate)
     assert float(sol.error_estimate) < 50 * true
-    ex = es.solve_steady(BENDING, steps=16, max_steps_per_segment=16, rtol=1.0)
-    assert float(ex.error_estimate) == pytest.approx(float(sol.error_estimate), rel=1e-6)
-    true_ex = abs(float(ex.P) - float(ref.P)) / (1 + abs(float(ref.P)))
-    assert true_ex <= float(ex.error_estimate) / 100
+    ex = es.solve_steady(scene, steps=steps, max_steps_per_segment=steps, rtol=1.0)
+    true_ex = _named_error(ex, ref)
+    assert true_ex <= float(ex.error_estimate) <= 100 * true_ex
+    assert float(ex.error_estimate) <= float(sol.error_estimate) / 100
 
 
 def test_independent_of_pole_cutoff():
