@@ -103,7 +103,7 @@ class Branch(eqx.Module):
                                 eps=self.eps)
         return solve_from_unknowns(self.scene_at(i), np.asarray(self.z[i]), mcfg, self.rtol,
                                    nodes=np.asarray(self.nodes[i]),
-                                   extrapolate=self.extrapolate)
+                                   extrapolate="full" if self.extrapolate else False)
 
     @property
     def final(self):

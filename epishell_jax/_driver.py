@@ -379,7 +379,11 @@ class Driver:
             lane["stop"] = "newton_failed"
             return
         lane["u"] = np.concatenate([np.asarray(sol.z), [lane["u"][-1]]])
-        lane["steps"] = max(lane["steps"], sol.mesh.steps)
+        lane["steps"] = sol.mesh.steps
+        # the solution's own nodes: below 16 steps the pole segments are shorter (their
+        # geometric grid reaches less far), so the nodes depend on the steps
+        lane["nodes"] = self._mcfg(sol.mesh.steps).build(
+            self.kind.split, _default_density(self.kind, self.sv[b])).nodes
 
     def _step_done(self, lane, ob, ds) -> None:
         o = self.opts

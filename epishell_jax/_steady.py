@@ -25,10 +25,12 @@ from ._shooting import ShootingProblem
 
 @functools.lru_cache(maxsize=64)
 def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batched: bool,
-            estimate: bool = True):
+            estimate: bool = True, full: bool = False):
     # `extrap` (an argument, so that both choices share the kernel): return the
     # Richardson-extrapolated unknowns z + dz (dz from the error estimate) rather than
-    # the RK4 solution z.
+    # the RK4 solution z. `full` (static: it adds three integrations, h/4 the longest):
+    # the extrapolation's own dense shape, area, volume and three-level error estimate
+    # instead of the RK4 solution's (solve_steady(extrapolate="full"), branch rows).
     # `estimate=False` (solves under tracing, which refine nothing) leaves out the error
     # estimate and the extrapolation: two integrations less to compile and to run per
     # derivative evaluation
@@ -58,10 +60,18 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
         # with `extrap` everything returned is the Richardson extrapolation's: the
         # unknowns z + dz, the dense shape, area, volume and their error estimate
         obs = observe(prob, z, sv, mesh, with_error=estimate, op=op, refine=1,
-                      extrap=extrap if estimate else None)
+                      extrap=extrap if estimate and full else None)
         obs.pop("ends")
-        if estimate:
+        if estimate and full:
             z = obs.pop("z")
+            obs.pop("dz")
+        elif estimate:
+            # z + dz; the dense shape, area, volume and the estimate stay RK4's
+            dz = obs.pop("dz")
+            obs.pop("z")
+            # only in the asymptotic range: on a mesh far too coarse (estimate ~0.1)
+            # the extrapolation can be worse than the RK4 solution
+            z = jnp.where(extrap & (obs["error_estimate"] <= 1e-3), z + dz, z)
         else:
             obs.update(error_estimate=jnp.array(jnp.nan), seg_error=jnp.full((M,), jnp.nan))
         nres = RESULTS.promote(sol.result)
@@ -151,7 +161,7 @@ def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None
             dzx = jax.lax.stop_gradient(op.solve(prob.propagate_local(z, E, sv, R["local"])))
             err = jnp.where(use, _rel_max(dzx, jax.lax.stop_gradient(z)), err)
             seg = jnp.where(use, jnp.max(jnp.abs(R["local"]), axis=-1), seg)
-        out = dict(error_estimate=err, seg_error=seg, z=z)
+        out = dict(error_estimate=err, seg_error=seg, z=z, dz=jnp.where(ok, dz, 0.0))
     else:
         s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
     return dict(out, **shape_observables(prob, z, sv, s, ys), area=area, volume=volume,
@@ -436,7 +446,7 @@ def solve_steady(
     eps: float = 1e-5,
     max_newton_steps: int = 60,
     max_steps_per_segment: int = 256,
-    extrapolate: bool = True,
+    extrapolate: bool | str = True,
     throw: bool = True,
 ) -> SteadyState:
     """Steady shape of `scene` by multiple shooting and damped Newton.
@@ -447,8 +457,9 @@ def solve_steady(
       computation where failed lanes are marked by their result code (never raised).
     - `rtol`: target for the error estimate (max over unknowns of |error| / (1 + |value|)).
       The mesh (RK4 steps per segment) is refined outside jit until it is met.
-      `error_estimate` is that of the RK4 solution: with `extrapolate` it bounds the
-      returned values' error conservatively (measured: 1e3-1e6 times smaller).
+      `error_estimate` is that of the RK4 solution: with `extrapolate=True` it bounds
+      the returned values' error conservatively (measured: 1e3-1e6 times smaller); with
+      `extrapolate="full"` it is the extrapolation's own (so coarser meshes meet rtol).
     - `guess`: a previous `SteadyState` (continuation / warm start); default the sphere.
       On the same mesh its own last factored Jacobian is reused: Newton starts with
       chord steps (a residual and a solve each, no linearisation) and linearises again
@@ -462,6 +473,12 @@ def solve_steady(
       the four benchmark scenes: 2.8e-7 -> 3e-13 at 16 steps for bending). The dense
       shape (`sample`), `area` and `volume` stay the RK4 solution's. `False`: the RK4
       solution itself. Only where the estimate is <= 1e-3 (the asymptotic range).
+      `"full"`: also the dense shape, area and volume extrapolated (from h and h/2),
+      one chord iteration on the nonlinear extrapolated system, and `error_estimate`
+      the extrapolation's own, from a third level of steps (h/4; within 1-40x of the
+      true error on the benchmark scenes, `tests/test_numerics.py`). Costs three more
+      integrations per solve (warm nematic tension at 16 steps: 8 -> 15 ms), so it is
+      the choice for branch rows (`continue_branch`), not the default here.
     - `throw`: raise `SolverError` on failure (single, untraced solves only).
 
     Under tracing (e.g. `jax.grad`) no refinement happens: pass `guess=` a solution
@@ -477,8 +494,8 @@ def solve_steady(
     _check_tolerance("eps", eps)
     if not isinstance(max_newton_steps, int) or max_newton_steps < 1:
         raise ValueError(f"max_newton_steps must be a positive integer, got {max_newton_steps}")
-    if not isinstance(extrapolate, bool | np.bool_):
-        raise ValueError(f"extrapolate must be a bool, got {extrapolate!r}")
+    if not (isinstance(extrapolate, bool | np.bool_) or extrapolate == "full"):
+        raise ValueError(f'extrapolate must be True, False or "full", got {extrapolate!r}')
     kind = scene.kind
     batch = scene.batch_size
     traced = _is_traced(scene)
@@ -552,7 +569,8 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
     solution on the same mesh (its chord steps then need no linearisation), else zeros
     (unused)."""
     M, n = mcfg.segments, mcfg.steps
-    kern = _kernel(kind, M, n, newton_tol, max_steps, batch is not None, estimate)
+    full = isinstance(extrapolate, str) and extrapolate == "full"
+    kern = _kernel(kind, M, n, newton_tol, max_steps, batch is not None, estimate, full)
     traced = any(isinstance(a, jax.core.Tracer) for a in (z0, sv))
     extrap = np.asarray(bool(extrapolate))
     if batch is not None and not traced:
@@ -569,7 +587,8 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
             return jax.tree.map(lambda a: a[:batch], out)
     entry = None
     if not traced:
-        tag = f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batch is not None}|{estimate}"
+        tag = (f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batch is not None}|"
+               f"{estimate}|{full}")
         entry = _exported.load(tag, (z0, sv, mesh), lambda: (
             kern, (z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]), np.asarray(False),
                    np.asarray(True))))
@@ -627,7 +646,8 @@ def _has_activity(scene: Scene) -> bool:
 
 
 def solve_from_unknowns(scene: Scene, z: np.ndarray, mcfg: MultipleShooting,
-                        rtol: float, nodes=None, extrapolate: bool = True) -> SteadyState:
+                        rtol: float, nodes=None,
+                        extrapolate: bool | str = "full") -> SteadyState:
     """One Newton solve on a given mesh (optionally with given node positions) from given
     unknowns (e.g. a stored branch row); no refinement. The result code says whether it
     converged and met `rtol`."""

@@ -55,7 +55,7 @@ def _named_error(sol, ref):
 @pytest.mark.parametrize("scene,steps", [(BENDING, 16), (BENDING, 8), (TENSION, 8)])
 def test_error_estimate_bounds_the_true_error(scene, steps):
     """RK4 (extrapolate=False): the estimate is the solution's error within 2x and not
-    50x pessimistic. Extrapolated: the estimate (three levels of steps) bounds the
+    50x pessimistic. extrapolate="full": the estimate (three levels of steps) bounds the
     extrapolated solution's error, is >= 100x below the RK4 estimate and within 100x
     of the true error. (TENSION at 8 steps is the case where one chord iteration on the
     extrapolated system was needed: without it the error was 16x the estimate.)"""
@@ -66,7 +66,8 @@ def test_error_estimate_bounds_the_true_error(scene, steps):
     true = _named_error(sol, ref)
     assert true <= 2 * float(sol.error_estimate)
     assert float(sol.error_estimate) < 50 * true
-    ex = es.solve_steady(scene, steps=steps, max_steps_per_segment=steps, rtol=1.0)
+    ex = es.solve_steady(scene, steps=steps, max_steps_per_segment=steps, rtol=1.0,
+                         extrapolate="full")
     true_ex = _named_error(ex, ref)
     assert true_ex <= float(ex.error_estimate) <= 100 * true_ex
     assert float(ex.error_estimate) <= float(sol.error_estimate) / 100

@@ -31,7 +31,8 @@ def test_bad_scene_raises_naming_the_field(kwargs, name):
 
 
 @pytest.mark.parametrize("kwargs, name", [({"rtol": -1e-6}, "rtol"), ({"rtol": 0.0}, "rtol"),
-                                          ({"rtol": math.nan}, "rtol"), ({"eps": -1.0}, "eps")])
+                                          ({"rtol": math.nan}, "rtol"), ({"eps": -1.0}, "eps"),
+                                          ({"extrapolate": "yes"}, "extrapolate")])
 def test_bad_tolerance_raises_before_compilation(kwargs, name, monkeypatch):
     import epishell_jax._steady as st
 
