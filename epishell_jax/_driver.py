@@ -82,6 +82,11 @@ class Driver:
         self.place = None  # optional: places a stacked lane array on devices (sharding)
         self.pad_to = self.B  # lanes per kernel call (a multiple of the device count)
         self.shared_mesh = True  # all live lanes on the finest mesh any of them needs
+        # second-order predictor: off. It saved ~15 % of the warm diagram (Newton 3 -> 2
+        # iterations on most steps) but made the K = 1e4 bilayer disc fail (the step
+        # collapsed to 1e-5 near zeta_n = -8.4e4, also with a guard on the tangent's
+        # turn); EPISHELL_JAX_PREDICTOR=2 turns it on for experiments
+        self.second_order = os.environ.get("EPISHELL_JAX_PREDICTOR", "1") == "2"
         self._mesh_cache = {}  # lane -> (key, its mesh arrays)
         self.pidx = param_index(opts.param)
         self.iterations = 0
@@ -182,12 +187,13 @@ class Driver:
             return self._predict_p(lane, ds * tp), u, tau, ep, ds * tp, ("step", ds)
         return self._predict_s(lane, ds), u, tau, W * tau, ds, ("step", ds)
 
-    # Second-order predictors: the tangent's change since the previous accepted point
-    # (same nodes) adds the curvature term, so the corrector starts O(ds^3) from the
-    # branch instead of O(ds^2) (one Newton iteration fewer on most steps).
+    # Second-order predictors (off by default, see `second_order`): the tangent's change
+    # since the previous accepted point (same nodes) adds the curvature term, so the
+    # corrector starts O(ds^3) from the branch instead of O(ds^2).
     def _prev(self, lane):
         prev = lane.get("prev")
-        if prev is None or not np.array_equal(prev[2], lane["nodes"]):
+        if not self.second_order or prev is None or \
+                not np.array_equal(prev[2], lane["nodes"]):
             return None
         return prev
 
