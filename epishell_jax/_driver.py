@@ -81,12 +81,6 @@ class Driver:
         self.steps = steps  # initial RK4 steps per segment (each lane refines its own)
         self.place = None  # optional: places a stacked lane array on devices (sharding)
         self.pad_to = self.B  # lanes per kernel call (a multiple of the device count)
-        self.shared_mesh = True  # all live lanes on the finest mesh any of them needs
-        # second-order predictor: off. It saved ~15 % of the warm diagram (Newton 3 -> 2
-        # iterations on most steps) but made the K = 1e4 bilayer disc fail (the step
-        # collapsed to 1e-5 near zeta_n = -8.4e4, also with a guard on the tangent's
-        # turn); EPISHELL_JAX_PREDICTOR=2 turns it on for experiments
-        self.second_order = os.environ.get("EPISHELL_JAX_PREDICTOR", "1") == "2"
         self._mesh_cache = {}  # lane -> (key, its mesh arrays)
         self.pidx = param_index(opts.param)
         self.iterations = 0
@@ -182,44 +176,10 @@ class Driver:
         if tp != 0 and (p + ds * tp - o.to) * (p - o.to) < 0:
             lane["final"] = True
             dp = o.to - p
-            return self._predict_p(lane, dp), u, tau, ep, dp, ("step", ds)
+            return u + tau * (dp / tp), u, tau, ep, dp, ("step", ds)
         if lane["natural"]:
-            return self._predict_p(lane, ds * tp), u, tau, ep, ds * tp, ("step", ds)
-        return self._predict_s(lane, ds), u, tau, W * tau, ds, ("step", ds)
-
-    # Second-order predictors (off by default, see `second_order`): the tangent's change
-    # since the previous accepted point (same nodes) adds the curvature term, so the
-    # corrector starts O(ds^3) from the branch instead of O(ds^2).
-    def _prev(self, lane):
-        prev = lane.get("prev")
-        if not self.second_order or prev is None or \
-                not np.array_equal(prev[2], lane["nodes"]):
-            return None
-        return prev
-
-    def _predict_p(self, lane, dp):
-        """u at param + dp, quadratic in the parameter: u + dp v + dp^2 a / 2 with
-        v = tau / tau_p and a the change of v per unit param."""
-        u, tau = lane["u"], lane["tau"]
-        v = tau / tau[-1]
-        prev = self._prev(lane)
-        if prev is None or prev[1][-1] == 0 or prev[0][-1] == u[-1]:
-            return u + dp * v
-        a = (v - prev[1] / prev[1][-1]) / (u[-1] - prev[0][-1])
-        a[-1] = 0.0
-        return u + dp * v + 0.5 * dp**2 * a
-
-    def _predict_s(self, lane, ds):
-        """u at arclength ds along the branch: u + ds tau + ds^2 tau' / 2, tau' the
-        change of the tangent per unit arclength (W-norm) since the previous point."""
-        u, tau = lane["u"], lane["tau"]
-        prev = self._prev(lane)
-        if prev is None:
-            return u + ds * tau
-        sig = math.sqrt(float(np.sum(self.W * (u - prev[0]) ** 2)))
-        if not sig > 0:
-            return u + ds * tau
-        return u + ds * tau + 0.5 * ds**2 * (tau - prev[1]) / sig
+            return u + ds * tau, u, tau, ep, ds * tp, ("step", ds)
+        return u + ds * tau, u, tau, W * tau, ds, ("step", ds)
 
     # ---- one iteration ------------------------------------------------------------------
     def iterate(self) -> None:
@@ -230,7 +190,7 @@ class Driver:
         # one mesh for all live lanes, the finest any of them needs: every kernel call
         # costs a full (padded) batch, so two meshes would cost two calls; the unknowns
         # carry over unchanged (same nodes)
-        if self.shared_mesh and live:
+        if live:
             top = max(self.lanes[b]["steps"] for b in live)
             for b in live:
                 self.lanes[b]["steps"] = top
@@ -424,7 +384,6 @@ class Driver:
                                (sig, neck - o.neck_stop, self._row(lane, ob, ds)))
             return
         # accept
-        lane["prev"] = (u0, t0, np.asarray(lane["nodes"]).copy())
         lane["u"], lane["tau"] = ob["u"].copy(), ob["tau"].copy()
         lane["dense"] = ob["y"].copy()
         lane["moves"] = 0

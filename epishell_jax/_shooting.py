@@ -324,11 +324,13 @@ class ShootingProblem:
         E4 = self.ends(self.starts(z, sv, mesh), z[: self.p], sv, mesh, refined=2)
         rich = lambda a, b: b + (b - a) / 15.0
         local = rich(E1, E2) - rich(E2, E4)
-        # Asymptotic range check, per segment and component: RK4's differences must
-        # shrink by ~16 from h to h/2 (accepted: 8 to 32, i.e. an observed order 3 to 5,
-        # or already at rounding). Where they do not (e.g. the graded pole grid at 8
-        # steps, order ~5.4 seen) the three-level estimate can miss the extrapolation's
-        # error (12x measured), so there it is at least the RK4 error at h/2.
+        # Asymptotic range check, per segment and component (a safeguard): RK4's
+        # differences must shrink by ~16 from h to h/2 (accepted: 8 to 32, an observed
+        # order 3 to 5, or already at rounding); where they do not, the three-level
+        # estimate is not trusted and is at least the RK4 error at h/2. On the test
+        # scenes it does not act: there the flow estimate matched the true flow error of
+        # every segment to 3 % (the one 12x miss seen was the unknowns', mended by the
+        # chord iteration on the extrapolated system, see `_steady.observe`).
         d1, d2 = jnp.abs(E1 - E2), jnp.abs(E2 - E4)
         asym = (d1 <= 1e-13 * (1.0 + jnp.abs(E1))) | ((d1 >= 8 * d2) & (d1 <= 32 * d2))
         local = jnp.where(asym, local,
