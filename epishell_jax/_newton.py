@@ -28,6 +28,10 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, PyTree
 
+#: relative size of a full Newton correction at which the iteration counts as stalled at
+#: the rounding floor (about 1e6 machine epsilons)
+STALL = 1e-10
+
 
 class _DampedNewtonState(eqx.Module):
     step: Array
@@ -140,10 +144,20 @@ class DampedNewton(optx.AbstractRootFinder):
                          jnp.array(jnp.inf, dtype=y.dtype), jnp.zeros_like(F)))
         ok = ok & finite0
         refresh = chord & ~ok  # a chord step that failed: linearise at y next
+        # rounding floor: a full Newton correction below STALL relative is noise (the
+        # residual's rounding error through J^-1), where the monotonicity test compares
+        # noise with noise and may fail or accept only tiny steps; the iterate is then
+        # as accurate as the arithmetic allows and the iteration ends as converged (a
+        # tolerance below the floor, e.g. 1e-12 on a 16 x 64 mesh, would otherwise end
+        # in `line_search_failed` or run to max_steps)
+        stalled = (~chord & finite0 & ((~ok) | (lam < 1.0))
+                   & (self.norm(dy / (STALL * (1.0 + jnp.abs(y)))) <= 1.0))
         lam = jnp.where(ok, lam, 0.0)
         new_y = y - lam * dy
         scale = self.atol + self.rtol * jnp.abs(new_y)
         diffsize = jnp.where(lam == 1.0, self.norm(dy / scale), jnp.inf)
+        diffsize = jnp.where(stalled, 0.0, diffsize)
+        ok = ok | stalled
         # simplified Newton: after a full step the monotonicity test's correction dbar =
         # J^-1 F(y - dy) (old Jacobian) is the next correction to within O(|dy| |dbar|);
         # once it is at the termination level, take it and stop without linearising again
@@ -156,7 +170,7 @@ class DampedNewton(optx.AbstractRootFinder):
                                      optx.RESULTS.nonlinear_divergence)
         reuse = self.chord & ok & (lam == 1.0) & (it > 0) & (n1 <= self.reuse_theta * n0)
         # the accepted trial point is the new iterate: its residual is known
-        F_valid = ok & (it > 0) & ~simplified
+        F_valid = ok & (it > 0) & ~simplified & ~stalled
         new_state = _DampedNewtonState(step=state.step + 1, diffsize=diffsize,
                                        lam=jnp.where(refresh, 1.0, lam), fnorm=self.norm(F),
                                        result=result, op=op, reuse=reuse, F=Ft,
