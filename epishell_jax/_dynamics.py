@@ -301,22 +301,19 @@ def evolve(
 
 
 def surface_from_steady(state, nodes: int = 129) -> Surface:
-    """The `Surface` of a steady state on `nodes` nodes uniform in s (cubic splines of
-    its dense output; C_phi^phi = sin psi / x, C_s^s at the poles; d_s C_k^k from the
-    spline of C). A smooth scene only (no split interval, where C jumps)."""
-    from scipy.interpolate import CubicSpline
-
+    """The `Surface` of a steady state on `nodes` nodes uniform in s (the Hermite
+    interpolant of its dense output; C_phi^phi = sin psi / x, C_s^s at the poles; d_s
+    C_k^k from the interpolant of C). A smooth scene only (no split interval, where C jumps)."""
     from ._equations import strain
-    from ._sampling import _halves
+    from ._sampling import half_interpolants
 
     if state.batched or state.kind.split:
         raise ValueError("state: a single steady state of a smooth scene (no split at L1)")
     if isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 9:
         raise ValueError(f"nodes must be an integer >= 9, got {nodes!r}")
     lay = state.layout
-    (ss, yy, region), = _halves(state)
+    (sp, region, _), = half_interpolants(state)
     s = np.linspace(0.0, float(state.L), nodes)
-    sp = CubicSpline(ss, yy, axis=0)
     Y = sp(s)
     d = {k: Y[:, lay.i(k)] for k in ("x", "z", "psi", "C", "s0")}
     d["x"][[0, -1]] = 0.0

@@ -231,22 +231,18 @@ def _steady_nodes(state, n: int) -> np.ndarray:
 
 
 def _steady_cot(state, sg: np.ndarray) -> np.ndarray:
-    """cos psi / x of a SteadyState at the points `sg` (cubic splines of its dense
-    output, one per side of L1)."""
-    from scipy.interpolate import CubicSpline
-
-    from ._sampling import _halves
+    """cos psi / x of a SteadyState at the points `sg` (the Hermite interpolant of its
+    dense output, one per side of L1: `_sampling.half_interpolants`)."""
+    from ._sampling import half_interpolants
 
     lay = state.layout
     ix, ip = lay.i("x"), lay.i("psi")
     out = np.empty_like(sg)
-    halves = _halves(state)
     L1 = float(state.L1) if state.kind.split else None
-    for k, (ss, yy, _) in enumerate(halves):
+    for k, (interp, _, _) in enumerate(half_interpolants(state)):
         sel = np.ones(sg.shape, bool) if L1 is None else (sg < L1 if k == 0 else sg >= L1)
-        sx = CubicSpline(ss, yy[:, ix])(sg[sel])
-        sp = CubicSpline(ss, yy[:, ip])(sg[sel])
-        out[sel] = np.cos(sp) / sx
+        Y = interp(sg[sel])
+        out[sel] = np.cos(Y[:, ip]) / Y[:, ix]
     return out
 
 

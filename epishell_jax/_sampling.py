@@ -1,9 +1,17 @@
-"""Profiles of a steady state on a uniform grid in s (numpy, outside jit)."""
+"""Profiles of a steady state on a uniform grid in s (numpy, outside jit).
+
+Between the integration points the state is the cubic Hermite interpolant of the values
+and of their derivatives, the right-hand side of the shape equations at each point: its
+error is O(h^4) on every step, like RK4's, and it is local, so a coarse step next to L1
+or to a pole does not spoil its neighbours (a cubic spline through the values alone was
+off by up to 3e-5 in t_s^s just after L1 at 8 steps a segment).
+"""
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicHermiteSpline
 
 from . import _equations as eq
 
@@ -32,6 +40,32 @@ def _halves(state):
     return out
 
 
+def _slopes(state, ss, yy, region) -> np.ndarray:
+    """d y / d s at the points (ss, yy) of one half: the shape equations' right-hand
+    side; at the pole points themselves (x = 0, where it is singular) the slope at the
+    next point, eps L away (the interpolant's error there is O(eps^2))."""
+    lay = state.layout
+    theta = jnp.asarray(np.asarray(state.z)[: len(lay.params)])
+    sv = jnp.asarray(np.asarray(state.scene.values()))
+    nb = np.arange(len(ss))
+    pole = np.abs(yy[:, lay.i("x")]) < 1e-12
+    nb[pole & (nb == 0)] = 1
+    nb[pole & (nb == len(ss) - 1)] = len(ss) - 2
+    d = np.asarray(eq.shape_rhs(lay, jnp.asarray(yy[nb]), theta, jnp.asarray(float(region)),
+                                sv))
+    return d
+
+
+def half_interpolants(state) -> list:
+    """[(interpolant, region, (s_lo, s_hi))] per side of L1 (one without a split): the
+    cubic Hermite interpolant of the dense output in s, on [s_lo, s_hi]."""
+    out = []
+    for ss, yy, region in _halves(state):
+        out.append((CubicHermiteSpline(ss, yy, _slopes(state, ss, yy, region), axis=0),
+                    region, (ss[0], ss[-1])))
+    return out
+
+
 def sample_state(state, n: int) -> dict:
     if not isinstance(n, int) or n < 2:
         raise ValueError(f"n must be an integer >= 2, got {n!r}")
@@ -40,14 +74,13 @@ def sample_state(state, n: int) -> dict:
     s_out = np.linspace(0.0, L, n)
     Y = np.empty((n, lay.n))
     reg = np.empty(n)
-    halves = _halves(state)
     L1 = float(state.L1) if lay.kind.split else None
-    for h, (ss, yy, region) in enumerate(halves):
+    for h, (interp, region, _) in enumerate(half_interpolants(state)):
         if L1 is None:
             sel = np.ones(n, bool)
         else:
             sel = s_out < L1 if h == 0 else s_out >= L1
-        Y[sel] = CubicSpline(ss, yy, axis=0)(s_out[sel])
+        Y[sel] = interp(s_out[sel])
         reg[sel] = region
     d = {name: Y[:, i] for i, name in enumerate(lay.state)}
     x, psi, C = d["x"], d["psi"], d["C"]

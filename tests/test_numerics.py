@@ -73,6 +73,35 @@ def test_error_estimate_bounds_the_true_error(scene, steps):
     assert float(ex.error_estimate) <= float(sol.error_estimate) / 100
 
 
+def test_sample_is_as_accurate_between_the_integration_points_as_at_them():
+    """`sample` interpolates the dense output by cubic Hermite pieces (values and the
+    shape equations' slopes): at 8 RK4 steps its error against a 128-step solution, on
+    a dense grid on both sides of L1, is that of the integration points themselves
+    (within 10 %; a cubic spline through the values alone was up to 14x worse on the
+    passive side: v 4.2e-6 against 2.9e-7 at the points, zeta_c = 4)."""
+    from epishell_jax._sampling import _halves, half_interpolants
+
+    ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14,
+                          throw=False)
+    sol = es.solve_steady(BENDING, steps=8, max_steps_per_segment=8, rtol=1.0,
+                          extrapolate=False)
+    L1, L, L1r, Lr = (float(v) for v in (sol.L1, sol.L, ref.L1, ref.L))
+    fine = half_interpolants(ref)
+    for h, ((ss, yy, _), (interp, _, (lo, hi))) in enumerate(
+            zip(_halves(sol), half_interpolants(sol), strict=True)):
+        # the same material point of the reference: s mapped half by half (L1, L fixed)
+        to_ref = (lambda s: s * L1r / L1) if h == 0 else \
+            (lambda s: L1r + (s - L1) * (Lr - L1r) / (L - L1))
+        at_points = np.max(np.abs(yy - fine[h][0](to_ref(ss))), axis=0)
+        sd = np.linspace(lo, hi, 20001)
+        between = np.max(np.abs(interp(sd) - fine[h][0](to_ref(sd))), axis=0)
+        assert np.all(between <= 1.1 * at_points + 1e-13), (h, between, at_points)
+        assert np.max(at_points) > 1e-7  # a coarse mesh: the check has teeth
+    p = sol.sample(2001)
+    np.testing.assert_allclose(p["s"][[0, -1]], [0.0, L])
+    assert p["x"][0] == 0.0 and abs(p["x"][-1]) < 1e-12
+
+
 def test_independent_of_pole_cutoff():
     a = es.solve_steady(BENDING, eps=1e-5, steps=32)
     b = es.solve_steady(BENDING, eps=1e-6, steps=32)
