@@ -8,9 +8,11 @@ the compilation cache (atomically), and later processes deserialise it (millisec
 and call it; the compilation of the deserialised module is then a persistent-cache hit.
 
 A stored module is found by a key made of the kernel's tag, the shapes and dtypes of its
-arguments, and a fingerprint of this package's source files, the JAX and jaxlib
-versions, the backend, the float64 flag and XLA_FLAGS: changing any of them makes a new
-key, so a stale module is never called. Only concrete calls go through here; under
+arguments, and a fingerprint of this package's source files, the versions of JAX, jaxlib
+and of the libraries traced into the kernels (equinox, optimistix, lineax: optimistix
+0.1.0 added a result code, which renumbers ours, so its kernels' codes mean other things
+to 0.0.11), the backend, the float64 flag and XLA_FLAGS: changing any of them makes a
+new key, so a stale module is never called. Only concrete calls go through here; under
 tracing (`jax.grad`, `vmap` of a solve) the kernels are called as plain jitted functions.
 Set EPISHELL_JAX_EXPORT=0 to turn it off.
 
@@ -36,6 +38,18 @@ _loaded: dict[str, object] = {}
 MAX_AGE_DAYS = 7.0
 
 
+def _library_versions() -> list[str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = []
+    for name in ("equinox", "optimistix", "lineax"):
+        try:
+            out.append(f"{name}={version(name)}")
+        except PackageNotFoundError:
+            out.append(f"{name}=?")
+    return out
+
+
 @functools.lru_cache(maxsize=1)
 def _fingerprint() -> str:
     h = hashlib.sha256()
@@ -45,7 +59,8 @@ def _fingerprint() -> str:
             h.update(name.encode())
             with open(os.path.join(pkg, name), "rb") as f:
                 h.update(f.read())
-    for part in (jax.__version__, jaxlib.__version__, jax.default_backend(),
+    for part in (jax.__version__, jaxlib.__version__, *_library_versions(),
+                 jax.default_backend(),
                  str(jax.config.jax_enable_x64), os.environ.get("XLA_FLAGS", "")):
         h.update(part.encode())
     return h.hexdigest()

@@ -56,6 +56,25 @@ def test_key_changes_with_tag_shape_and_source(folder, monkeypatch):
     assert _exported._key("toy", (x,)) != k
 
 
+def test_fingerprint_changes_with_the_traced_libraries(monkeypatch):
+    """Another optimistix (or equinox, lineax) gives another fingerprint: 0.1.0 added a
+    result code, so a kernel stored under it returns codes that 0.0.11 reads as others."""
+    import importlib.metadata as md
+
+    _exported._fingerprint.cache_clear()
+    fp = _exported._fingerprint()
+    real = md.version
+    monkeypatch.setattr(md, "version",
+                        lambda n: "0.0.11" if n == "optimistix" else real(n))
+    _exported._fingerprint.cache_clear()
+    try:
+        assert _exported._fingerprint() != fp
+    finally:
+        monkeypatch.undo()
+        _exported._fingerprint.cache_clear()
+    assert _exported._fingerprint() == fp
+
+
 def test_damaged_file_is_exported_again(folder):
     x, d = jnp.linspace(0.0, 1.0, 5), {"a": jnp.asarray(3.0)}
     _exported.load("toy", (x,), lambda: (_fn(), (x, d)))
