@@ -114,6 +114,33 @@ def test_tube_la03_deficit_is_a_finite_lc_effect():
     assert ratios[2] > 0.95
 
 
+def test_tube_la03_deficit_does_not_shrink_with_activity():
+    """la = 0.3 at the paper's lc = 0.1: s_tube / L_c stays at ~0.91 while |zeta_cn|
+    doubles (measured 0.9118, 0.9119, 0.9106 at zeta_cn = -20.3, -30.2, -40, 64
+    segments), so eq:cylinder_length's 5 % is not reached at any activity. The active
+    area itself is conserved (u = 0): the tube is short because the junction with the
+    passive sphere (a flare from x = R_c to x ~ 0.24, q ~ 0.5) keeps ~20 % of it, a
+    share that does not fall as the tube grows, unlike the O(1/|zeta_cn|) end effects
+    eq:cylinder_length neglects; it falls with lc (the test above)."""
+    la = 0.3
+    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", -40.0,
+                            max_steps=600, segments=64)
+    assert br.stop_reason == "reached"
+    ctrl = np.asarray(br.control)
+    ratios = []
+    for target in (-20.0, -40.0):
+        i = int(np.argmin(np.abs(ctrl - target)))
+        st, zcn = br.state(i), float(ctrl[i])
+        s_tube, cpp, p = tube_measures(st, la)
+        assert abs(cpp / (-zcn / 2) - 1) < 1e-3  # eq:cylinder_radius holds
+        ratios.append(s_tube / cylinder_length(zcn, la))
+        act = p["s"] <= s_tube
+        area = np.trapezoid(2 * np.pi * p["x"][act], p["s"][act])
+        assert abs(area / (2 * np.pi * (1 - math.cos(la * math.pi))) - 1) < 1e-3
+        assert np.max(np.abs(p["u"][act])) < 1e-8
+    assert all(0.90 < r < 0.92 for r in ratios) and abs(ratios[1] - ratios[0]) < 0.005
+
+
 BETA0 = brentq(lambda b: jvp(2, b), 2.5, 3.5)  # smallest positive zero of J_2'
 BETA2 = 1.27  # App. "Active nematic tension and bilayered disc"
 
