@@ -118,10 +118,12 @@ def test_tube_la03_deficit_does_not_shrink_with_activity():
     """la = 0.3 at the paper's lc = 0.1: s_tube / L_c stays at ~0.91 while |zeta_cn|
     doubles (measured 0.9118, 0.9119, 0.9106 at zeta_cn = -20.3, -30.2, -40, 64
     segments), so eq:cylinder_length's 5 % is not reached at any activity. The active
-    area itself is conserved (u = 0): the tube is short because the junction with the
-    passive sphere (a flare from x = R_c to x ~ 0.24, q ~ 0.5) keeps ~20 % of it, a
-    share that does not fall as the tube grows, unlike the O(1/|zeta_cn|) end effects
-    eq:cylinder_length neglects; it falls with lc (the test above)."""
+    area A itself is conserved (u = 0), so 1 - s_tube / L_c = int 2 pi (x - R_c) ds / A
+    exactly: the active region's area in excess of a cylinder of its arc length. That
+    excess sits in the junction with the passive sphere (a flare from x = R_c to x ~
+    0.24-0.31, where q drops to ~0.5) and stays ~9 % of A as the tube grows, unlike
+    the O(1/|zeta_cn|) end effects eq:cylinder_length neglects; it falls with lc (the
+    test above)."""
     la = 0.3
     br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", -40.0,
                             max_steps=600, segments=64)
