@@ -46,14 +46,12 @@ def _slopes(state, ss, yy, region) -> np.ndarray:
     next point, eps L away (the interpolant's error there is O(eps^2))."""
     lay = state.layout
     theta = jnp.asarray(np.asarray(state.z)[: len(lay.params)])
-    sv = jnp.asarray(np.asarray(state.scene.values()))
     nb = np.arange(len(ss))
     pole = np.abs(yy[:, lay.i("x")]) < 1e-12
     nb[pole & (nb == 0)] = 1
     nb[pole & (nb == len(ss) - 1)] = len(ss) - 2
-    d = np.asarray(eq.shape_rhs(lay, jnp.asarray(yy[nb]), theta, jnp.asarray(float(region)),
-                                sv))
-    return d
+    return np.asarray(eq.shape_rhs(lay, jnp.asarray(yy[nb]), theta,
+                                   jnp.asarray(float(region)), state.scene.values()))
 
 
 def half_interpolants(state) -> list:
