@@ -91,7 +91,7 @@ class Driver:
         for b in range(self.B):
             p0 = float(self.sv[b, self.pidx])
             density = _default_density(self.kind, self.sv[b])
-            mesh0 = self._mcfg(steps).build(self.kind.split, density)
+            mesh0 = self._mcfg(steps).build(self.kind.split, density, fine_poles=self.kind.nematic)
             z0 = sphere_guess(prob, self.sv[b], mesh0)
             tau = np.zeros(self.N + 1)
             tau[-1] = 1.0 if opts.to > p0 else -1.0
@@ -104,7 +104,17 @@ class Driver:
 
     # ---- mesh -----------------------------------------------------------------------
     def _prob(self, steps):
-        return ShootingProblem(self.layout, self.opts.segments, steps)
+        return ShootingProblem(self.layout, self.M, steps)
+
+    @property
+    def chunks(self) -> int:
+        """Shooting segments in each pole region (> 1: the nematic kinds)."""
+        return self._mcfg(8).pole_chunks(self.kind.nematic, self.kind.split)
+
+    @property
+    def M(self) -> int:
+        """Shooting segments, the nematic kinds' pole chunks included."""
+        return self._mcfg(8).total(self.kind.nematic, self.kind.split)
 
     def _mcfg(self, steps):
         return MultipleShooting(segments=self.opts.segments, steps=steps, eps=self.opts.eps)
@@ -112,7 +122,7 @@ class Driver:
     def _mesh(self, b, steps):
         """Lane b's mesh: its own (possibly moved) nodes, `steps` RK4 steps each."""
         return self._mcfg(steps).build(self.kind.split, nodes=self.lanes[b]["nodes"],
-                                       pole_substeps=8 if self.kind.nematic else 1)
+                                       fine_poles=self.kind.nematic)
 
     def _mesh_np(self, b, steps) -> dict:
         """Lane b's mesh as the kernel takes it (numpy), kept until its nodes or steps
@@ -122,8 +132,7 @@ class Driver:
         hit = self._mesh_cache.get(b)
         if hit is None or hit[0] != key:
             m = self._mesh(b, steps)
-            hit = (key, {"grids": np.asarray(m.grids), "half": np.asarray(m.half),
-                         "pole_grids": np.asarray(m.pole_grids)})
+            hit = (key, {"grids": np.asarray(m.grids), "half": np.asarray(m.half)})
             self._mesh_cache[b] = hit
         return hit[1]
 
@@ -132,7 +141,7 @@ class Driver:
         return float(np.clip(1e-3 * self.opts.rtol, 1e-12, 1e-9))
 
     def _kernel(self, steps):
-        return step_kernel(self.kind, self.opts.segments, steps, self.pidx,
+        return step_kernel(self.kind, self.M, steps, self.pidx,
                            self._newton_tol, self.opts.max_iter)
 
     def _call(self, steps, args):
@@ -142,7 +151,7 @@ class Driver:
         if self.place is not None:
             return kern(*args)
         o = self.opts
-        tag = (f"step|{self.kind}|{o.segments}|{steps}|{self.pidx}|{self._newton_tol!r}|"
+        tag = (f"step|{self.kind}|{self.M}|{steps}|{self.pidx}|{self._newton_tol!r}|"
                f"{o.max_iter}")
         entry = _exported.load(tag, (args[0], args[5], args[6]), lambda: (kern, args))
         return (entry.call if entry is not None else kern)(*args)
@@ -234,7 +243,7 @@ class Driver:
         if float(ob["error_estimate"]) <= self.opts.rtol:
             return False
         if move and lane["dense"] is not None and lane["moves"] < 2 \
-                and uneven(ob["seg_error"], lane["nodes"]):
+                and uneven(ob["seg_error"], lane["nodes"], pole=self.chunks):
             self._move_nodes(lane, ob["seg_error"])
             return True
         if lane["steps"] < self.opts.max_steps_per_segment:
@@ -247,12 +256,13 @@ class Driver:
         """Re-place the nodes for the error of the attempted point; the current point is
         carried over by interpolation and re-converged (phase "remesh")."""
         prob = self._prob(lane["steps"])
-        edges, rho = monitor_density(lane["nodes"], seg_error)
-        new = self._mcfg(lane["steps"]).build(self.kind.split,
-                                              density_function(edges, rho)).nodes
+        edges, rho = monitor_density(lane["nodes"], seg_error, pole=self.chunks)
+        new = self._mcfg(lane["steps"]).build(self.kind.split, density_function(edges, rho),
+                                              fine_poles=self.kind.nematic).nodes
         # the stored dense states may come from before the last doubling of the steps
         n_old = lane["dense"].shape[1] - 1
-        old_mesh = self._mcfg(n_old).build(self.kind.split, nodes=lane["nodes"])
+        old_mesh = self._mcfg(n_old).build(self.kind.split, nodes=lane["nodes"],
+                                           fine_poles=self.kind.nematic)
         t_old = old_mesh.grids.copy()
         t_old[-1] = t_old[-1, ::-1]
         Y = transfer(t_old, lane["dense"], self.kind.split, new[1:-2])
@@ -349,7 +359,8 @@ class Driver:
         # the solution's own nodes: below 16 steps the pole segments are shorter (their
         # geometric grid reaches less far), so the nodes depend on the steps
         lane["nodes"] = self._mcfg(sol.mesh.steps).build(
-            self.kind.split, _default_density(self.kind, self.sv[b])).nodes
+            self.kind.split, _default_density(self.kind, self.sv[b]),
+            fine_poles=self.kind.nematic).nodes
 
     def _step_done(self, lane, ob, ds) -> None:
         o = self.opts

@@ -9,11 +9,26 @@ regular singular point at each pole decay along the integration.
 The pole segments start at eps (in t) from the pole and use geometric steps (ratio 2)
 until the step reaches the interior step, so that h <= s near the pole, where the
 equations have rates ~ 1/s.
+
+`fine_poles` (the nematic kinds, whose order parameter has the pole modes s^(+-2), rates
+~ 2/s): the pole regions are graded finer, geometrically with ratio 4^(1/n) from eps to
+eps 4^c, and cut into c shooting segments of n steps at each pole, the chunk nodes at
+eps 4^j (j = 1 .. c - 1) from the pole. The innermost chunk at the north pole runs
+backward from the series, the others forward like the interior segments (each chunk
+spans a factor 4 in the distance to the pole, so its pole modes grow by at most 16 across
+it). c is chosen so that the last geometric step is about the interior step; it depends
+only on `segments`, `eps` and the split, not on `steps`, so refining the steps keeps the
+nodes (and at every n the grid is the same smooth grading, refined: the pole resolution
+converges at the method's order). `segments` counts each pole region as one segment:
+the shooting problem has `segments + 2 (c - 1)` (`MultipleShooting.total`). Until
+session 11 the nematic pole segments were single segments of 8 n substeps: 128
+sequential RK4 steps at n = 16 against the interior's 16, most of a nematic solve's time.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,7 +104,17 @@ class MultipleShooting:
         if not (0 < self.eps < 1e-2):
             raise ValueError(f"eps must be in (0, 1e-2), got {self.eps!r}")
 
-    def build(self, split: bool, density=None, pole_substeps: int = 1,
+    def pole_chunks(self, fine: bool, split: bool) -> int:
+        """Shooting segments in each pole region: 1, or c for `fine` poles."""
+        if not fine:
+            return 1
+        return _chunks(int(self.segments), float(self.eps), bool(split))
+
+    def total(self, fine: bool, split: bool) -> int:
+        """The number of shooting segments of the discretisation (pole chunks included)."""
+        return int(self.segments) + 2 * (self.pole_chunks(fine, split) - 1)
+
+    def build(self, split: bool, density=None, fine_poles: bool = False,
               nodes=None) -> MeshArrays:
         """Node positions and step grids (numpy, outside jit).
 
@@ -98,13 +123,14 @@ class MultipleShooting:
         (optional, (M + 1,)) gives the node positions directly (e.g. moved nodes).
         """
         if nodes is not None:
-            return self._grids(np.asarray(nodes, dtype=float), split, pole_substeps)
+            return self._grids(np.asarray(nodes, dtype=float), split, bool(fine_poles))
         # warm solves rebuild the same mesh every call: built meshes are cached (their
         # arrays are read-only); `density` is keyed by identity (see _steady)
-        return _built(self, bool(split), density, int(pole_substeps))
+        return _built(self, bool(split), density, bool(fine_poles))
 
-    def _build(self, split: bool, density, pole_substeps: int) -> MeshArrays:
+    def _build(self, split: bool, density, fine: bool) -> MeshArrays:
         M, n, eps = self.segments, self.steps, self.eps
+        c = self.pole_chunks(fine, split)
         halves = [(0.0, 1.0)] if not split else [(0.0, 1.0), (1.0, 2.0)]
         m_half = M // len(halves)
         nodes: list[float] = []
@@ -115,12 +141,12 @@ class MultipleShooting:
             # interior segment length d: (m_half - n_pole) d + sum(pole lengths) = b - a
             d = (b - a) / m_half
             for _ in range(50):
-                ell = _pole_grid(eps, d / n, n)[-1] - eps
+                ell = _pole_grid(eps, d / n, n)[-1] - eps if not fine else eps * (4.0**c - 1)
                 d_new = ((b - a) - n_pole * (ell + eps)) / (m_half - n_pole)
                 if abs(d_new - d) < 1e-15:
                     break
                 d = d_new
-            ell = _pole_grid(eps, d / n, n)[-1] - eps
+            ell = _pole_grid(eps, d / n, n)[-1] - eps if not fine else eps * (4.0**c - 1)
             lo = a + eps + ell if south else a
             hi_ = b - eps - ell if north else b
             inner = m_half - n_pole
@@ -131,59 +157,76 @@ class MultipleShooting:
                 cum = np.concatenate([[0.0], np.cumsum(0.5 * (density(tt[1:]) + density(tt[:-1]))
                                                        * np.diff(tt))])
                 pts = np.interp(np.linspace(0, cum[-1], inner + 1), cum, tt)
-            seg_nodes = ([a + eps] if south else []) + list(pts) + ([b - eps] if north else [])
+            chunks = eps * 4.0 ** np.arange(c)  # chunk starts' distances from the pole
+            seg_nodes = ((list(a + chunks)) if south else []) + list(pts) + \
+                (list(b - chunks[::-1]) if north else [])
             if nodes:
                 seg_nodes = seg_nodes[1:]
             nodes.extend(seg_nodes)
-        return self._grids(np.asarray(nodes), split, pole_substeps)
+        return self._grids(np.asarray(nodes), split, fine)
 
-    def _grids(self, nodes_arr, split, pole_substeps) -> MeshArrays:
-        M, n, eps = self.segments, self.steps, self.eps
-        assert len(nodes_arr) == M + 1
+    def _grids(self, nodes_arr, split, fine) -> MeshArrays:
+        M, n, eps = self.total(fine, split), self.steps, self.eps
+        c = self.pole_chunks(fine, split)
+        if len(nodes_arr) != M + 1:
+            raise ValueError(f"nodes: {M + 1} positions expected, got {len(nodes_arr)}")
+        T = 2.0 if split else 1.0
         grids = np.empty((M, n + 1))
+        geo = np.arange(n + 1) / n
         for k in range(M):
             a, b = nodes_arr[k], nodes_arr[k + 1]
-            if k == 0:
+            if k == 0 and not fine:
                 g = a + _fit_pole_grid(eps, b - a, n)
-            elif k == M - 1:
+            elif k == M - 1 and not fine:
                 g = b - _fit_pole_grid(eps, b - a, n)  # backward from the north pole
+            elif k < c:  # south chunk: geometric in the distance from t = 0
+                g = a * (b / a) ** geo
+            elif k == M - 1:  # innermost north chunk, backward from the north pole
+                g = T - (T - b) * ((T - a) / (T - b)) ** geo
+            elif k >= M - c:  # north chunk, forward: geometric in the distance to t = T
+                g = T - (T - a) * ((T - b) / (T - a)) ** geo
             else:
                 g = np.linspace(a, b, n + 1)
             grids[k] = g
         T = 2.0 if split else 1.0
         half = (0.5 * (nodes_arr[:-1] + nodes_arr[1:]) > 1.0).astype(np.int32) if split \
             else np.zeros(M, np.int32)
-        pole = np.stack([_subdivide(grids[0], pole_substeps, nodes_arr[0] - eps),
-                         _subdivide(grids[-1], pole_substeps, nodes_arr[-1] + eps)])
-        return MeshArrays(nodes=nodes_arr, grids=grids, pole_grids=pole, half=half, T=T,
-                          split=split, split_node=M // 2 if split else -1)
+        return MeshArrays(nodes=nodes_arr, grids=grids, half=half, T=T,
+                          split=split, split_node=M // 2 if split else -1, chunks=c)
+
+
+@functools.lru_cache(maxsize=1024)
+def _chunks(segments: int, eps: float, split: bool) -> int:
+    """Pole chunks c for fine poles: the geometric grading (ratio 4^(1/n), n -> infinity)
+    ends where its step, ln 4 eps 4^c / n, is the interior step d / n."""
+    m_half = segments // (2 if split else 1)
+    n_pole = 1 if split else 2
+    c = 1
+    for _ in range(20):
+        d = (1.0 - n_pole * eps * 4.0**c) / (m_half - n_pole)
+        c_new = max(1, int(round(math.log(d / (math.log(4.0) * eps), 4.0))))
+        if c_new == c:
+            break
+        c = c_new
+    while c > 1 and n_pole * eps * 4.0**c >= 0.5:  # a very coarse eps: keep an interior
+        c -= 1
+    return c
 
 
 @functools.lru_cache(maxsize=256)
-def _built(mcfg: MultipleShooting, split: bool, density, pole_substeps: int) -> MeshArrays:
-    mesh = mcfg._build(split, density, pole_substeps)
-    for a in (mesh.nodes, mesh.grids, mesh.pole_grids, mesh.half):
+def _built(mcfg: MultipleShooting, split: bool, density, fine: bool) -> MeshArrays:
+    mesh = mcfg._build(split, density, fine)
+    for a in (mesh.nodes, mesh.grids, mesh.half):
         a.setflags(write=False)
     return mesh
-
-
-def _subdivide(g: np.ndarray, k: int, pole: float) -> np.ndarray:
-    """Insert k - 1 points in every step of g, geometrically in the distance to the pole."""
-    if k == 1:
-        return g.copy()
-    d = np.abs(g - pole)
-    frac = np.arange(k) / k
-    sub = d[:-1, None] * (d[1:, None] / d[:-1, None]) ** frac[None]
-    dd = np.concatenate([sub.reshape(-1), d[-1:]])
-    return pole + dd if g[-1] > pole else pole - dd
 
 
 @dataclass(frozen=True)
 class MeshArrays:
     nodes: np.ndarray  # (M + 1,) in t; nodes[0] = eps, nodes[-1] = T - eps
     grids: np.ndarray  # (M, n + 1) integration points of each segment, in its direction
-    pole_grids: np.ndarray  # (2, k n + 1) the pole segments' grids with k substeps a step
     half: np.ndarray  # (M,) 0 on [0, L1] (or the whole interval), 1 on [L1, L]
     T: float
     split: bool
     split_node: int
+    chunks: int = 1  # shooting segments in each pole region (fine poles: > 1)

@@ -5,7 +5,8 @@ ones elsewhere (DESIGN.md, point 4). With the same number of RK4 steps n in ever
 segment, the local error of segment k is err_k ~ C_k h_k^5 n^-4, so the density
 rho_k = (err_k)^(1/5) / h_k (per unit of the mesh coordinate t) is what an equal share of
 error per segment needs: new nodes equidistribute the integral of rho. The pole segments
-keep their lengths (their grids are geometric); the array sizes do not change.
+(the nematic kinds' pole chunks) keep their lengths (their grids are geometric); the
+array sizes do not change.
 """
 
 from __future__ import annotations
@@ -14,11 +15,13 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 
-def monitor_density(nodes: np.ndarray, seg_error: np.ndarray, floor: float = 0.05):
-    """A piecewise-constant density on [nodes[1], nodes[-2]] from per-segment errors
-    (pole segments excluded); neighbours differ by at most a factor 3 (smooth grading)."""
-    inner = slice(1, len(nodes) - 2)
-    edges = nodes[1:-1]
+def monitor_density(nodes: np.ndarray, seg_error: np.ndarray, floor: float = 0.05,
+                    pole: int = 1):
+    """A piecewise-constant density on [nodes[pole], nodes[-1 - pole]] from per-segment
+    errors (the `pole` segments of each pole region excluded); neighbours differ by at
+    most a factor 3 (smooth grading)."""
+    inner = slice(pole, len(nodes) - 1 - pole)
+    edges = nodes[pole: len(nodes) - pole]
     h = np.diff(edges)
     err = np.maximum(np.asarray(seg_error)[inner], 1e-300)
     rho = err ** 0.2 / h
@@ -39,9 +42,10 @@ def density_function(edges: np.ndarray, rho: np.ndarray):
     return density
 
 
-def uneven(seg_error: np.ndarray, nodes: np.ndarray, ratio: float = 4.0) -> bool:
+def uneven(seg_error: np.ndarray, nodes: np.ndarray, ratio: float = 4.0,
+           pole: int = 1) -> bool:
     """Whether moving nodes would pay: the interior densities differ by more than ratio."""
-    _, rho = monitor_density(nodes, seg_error, floor=0.0)
+    _, rho = monitor_density(nodes, seg_error, floor=0.0, pole=pole)
     return bool(rho.max() > ratio * rho.min())
 
 

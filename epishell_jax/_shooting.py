@@ -143,22 +143,13 @@ class ShootingProblem:
         out = jnp.stack([grids[:, :-1], mid], axis=-1).reshape(grids.shape[0], -1)
         return jnp.concatenate([out, grids[:, -1:]], axis=1)
 
-    def map_segments(self, fn, starts, mesh, refined: int = 0, stride: bool = False):
-        """Apply fn(y0, grid, half) to every segment (vmapped; the two pole segments use
-        their substepped grids). `refined`: how many times every step is halved. With
-        `stride`, per-point outputs of the pole segments are subsampled back to the
-        segment grid."""
-        grids, pole = mesh["grids"], mesh["pole_grids"]
+    def map_segments(self, fn, starts, mesh, refined: int = 0):
+        """Apply fn(y0, grid, half) to every segment (one vmap: every segment has n steps,
+        the pole chunks included). `refined`: how many times every step is halved."""
+        grids = mesh["grids"]
         for _ in range(int(refined)):
-            grids, pole = self._refine(grids), self._refine(pole)
-        half = mesh["half"]
-        inner = jax.vmap(fn)(starts[1:-1], grids[1:-1], half[1:-1])
-        ends_ = jax.vmap(fn)(starts[jnp.array([0, -1])], pole, half[jnp.array([0, -1])])
-        if stride:
-            k = (pole.shape[1] - 1) // (grids.shape[1] - 1)
-            ends_ = jax.tree.map(lambda a: a[:, ::k], ends_)
-        return jax.tree.map(
-            lambda e, i: jnp.concatenate([e[:1], i, e[1:]], axis=0), ends_, inner)
+            grids = self._refine(grids)
+        return jax.vmap(fn)(starts, grids, mesh["half"])
 
     def ends(self, starts, theta, sv, mesh, refined: int = 0):
         return self.map_segments(lambda y0, g, h: self.flow_end(y0, theta, g, h, sv),
@@ -367,7 +358,7 @@ class ShootingProblem:
 
             return rk4_path(rhs, jnp.concatenate([y0, jnp.zeros(2)]), grid)
 
-        P = self.map_segments(path, S, mesh, refined=refined, stride=True)
+        P = self.map_segments(path, S, mesh, refined=refined)
         P = P[:, :: 2 ** int(refined)]  # (M, n+1, dim + 2)
         E, inc = P[:, -1, :-2], P[:, -1, -2:]
         ys = P[..., :-2]

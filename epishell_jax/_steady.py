@@ -103,8 +103,8 @@ def _zero_factors(kind: Kind, M: int, n: int, n_sv: int):
     """Zeros in the structure of the factored Jacobian (the kernels' `op0` when there is
     no Jacobian to reuse)."""
     prob = ShootingProblem(Layout(kind), M, n)
-    mcfg = MultipleShooting(segments=M, steps=n)
-    mesh = mesh_arrays(mcfg.build(kind.split, None, pole_substeps=8 if kind.nematic else 1))
+    mesh = {"grids": jax.ShapeDtypeStruct((M, n + 1), jnp.float64),
+            "half": jax.ShapeDtypeStruct((M,), jnp.int32)}
     z = jax.ShapeDtypeStruct((prob.size,), jnp.float64)
     sv = jax.ShapeDtypeStruct((n_sv,), jnp.float64)
     st = jax.eval_shape(lambda z, sv, m: factor(prob.linearise_blocks(z, sv, m)[1]), z, sv,
@@ -465,7 +465,9 @@ def solve_steady(
       chord steps (a residual and a solve each, no linearisation) and linearises again
       only when they contract by less than 1/4.
     - `segments`, `steps`: the initial mesh (default: the guess's mesh, else 16 segments
-      of 16 RK4 steps, more steps for a nematic coherence length lc below ~0.03).
+      of 16 RK4 steps, more steps for a nematic coherence length lc below ~0.03). For
+      the nematic kinds each pole region (one of the `segments`) is graded finer and
+      cut into c more shooting segments of `steps` steps (c ~ 6; `MultipleShooting.total`).
     - `eps`: pole cut-off as a fraction of the interval length.
     - `extrapolate`: return the Richardson extrapolation of the unknowns (L, L1, P, fc,
       W0, WL, the node states, pole_distance): the step-halving error estimate delta z
@@ -527,8 +529,8 @@ def solve_steady(
             cur_guess = pre
             mcfg = pre.mesh
     while True:
-        prob = ShootingProblem(Layout(kind), mcfg.segments, mcfg.steps)
-        mesh = mcfg.build(kind.split, density, pole_substeps=8 if kind.nematic else 1)
+        prob = ShootingProblem(Layout(kind), mcfg.total(kind.nematic, kind.split), mcfg.steps)
+        mesh = mcfg.build(kind.split, density, fine_poles=kind.nematic)
         if traced and cur_guess is None:
             raise ValueError("solve_steady under tracing needs guess= (a concrete solution)")
         z0 = _guess_vector(prob, mesh, mcfg, sv_np if sv_np is not None else
@@ -568,7 +570,7 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
     Newton's first factors are the guess's own last Jacobian when it is a single
     solution on the same mesh (its chord steps then need no linearisation), else zeros
     (unused)."""
-    M, n = mcfg.segments, mcfg.steps
+    M, n = mcfg.total(kind.nematic, kind.split), mcfg.steps
     full = isinstance(extrapolate, str) and extrapolate == "full"
     kern = _kernel(kind, M, n, newton_tol, max_steps, batch is not None, estimate, full)
     traced = any(isinstance(a, jax.core.Tracer) for a in (z0, sv))
@@ -655,7 +657,7 @@ def solve_from_unknowns(scene: Scene, z: np.ndarray, mcfg: MultipleShooting,
     newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
     sv = scene.values()
     mesh = mcfg.build(kind.split, _default_density(kind, np.asarray(sv)),
-                      pole_substeps=8 if kind.nematic else 1, nodes=nodes)
+                      fine_poles=kind.nematic, nodes=nodes)
     out = _run_kernel(kind, mcfg, newton_tol, 60, None, True, jnp.asarray(z), sv,
                       mesh_arrays(mesh), None, extrapolate)
     state = _assemble(out, scene, kind, mcfg, mesh, None)
@@ -679,8 +681,7 @@ def mesh_arrays(mesh) -> dict:
     """The traced part of a built mesh, as the kernels take it (on the device once per
     cached mesh)."""
     return _per_mesh(mesh, "_device", lambda: {
-        "grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half),
-        "pole_grids": jnp.asarray(mesh.pole_grids)})
+        "grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half)})
 
 
 def _t_grid(mesh):

@@ -24,8 +24,9 @@ def _problem(scene, M, steps=16):
     sv = scene.values()
     mcfg = MultipleShooting(segments=M, steps=steps)
     mesh = mcfg.build(kind.split, _default_density(kind, np.asarray(sv)),
-                      pole_substeps=8 if kind.nematic else 1)
-    prob = ShootingProblem(Layout(kind), M, steps)
+                      fine_poles=kind.nematic)
+    # the nematic kinds' pole regions are several shooting segments (`fine_poles`)
+    prob = ShootingProblem(Layout(kind), mcfg.total(kind.nematic, kind.split), steps)
     z = sphere_guess(prob, np.asarray(sv), mesh)
     z = z + 1e-6 * np.random.default_rng(0).standard_normal(z.shape)
     return prob, jnp.asarray(z), sv, mesh_arrays(mesh)
@@ -50,6 +51,7 @@ SLOW = pytest.mark.slow
     pytest.param("nematic-fixed-split", 6, marks=SLOW), ("nematic-fixed-split", 12)])
 def test_blocks_are_the_jacobian_and_solve_like_dense(name, M):
     prob, z, sv, mesh = _problem(SCENES[name], M)
+    M = prob.segments
     F, J, _ = prob.linearise(z, sv, mesh)
     F2, bs, _ = prob.linearise_blocks(z, sv, mesh)
     assert np.all(np.isfinite(F)) and np.all(np.isfinite(J))
