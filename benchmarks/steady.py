@@ -66,8 +66,6 @@ def work_precision(quick: bool):
         base_s = solve_scipy(**_near(case), tol=1e-6)
         sc = es.Scene(**case)
         for steps in (8, 16) if quick else (8, 16, 32, 64):
-            if steps < 16 and ("zeta_n" in case or "zeta_cn" in case):
-                continue  # nematic at 8 steps: slower than at 16 (Newton took 10 steps)
             # the warm start is the nearby solution on the same mesh (as along a branch):
             # its own last Jacobian starts Newton's chord steps
             base_j = es.solve_steady(es.Scene(**_near(case)), steps=steps, rtol=1.0)
@@ -149,7 +147,7 @@ import time, sys
 t0 = time.perf_counter()
 import epishell_jax as es
 t1 = time.perf_counter()
-s = es.solve_steady(es.Scene(**{case!r}))
+s = es.solve_steady(es.Scene(**{case!r}), **{opts!r})
 t2 = time.perf_counter()
 print(f"{{t1 - t0:.3f}} {{t2 - t1:.3f}} {{float(s.L)!r}}")
 """
@@ -163,10 +161,13 @@ def cold():
     import tempfile
 
     print("\n## First solve in a fresh process (import apart) [s]")
-    print(f"{'scene':<16} {'empty cache':>12} {'cache+export':>13} {'cache only':>11} "
-          f"{'import':>7}")
+    print("(`one kernel`: a solve on a fixed mesh, steps=16 and rtol=1, from an empty "
+          "cache: the compile time of one solve kernel; the default solve's mesh refinement "
+          "compiles a kernel for each mesh it tries)")
+    print(f"{'scene':<16} {'empty cache':>12} {'one kernel':>11} {'cache+export':>13} "
+          f"{'cache only':>11} {'import':>7}")
     for name, case in SCENES.items():
-        code = _COLD.format(case=case)
+        code = _COLD.format(case=case, opts={})
         times = {}
         with tempfile.TemporaryDirectory() as d:
             for label, export in (("empty", "1"), ("export", "1"), ("empty0", "0"),
@@ -177,7 +178,13 @@ def cold():
                 imp, first, L = r.stdout.split()
                 times[label] = (float(imp), float(first), L)
         assert len({v[2] for v in times.values()}) == 1, times  # same L every way
-        print(f"{name:<16} {times['empty'][1]:12.2f} {times['export'][1]:13.2f} "
+        with tempfile.TemporaryDirectory() as d:
+            env = dict(os.environ, EPISHELL_JAX_CACHE=d)
+            r = subprocess.run([sys.executable, "-c", _COLD.format(
+                case=case, opts=dict(steps=16, rtol=1.0))], env=env, check=True,
+                capture_output=True, text=True)
+            one = float(r.stdout.split()[1])
+        print(f"{name:<16} {times['empty'][1]:12.2f} {one:11.2f} {times['export'][1]:13.2f} "
               f"{times['jit'][1]:11.2f} {times['export'][0]:7.2f}")
 
 

@@ -75,9 +75,17 @@ def _folder() -> str | None:
 
 def _key(tag: str, args) -> str:
     leaves, tree = jax.tree.flatten(args)
-    spec = [(tuple(getattr(a, "shape", ())), str(getattr(a, "dtype", type(a).__name__)))
-            for a in leaves]
-    h = hashlib.sha256(f"{_fingerprint()}|{tag}|{tree}|{spec}".encode())
+    spec = tuple((tuple(getattr(a, "shape", ())), getattr(a, "dtype", type(a)))
+                 for a in leaves)
+    return _key_of(_fingerprint(), tag, tree, spec)
+
+
+@functools.lru_cache(maxsize=1024)
+def _key_of(fingerprint: str, tag: str, tree, spec) -> str:
+    # cached: hashing the fingerprint and the spec's strings was ~0.1 ms of a warm solve
+    spec = [(shape, str(dtype) if not isinstance(dtype, type) else dtype.__name__)
+            for shape, dtype in spec]
+    h = hashlib.sha256(f"{fingerprint}|{tag}|{tree}|{spec}".encode())
     return h.hexdigest()[:32]
 
 

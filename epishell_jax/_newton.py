@@ -43,6 +43,7 @@ class _DampedNewtonState(eqx.Module):
     reuse: Array  # whether the next step is a chord step with `op`
     F: Array  # the residual at the current iterate, when `F_valid` (the last trial's)
     F_valid: Array
+    dnext: Array  # op.solve(F), when `F_valid`: the next chord step's correction
 
 
 class DampedNewton(optx.AbstractRootFinder):
@@ -87,7 +88,8 @@ class DampedNewton(optx.AbstractRootFinder):
         F = jnp.zeros(f_struct.shape, f_struct.dtype)
         return _DampedNewtonState(step=jnp.array(0), diffsize=inf, lam=jnp.array(1.0),
                                   fnorm=inf, result=optx.RESULTS.successful, op=op,
-                                  reuse=reuse, F=F, F_valid=jnp.array(False))
+                                  reuse=reuse, F=F, F_valid=jnp.array(False),
+                                  dnext=jnp.zeros_like(y))
 
     def step(self, fn, y, args, options, state, tags):
         del options, tags
@@ -103,13 +105,19 @@ class DampedNewton(optx.AbstractRootFinder):
                 # a full, damped Newton step.
                 branch = jax.lax.pmax(jnp.where(_finished(state), 0, branch), self.axis_name)
                 chord = chord & (branch != 2)
-            F, op = jax.lax.switch(branch, [lambda: (state.F, state.op),
-                                            lambda: (fn(y, args)[0], state.op),
-                                            lambda: self.linearise(y, args)])
+            # a chord step at the last trial point has its correction already: the
+            # monotonicity test solved op dy = F there (one block solve fewer a step)
+            def fresh(F, op):
+                return F, op, op.solve(F)
+
+            F, op, dy = jax.lax.switch(branch, [
+                lambda: (state.F, state.op, state.dnext),
+                lambda: fresh(fn(y, args)[0], state.op),
+                lambda: fresh(*self.linearise(y, args))])
         else:
             chord = jnp.array(False)
             F, op = self.linearise(y, args)
-        dy = op.solve(F)
+            dy = op.solve(F)
         w = 1.0 + jnp.abs(y)
         n0 = jnp.sqrt(jnp.mean((dy / w) ** 2))
         # a full step already at the termination level is taken without a test
@@ -174,7 +182,7 @@ class DampedNewton(optx.AbstractRootFinder):
         new_state = _DampedNewtonState(step=state.step + 1, diffsize=diffsize,
                                        lam=jnp.where(refresh, 1.0, lam), fnorm=self.norm(F),
                                        result=result, op=op, reuse=reuse, F=Ft,
-                                       F_valid=F_valid)
+                                       F_valid=F_valid, dnext=dbar)
         return new_y, new_state, None
 
     def terminate(self, fn, y, args, options, state, tags):

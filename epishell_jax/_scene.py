@@ -8,6 +8,7 @@ that bad input never reaches a compiled function.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -85,6 +86,33 @@ def _as_coefficients(c):
     if c is None or isinstance(c, jax.Array | np.ndarray):
         return c
     return np.asarray(c, dtype=float)
+
+
+class _plain_method:
+    """A method whose bound form is a plain `functools.partial`, not equinox's
+    `BoundMethod` (an `equinox.Module` built on every attribute access: ~0.1 ms, which a
+    warm solve paid several times). For methods nobody passes to `jax.jit` as PyTrees."""
+
+    def __init__(self, f):
+        self.f = f
+        functools.update_wrapper(self, f)
+
+    def __get__(self, obj, cls=None):
+        return self.f if obj is None else functools.partial(self.f, obj)
+
+
+def _memo(scene, name: str, make):
+    """`make(scene)`, kept on a concrete scene (a Scene is immutable; a warm solve asks
+    for its kind and values every call, ~0.3 ms of Python each time). Never kept for
+    traced fields, nor when made inside a trace (under jit even a constant's jnp.asarray
+    is a tracer): a tracer must not outlive its trace."""
+    d = object.__getattribute__(scene, "__dict__")
+    got = d.get(name)
+    if got is None:
+        got = make(scene)
+        if not scene.is_traced() and not isinstance(got, jax.core.Tracer):
+            object.__setattr__(scene, name, got)
+    return got
 
 
 class Scene(eqx.Module):
@@ -191,8 +219,17 @@ class Scene(eqx.Module):
                 return True
         return False
 
+    @_plain_method
+    def is_traced(self) -> bool:
+        """Whether a numeric field is a tracer (under jit, grad, vmap)."""
+        d = object.__getattribute__(self, "__dict__")
+        return any(isinstance(d[f], jax.core.Tracer) for f in (*NUMERIC_FIELDS, "coefficients"))
+
     @property
     def kind(self) -> Kind:
+        return _memo(self, "_kind", Scene._make_kind)
+
+    def _make_kind(self) -> Kind:
         nematic = self.nematic if self.nematic is not None else self._has_nematic_activity()
         la = self.la
         if _is_concrete(la):
@@ -206,9 +243,13 @@ class Scene(eqx.Module):
         return Kind(profile=self.profile, volume=self.volume, nematic=bool(nematic), split=split,
                     n_coefficients=n_coef)
 
+    @_plain_method
     def values(self) -> jax.Array:
         """The numeric fields as one float64 array (..., len(NUMERIC_FIELDS) + N), the N
         coefficients of a "sigmoids" profile last."""
+        return _memo(self, "_values", Scene._make_values)
+
+    def _make_values(self) -> jax.Array:
         vals = [getattr(self, f) for f in NUMERIC_FIELDS]
         coef = self.coefficients
         # concrete fields: one host array and one transfer (not ~20 dispatched ops,

@@ -352,8 +352,7 @@ class SteadyState(eqx.Module):
 
 
 def _is_traced(scene: Scene) -> bool:
-    leaves = jax.tree.leaves(eqx.filter(scene, eqx.is_array_like))
-    return any(isinstance(v, jax.core.Tracer) for v in leaves)
+    return scene.is_traced()
 
 
 def _default_steps(kind: Kind, sv: np.ndarray, segments: int) -> int:
@@ -537,7 +536,8 @@ def solve_steady(
                            np.asarray(jax.lax.stop_gradient(cur_guess.scene.values())),
                            cur_guess, batch)
         out = _run_kernel(kind, mcfg, newton_tol, max_newton_steps, batch, not traced,
-                          jnp.asarray(z0), sv, mesh_arrays(mesh), cur_guess, extrapolate)
+                          jnp.asarray(z0) if traced else np.asarray(z0), sv,
+                          mesh_arrays(mesh), cur_guess, extrapolate)
         if traced:
             break
         err = np.asarray(out["error_estimate"])
@@ -630,7 +630,7 @@ def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
     t_grid = _t_grid(mesh)
     if batch is not None:
         t_grid = jnp.broadcast_to(t_grid, (batch, *t_grid.shape))
-    return SteadyState(
+    return _new_state(
         result=_result_item(out["result"]), scene=scene, z=out["z"], L=out["L"],
         L1=out["L1"] if kind.split else None, P=out["P"], fc=out["fc"],
         W0=out["W0"] if kind.nematic else None, WL=out["WL"] if kind.nematic else None,
@@ -640,6 +640,25 @@ def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
         t_grid=t_grid, s_grid=out["s"], y_grid=out["y"], y_south=out["y0"],
         y_north=out["yL"], kind=kind, mesh=mcfg, batched=batch is not None,
     )
+
+
+@functools.cache
+def _state_fields() -> frozenset:
+    import dataclasses
+
+    return frozenset(f.name for f in dataclasses.fields(SteadyState))
+
+
+def _new_state(**fields) -> SteadyState:
+    """A `SteadyState` built as its PyTree unflattening builds one (object.__new__ and
+    the fields set directly): its constructor's field processing was ~0.4 ms of a warm
+    solve. It has no __post_init__ or checks to skip; every field must be given."""
+    if set(fields) != _state_fields():
+        raise TypeError(f"SteadyState fields: {sorted(set(fields) ^ _state_fields())}")
+    state = object.__new__(SteadyState)
+    for k, v in fields.items():
+        object.__setattr__(state, k, v)
+    return state
 
 
 def _has_activity(scene: Scene) -> bool:

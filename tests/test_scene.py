@@ -1,5 +1,7 @@
 import math
 
+import jax
+import numpy as np
 import pytest
 
 import epishell_jax as es
@@ -79,3 +81,25 @@ def test_unknown_vector_holds_only_the_needed_terms(kwargs, n_state, params):
     assert prob.size == len(params) + 6 + (M - 2) * n_state
     assert ("q" in lay.state) == scene.kind.nematic
     assert ("v" in lay.state) == (scene.volume == "fixed")
+
+
+def test_kind_and_values_are_kept_on_a_concrete_scene_and_never_as_tracers():
+    scene = es.Scene(la=0.3, zeta_c=2.0, volume="fixed")
+    # first asked for inside a trace: a tracer, which must not be kept
+    out = jax.jit(lambda x: scene.values() * x)(2.0)
+    assert "_values" not in scene.__dict__
+    np.testing.assert_array_equal(np.asarray(out), 2.0 * np.asarray(es.Scene(
+        la=0.3, zeta_c=2.0, volume="fixed").values()))
+    v = scene.values()
+    assert not isinstance(v, jax.core.Tracer) and scene.values() is v
+    assert scene.kind is scene.kind
+    # traced fields: computed every time, never kept
+    def f(la):
+        s = es.Scene(la=la, zeta_c=2.0, volume="fixed", nematic=False)
+        assert s.is_traced()
+        s.values()
+        assert "_values" not in s.__dict__
+        return s.values()[0]
+    assert float(jax.jit(f)(0.4)) == 0.4
+    # a changed copy is a new scene with its own values
+    assert float(scene.replace(la=0.5).values()[0]) == 0.5 and float(scene.values()[0]) == 0.3
