@@ -65,18 +65,24 @@ def work_precision(quick: bool):
         print(f"{name}: reference error estimate {float(tight.error_estimate):.1e}", flush=True)
         base_s = solve_scipy(**_near(case), tol=1e-6)
         sc = es.Scene(**case)
-        for steps in (8, 16) if quick else (8, 16, 32, 64):
+        # (segments, steps): 16 segments at 8 ... 64 steps, and a coarser 10 x 8 (the
+        # loose-tolerance end; below 16 steps the isotropic kinds' pole grids stop short
+        # of the interior step, and 10 x 8 is then inaccurate for bending: it shows)
+        meshes = [(16, n) for n in ((8, 16) if quick else (8, 16, 32, 64))] + [(10, 8)]
+        for seg, steps in meshes:
             # the warm start is the nearby solution on the same mesh (as along a branch):
             # its own last Jacobian starts Newton's chord steps
-            base_j = es.solve_steady(es.Scene(**_near(case)), steps=steps, rtol=1.0)
+            base_j = es.solve_steady(es.Scene(**_near(case)), segments=seg, steps=steps,
+                                     rtol=1.0)
             for extrap in (True, False):
+                run = lambda sc=sc, se=seg, st=steps, g=base_j, e=extrap: es.solve_steady(
+                    sc, guess=g, segments=se, steps=st, rtol=1.0, extrapolate=e)
                 t0 = time.perf_counter()
-                es.solve_steady(sc, guess=base_j, steps=steps, rtol=1.0,
-                                extrapolate=extrap)  # compile (or cache)
+                run()  # compile (or cache)
                 t_first = time.perf_counter() - t0
-                t, sol = _best(lambda sc=sc, st=steps, g=base_j, e=extrap: es.solve_steady(
-                    sc, guess=g, steps=st, rtol=1.0, extrapolate=e))
-                label = f"jax steps={steps}" + ("" if extrap else " RK4")
+                t, sol = _best(run)
+                label = (f"jax steps={steps}" if seg == 16 else f"jax {seg}x{steps}") + \
+                    ("" if extrap else " RK4")
                 rows.append((name, label, _err(float(sol.L), float(sol.P), ref), t,
                              t_first - t, float(sol.error_estimate)))
         for tol in (1e-4, 1e-6) if quick else (1e-4, 1e-6, 1e-8):
@@ -118,14 +124,20 @@ def batch(quick: bool):
     t_s = time.perf_counter() - t0
     err_s = max(_err(refs[i]["L"], refs[i]["P"], tight[i]) for i in range(B))
     print(f"sequential scipy tol=1e-6: {t_s:.3f} s, max error {err_s:.1e}")
-    for steps in (8, 16, 32):
+    # (segments, steps): 8 segments of 16 steps are as accurate as 16 of 8 with fewer RK4
+    # steps in all (below 16 steps a segment, the isotropic kinds' pole grids stop short
+    # of the interior step: 8 x 8 misses rtol = 1 and is refined to 32 steps)
+    for seg, steps in ((16, 8), (16, 16), (16, 32), (8, 16)):
+        run = lambda seg=seg, st=steps: es.solve_steady(stacked, segments=seg, steps=st,
+                                                        rtol=1.0)
         t0 = time.perf_counter()
-        es.solve_steady(stacked, steps=steps, rtol=1.0)
+        run()
         t_compile = time.perf_counter() - t0
-        t_j, sols = _best(lambda st=steps: es.solve_steady(stacked, steps=st, rtol=1.0), 3)
+        t_j, sols = _best(run, 3)
         err = max(_err(float(sols[i].L), float(sols[i].P), tight[i]) for i in range(B))
-        print(f"vmapped jax ({steps} steps): {t_j:.3f} s  (first call incl. compile "
-              f"{t_compile:.1f} s), all ok: {bool(np.all(np.asarray(sols.success)))}, "
+        assert sols.mesh.steps == steps  # not refined
+        print(f"vmapped jax ({seg} segments x {steps} steps): {t_j:.3f} s  (first call incl. "
+              f"compile {t_compile:.1f} s), all ok: {bool(np.all(np.asarray(sols.success)))}, "
               f"max error {err:.1e}; throughput ratio {t_s / t_j:.1f}x")
 
 

@@ -125,8 +125,12 @@ class DampedNewton(optx.AbstractRootFinder):
         finite0 = jnp.all(jnp.isfinite(dy))
 
         # a chord step must contract by reuse_theta and is never damped: otherwise the
-        # Jacobian is refreshed (the step is not taken)
-        max_h = jnp.where(chord, 0, self.max_halvings)
+        # Jacobian is refreshed (the step is not taken). A full correction at the
+        # rounding floor (below STALL, see `stalled`) is not damped either: whatever the
+        # test says, the iteration ends there, so halving it only cost residuals (up to
+        # max_halvings + 1 of them, for a whole batch when one lane stalls)
+        floor = self.norm(dy / (STALL * (1.0 + jnp.abs(y)))) <= 1.0
+        max_h = jnp.where(chord | floor, 0, self.max_halvings)
 
         def trial(lam):
             yt = y - lam * dy
@@ -158,8 +162,7 @@ class DampedNewton(optx.AbstractRootFinder):
         # as accurate as the arithmetic allows and the iteration ends as converged (a
         # tolerance below the floor, e.g. 1e-12 on a 16 x 64 mesh, would otherwise end
         # in `line_search_failed` or run to max_steps)
-        stalled = (~chord & finite0 & ((~ok) | (lam < 1.0))
-                   & (self.norm(dy / (STALL * (1.0 + jnp.abs(y)))) <= 1.0))
+        stalled = ~chord & finite0 & ((~ok) | (lam < 1.0)) & floor
         lam = jnp.where(ok, lam, 0.0)
         new_y = y - lam * dy
         scale = self.atol + self.rtol * jnp.abs(new_y)

@@ -355,6 +355,19 @@ def _is_traced(scene: Scene) -> bool:
     return scene.is_traced()
 
 
+def _default_segments(kind: Kind, sv: np.ndarray) -> int:
+    """Initial shooting segments: 16, or more where the nematic coherence length is short:
+    the q equation's modes grow like exp(l / lc) along a segment of length l, and with
+    16 segments at lc = 0.02 (l ~ 11 lc) Newton from the sphere guess failed (graded
+    pole chunks, session 11) or needed 29 damped steps (before); 24 or 32 segments
+    converged in 11 and 7 (measured). Keeps l <= ~5 lc."""
+    if not kind.nematic:
+        return 16
+    lc = float(np.min(np.asarray(sv[..., eq.IDX["lc"]])))
+    need = math.ceil(math.pi / (5.0 * lc)) + 2
+    return max(16, need + need % 2)
+
+
 def _default_steps(kind: Kind, sv: np.ndarray, segments: int) -> int:
     """Initial RK4 steps per segment: 16, or more where the nematic coherence length is
     short. The q equation relaxes over lc, so a step of the undeformed sphere's arclength
@@ -387,7 +400,15 @@ def _guess_vector(prob, mesh, mcfg, sv, guess, batch):
     if guess is None:
         if batch is None:
             return sphere_guess(prob, np.asarray(sv), mesh)
-        return np.stack([sphere_guess(prob, np.asarray(sv[b]), mesh) for b in range(batch)])
+        # the sphere depends on la and lc only: lanes that share them share it (a batch
+        # over an activity: 64 Python sphere guesses were ~2.5 % of a 64-lane solve)
+        sv = np.asarray(sv)
+        key = lambda b: (float(sv[b, eq.IDX["la"]]), float(sv[b, eq.IDX["lc"]]))
+        made = {}
+        for b in range(batch):
+            if key(b) not in made:
+                made[key(b)] = sphere_guess(prob, sv[b], mesh)
+        return np.stack([made[key(b)] for b in range(batch)])
     if not isinstance(guess, SteadyState):
         raise ValueError("guess must be a SteadyState (a previous solution) or None")
     if guess.kind != prob.layout.kind:
@@ -464,7 +485,7 @@ def solve_steady(
       chord steps (a residual and a solve each, no linearisation) and linearises again
       only when they contract by less than 1/4.
     - `segments`, `steps`: the initial mesh (default: the guess's mesh, else 16 segments
-      of 16 RK4 steps, more steps for a nematic coherence length lc below ~0.03). For
+      of 16 RK4 steps, more of both for a nematic coherence length lc below ~0.05). For
       the nematic kinds each pole region (one of the `segments`) is graded finer and
       cut into c more shooting segments of `steps` steps (c ~ 6; `MultipleShooting.total`).
     - `eps`: pole cut-off as a fraction of the interval length.
@@ -503,7 +524,8 @@ def solve_steady(
     sv = scene.values()
     sv_np = None if traced else np.asarray(sv)
     if segments is None:
-        segments = guess.mesh.segments if guess is not None else 16
+        segments = guess.mesh.segments if guess is not None else \
+            _default_segments(kind, sv_np) if sv_np is not None else 16
     if steps is None:
         steps = guess.mesh.steps if guess is not None else \
             _default_steps(kind, sv_np, segments) if sv_np is not None else 16

@@ -61,9 +61,11 @@ def test_isotropic_threshold_lc_half():
 @pytest.mark.slow
 def test_short_coherence_length_converges_from_the_sphere():
     """lc = 0.02 (issue 2's stiff list): from the sphere guess with the default mesh.
-    Before the initial steps scaled with 1/lc, Newton's damping failed at 16 steps."""
+    Before the initial steps scaled with 1/lc, Newton's damping failed at 16 steps; with
+    the graded pole chunks (session 11) it failed with 16 segments, hence the segments
+    scale with 1/lc too."""
     s = es.solve_steady(es.Scene(la=1.0, zeta_cn=-1.0, lc=0.02))
-    assert s.mesh.steps >= 32
+    assert s.mesh.segments > 16 and s.mesh.steps >= 32
     assert float(s.error_estimate) <= 1e-6
     assert abs(float(s.fc)) <= float(s.error_estimate)
     p = s.sample(4001)
