@@ -150,7 +150,7 @@ def extremes():
               f"est={float(s.error_estimate):.1e}")
     for lc in (0.02, 0.1, 0.6):
         s = es.solve_steady(es.Scene(la=1.0, zeta_cn=-1.0, lc=lc), throw=False)
-        print(f"lc={lc:g}: {s.message[:40]:<40} steps={s.mesh.steps} "
+        print(f"lc={lc:g}: {s.message[:40]:<40} segments={s.mesh.segments} steps={s.mesh.steps} "
               f"est={float(s.error_estimate):.1e}")
 
 
