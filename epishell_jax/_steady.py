@@ -368,16 +368,24 @@ def _default_segments(kind: Kind, sv: np.ndarray) -> int:
     return max(16, need + need % 2)
 
 
-def _default_steps(kind: Kind, sv: np.ndarray, segments: int) -> int:
+def _default_steps(kind: Kind, sv: np.ndarray, segments: int, rtol: float | None = None) -> int:
     """Initial RK4 steps per segment: 16, or more where the nematic coherence length is
     short. The q equation relaxes over lc, so a step of the undeformed sphere's arclength
     (pi / (segments steps)) above ~0.4 lc makes Newton's first iterations from the sphere
-    guess diverge (lc = 0.02: 16 steps fail, 32 converge; measured)."""
+    guess diverge (lc = 0.02: 16 steps fail, 32 converge; measured).
+
+    With `rtol` (solve_steady's first mesh) the nematic kinds also start where their RK4
+    error estimate is expected to meet it: ~2e-5 at 16 steps on the benchmark scenes
+    (lc = 0.1), falling like steps^-4. At rtol = 1e-6 that is 64 steps (32 give ~1.2e-6):
+    starting there skips a 16-step solve and the compilation of its kernel (a default
+    nematic first solve compiled two kernels, 21.7-25 s from an empty cache)."""
     if not kind.nematic:
         return 16
     lc = float(np.min(np.asarray(sv[..., eq.IDX["lc"]])))
     need = math.pi / (segments * 0.4 * lc)
-    return max(16, 2 ** math.ceil(math.log2(need)))
+    if rtol is not None:
+        need = max(need, 16.0 * (2e-5 / rtol) ** 0.25)
+    return max(16, min(256, 2 ** math.ceil(math.log2(need))))
 
 
 def _default_density(kind: Kind, sv: np.ndarray):
@@ -485,7 +493,8 @@ def solve_steady(
       chord steps (a residual and a solve each, no linearisation) and linearises again
       only when they contract by less than 1/4.
     - `segments`, `steps`: the initial mesh (default: the guess's mesh, else 16 segments
-      of 16 RK4 steps, more of both for a nematic coherence length lc below ~0.05). For
+      of 16 RK4 steps; for the nematic kinds more steps where rtol asks for them, 64 at
+      rtol = 1e-6, and more of both for a coherence length lc below ~0.05). For
       the nematic kinds each pole region (one of the `segments`) is graded finer and
       cut into c more shooting segments of `steps` steps (c ~ 6; `MultipleShooting.total`).
     - `eps`: pole cut-off as a fraction of the interval length.
@@ -528,7 +537,8 @@ def solve_steady(
             _default_segments(kind, sv_np) if sv_np is not None else 16
     if steps is None:
         steps = guess.mesh.steps if guess is not None else \
-            _default_steps(kind, sv_np, segments) if sv_np is not None else 16
+            min(_default_steps(kind, sv_np, segments, rtol), max_steps_per_segment) \
+            if sv_np is not None else 16
     mcfg = MultipleShooting(segments=segments, steps=steps, eps=eps)
     newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
     if traced and guess is None:
