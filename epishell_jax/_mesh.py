@@ -139,14 +139,16 @@ class MultipleShooting:
             north = hi == len(halves) - 1
             n_pole = int(south) + int(north)
             # interior segment length d: (m_half - n_pole) d + sum(pole lengths) = b - a
+            # the pole region's length beyond eps (fine poles: the chunks, fixed)
+            pole_len = (lambda d: eps * (4.0**c - 1)) if fine else \
+                (lambda d: _pole_grid(eps, d / n, n)[-1] - eps)
             d = (b - a) / m_half
             for _ in range(50):
-                ell = _pole_grid(eps, d / n, n)[-1] - eps if not fine else eps * (4.0**c - 1)
-                d_new = ((b - a) - n_pole * (ell + eps)) / (m_half - n_pole)
+                d_new = ((b - a) - n_pole * (pole_len(d) + eps)) / (m_half - n_pole)
                 if abs(d_new - d) < 1e-15:
                     break
                 d = d_new
-            ell = _pole_grid(eps, d / n, n)[-1] - eps if not fine else eps * (4.0**c - 1)
+            ell = pole_len(d)
             lo = a + eps + ell if south else a
             hi_ = b - eps - ell if north else b
             inner = m_half - n_pole
@@ -188,7 +190,6 @@ class MultipleShooting:
             else:
                 g = np.linspace(a, b, n + 1)
             grids[k] = g
-        T = 2.0 if split else 1.0
         half = (0.5 * (nodes_arr[:-1] + nodes_arr[1:]) > 1.0).astype(np.int32) if split \
             else np.zeros(M, np.int32)
         return MeshArrays(nodes=nodes_arr, grids=grids, half=half, T=T,

@@ -351,10 +351,6 @@ class SteadyState(eqx.Module):
 # solve
 
 
-def _is_traced(scene: Scene) -> bool:
-    return scene.is_traced()
-
-
 def _default_segments(kind: Kind, sv: np.ndarray) -> int:
     """Initial shooting segments: 16, or more where the nematic coherence length is short:
     the q equation's modes grow like exp(l / lc) along a segment of length l, and with
@@ -411,12 +407,12 @@ def _guess_vector(prob, mesh, mcfg, sv, guess, batch):
         # the sphere depends on la and lc only: lanes that share them share it (a batch
         # over an activity: 64 Python sphere guesses were ~2.5 % of a 64-lane solve)
         sv = np.asarray(sv)
-        key = lambda b: (float(sv[b, eq.IDX["la"]]), float(sv[b, eq.IDX["lc"]]))
+        keys = [(float(sv[b, eq.IDX["la"]]), float(sv[b, eq.IDX["lc"]])) for b in range(batch)]
         made = {}
-        for b in range(batch):
-            if key(b) not in made:
-                made[key(b)] = sphere_guess(prob, sv[b], mesh)
-        return np.stack([made[key(b)] for b in range(batch)])
+        for b, k in enumerate(keys):
+            if k not in made:
+                made[k] = sphere_guess(prob, sv[b], mesh)
+        return np.stack([made[k] for k in keys])
     if not isinstance(guess, SteadyState):
         raise ValueError("guess must be a SteadyState (a previous solution) or None")
     if guess.kind != prob.layout.kind:
@@ -529,7 +525,7 @@ def solve_steady(
         raise ValueError(f'extrapolate must be True, False or "full", got {extrapolate!r}')
     kind = scene.kind
     batch = scene.batch_size
-    traced = _is_traced(scene)
+    traced = scene.is_traced()
     sv = scene.values()
     sv_np = None if traced else np.asarray(sv)
     if segments is None:
