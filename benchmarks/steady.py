@@ -60,7 +60,8 @@ def work_precision(quick: bool):
         # tight reference: our solver at 128 RK4 steps a segment, extrapolated (the RK4
         # solution's error estimate is printed; it bounds the extrapolated one's; scipy
         # at tol 1e-8 is in the table as the independent check)
-        tight = es.solve_steady(es.Scene(**case), steps=128, rtol=1.0)
+        tight = es.solve_steady(es.Scene(**case), steps=128, max_steps_per_segment=128,
+                                rtol=1e-10, throw=False)
         ref = {"L": float(tight.L), "P": float(tight.P)}
         print(f"{name}: reference error estimate {float(tight.error_estimate):.1e}", flush=True)
         base_s = solve_scipy(**_near(case), tol=1e-6)
@@ -69,6 +70,17 @@ def work_precision(quick: bool):
         # loose-tolerance end; below 16 steps the isotropic kinds' pole grids stop short
         # of the interior step, and 10 x 8 is then inaccurate for bending: it shows)
         meshes = [(16, n) for n in ((8, 16) if quick else (8, 16, 32, 64))] + [(10, 8)]
+        # the headline: defaults (rtol 1e-6 and the mesh it picks), warm-started from the
+        # nearby default solution
+        base_d = es.solve_steady(es.Scene(**_near(case)))
+        run = lambda sc=sc, g=base_d: es.solve_steady(sc, guess=g)
+        t0 = time.perf_counter()
+        run()
+        t_first = time.perf_counter() - t0
+        t, sol = _best(run)
+        rows.append((name, f"jax defaults {sol.mesh.segments}x{sol.mesh.steps}",
+                     _err(float(sol.L), float(sol.P), ref), t, t_first - t,
+                     float(sol.error_estimate)))
         for seg, steps in meshes:
             # the warm start is the nearby solution on the same mesh (as along a branch):
             # its own last Jacobian starts Newton's chord steps
@@ -81,7 +93,7 @@ def work_precision(quick: bool):
                 run()  # compile (or cache)
                 t_first = time.perf_counter() - t0
                 t, sol = _best(run)
-                label = (f"jax steps={steps}" if seg == 16 else f"jax {seg}x{steps}") + \
+                label = (f"hand steps={steps}" if seg == 16 else f"hand {seg}x{steps}") + \
                     ("" if extrap else " RK4")
                 rows.append((name, label, _err(float(sol.L), float(sol.P), ref), t,
                              t_first - t, float(sol.error_estimate)))
@@ -95,10 +107,15 @@ def work_precision(quick: bool):
           f"{'compile [s]':>11} {'estimate':>10}")
     for r in rows:
         print(f"{r[0]:<16} {r[1]:<18} {r[2]:10.2e} {1e3 * r[3]:10.2f} {r[4]:11.1f} {r[5]:10.2e}")
-    print("\n## Speed-up at equal or better error (scipy time / our time)")
+    print("\n## Speed-up (scipy time / our time): defaults, then the fastest row of any "
+          "mesh at equal or better error")
     for name in SCENES:
-        ours = [r for r in rows if r[0] == name and r[1].startswith("jax")]
+        ours = [r for r in rows if r[0] == name and r[1].startswith(("jax", "hand"))]
         theirs = [r for r in rows if r[0] == name and r[1].startswith("scipy")]
+        d = next(o for o in ours if o[1].startswith("jax defaults"))
+        for s in theirs:
+            print(f"{name:<16} vs {s[1]:<16} ({s[2]:.1e}): defaults ({d[2]:.1e}) ratio "
+                  f"{s[3] / d[3]:6.1f}x{'' if d[2] <= s[2] else '  (less accurate)'}")
         for s in theirs:
             cands = [o for o in ours if o[2] <= s[2]]
             if cands:
@@ -107,38 +124,51 @@ def work_precision(quick: bool):
                       f"({o[2]:.1e}) ratio {s[3] / o[3]:6.1f}x")
 
 
-def batch(quick: bool):
-    B = 16 if quick else 64
-    zs = np.linspace(0.5, 4.0, B)
-    scenes = [es.Scene(la=0.3, zeta_c=float(z), volume="fixed") for z in zs]
-    stacked = es.stack_scenes(scenes)
-    # tight reference: the same batch at 128 steps (extrapolated)
-    tight = es.solve_steady(stacked, steps=128, rtol=1.0)
-    tight = [{"L": float(tight[i].L), "P": float(tight[i].P)} for i in range(B)]
+def _batch_row(label, scenes, scipy_cases, repeat=3, hand=()):
+    """A stacked batch from the sphere at the default settings (the headline row), then
+    at hand-picked meshes (marked), against sequential scipy solves at tol 1e-6; errors
+    against the same batch at 128 RK4 steps (extrapolated)."""
     import jax
 
-    print(f"\n## Batch of {B} scenes from the sphere (bending, la=0.3, zeta_c 0.5..4, fixed V), "
-          f"{jax.device_count()} device(s)")
+    B = len(scenes)
+    stacked = es.stack_scenes(scenes)
+    tight = es.solve_steady(stacked, steps=128, max_steps_per_segment=128, rtol=1e-10,
+                            throw=False)
+    tight = [{"L": float(tight[i].L), "P": float(tight[i].P)} for i in range(B)]
+    print(f"\n## Batch of {B} scenes from the sphere ({label}), {jax.device_count()} device(s)")
     t0 = time.perf_counter()
-    refs = [solve_scipy(la=0.3, zeta_c=float(z), volume="fixed", tol=1e-6) for z in zs]
+    refs = [solve_scipy(**c, tol=1e-6) for c in scipy_cases]
     t_s = time.perf_counter() - t0
     err_s = max(_err(refs[i]["L"], refs[i]["P"], tight[i]) for i in range(B))
     print(f"sequential scipy tol=1e-6: {t_s:.3f} s, max error {err_s:.1e}")
-    # (segments, steps): 8 segments of 16 steps are as accurate as 16 of 8 with fewer RK4
-    # steps in all (below 16 steps a segment, the isotropic kinds' pole grids stop short
-    # of the interior step: 8 x 8 misses rtol = 1 and is refined to 32 steps)
-    for seg, steps in ((16, 8), (16, 16), (16, 32), (8, 16)):
-        run = lambda seg=seg, st=steps: es.solve_steady(stacked, segments=seg, steps=st,
-                                                        rtol=1.0)
+    for opts in ({}, *hand):
+        run = lambda o=opts: es.solve_steady(stacked, **o)
         t0 = time.perf_counter()
         run()
         t_compile = time.perf_counter() - t0
-        t_j, sols = _best(run, 3)
+        t_j, sols = _best(run, repeat)
         err = max(_err(float(sols[i].L), float(sols[i].P), tight[i]) for i in range(B))
-        assert sols.mesh.steps == steps  # not refined
-        print(f"vmapped jax ({seg} segments x {steps} steps): {t_j:.3f} s  (first call incl. "
-              f"compile {t_compile:.1f} s), all ok: {bool(np.all(np.asarray(sols.success)))}, "
-              f"max error {err:.1e}; throughput ratio {t_s / t_j:.1f}x")
+        est = float(np.max(np.asarray(sols.error_estimate)))
+        name = "defaults (rtol 1e-6)" if not opts else \
+            f"hand-picked {opts['segments']} x {opts['steps']}, rtol 1"
+        print(f"vmapped jax, {name}: {t_j:.3f} s (first call incl. compile {t_compile:.1f} s), "
+              f"mesh {sols.mesh.segments} x {sols.mesh.steps}, all ok: "
+              f"{bool(np.all(np.asarray(sols.success)))}, max error {err:.1e} "
+              f"(estimate {est:.1e}); throughput ratio {t_s / t_j:.1f}x")
+
+
+def batch(quick: bool):
+    # 16 scenes of different la at default rtol (the issue's newcomer batch)
+    las = np.linspace(0.2, 0.8, 16)
+    cases = [dict(la=float(la), zeta_c=1.0, volume="fixed") for la in las]
+    _batch_row("bending, zeta_c = 1, la 0.2..0.8, fixed V",
+               [es.Scene(**c) for c in cases], cases)
+    B = 16 if quick else 64
+    cases = [dict(la=0.3, zeta_c=float(z), volume="fixed") for z in np.linspace(0.5, 4.0, B)]
+    # (segments, steps) picked by hand: extra rows, not the headline
+    hand = ({"segments": 16, "steps": 8, "rtol": 1.0}, {"segments": 8, "steps": 16, "rtol": 1.0})
+    _batch_row(f"bending, la = 0.3, zeta_c 0.5..4, fixed V, {B} lanes",
+               [es.Scene(**c) for c in cases], cases, hand=hand)
 
 
 def extremes():

@@ -514,13 +514,12 @@ class Driver:
 
 
 def initial_steps(kind, opts: Options, sv: np.ndarray) -> int:
-    """RK4 steps per segment a branch starts with (refined where a point misses rtol).
-    With extrapolated rows (order ~5-6, error ~1e-8 at 8 steps on the bending scenes)
-    8 for non-nematic kinds and `solve_steady`'s default (16, more for a short lc) for
-    nematic ones; RK4 rows start at 32."""
+    """RK4 steps per segment a branch starts with (refined where a point misses rtol):
+    `solve_steady`'s first mesh for the rows' rtol (extrapolated rows: 8 for the
+    benchmark scenes at rtol 1e-6, 16 for nematic ones); RK4 rows start at 32."""
     if not opts.extrapolate:
         return 32
-    return 8 if not kind.nematic else _default_steps(kind, sv, opts.segments)
+    return _default_steps(kind, sv, opts.segments, opts.rtol)
 
 
 def tqdm_progress(total: int, desc: str):

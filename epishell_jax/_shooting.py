@@ -24,6 +24,7 @@ from ._blocksolve import BlockSystem, factor
 from ._equations import IDX, L0, Layout
 
 UNROLL = 1
+ESTIMATE_SAFETY = 2.0  # factor on the three-level error estimate (see `richardson`)
 
 
 def rk4_path(rhs, y0, grid):
@@ -327,8 +328,11 @@ class ShootingProblem:
         local = jnp.where(asym, local,
                           jnp.where(local < 0, -1.0, 1.0) *
                           jnp.maximum(jnp.abs(local), d2 * (16.0 / 15.0)))
+        # x2: the leading-order estimate alone was measured at 0.8-1.0 of the true error
+        # of the extrapolated unknowns (tests/test_error_control.py): higher-order terms
+        # of either sign remain. Doubled, it bounds the error and stays within ~2x of it.
         return dict(s=s, y=rich(y1, y2), area=rich(a1, a2), volume=rich(v1, v2), y_h=y1,
-                    area_h=a1, volume_h=v1, E=E1, local=local)
+                    area_h=a1, volume_h=v1, E=E1, local=ESTIMATE_SAFETY * local)
 
     # ---- dense output -------------------------------------------------------------------
     def dense_pass(self, z, sv, mesh, refined: int = 0):

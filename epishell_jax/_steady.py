@@ -20,20 +20,20 @@ from ._newton import last_factor, newton_solve
 from ._observables import neck_radius_of, self_intersects_of
 from ._results import RESULTS, SolverError
 from ._scene import ACTIVITY_FIELDS, Kind, Scene
+from ._segment_rule import MAX_SEGMENTS, segments_for_shape
 from ._shooting import ShootingProblem
 
 
 @functools.lru_cache(maxsize=64)
 def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batched: bool,
             estimate: bool = True, full: bool = False):
-    # `extrap` (an argument, so that both choices share the kernel): return the
-    # Richardson-extrapolated unknowns z + dz (dz from the error estimate) rather than
-    # the RK4 solution z. `full` (static: it adds three integrations, h/4 the longest):
-    # the extrapolation's own dense shape, area, volume and three-level error estimate
-    # instead of the RK4 solution's (solve_steady(extrapolate="full"), branch rows).
-    # `estimate=False` (solves under tracing, which refine nothing) leaves out the error
-    # estimate and the extrapolation: two integrations less to compile and to run per
-    # derivative evaluation
+    # `full` (static: it adds three integrations, h/4 the longest): return the
+    # Richardson extrapolation (unknowns, dense shape, area, volume) with its own
+    # three-level error estimate; `extrap` (an argument, so that a kernel serves both)
+    # switches it off at run time. Without `full` everything is the RK4 solution's with
+    # its step-halving estimate. `estimate=False` (solves under tracing, which refine
+    # nothing) leaves out the error estimate and the extrapolation: two integrations
+    # less to compile and to run per derivative evaluation.
     # `op0`, `reuse0`: a factored Jacobian to start Newton's chord steps with (a warm
     # start's own last one, same mesh), and whether there is one. Batched kernels choose
     # chord steps or a linearisation for the whole batch (DampedNewton's `axis_name`).
@@ -57,23 +57,16 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
         op = last_factor(sol)
         # the extrapolation is refined once: after chord steps the last factors may be
         # a few per cent off the Jacobian at z (a warm start's)
-        # with `extrap` everything returned is the Richardson extrapolation's: the
-        # unknowns z + dz, the dense shape, area, volume and their error estimate
         obs = observe(prob, z, sv, mesh, with_error=estimate, op=op, refine=1,
                       extrap=extrap if estimate and full else None)
         obs.pop("ends")
         if estimate and full:
             z = obs.pop("z")
-            obs.pop("dz")
         elif estimate:
-            # z + dz; the dense shape, area, volume and the estimate stay RK4's
-            dz = obs.pop("dz")
             obs.pop("z")
-            # only in the asymptotic range: on a mesh far too coarse (estimate ~0.1)
-            # the extrapolation can be worse than the RK4 solution
-            z = jnp.where(extrap & (obs["error_estimate"] <= 1e-3), z + dz, z)
         else:
             obs.update(error_estimate=jnp.array(jnp.nan), seg_error=jnp.full((M,), jnp.nan))
+        obs.pop("dz", None)
         nres = RESULTS.promote(sol.result)
         nres = RESULTS.where((nres == RESULTS.nonlinear_divergence) & (sol.stats["lam"] == 0),
                              RESULTS.line_search_failed, nres)
@@ -364,24 +357,39 @@ def _default_segments(kind: Kind, sv: np.ndarray) -> int:
     return max(16, need + need % 2)
 
 
-def _default_steps(kind: Kind, sv: np.ndarray, segments: int, rtol: float | None = None) -> int:
-    """Initial RK4 steps per segment: 16, or more where the nematic coherence length is
-    short. The q equation relaxes over lc, so a step of the undeformed sphere's arclength
-    (pi / (segments steps)) above ~0.4 lc makes Newton's first iterations from the sphere
-    guess diverge (lc = 0.02: 16 steps fail, 32 converge; measured).
+# The error of the extrapolated solution at 8 RK4 steps a segment (16 segments, lc = 0.1),
+# the largest over the scenes of tests/test_error_control.py, and its order (measured:
+# the three-level estimate falls 30-40x per halving of the steps): the first mesh is
+# the coarsest this model says meets rtol, so that a default solve compiles and runs one
+# kernel (refinement, when the model is wrong, costs a second).
+_EXTRAP_ERR8 = {False: 1e-8, True: 5e-6}  # keyed by kind.nematic
+_EXTRAP_ORDER = 5.0
 
-    With `rtol` (solve_steady's first mesh) the nematic kinds also start where their RK4
-    error estimate is expected to meet it: ~2e-5 at 16 steps on the benchmark scenes
-    (lc = 0.1), falling like steps^-4. At rtol = 1e-6 that is 64 steps (32 give ~1.2e-6):
-    starting there skips a 16-step solve and the compilation of its kernel (a default
-    nematic first solve compiled two kernels, 21.7-25 s from an empty cache)."""
-    if not kind.nematic:
-        return 16
-    lc = float(np.min(np.asarray(sv[..., eq.IDX["lc"]])))
-    need = math.pi / (segments * 0.4 * lc)
+
+def _default_steps(kind: Kind, sv: np.ndarray, segments: int, rtol: float | None = None,
+                   extrapolate: bool = True) -> int:
+    """Initial RK4 steps per segment, a power of two.
+
+    Where the nematic coherence length is short, a step of the undeformed sphere's
+    arclength (pi / (segments steps)) above ~0.4 lc makes Newton's first iterations from
+    the sphere guess diverge (lc = 0.02: 16 steps fail, 32 converge; measured): at least
+    that many.
+
+    With `rtol` (solve_steady's first mesh): the coarsest mesh where the error model says
+    the returned solution meets rtol. Extrapolated (the default): 8 steps and the model
+    `_EXTRAP_ERR8` (8 / steps)^5. RK4 (`extrapolate=False`): at least 16 steps, and for
+    the nematic kinds the RK4 error ~2e-5 at 16 steps falling like steps^-4."""
+    lo = 8 if extrapolate else 16
+    need = float(lo)
+    if kind.nematic:
+        lc = float(np.min(np.asarray(sv[..., eq.IDX["lc"]])))
+        need = max(need, math.pi / (segments * 0.4 * lc))
     if rtol is not None:
-        need = max(need, 16.0 * (2e-5 / rtol) ** 0.25)
-    return max(16, min(256, 2 ** math.ceil(math.log2(need))))
+        if extrapolate:
+            need = max(need, 8.0 * (_EXTRAP_ERR8[kind.nematic] / rtol) ** (1 / _EXTRAP_ORDER))
+        elif kind.nematic:
+            need = max(need, 16.0 * (2e-5 / rtol) ** 0.25)
+    return max(lo, min(256, 2 ** math.ceil(math.log2(need - 1e-9))))
 
 
 def _default_density(kind: Kind, sv: np.ndarray):
@@ -450,9 +458,9 @@ def _remesh_guess(prob, mesh, g: SteadyState) -> np.ndarray:
             else np.ones(len(tn), bool)
         for c in range(lay.n):
             Y[sel, c] = np.interp(tn[sel], tt, yy[:, c])
-    theta, south, north, _ = prob.unpack(jnp.asarray(g.z))
-    return np.concatenate([np.asarray(theta), np.asarray(south), np.asarray(north),
-                           Y.reshape(-1)])
+    # the global parameters and pole unknowns lead z on every mesh
+    head = np.asarray(g.z)[: prob.p + prob.n_pole]
+    return np.concatenate([head, Y.reshape(-1)])
 
 
 def _check_tolerance(name, v):
@@ -479,33 +487,31 @@ def solve_steady(
 
     - `scene`: a `Scene`, or a stacked batch (`stack_scenes`), solved as one vmapped
       computation where failed lanes are marked by their result code (never raised).
-    - `rtol`: target for the error estimate (max over unknowns of |error| / (1 + |value|)).
-      The mesh (RK4 steps per segment) is refined outside jit until it is met.
-      `error_estimate` is that of the RK4 solution: with `extrapolate=True` it bounds
-      the returned values' error conservatively (measured: 1e3-1e6 times smaller); with
-      `extrapolate="full"` it is the extrapolation's own (so coarser meshes meet rtol).
+    - `rtol`: target for the error of what is returned, max over unknowns of
+      |error| / (1 + |value|). `error_estimate` estimates it (an upper bound within a
+      few times the true error: `tests/test_error_control.py`) and the mesh (RK4 steps
+      per segment, powers of two) is refined outside jit until it meets rtol, starting
+      from the coarsest mesh expected to meet it.
     - `guess`: a previous `SteadyState` (continuation / warm start); default the sphere.
       On the same mesh its own last factored Jacobian is reused: Newton starts with
       chord steps (a residual and a solve each, no linearisation) and linearises again
       only when they contract by less than 1/4.
-    - `segments`, `steps`: the initial mesh (default: the guess's mesh, else 16 segments
-      of 16 RK4 steps; for the nematic kinds more steps where rtol asks for them, 64 at
-      rtol = 1e-6, and more of both for a coherence length lc below ~0.05). For
-      the nematic kinds each pole region (one of the `segments`) is graded finer and
-      cut into c more shooting segments of `steps` steps (c ~ 6; `MultipleShooting.total`).
+    - `segments`, `steps`: expert overrides of the initial mesh (default: the guess's
+      mesh, else 16 segments, more for a nematic coherence length lc below ~0.05, and
+      the steps the error model gives for rtol: 8 at rtol = 1e-6, 16 for the nematic
+      kinds). For the nematic kinds each pole region (one of the `segments`) is graded
+      finer and cut into c more shooting segments of `steps` steps (c ~ 6;
+      `MultipleShooting.total`).
     - `eps`: pole cut-off as a fraction of the interval length.
-    - `extrapolate`: return the Richardson extrapolation of the unknowns (L, L1, P, fc,
-      W0, WL, the node states, pole_distance): the step-halving error estimate delta z
-      is added to the RK4 solution z, which raises the order from 4 to >= 5 (measured on
-      the four benchmark scenes: 2.8e-7 -> 3e-13 at 16 steps for bending). The dense
-      shape (`sample`), `area` and `volume` stay the RK4 solution's. `False`: the RK4
-      solution itself. Only where the estimate is <= 1e-3 (the asymptotic range).
-      `"full"`: also the dense shape, area and volume extrapolated (from h and h/2),
-      one chord iteration on the nonlinear extrapolated system, and `error_estimate`
-      the extrapolation's own, from a third level of steps (h/4; within 1-40x of the
-      true error on the benchmark scenes, `tests/test_numerics.py`). Costs three more
-      integrations per solve (warm nematic tension at 16 steps: 8 -> 15 ms), so it is
-      the choice for branch rows (`continue_branch`), not the default here.
+    - `extrapolate`: `True` (the default): everything returned is the Richardson
+      extrapolation of the RK4 solution from steps h and h/2 (order >= 5 where RK4 is
+      4): the unknowns (L, L1, P, fc, W0, WL, node states, pole_distance), refined by one
+      chord iteration on the nonlinear extrapolated system, the dense shape (`sample`),
+      `area` and `volume`; `error_estimate` is the extrapolation's own, from a third
+      level of steps (h/4). Only in the asymptotic range (RK4 estimate <= 1e-3): on a
+      coarser mesh the RK4 solution and its estimate are returned (and refined).
+      `False`: the RK4 solution and its step-halving estimate (three integrations
+      fewer a solve, ~4x more steps for the same error). `"full"` is the same as True.
     - `throw`: raise `SolverError` on failure (single, untraced solves only).
 
     Under tracing (e.g. `jax.grad`) no refinement happens: pass `guess=` a solution
@@ -528,12 +534,18 @@ def solve_steady(
     traced = scene.is_traced()
     sv = scene.values()
     sv_np = None if traced else np.asarray(sv)
+    # a warm start takes its segments from the guess's shape (segment length against
+    # the radius of curvature, `_segment_rule`), and a single one that fails retries
+    # with twice as many; `segments=` given, or under tracing, the count stays
+    auto_segments = segments is None and guess is not None and not traced
     if segments is None:
-        segments = guess.mesh.segments if guess is not None else \
+        segments = segments_for_shape(guess, at_least=guess.mesh.segments) \
+            if auto_segments else guess.mesh.segments if guess is not None else \
             _default_segments(kind, sv_np) if sv_np is not None else 16
     if steps is None:
         steps = guess.mesh.steps if guess is not None else \
-            min(_default_steps(kind, sv_np, segments, rtol), max_steps_per_segment) \
+            min(_default_steps(kind, sv_np, segments, rtol, bool(extrapolate)),
+                max_steps_per_segment) \
             if sv_np is not None else 16
     mcfg = MultipleShooting(segments=segments, steps=steps, eps=eps)
     newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
@@ -556,29 +568,15 @@ def solve_steady(
             cur_guess = pre
             mcfg = pre.mesh
     while True:
-        prob = ShootingProblem(Layout(kind), mcfg.total(kind.nematic, kind.split), mcfg.steps)
-        mesh = mcfg.build(kind.split, density, fine_poles=kind.nematic)
-        if traced and cur_guess is None:
-            raise ValueError("solve_steady under tracing needs guess= (a concrete solution)")
-        z0 = _guess_vector(prob, mesh, mcfg, sv_np if sv_np is not None else
-                           np.asarray(jax.lax.stop_gradient(cur_guess.scene.values())),
-                           cur_guess, batch)
-        out = _run_kernel(kind, mcfg, newton_tol, max_newton_steps, batch, not traced,
-                          jnp.asarray(z0) if traced else np.asarray(z0), sv,
-                          mesh_arrays(mesh), cur_guess, extrapolate)
-        if traced:
+        out, mcfg, mesh, ok, err = _solve_refining(
+            scene, kind, batch, traced, sv, sv_np, mcfg, density, cur_guess, newton_tol,
+            max_newton_steps, max_steps_per_segment, rtol, extrapolate)
+        if not auto_segments or batch is not None or bool(ok) or \
+                2 * mcfg.segments > MAX_SEGMENTS:
             break
-        err = np.asarray(out["error_estimate"])
-        ok = np.asarray(out["result"]) == RESULTS.successful._value
-        need = ok & (err > rtol)
-        if not np.any(need) or mcfg.steps >= max_steps_per_segment:
-            break
-        shortfall = float(np.max((err[need] / rtol) ** 0.25)) * 1.3
-        grow = 2 ** max(1, math.ceil(math.log2(shortfall)))
-        new_steps = min(max_steps_per_segment, mcfg.steps * grow)
-        state = _assemble(out, scene, kind, mcfg, mesh, batch)
-        cur_guess = state
-        mcfg = MultipleShooting(segments=mcfg.segments, steps=new_steps, eps=eps)
+        # a warm start that failed: twice the segments, from the guess again
+        cur_guess = guess
+        mcfg = MultipleShooting(segments=2 * mcfg.segments, steps=guess.mesh.steps, eps=eps)
     state = _assemble(out, scene, kind, mcfg, mesh, batch)
     if not traced:
         # `ok` and `err` (numpy) are the last kernel call's
@@ -591,6 +589,39 @@ def solve_steady(
     return state
 
 
+def _solve_refining(scene, kind, batch, traced, sv, sv_np, mcfg, density, guess,
+                    newton_tol, max_newton_steps, max_steps_per_segment, rtol, extrapolate):
+    """Kernel calls on `mcfg`'s segments, the RK4 steps multiplied (by a power of two the
+    estimate's order asks for) until every converged lane meets rtol. Returns the last
+    call's (out, mcfg, mesh, ok, err); ok and err are None under tracing."""
+    ok = err = None
+    while True:
+        prob = ShootingProblem(Layout(kind), mcfg.total(kind.nematic, kind.split), mcfg.steps)
+        mesh = mcfg.build(kind.split, density, fine_poles=kind.nematic)
+        if traced and guess is None:
+            raise ValueError("solve_steady under tracing needs guess= (a concrete solution)")
+        z0 = _guess_vector(prob, mesh, mcfg, sv_np if sv_np is not None else
+                           np.asarray(jax.lax.stop_gradient(guess.scene.values())),
+                           guess, batch)
+        out = _run_kernel(kind, mcfg, newton_tol, max_newton_steps, batch, not traced,
+                          jnp.asarray(z0) if traced else np.asarray(z0), sv,
+                          mesh_arrays(mesh), guess, extrapolate)
+        if traced:
+            return out, mcfg, mesh, ok, err
+        err = np.asarray(out["error_estimate"])
+        ok = np.asarray(out["result"]) == RESULTS.successful._value
+        need = ok & (err > rtol)
+        if not np.any(need) or mcfg.steps >= max_steps_per_segment:
+            return out, mcfg, mesh, ok, err
+        # the estimate's order: ~5 extrapolated, 4 for RK4
+        order = _EXTRAP_ORDER if extrapolate else 4.0
+        shortfall = float(np.max((err[need] / rtol) ** (1.0 / order))) * 1.3
+        grow = 2 ** max(1, math.ceil(math.log2(shortfall)))
+        new_steps = min(max_steps_per_segment, mcfg.steps * grow)
+        guess = _assemble(out, scene, kind, mcfg, mesh, batch)
+        mcfg = MultipleShooting(segments=mcfg.segments, steps=new_steps, eps=mcfg.eps)
+
+
 def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh, guess,
                 extrapolate=True):
     """One call of the solve kernel, through its stored export when concrete.
@@ -599,7 +630,8 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
     solution on the same mesh (its chord steps then need no linearisation), else zeros
     (unused)."""
     M, n = mcfg.total(kind.nematic, kind.split), mcfg.steps
-    full = isinstance(extrapolate, str) and extrapolate == "full"
+    # True and "full" are the same: the extrapolation with its own estimate
+    full = bool(extrapolate)
     kern = _kernel(kind, M, n, newton_tol, max_steps, batch is not None, estimate, full)
     traced = any(isinstance(a, jax.core.Tracer) for a in (z0, sv))
     extrap = np.asarray(bool(extrapolate))

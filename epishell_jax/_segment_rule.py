@@ -1,0 +1,56 @@
+"""How many shooting segments a shape needs: segment length against the local radius of
+curvature.
+
+Along a segment of length l the shape equations' modes grow like exp(l / R), R the
+smaller principal radius of curvature (a tube of radius r: R = r), and Newton's basin
+and the block elimination's conditioning shrink with that growth. The tube study
+(benchmarks/README.md) found l / R <= ~3 adequate: the la = 1 nematic bending tube needs
+more than 16 segments past zeta_cn ~ -14 (16 fail there, 48 reach -20), 128 at -40, 512
+at -60. So a shape needs about (integral of max(|C_s^s|, |C_phi^phi|) ds) / 3 segments
+on each side of L1, rounded up to a power of two (few distinct compiled kernels).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# the largest segment length over the smaller radius of curvature, l / R
+MAX_LENGTH_OVER_RADIUS = 3.0
+MAX_SEGMENTS = 1024
+
+
+def curvature_integral(state) -> list[float]:
+    """Integral of max(|C_s^s|, |C_phi^phi|) ds over each side of L1 (one value without
+    a split) of a single steady state (numpy, outside jit)."""
+    from ._sampling import _halves
+
+    lay = state.layout
+    out = []
+    for ss, yy, _ in _halves(state):
+        x = yy[:, lay.i("x")]
+        psi = yy[:, lay.i("psi")]
+        C = yy[:, lay.i("C")]
+        # C_phi^phi = sin(psi) / x; at the poles (x = 0) it equals C_s^s = C / 2
+        inner = np.abs(x) > 1e-12
+        cpp = np.where(inner, np.sin(psi) / np.where(inner, x, 1.0), 0.5 * C)
+        kappa = np.maximum(np.abs(C - cpp), np.abs(cpp))
+        out.append(float(np.sum(0.5 * (kappa[1:] + kappa[:-1]) * np.diff(ss))))
+    return out
+
+
+def segments_for_shape(state, at_least: int = 16) -> int:
+    """The shooting segments (a power of two times `at_least`'s power of two, at most
+    `MAX_SEGMENTS`) that keep l / R <= `MAX_LENGTH_OVER_RADIUS` on the shape of `state`
+    (a single or batched `SteadyState`: the most any lane needs)."""
+    states = [state[i] for i in range(len(state))] if state.batched else [state]
+    need = float(at_least)
+    for st in states:
+        if not bool(np.all(np.isfinite(np.asarray(st.y_grid)))):
+            continue
+        per_half = curvature_integral(st)
+        need = max(need, len(per_half) * max(per_half) / MAX_LENGTH_OVER_RADIUS)
+    seg = int(at_least)
+    while seg < need and seg < MAX_SEGMENTS:
+        seg *= 2
+    return seg
+

@@ -1,0 +1,103 @@
+"""Error control: `error_estimate` bounds the error of what `solve_steady` returns, and
+rtol means what it says.
+
+The true error is measured in the estimate's own norm, max over all unknowns of
+|z - z_ref| / (1 + |z_ref|), against a reference on the same shooting nodes with 8-16x
+the RK4 steps (extrapolated, Newton to 1e-12)."""
+
+import numpy as np
+import pytest
+
+import epishell_jax as es
+from epishell_jax._mesh import MultipleShooting
+from epishell_jax._steady import _default_density, solve_from_unknowns
+
+BENDING = dict(la=0.3, zeta_c=4.0, volume="fixed")
+NEMATIC_BENDING = dict(la=1.0, zeta_cn=-2.0, volume="free")
+
+# 4 kinds x step and sigmoid profiles x both volume modes
+SCENES = [
+    dict(la=0.3, zeta=20.0, volume="free"),
+    dict(la=0.5, zeta=10.0, volume="fixed", profile="sigmoid"),
+    BENDING,
+    dict(la=0.35, zeta_c=8.0, volume="free", profile="sigmoid"),
+    dict(la=0.8, zeta_c=1.0, volume="fixed"),
+    dict(la=0.6, zeta_c=3.0, volume="free"),
+    dict(la=0.5, zeta_n=2.0, volume="fixed"),
+    dict(la=0.5, zeta_n=2.0, volume="free", profile="sigmoid"),
+    NEMATIC_BENDING,
+    dict(la=0.5, zeta_cn=3.0, volume="fixed"),
+    dict(la=0.5, zeta_cn=-3.0, volume="fixed", profile="sigmoid"),
+    dict(la=0.4, zeta_cn=2.0, volume="free"),
+]
+
+
+def true_error(sol, ref_steps=None) -> float:
+    """Error of `sol`'s unknowns against a tight solve on the same nodes."""
+    sc, k = sol.scene, sol.kind
+    nodes = sol.mesh.build(k.split, _default_density(k, np.asarray(sc.values())),
+                           fine_poles=k.nematic).nodes
+    steps = ref_steps or max(128, 8 * sol.mesh.steps)
+    ref = solve_from_unknowns(sc, np.asarray(sol.z), MultipleShooting(
+        segments=sol.mesh.segments, steps=steps, eps=sol.mesh.eps), 1e-12, nodes=nodes)
+    assert ref.result in (es.RESULTS.successful, es.RESULTS.tolerance_not_met)
+    # the reference must be far more accurate than what it checks
+    assert float(ref.error_estimate) < 0.05 * float(sol.error_estimate)
+    z, zr = np.asarray(sol.z), np.asarray(ref.z)
+    return float(np.max(np.abs(z - zr) / (1.0 + np.abs(zr))))
+
+
+def _check_bound(case, steps):
+    sol = es.solve_steady(es.Scene(**case), steps=steps, max_steps_per_segment=steps,
+                          rtol=1e-12, throw=False)
+    assert sol.result == es.RESULTS.tolerance_not_met  # converged, rtol = 1e-12 unmet
+    est, true = float(sol.error_estimate), true_error(sol)
+    assert true <= est <= 10 * true, (case, steps, true, est)
+
+
+@pytest.mark.parametrize("case", [BENDING, NEMATIC_BENDING])
+def test_estimate_bounds_the_true_error(case):
+    """At 8 steps a segment: true error <= estimate <= 10 x true error (measured:
+    2.8e-9 / 2.9e-9 x 2 for bending, the ratio 1.6-2 on every scene)."""
+    _check_bound(case, 8)
+
+
+def test_rtol_is_met_and_a_looser_rtol_is_no_finer():
+    """Default solves at two rtols: the true error is below rtol, and the mesh of a
+    looser rtol is never finer than a tighter one's."""
+    steps = []
+    for rtol in (1e-4, 1e-8):
+        sol = es.solve_steady(es.Scene(**BENDING), rtol=rtol)
+        assert float(sol.error_estimate) <= rtol
+        assert true_error(sol) <= rtol
+        steps.append(sol.mesh.steps)
+    assert steps == sorted(steps)
+
+
+def test_default_mesh_is_the_coarsest_that_meets_rtol():
+    """The default bending solve at rtol 1e-6 runs on 8 steps a segment (one kernel), and
+    4 steps a segment would miss rtol: nothing coarser would do."""
+    sol = es.solve_steady(es.Scene(**BENDING))
+    assert sol.mesh.steps == 8 and float(sol.error_estimate) <= 1e-6
+    coarse = es.solve_steady(es.Scene(**BENDING), steps=4, max_steps_per_segment=4,
+                             throw=False)
+    assert float(coarse.error_estimate) > 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", SCENES, ids=[str(i) for i in range(len(SCENES))])
+def test_estimate_bounds_the_true_error_on_every_kind(case):
+    for steps in (8, 16):
+        _check_bound(case, steps)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", SCENES, ids=[str(i) for i in range(len(SCENES))])
+def test_rtol_is_met_on_every_kind(case):
+    steps = []
+    for rtol in (1e-4, 1e-6, 1e-8, 1e-10):
+        sol = es.solve_steady(es.Scene(**case), rtol=rtol)
+        assert float(sol.error_estimate) <= rtol
+        assert true_error(sol) <= rtol, (case, rtol)
+        steps.append(sol.mesh.steps)
+    assert steps == sorted(steps)
