@@ -19,38 +19,50 @@ MAX_LENGTH_OVER_RADIUS = 3.0
 MAX_SEGMENTS = 1024
 
 
+def _kappa_integral(ss, yy, lay) -> float:
+    x, psi, C = yy[:, lay.i("x")], yy[:, lay.i("psi")], yy[:, lay.i("C")]
+    # C_phi^phi = sin(psi) / x; at the poles (x = 0) it equals C_s^s = C / 2
+    inner = np.abs(x) > 1e-12
+    cpp = np.where(inner, np.sin(psi) / np.where(inner, x, 1.0), 0.5 * C)
+    kappa = np.maximum(np.abs(C - cpp), np.abs(cpp))
+    return float(np.sum(0.5 * (kappa[1:] + kappa[:-1]) * np.diff(ss)))
+
+
 def curvature_integral(state) -> list[float]:
     """Integral of max(|C_s^s|, |C_phi^phi|) ds over each side of L1 (one value without
     a split) of a single steady state (numpy, outside jit)."""
     from ._sampling import _halves
 
-    lay = state.layout
-    out = []
-    for ss, yy, _ in _halves(state):
-        x = yy[:, lay.i("x")]
-        psi = yy[:, lay.i("psi")]
-        C = yy[:, lay.i("C")]
-        # C_phi^phi = sin(psi) / x; at the poles (x = 0) it equals C_s^s = C / 2
-        inner = np.abs(x) > 1e-12
-        cpp = np.where(inner, np.sin(psi) / np.where(inner, x, 1.0), 0.5 * C)
-        kappa = np.maximum(np.abs(C - cpp), np.abs(cpp))
-        out.append(float(np.sum(0.5 * (kappa[1:] + kappa[:-1]) * np.diff(ss))))
-    return out
+    return [_kappa_integral(ss, yy, state.layout) for ss, yy, _ in _halves(state)]
 
 
-def segments_for_shape(state, at_least: int = 16) -> int:
-    """The shooting segments (a power of two times `at_least`'s power of two, at most
-    `MAX_SEGMENTS`) that keep l / R <= `MAX_LENGTH_OVER_RADIUS` on the shape of `state`
-    (a single or batched `SteadyState`: the most any lane needs)."""
-    states = [state[i] for i in range(len(state))] if state.batched else [state]
-    need = float(at_least)
-    for st in states:
-        if not bool(np.all(np.isfinite(np.asarray(st.y_grid)))):
-            continue
-        per_half = curvature_integral(st)
-        need = max(need, len(per_half) * max(per_half) / MAX_LENGTH_OVER_RADIUS)
+def curvature_integral_dense(lay, t, s, y) -> list[float]:
+    """The same from dense states y (M, n+1, dim) at mesh coordinates t and arclengths s
+    (M, n+1) in any order (a continuation lane's)."""
+    t, s, y = t.reshape(-1), s.reshape(-1), y.reshape(-1, y.shape[-1])
+    order = np.argsort(t, kind="stable")
+    t, s, y = t[order], s[order], y[order]
+    halves = [t <= 1.0, t > 1.0] if lay.kind.split else [np.ones(len(t), bool)]
+    return [_kappa_integral(s[h], y[h], lay) for h in halves if np.count_nonzero(h) > 1]
+
+
+def segments_needed(per_half: list[float], at_least: int) -> int:
+    """`at_least` doubled until l / R <= `MAX_LENGTH_OVER_RADIUS` for the curvature
+    integrals `per_half` (at most `MAX_SEGMENTS`)."""
+    need = len(per_half) * max(per_half) / MAX_LENGTH_OVER_RADIUS if per_half else 0.0
     seg = int(at_least)
-    while seg < need and seg < MAX_SEGMENTS:
+    while seg < need and 2 * seg <= MAX_SEGMENTS:
         seg *= 2
     return seg
 
+
+def segments_for_shape(state, at_least: int = 16) -> int:
+    """The shooting segments (`at_least` times a power of two, at most
+    `MAX_SEGMENTS`) that keep l / R <= `MAX_LENGTH_OVER_RADIUS` on the shape of `state`
+    (a single or batched `SteadyState`: the most any lane needs)."""
+    states = [state[i] for i in range(len(state))] if state.batched else [state]
+    seg = int(at_least)
+    for st in states:
+        if bool(np.all(np.isfinite(np.asarray(st.y_grid)))):
+            seg = max(seg, segments_needed(curvature_integral(st), at_least))
+    return seg

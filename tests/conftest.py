@@ -18,9 +18,10 @@ def sphere():
 
 @pytest.fixture(scope="session")
 def nematic_bending_steady():
-    """la = 1, zeta_cn = -2, free volume (error estimate 3e-9): shared by the nematic
-    field tests and the nematic dynamics tests."""
-    return es.solve_steady(es.Scene(zeta_cn=-2.0), rtol=1e-8)
+    """la = 1, zeta_cn = -2, free volume, rtol 1e-9 (the q comparison of
+    test_solve_nematic needs the steady q to ~1e-10): shared by the nematic field tests
+    and the nematic dynamics tests."""
+    return es.solve_steady(es.Scene(zeta_cn=-2.0), rtol=1e-9)
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -29,7 +29,7 @@ def _max_v(v):
 
 
 def test_steady_nematic_shape_has_zero_velocity(nematic_bending_steady):
-    """la = 1, zeta_cn = -2, free volume: on the steady shape (error estimate 3e-9) the
+    """la = 1, zeta_cn = -2, free volume: on the steady shape (rtol 1e-9) the
     velocity vanishes to the O(h^4) error of the spline surface (measured max |v|
     1.9e-6 on 129 nodes, 1.2e-7 on 257); with q dropped from the velocity problem it is
     6.2: the nematic bending terms are what balances this shape."""

@@ -68,10 +68,10 @@ def test_collocation_converges_at_fourth_order_in_q():
 
 def test_deformed_steady_shape_matches_coupled_solution(nematic_bending_steady):
     """la = 1, zeta_cn = -2, free volume: q on the shape equals the q of the coupled
-    solve. Both errors are small: the steady solve's estimate is 3e-9, the collocation's
+    solve. Both errors are small: the steady solve meets rtol 1e-9, the collocation's
     O(h^4) error ~3e-8 at 129 nodes (measured 2.8e-8 at 129, 1.2e-10 at 513)."""
     st = nematic_bending_steady
-    assert st.success and float(st.error_estimate) < 1e-8
+    assert st.success and float(st.error_estimate) < 1e-9
     errs = {}
     for n in (129, 513):
         f = es.solve_nematic(st, nodes=n)

@@ -1,0 +1,50 @@
+"""Shooting segments that follow the shape: a warm start takes its segment count from
+the guess's curvature (segment length l against the smaller radius of curvature R,
+l / R <= 3), and a failed warm start doubles it."""
+
+import numpy as np
+import pytest
+
+import epishell_jax as es
+from epishell_jax._segment_rule import MAX_LENGTH_OVER_RADIUS, curvature_integral
+
+TUBE = es.Scene(la=1.0, volume="free")  # homogeneous nematic bending: a tube as zeta_cn < 0
+
+
+def _walk(values):
+    sol = None
+    for v in values:
+        sol = es.solve_steady(TUBE.replace(zeta_cn=float(v)), guess=sol)
+    return sol
+
+
+def test_sphere_needs_no_more_than_the_default():
+    sol = es.solve_steady(es.Scene(la=0.3, zeta_c=2.0, volume="fixed"))
+    assert sol.mesh.segments == 16
+    assert curvature_integral(sol)[0] / 16 < MAX_LENGTH_OVER_RADIUS
+
+
+def test_warm_walk_into_a_tube_takes_segments_from_the_shape():
+    """The default walk from zeta_cn = -1 to -11 moves from 16 to 32 segments on its own
+    (16 segments failed at -14.5 in a walk of the same scene) and every shape keeps
+    l / R <= 3 on the segments it was solved with."""
+    sol = _walk(np.arange(-1.0, -11.5, -1.0))
+    assert sol.success and float(sol.error_estimate) <= 1e-6
+    assert sol.mesh.segments == 32
+    assert curvature_integral(sol)[0] / 32 <= MAX_LENGTH_OVER_RADIUS
+
+
+@pytest.mark.slow
+def test_warm_walk_reaches_the_issue_tube():
+    """The issue's walk, -0.5 to -20 in steps of 0.5, with defaults only; L does not
+    depend on the segment count (a solve with twice the segments from the result)."""
+    sol = _walk(np.arange(-0.5, -20.25, -0.5))
+    assert sol.success and float(sol.error_estimate) <= 1e-6
+    assert sol.mesh.segments >= 64
+    finer = es.solve_steady(sol.scene, guess=sol, segments=2 * sol.mesh.segments)
+    assert abs(float(finer.L) - float(sol.L)) / float(sol.L) < 1e-6
+    # the tube's circumferential curvature -zeta_cn / 2 (NematicBending g)
+    prof = sol.sample(2001)
+    mid = np.abs(prof["s"] - 0.5 * float(sol.L)) < 0.1 * float(sol.L)
+    cpp = np.sin(prof["psi"][mid]) / prof["x"][mid]
+    assert np.max(np.abs(cpp - 10.0)) < 1e-2
