@@ -15,7 +15,7 @@ from ._scene import Kind, Scene
 #: per-row observables of a branch (arrays of shape (n_rows,))
 ROW_FIELDS = ("control", "L", "L1", "P", "fc", "W0", "WL", "volume", "area",
               "pole_distance", "neck_radius", "max_abs_C", "error_estimate", "dparam_ds",
-              "ds", "newton_steps", "mesh_steps", "result")
+              "ds", "newton_steps", "mesh_steps", "mesh_segments", "result")
 
 #: why a branch stopped
 STOP_REASONS = ("reached", "neck", "self_contact", "newton_failed", "max_steps")
@@ -39,7 +39,8 @@ class Branch(eqx.Module):
     without a split interval), P (0 for free volume), fc, W0, WL (NaN without a nematic
     field), volume, area, pole distance, neck radius (NaN without a neck), max |C_k^k|,
     the error estimate, d param / d arclength, the step length, Newton iterations, RK4
-    steps per segment, and the result code (int, `RESULTS`). With `extrapolate` (the
+    steps per segment, shooting segments (they grow along a branch whose shape needs
+    them), and the result code (int, `RESULTS`). With `extrapolate` (the
     default of `continue_branch`) the row values and their error estimate are those of
     the Richardson extrapolation of each point. `z` (n_rows, N) holds the RK4 shooting
     unknowns the row values come from and `nodes` (n_rows, segments + 1) the node
@@ -65,6 +66,7 @@ class Branch(eqx.Module):
     ds: jax.Array
     newton_steps: jax.Array
     mesh_steps: jax.Array
+    mesh_segments: jax.Array
     result: jax.Array
     z: jax.Array
     nodes: jax.Array
@@ -99,10 +101,12 @@ class Branch(eqx.Module):
         from ._steady import solve_from_unknowns
 
         i = range(len(self))[i]
-        mcfg = MultipleShooting(segments=self.segments, steps=int(self.mesh_steps[i]),
-                                eps=self.eps)
-        return solve_from_unknowns(self.scene_at(i), np.asarray(self.z[i]), mcfg, self.rtol,
-                                   nodes=np.asarray(self.nodes[i]),
+        mcfg = MultipleShooting(segments=int(self.mesh_segments[i]),
+                                steps=int(self.mesh_steps[i]), eps=self.eps)
+        # rows of fewer segments than the last are padded with NaN
+        z, nodes = np.asarray(self.z[i]), np.asarray(self.nodes[i])
+        z, nodes = z[np.isfinite(z)], nodes[np.isfinite(nodes)]
+        return solve_from_unknowns(self.scene_at(i), z, mcfg, self.rtol, nodes=nodes,
                                    extrapolate="full" if self.extrapolate else False)
 
     @property
@@ -138,12 +142,19 @@ def rows_to_branch(rows: list[dict], scene, param, stop_reason, events, kind, se
                    eps, rtol, extrapolate=True) -> Branch:
     def col(f):
         v = [r[f] for r in rows]
-        dt = np.int32 if f in ("newton_steps", "mesh_steps", "result") else np.float64
+        dt = np.int32 if f in ("newton_steps", "mesh_steps", "mesh_segments", "result") \
+            else np.float64
         return jnp.asarray(np.asarray(v, dtype=dt))
 
     fields = {f: col(f) for f in ROW_FIELDS}
-    z = jnp.asarray(np.stack([r["z"] for r in rows]))
-    nodes = jnp.asarray(np.stack([r["nodes"] for r in rows]))
+    def padded(key):
+        # segments may grow along a branch: shorter rows are padded with NaN
+        n = max(len(r[key]) for r in rows)
+        return jnp.asarray(np.stack([np.pad(np.asarray(r[key], dtype=float),
+                                            (0, n - len(r[key])), constant_values=np.nan)
+                                     for r in rows]))
+
+    z, nodes = padded("z"), padded("nodes")
     meridian = jnp.asarray(np.stack([r["meridian"] for r in rows]))
     return Branch(**fields, z=z, nodes=nodes, meridian=meridian, scene=scene, param=param,
                   stop_reason=stop_reason, events=tuple(events), kind=kind,

@@ -9,6 +9,7 @@ import numpy as np
 from ._branch import Branch, rows_to_branch
 from ._driver import Driver, Options, tqdm_progress
 from ._scene import _NEMATIC_FIELDS, ACTIVITY_FIELDS, Scene
+from ._steady import _default_segments
 
 #: the parameters a branch can be continued in
 CONTROL_PARAMS = (*ACTIVITY_FIELDS, "K", "lc")
@@ -36,8 +37,9 @@ def check_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, n
         raise ValueError(f"need ds_min <= ds <= ds_max, got {ds_min}, {ds}, {ds_max}")
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if isinstance(segments, bool) or not isinstance(segments, int) or segments < 4:
-        raise ValueError(f"segments must be an integer >= 4, got {segments!r}")
+    if segments is not None and (isinstance(segments, bool) or not isinstance(segments, int)
+                                 or segments < 4 or segments % 2):
+        raise ValueError(f"segments must be None or an even integer >= 4, got {segments!r}")
     start = np.asarray(getattr(scene, param), dtype=float)
     if start.size > 1 and not np.all(start == start.flat[0]):
         raise ValueError(f"the lanes of a diagram must start from one value of {param}")
@@ -56,10 +58,13 @@ def make_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, ne
     check_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments)
     if not isinstance(extrapolate, bool | np.bool_):
         raise ValueError(f"extrapolate must be a bool, got {extrapolate!r}")
+    adapt = segments is None
+    if adapt:
+        segments = _default_segments(scene.kind, np.asarray(scene.values()))
     return Options(extrapolate=bool(extrapolate), param=param, to=float(to), ds=float(ds),
                    ds_min=float(ds_min), ds_max=float(ds_max), max_steps=max_steps,
                    neck_stop=float(neck_stop), rtol=float(rtol), segments=segments, eps=float(eps),
-                   max_steps_per_segment=max_steps_per_segment)
+                   max_steps_per_segment=max_steps_per_segment, adapt_segments=adapt)
 
 
 def continuation_scene(scene: Scene, param: str) -> Scene:
@@ -81,7 +86,7 @@ def continue_branch(
     max_steps: int = 400,
     neck_stop: float = 1e-3,
     rtol: float = 1e-6,
-    segments: int = 16,
+    segments: int | None = None,
     eps: float = 1e-5,
     max_steps_per_segment: int = 256,
     extrapolate: bool = True,
@@ -106,15 +111,14 @@ def continue_branch(
       step while the branch is a graph over it).
     - `max_steps`: most accepted steps. `neck_stop`: neck radius that ends the branch.
     - `rtol`: error-estimate target of every point (the mesh is refined to meet it).
-    - `segments`: shooting segments (fixed along the branch). Newton's basin shrinks as
-      the linearised modes grow over a segment, like exp(l / R) for a segment of length
-      l on a part of radius R; keep l / R below ~3. Measured for the la = 1 nematic
-      tube (R = 2 / |zeta_cn|, L ~ |zeta_cn|): the step collapses beyond zeta_cn ~ -13
-      with 16 segments, ~ -18 with 48 and ~ -30 with 128 (-40 takes 128, -60 512).
-      Many segments are cheap: the linear algebra is linear in their number (block
-      elimination), so the cost per step grows like the total RK4 steps; the -60 tube
-      with 512 segments is a ~3 minute branch on 2 CPU cores. A branch whose steps are
-      mostly rejected by the corrector at small ds warns with this advice.
+    - `segments`: shooting segments. Default (None): 16 (more for a short nematic
+      coherence length), doubled along the branch whenever an accepted shape needs
+      them, segment length l against the smaller radius of curvature R kept below ~3
+      (`_segment_rule`), or when the corrector fails again and again at small steps (its
+      sign of too long segments); every live lane then moves to the new count at its
+      last accepted point. An integer: that many, fixed along the branch (an expert
+      override; a branch whose steps are mostly rejected by the corrector at small ds
+      warns).
     - `extrapolate`: every row is the Richardson extrapolation of its point (from the
       RK4 flows at steps h and h/2; order ~5-6 instead of 4), its error estimate the
       extrapolation's own (from a third level, h/4); the branch is followed on the RK4
@@ -156,8 +160,9 @@ def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch | None
 
         warnings.warn(
             f"continue_branch: {rejected} corrector failures in {len(lane['rows'])} steps, "
-            f"ds down to {lane['ds']:.1e}: the {o.segments} shooting segments are probably "
-            "too long for this shape (e.g. a long thin tube); retry with more segments",
+            f"ds down to {lane['ds']:.1e}: the {drv.segments} shooting segments are probably "
+            "too long for this shape (e.g. a long thin tube); retry with segments=None "
+            "(adapted) or more segments",
             RuntimeWarning, stacklevel=3)
     return rows_to_branch(lane["rows"], scene, o.param, lane["stop"], lane["events"],
-                          drv.kind, o.segments, o.eps, o.rtol, o.extrapolate)
+                          drv.kind, drv.segments, o.eps, o.rtol, o.extrapolate)

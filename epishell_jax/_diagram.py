@@ -84,7 +84,7 @@ def phase_diagram(
     max_steps: int = 200,
     neck_stop: float = 1e-3,
     rtol: float = 1e-6,
-    segments: int = 16,
+    segments: int | None = None,
     eps: float = 1e-5,
     max_steps_per_segment: int = 256,
     extrapolate: bool = True,

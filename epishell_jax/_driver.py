@@ -30,6 +30,7 @@ from ._equations import Layout
 from ._mesh import MultipleShooting
 from ._remesh import density_function, monitor_density, transfer, uneven
 from ._results import RESULTS
+from ._segment_rule import MAX_SEGMENTS, curvature_integral_dense, segments_needed
 from ._shooting import ShootingProblem
 from ._steady import (
     _default_density,
@@ -58,6 +59,9 @@ class Options:
     eps: float
     max_steps_per_segment: int
     extrapolate: bool = True
+    # double the segments mid-branch when a shape needs them (`_segment_rule`), or
+    # when the corrector keeps failing at small steps; False: `segments` stays
+    adapt_segments: bool = False
     natural_threshold: float = 0.5  # switch to arclength once |dp/ds| falls below
     max_iter: int = 10
     grow: float = 1.5
@@ -75,6 +79,8 @@ class Driver:
         self.kind = kind
         self.layout = Layout(kind)
         self.B = len(self.scenes)
+        self.segments = opts.segments  # shooting segments, shared by all lanes
+        self.grow_to = self.segments  # segments some lane asked for (applied between steps)
         self.sv = np.stack([np.asarray(s.values()) for s in self.scenes])
         if steps is None:
             steps = initial_steps(kind, opts, self.sv)
@@ -106,6 +112,12 @@ class Driver:
     def _prob(self, steps):
         return ShootingProblem(self.layout, self.M, steps)
 
+    def _resize(self) -> None:
+        prob = self._prob(8)
+        self.N = prob.size
+        self.W = weights(prob)
+        self._mesh_cache = {}
+
     @property
     def chunks(self) -> int:
         """Shooting segments in each pole region (> 1: the nematic kinds)."""
@@ -117,7 +129,7 @@ class Driver:
         return self._mcfg(8).total(self.kind.nematic, self.kind.split)
 
     def _mcfg(self, steps):
-        return MultipleShooting(segments=self.opts.segments, steps=steps, eps=self.opts.eps)
+        return MultipleShooting(segments=self.segments, steps=steps, eps=self.opts.eps)
 
     def _mesh(self, b, steps):
         """Lane b's mesh: its own (possibly moved) nodes, `steps` RK4 steps each."""
@@ -194,6 +206,7 @@ class Driver:
     def iterate(self) -> None:
         """One kernel call per mesh in use: the lanes on that mesh, padded to the full
         batch with idle copies (fixed shapes, so one compiled kernel per mesh)."""
+        self._maybe_regrid()
         reqs = [self._request(lane) for lane in self.lanes]
         live = [b for b in range(self.B) if reqs[b][5][0] != "idle"]
         # one mesh for all live lanes, the finest any of them needs: every kernel call
@@ -284,6 +297,9 @@ class Driver:
             lane.update(u=ob["u"].copy(), tau=ob["tau"].copy(), dense=ob["y"].copy(),
                         phase="step")
             return
+        if saved is None:  # a new segment count (`_regrid`): nothing to go back to
+            lane["stop"] = "newton_failed"
+            return
         # the moved mesh did not work out: back to the old nodes, more steps instead
         lane.update(u=saved["u"], tau=saved["tau"], nodes=saved["nodes"],
                     dense=saved["dense"], phase="step")
@@ -304,7 +320,8 @@ class Driver:
             pole_distance=float(u[n_free + 3]), neck_radius=float(ob["neck_radius"]),
             max_abs_C=float(ob["max_abs_C"]), error_estimate=float(ob["error_estimate"]),
             dparam_ds=float(ob["tau"][N]), ds=float(ds), newton_steps=int(ob["iters"]),
-            mesh_steps=lane["steps"], result=res, z=np.asarray(ob["u"][:N]).copy(),
+            mesh_steps=lane["steps"], mesh_segments=self.segments, result=res,
+            z=np.asarray(ob["u"][:N]).copy(),
             nodes=np.asarray(lane["nodes"]).copy(), meridian=self._meridian(lane, ob),
             self_intersects=bool(ob["self_intersects"]),
         )
@@ -334,6 +351,71 @@ class Driver:
         res[0, 1], res[-1, 1] = 0.0, float(u[len(lay.params) + 5])
         return res
 
+    # ---- segments -----------------------------------------------------------------------
+    def _can_grow(self) -> bool:
+        return self.opts.adapt_segments and 2 * self.segments <= MAX_SEGMENTS
+
+    def _check_segments(self, lane, ob) -> None:
+        """Ask for more segments when the accepted shape needs them (l / R rule)."""
+        if not self.opts.adapt_segments:
+            return
+        b = next(i for i, la in enumerate(self.lanes) if la is lane)
+        t = self._mesh_np(b, lane["steps"])["grids"].copy()
+        t[-1] = t[-1, ::-1]
+        u, lay = ob["ux"], self.layout
+        L = float(u[lay.p("L")])
+        if self.kind.split:
+            L1 = float(u[lay.p("L1")])
+            s = np.where(t <= 1.0, L1 * t, L1 + (L - L1) * (t - 1.0))
+        else:
+            s = L * t
+        need = segments_needed(curvature_integral_dense(lay, t, s, np.asarray(ob["y"])),
+                               self.segments)
+        self.grow_to = max(self.grow_to, need)
+
+    def _maybe_regrid(self) -> None:
+        """Move every live lane to `grow_to` segments once all of them stand at an
+        accepted point (no event search, remesh or start in progress)."""
+        if self.grow_to <= self.segments:
+            return
+        live = [lane for lane in self.lanes if lane["stop"] is None]
+        if any(lane["phase"] != "step" or lane["search"] is not None for lane in live):
+            return
+        self._regrid(self.grow_to)
+
+    def _regrid(self, segments: int) -> None:
+        """Carry every live lane's last accepted point (its dense states, by cubic
+        interpolation in t) onto `segments` segments with the default node placement;
+        each lane re-converges it (phase "remesh") and continues from there."""
+        old = {id(lane): (lane["nodes"], lane["dense"]) for lane in self.lanes}
+        old_segments = self.segments
+        old_mcfg = lambda n: MultipleShooting(segments=old_segments, steps=n,
+                                              eps=self.opts.eps)
+        log.info("continuation: %d -> %d shooting segments", self.segments, segments)
+        self.segments = segments
+        self._resize()
+        prob = self._prob(8)
+        head = prob.p + prob.n_pole
+        for b, lane in enumerate(self.lanes):
+            if lane["stop"] is not None:
+                continue
+            nodes_old, dense = old[id(lane)]
+            n_old = dense.shape[1] - 1
+            m_old = old_mcfg(n_old).build(self.kind.split, nodes=nodes_old,
+                                          fine_poles=self.kind.nematic)
+            t_old = m_old.grids.copy()
+            t_old[-1] = t_old[-1, ::-1]
+            new = self._mcfg(lane["steps"]).build(
+                self.kind.split, _default_density(self.kind, self.sv[b]),
+                fine_poles=self.kind.nematic).nodes
+            Y = transfer(t_old, dense, self.kind.split, new[1:-2])
+            u = np.concatenate([lane["u"][:head], Y.reshape(-1), lane["u"][-1:]])
+            tY = lane["tau"][head:-1].reshape(len(nodes_old) - 3, -1)
+            tY = np.stack([np.interp(new[1:-2], nodes_old[1:-2], c) for c in tY.T], axis=1)
+            tau = np.concatenate([lane["tau"][:head], tY.reshape(-1), lane["tau"][-1:]])
+            lane.update(u=u, tau=tau, nodes=new, phase="remesh", saved=None, moves=0,
+                        small_failures=0, ds=max(lane["ds"], self.opts.ds))
+
     def _init_done(self, b, lane, ob) -> None:
         if int(ob["result"]) == _OK:
             if self._refine_mesh(lane, ob):
@@ -348,10 +430,10 @@ class Driver:
             return
         # the undamped corrector did not converge from the sphere: damped solve_steady
         lane["fallback"] = True
-        sol = solve_steady(self.scenes[b], rtol=self.opts.rtol, segments=self.opts.segments,
+        sol = solve_steady(self.scenes[b], rtol=self.opts.rtol, segments=self.segments,
                            steps=lane["steps"], eps=self.opts.eps, throw=False,
                            max_steps_per_segment=self.opts.max_steps_per_segment)
-        if not bool(sol.success) or sol.mesh.segments != self.opts.segments:
+        if not bool(sol.success) or sol.mesh.segments != self.segments:
             lane["stop"] = "newton_failed"
             return
         lane["u"] = np.concatenate([np.asarray(sol.z), [lane["u"][-1]]])
@@ -374,8 +456,18 @@ class Driver:
                       "cos %.4f", ds, why, int(ob["iters"]), float(ob["last_correction"]),
                       float(ob["cos"]))
             lane["ds"] = 0.5 * ds
+            if why == "corrector" and ds < 0.05 * o.ds_max:
+                # the corrector's signature of too long segments: it keeps failing at
+                # steps already small (the tube study's collapse, the step hovering at a
+                # few 1e-2; failures while a large step is halved are ordinary)
+                lane["small_failures"] = lane.get("small_failures", 0) + 1
+                if o.adapt_segments and lane["small_failures"] >= 6:
+                    self.grow_to = max(self.grow_to, 2 * self.segments)
             if lane["ds"] < o.ds_min:
-                lane["stop"] = "newton_failed"
+                if self._can_grow() and self.grow_to == self.segments:
+                    self.grow_to = 2 * self.segments
+                elif not self._can_grow():
+                    lane["stop"] = "newton_failed"
             return
         if self._refine_mesh(lane, ob):
             return
@@ -398,6 +490,7 @@ class Driver:
         lane["u"], lane["tau"] = ob["u"].copy(), ob["tau"].copy()
         lane["dense"] = ob["y"].copy()
         lane["moves"] = 0
+        self._check_segments(lane, ob)
         lane["rows"].append(self._row(lane, ob, ds))
         tp_old, tp_new = float(t0[-1]), float(ob["tau"][-1])
         if lane["natural"] and abs(tp_new) < o.natural_threshold:
@@ -502,15 +595,18 @@ class Driver:
 
     def snapshot(self) -> dict:
         return dict(opts=self.opts, sv=self.sv, lanes=self.lanes,
-                    iterations=self.iterations, version=1)
+                    iterations=self.iterations, segments=self.segments,
+                    grow_to=self.grow_to, version=2)
 
     def restore(self, snap: dict) -> None:
-        if snap.get("version") != 1 or snap["opts"] != self.opts or \
+        if snap.get("version") != 2 or snap["opts"] != self.opts or \
                 not np.array_equal(snap["sv"], self.sv):
             raise ValueError("checkpoint belongs to another computation (different scenes "
                              "or options); delete it or pass resume=False")
         self.lanes = snap["lanes"]
         self.iterations = snap["iterations"]
+        self.segments, self.grow_to = snap["segments"], snap["grow_to"]
+        self._resize()
 
 
 def initial_steps(kind, opts: Options, sv: np.ndarray) -> int:

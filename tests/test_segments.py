@@ -48,3 +48,39 @@ def test_warm_walk_reaches_the_issue_tube():
     mid = np.abs(prof["s"] - 0.5 * float(sol.L)) < 0.1 * float(sol.L)
     cpp = np.sin(prof["psi"][mid]) / prof["x"][mid]
     assert np.max(np.abs(cpp - 10.0)) < 1e-2
+
+
+def test_branch_doubles_its_segments_mid_branch():
+    """A default branch into the tube moves from 16 to 32 segments where the shape asks
+    for them and continues from its last accepted point; its end point equals that of
+    the branch run with 32 segments from the start (to 1e-8)."""
+    br = es.continue_branch(TUBE, "zeta_cn", to=-11.0)
+    assert br.stop_reason == "reached"
+    segs = np.asarray(br.mesh_segments)
+    assert segs[0] == 16 and segs[-1] == 32 and np.all(np.diff(segs) >= 0)
+    fixed = es.continue_branch(TUBE, "zeta_cn", to=-11.0, segments=32)
+    assert float(br.control[-1]) == float(fixed.control[-1]) == -11.0
+    for f in ("L", "volume", "area", "pole_distance"):
+        a, b = float(getattr(br, f)[-1]), float(getattr(fixed, f)[-1])
+        assert abs(a - b) / (1 + abs(b)) < 1e-8, (f, a, b)
+    # a row after the change rebuilds its state on its own segments
+    assert br.state(-1).mesh.segments == 32
+    assert br.state(0).mesh.segments == 16
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("la", [1.0, 0.5])
+def test_default_branch_reaches_the_thin_tube(la):
+    """continue_branch to zeta_cn = -60 with defaults (the la = 1 tube needed 512
+    segments set by hand); the tube's circumferential curvature is -zeta_cn / 2."""
+    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", to=-60.0)
+    assert br.stop_reason == "reached", (br.stop_reason, float(br.control[-1]))
+    prof = br.final.sample(4001)
+    x, psi, s0 = prof["x"], prof["psi"], prof["s0"]
+    inner = (x > 0) & (s0 < la * np.pi)
+    # the tube: the active points whose radius is within 1 % of the active median (the
+    # tube holds most of the active arclength)
+    tube = inner & (np.abs(x / np.median(x[inner]) - 1) < 0.01)
+    assert np.count_nonzero(tube) > 1000
+    cpp = np.sin(psi[tube]) / x[tube]
+    assert np.max(np.abs(cpp - 30.0)) / 30.0 < 1e-3
