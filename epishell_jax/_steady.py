@@ -496,10 +496,12 @@ def solve_steady(
       On the same mesh its own last factored Jacobian is reused: Newton starts with
       chord steps (a residual and a solve each, no linearisation) and linearises again
       only when they contract by less than 1/4.
-    - `segments`, `steps`: expert overrides of the initial mesh (default: the guess's
-      mesh, else 16 segments, more for a nematic coherence length lc below ~0.05, and
-      the steps the error model gives for rtol: 8 at rtol = 1e-6, 16 for the nematic
-      kinds). For the nematic kinds each pole region (one of the `segments`) is graded
+    - `segments`, `steps`: expert overrides of the initial mesh. Default segments: from
+      the guess's shape (segment length l against the smaller radius of curvature R,
+      l / R <= 3, `_segment_rule`; at least the guess's own), twice as many when a single
+      warm start fails; without a guess 16, more for a nematic coherence length lc below
+      ~0.05. Default steps: the guess's, else what the error model gives for rtol (8 at
+      rtol = 1e-6, 16 for the nematic kinds). For the nematic kinds each pole region (one of the `segments`) is graded
       finer and cut into c more shooting segments of `steps` steps (c ~ 6;
       `MultipleShooting.total`).
     - `eps`: pole cut-off as a fraction of the interval length.

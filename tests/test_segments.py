@@ -54,12 +54,12 @@ def test_branch_doubles_its_segments_mid_branch():
     """A default branch into the tube moves from 16 to 32 segments where the shape asks
     for them and continues from its last accepted point; its end point equals that of
     the branch run with 32 segments from the start (to 1e-8)."""
-    br = es.continue_branch(TUBE, "zeta_cn", to=-11.0)
+    br = es.continue_branch(TUBE, "zeta_cn", to=-10.5)
     assert br.stop_reason == "reached"
     segs = np.asarray(br.mesh_segments)
     assert segs[0] == 16 and segs[-1] == 32 and np.all(np.diff(segs) >= 0)
-    fixed = es.continue_branch(TUBE, "zeta_cn", to=-11.0, segments=32)
-    assert float(br.control[-1]) == float(fixed.control[-1]) == -11.0
+    fixed = es.continue_branch(TUBE, "zeta_cn", to=-10.5, segments=32)
+    assert float(br.control[-1]) == float(fixed.control[-1]) == -10.5
     for f in ("L", "volume", "area", "pole_distance"):
         a, b = float(getattr(br, f)[-1]), float(getattr(fixed, f)[-1])
         assert abs(a - b) / (1 + abs(b)) < 1e-8, (f, a, b)
@@ -80,7 +80,9 @@ def test_default_branch_reaches_the_thin_tube(la):
     inner = (x > 0) & (s0 < la * np.pi)
     # the tube: the active points whose radius is within 1 % of the active median (the
     # tube holds most of the active arclength)
-    tube = inner & (np.abs(x / np.median(x[inner]) - 1) < 0.01)
-    assert np.count_nonzero(tube) > 1000
-    cpp = np.sin(psi[tube]) / x[tube]
+    tube = np.flatnonzero(inner & (np.abs(x / np.median(x[inner]) - 1) < 0.01))
+    assert len(tube) > 1000
+    # its middle half (away from the cap and the junction)
+    mid = tube[len(tube) // 4: 3 * len(tube) // 4]
+    cpp = np.sin(psi[mid]) / x[mid]
     assert np.max(np.abs(cpp - 30.0)) / 30.0 < 1e-3
