@@ -132,7 +132,7 @@ def _batch_row(label, scenes, scipy_cases, repeat=3, hand=()):
 
     B = len(scenes)
     stacked = es.stack_scenes(scenes)
-    tight = es.solve_steady(stacked, steps=128, max_steps_per_segment=128, rtol=1e-10,
+    tight = es.solve_steady(stacked, steps=128, max_steps_per_segment=128, rtol=1e-8,
                             throw=False)
     tight = [{"L": float(tight[i].L), "P": float(tight[i].P)} for i in range(B)]
     print(f"\n## Batch of {B} scenes from the sphere ({label}), {jax.device_count()} device(s)")

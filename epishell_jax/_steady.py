@@ -501,9 +501,9 @@ def solve_steady(
       l / R <= 3, `_segment_rule`; at least the guess's own), twice as many when a single
       warm start fails; without a guess 16, more for a nematic coherence length lc below
       ~0.05. Default steps: the guess's, else what the error model gives for rtol (8 at
-      rtol = 1e-6, 16 for the nematic kinds). For the nematic kinds each pole region (one of the `segments`) is graded
-      finer and cut into c more shooting segments of `steps` steps (c ~ 6;
-      `MultipleShooting.total`).
+      rtol = 1e-6, 16 for the nematic kinds). For the nematic kinds each pole region
+      (one of the `segments`) is graded finer and cut into c more shooting segments of
+      `steps` steps (c ~ 6; `MultipleShooting.total`).
     - `eps`: pole cut-off as a fraction of the interval length.
     - `extrapolate`: `True` (the default): everything returned is the Richardson
       extrapolation of the RK4 solution from steps h and h/2 (order >= 5 where RK4 is
@@ -584,7 +584,10 @@ def solve_steady(
         # `ok` and `err` (numpy) are the last kernel call's
         bad_tol = ok & (err > rtol)
         if np.any(bad_tol):
-            res = RESULTS.where(jnp.asarray(bad_tol), RESULTS.tolerance_not_met, state.result)
+            # per lane (RESULTS.where takes a scalar predicate only)
+            res = _result_item(jnp.where(jnp.asarray(bad_tol),
+                                         RESULTS.tolerance_not_met._value,
+                                         state.result._value))
             state = eqx.tree_at(lambda s: s.result, state, res)
         if throw and batch is None and not bool(np.all(ok & ~bad_tol)):
             raise SolverError(f"solve_steady failed: {state.message}")

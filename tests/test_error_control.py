@@ -97,3 +97,16 @@ def test_rtol_is_met_on_every_kind(case):
         assert true_error(sol) <= rtol, (case, rtol)
         steps.append(sol.mesh.steps)
     assert steps == sorted(steps)
+
+
+def test_batch_marks_the_lanes_that_miss_rtol():
+    """A stacked batch on a capped mesh: lanes whose estimate misses rtol are marked
+    tolerance_not_met, the others stay successful (no exception)."""
+    scenes = [es.Scene(la=0.3, zeta_c=z, volume="fixed") for z in (0.2, 4.0)]
+    sols = es.solve_steady(es.stack_scenes(scenes), steps=8, max_steps_per_segment=8,
+                           rtol=1e-8)
+    est = np.asarray(sols.error_estimate)
+    assert est.min() <= 1e-8 < est.max()  # one lane of each (measured 5.6e-9, 1.3e-8)
+    for i in range(2):
+        want = es.RESULTS.successful if est[i] <= 1e-8 else es.RESULTS.tolerance_not_met
+        assert sols[i].result == want
