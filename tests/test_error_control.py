@@ -65,7 +65,8 @@ def test_rtol_is_met_and_a_looser_rtol_is_no_finer():
     """Default solves at two rtols: the true error is below rtol, and the mesh of a
     looser rtol is never finer than a tighter one's."""
     steps = []
-    for rtol in (1e-4, 1e-8):
+    # rtol 1e-6 shares its kernel with the next test; 1e-8 and 1e-10: the slow tests
+    for rtol in (1e-4, 1e-6):
         sol = es.solve_steady(es.Scene(**BENDING), rtol=rtol)
         true = true_error(sol)
         assert true <= float(sol.error_estimate) <= rtol

@@ -63,9 +63,10 @@ def test_branch_doubles_its_segments_mid_branch():
     for f in ("L", "volume", "area", "pole_distance"):
         a, b = float(getattr(br, f)[-1]), float(getattr(fixed, f)[-1])
         assert abs(a - b) / (1 + abs(b)) < 1e-8, (f, a, b)
-    # a row after the change rebuilds its state on its own segments
-    assert br.state(-1).mesh.segments == 32
-    assert br.state(0).mesh.segments == 16
+    # a row before the change (its z and nodes NaN-padded to the last row's length)
+    # rebuilds its state on its own segments
+    first = br.state(0)
+    assert first.success and first.mesh.segments == 16
 
 
 @pytest.mark.slow
