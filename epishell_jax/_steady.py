@@ -357,12 +357,13 @@ def _default_segments(kind: Kind, sv: np.ndarray) -> int:
     return max(16, need + need % 2)
 
 
-# The error of the extrapolated solution at 8 RK4 steps a segment (16 segments, lc = 0.1),
-# the largest over the scenes of tests/test_error_control.py, and its order (measured:
-# the three-level estimate falls 30-40x per halving of the steps): the first mesh is
-# the coarsest this model says meets rtol, so that a default solve compiles and runs one
-# kernel (refinement, when the model is wrong, costs a second).
-_EXTRAP_ERR8 = {False: 1e-8, True: 5e-6}  # keyed by kind.nematic
+# The estimated error of the extrapolated solution at 8 RK4 steps a segment (16 segments,
+# lc = 0.1) on the benchmark scenes (bending 5.6e-9, nematic 7e-6 with the factor 2),
+# and its order (the three-level estimate falls 30-40x per halving of the steps): the
+# first mesh is the coarsest this model says meets rtol, so that a default solve compiles
+# and runs one kernel. Sharper shapes (measured: a sigmoid bending scene at zeta_c = 8,
+# 1.4e-4 at 8 steps) miss it and are refined, at the cost of a second kernel.
+_EXTRAP_ERR8 = {False: 1e-8, True: 7e-6}  # keyed by kind.nematic
 _EXTRAP_ORDER = 5.0
 
 
