@@ -53,6 +53,7 @@ def _check_bound(case, steps):
     assert sol.result == es.RESULTS.tolerance_not_met  # converged, rtol = 1e-12 unmet
     est, true = float(sol.error_estimate), true_error(sol)
     assert true <= est <= 10 * true, (case, steps, true, est)
+    return est
 
 
 def test_estimate_bounds_the_true_error():
@@ -84,8 +85,10 @@ def test_default_bending_solve_is_one_kernel_on_8_steps():
 @pytest.mark.slow
 @pytest.mark.parametrize("case", SCENES, ids=[str(i) for i in range(len(SCENES))])
 def test_estimate_bounds_the_true_error_on_every_kind(case):
-    for steps in (8, 16):
-        _check_bound(case, steps)
+    # at 16 steps only where the error is still well above the rounding floor (~1e-12,
+    # which the 128-step reference cannot resolve)
+    if _check_bound(case, 8) > 1e-9:
+        _check_bound(case, 16)
 
 
 @pytest.mark.slow
