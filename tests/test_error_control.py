@@ -85,9 +85,10 @@ def test_default_bending_solve_is_one_kernel_on_8_steps():
 @pytest.mark.slow
 @pytest.mark.parametrize("case", SCENES, ids=[str(i) for i in range(len(SCENES))])
 def test_estimate_bounds_the_true_error_on_every_kind(case):
-    # at 16 steps only where the error is still well above the rounding floor (~1e-12,
-    # which the 128-step reference cannot resolve)
-    if _check_bound(case, 8) > 1e-9:
+    # at 16 steps only where its error stays well above the rounding floor that the
+    # 128-step reference reaches (estimates of 0.5-3e-12 measured): an 8-step error
+    # above 1e-8 leaves >= ~3e-10 at 16 (a factor ~32)
+    if _check_bound(case, 8) > 1e-8:
         _check_bound(case, 16)
 
 
