@@ -35,6 +35,7 @@ from ._shooting import ShootingProblem
 from ._steady import (
     _default_density,
     _default_steps,
+    _t_to_s_np,
     solve_steady,
     sphere_guess,
 )
@@ -268,27 +269,34 @@ class Driver:
     def _move_nodes(self, lane, seg_error) -> None:
         """Re-place the nodes for the error of the attempted point; the current point is
         carried over by interpolation and re-converged (phase "remesh")."""
-        prob = self._prob(lane["steps"])
         edges, rho = monitor_density(lane["nodes"], seg_error, pole=self.chunks)
         new = self._mcfg(lane["steps"]).build(self.kind.split, density_function(edges, rho),
                                               fine_poles=self.kind.nematic).nodes
-        # the stored dense states may come from before the last doubling of the steps
-        n_old = lane["dense"].shape[1] - 1
-        old_mesh = self._mcfg(n_old).build(self.kind.split, nodes=lane["nodes"],
-                                           fine_poles=self.kind.nematic)
-        t_old = old_mesh.grids.copy()
-        t_old[-1] = t_old[-1, ::-1]
-        Y = transfer(t_old, lane["dense"], self.kind.split, new[1:-2])
-        head = prob.p + prob.n_pole
-        u = np.concatenate([lane["u"][:head], Y.reshape(-1), lane["u"][-1:]])
-        # the tangent's node part, linearly in t (only its direction matters here)
-        tY = lane["tau"][head:-1].reshape(len(new) - 3, -1)
-        tY = np.stack([np.interp(new[1:-2], lane["nodes"][1:-2], c) for c in tY.T], axis=1)
-        tau = np.concatenate([lane["tau"][:head], tY.reshape(-1), lane["tau"][-1:]])
+        u, tau = self._carried(lane, new, self.segments)
         lane["saved"] = dict(u=lane["u"], tau=lane["tau"], nodes=lane["nodes"],
                              dense=lane["dense"])
         lane.update(u=u, tau=tau, nodes=new, phase="remesh")
         lane["moves"] += 1
+
+    def _carried(self, lane, new, old_segments: int):
+        """The lane's point (u, tau) carried from its nodes, on `old_segments` segments,
+        onto the nodes `new` (on the current segments): the node states by cubic
+        interpolation of its dense states in t, the tangent's node part linearly (only
+        its direction matters); the global and pole unknowns unchanged."""
+        # the stored dense states may come from before the last doubling of the steps
+        n_old = lane["dense"].shape[1] - 1
+        old_mesh = MultipleShooting(segments=old_segments, steps=n_old, eps=self.opts.eps) \
+            .build(self.kind.split, nodes=lane["nodes"], fine_poles=self.kind.nematic)
+        t_old = old_mesh.grids.copy()
+        t_old[-1] = t_old[-1, ::-1]
+        Y = transfer(t_old, lane["dense"], self.kind.split, new[1:-2])
+        prob = self._prob(8)
+        head = prob.p + prob.n_pole
+        u = np.concatenate([lane["u"][:head], Y.reshape(-1), lane["u"][-1:]])
+        tY = lane["tau"][head:-1].reshape(len(lane["nodes"]) - 3, -1)
+        tY = np.stack([np.interp(new[1:-2], lane["nodes"][1:-2], c) for c in tY.T], axis=1)
+        tau = np.concatenate([lane["tau"][:head], tY.reshape(-1), lane["tau"][-1:]])
+        return u, tau
 
     def _remesh_done(self, lane, ob) -> None:
         saved = lane["saved"]
@@ -326,20 +334,23 @@ class Driver:
             self_intersects=bool(ob["self_intersects"]),
         )
 
-    def _meridian(self, lane, ob, k: int = 64) -> np.ndarray:
-        """(k, 3): x, z, s0 at k points uniform in s (a light copy of the shape, for
-        diagrams and plots without re-solving)."""
+    def _dense_coordinates(self, lane, u):
+        """(t, s) (M, n+1) of the lane's dense states, every segment in increasing t, for
+        the point u (its L and L1)."""
         lay = self.layout
         b = next(i for i, la in enumerate(self.lanes) if la is lane)
         t = self._mesh_np(b, lane["steps"])["grids"].copy()
         t[-1] = t[-1, ::-1]
+        L1 = float(u[lay.p("L1")]) if self.kind.split else 0.0
+        return t, _t_to_s_np(t, self.kind.split, float(u[lay.p("L")]), L1)
+
+    def _meridian(self, lane, ob, k: int = 64) -> np.ndarray:
+        """(k, 3): x, z, s0 at k points uniform in s (a light copy of the shape, for
+        diagrams and plots without re-solving)."""
+        lay = self.layout
         u = ob["ux"]
         L = float(u[lay.p("L")])
-        if self.kind.split:
-            L1 = float(u[lay.p("L1")])
-            s = np.where(t <= 1.0, L1 * t, L1 + (L - L1) * (t - 1.0))
-        else:
-            s = L * t
+        _, s = self._dense_coordinates(lane, u)
         y = np.asarray(ob["y"])
         s, y = s.reshape(-1), y.reshape(-1, y.shape[-1])
         order = np.argsort(s, kind="stable")
@@ -359,18 +370,9 @@ class Driver:
         """Ask for more segments when the accepted shape needs them (l / R rule)."""
         if not self.opts.adapt_segments:
             return
-        b = next(i for i, la in enumerate(self.lanes) if la is lane)
-        t = self._mesh_np(b, lane["steps"])["grids"].copy()
-        t[-1] = t[-1, ::-1]
-        u, lay = ob["ux"], self.layout
-        L = float(u[lay.p("L")])
-        if self.kind.split:
-            L1 = float(u[lay.p("L1")])
-            s = np.where(t <= 1.0, L1 * t, L1 + (L - L1) * (t - 1.0))
-        else:
-            s = L * t
-        need = segments_needed(curvature_integral_dense(lay, t, s, np.asarray(ob["y"])),
-                               self.segments)
+        t, s = self._dense_coordinates(lane, ob["ux"])
+        need = segments_needed(
+            curvature_integral_dense(self.layout, t, s, np.asarray(ob["y"])), self.segments)
         self.grow_to = max(self.grow_to, need)
 
     def _maybe_regrid(self) -> None:
@@ -387,32 +389,17 @@ class Driver:
         """Carry every live lane's last accepted point (its dense states, by cubic
         interpolation in t) onto `segments` segments with the default node placement;
         each lane re-converges it (phase "remesh") and continues from there."""
-        old = {id(lane): (lane["nodes"], lane["dense"]) for lane in self.lanes}
         old_segments = self.segments
-        old_mcfg = lambda n: MultipleShooting(segments=old_segments, steps=n,
-                                              eps=self.opts.eps)
-        log.info("continuation: %d -> %d shooting segments", self.segments, segments)
+        log.info("continuation: %d -> %d shooting segments", old_segments, segments)
         self.segments = segments
         self._resize()
-        prob = self._prob(8)
-        head = prob.p + prob.n_pole
         for b, lane in enumerate(self.lanes):
             if lane["stop"] is not None:
                 continue
-            nodes_old, dense = old[id(lane)]
-            n_old = dense.shape[1] - 1
-            m_old = old_mcfg(n_old).build(self.kind.split, nodes=nodes_old,
-                                          fine_poles=self.kind.nematic)
-            t_old = m_old.grids.copy()
-            t_old[-1] = t_old[-1, ::-1]
             new = self._mcfg(lane["steps"]).build(
                 self.kind.split, _default_density(self.kind, self.sv[b]),
                 fine_poles=self.kind.nematic).nodes
-            Y = transfer(t_old, dense, self.kind.split, new[1:-2])
-            u = np.concatenate([lane["u"][:head], Y.reshape(-1), lane["u"][-1:]])
-            tY = lane["tau"][head:-1].reshape(len(nodes_old) - 3, -1)
-            tY = np.stack([np.interp(new[1:-2], nodes_old[1:-2], c) for c in tY.T], axis=1)
-            tau = np.concatenate([lane["tau"][:head], tY.reshape(-1), lane["tau"][-1:]])
+            u, tau = self._carried(lane, new, old_segments)
             lane.update(u=u, tau=tau, nodes=new, phase="remesh", saved=None, moves=0,
                         small_failures=0, ds=max(lane["ds"], self.opts.ds))
 
