@@ -29,6 +29,7 @@ from ._velocity import (
     Surface,
     Velocity,
     activity_at,
+    at_nodes,
     solve_velocity,
 )
 
@@ -125,14 +126,14 @@ def curvature_from_shape(surf: Surface) -> Surface:
     s, y = surf.s, surf.y
     with jax.numpy_dtype_promotion("standard"):
         sp_psi = interpax.CubicSpline(s, y[:, SF["psi"]], check=False)
-        Css = sp_psi(s, nu=1)
+        Css = at_nodes(sp_psi, nu=1)
     n = y.shape[0]
     pole = jnp.zeros(n, bool).at[0].set(True).at[-1].set(True)
     x = jnp.where(pole, 1.0, y[:, SF["x"]])
     Cp = jnp.where(pole, Css, jnp.sin(y[:, SF["psi"]]) / x)
     C = Css + Cp
     with jax.numpy_dtype_promotion("standard"):
-        dC = interpax.CubicSpline(s, C, check=False)(s, nu=1)
+        dC = at_nodes(interpax.CubicSpline(s, C, check=False), nu=1)
     dC = jnp.where(pole, 0.0, dC)
     y = y.at[:, SF["C"]].set(C).at[:, SF["Cp"]].set(Cp).at[:, SF["dC"]].set(dC)
     return Surface(s=s, y=y)
@@ -143,8 +144,7 @@ def volume_area(surf: Surface):
     the splines, 3 points per interval)."""
     s = surf.s
     h = jnp.diff(s)
-    sg = s[:-1, None] + h[:, None] * jnp.asarray(GAUSS_C)[None]
-    vals = surf.spline()(sg)
+    vals = surf.spline().on_intervals(GAUSS_C)
     x, psi = vals[..., SF["x"]], vals[..., SF["psi"]]
     wq = h[:, None] * jnp.asarray(GAUSS_B)[None]
     return jnp.pi * jnp.sum(wq * x**2 * jnp.sin(psi)), 2 * jnp.pi * jnp.sum(wq * x)
@@ -195,7 +195,9 @@ def mesh_weights(kind: Kind, sv, surf: Surface, sub: int = 4, grade: float = 0.5
     n = s.shape[0] - 1
     frac = jnp.arange(sub) / sub
     sf = jnp.concatenate([(s[:-1, None] + jnp.diff(s)[:, None] * frac[None]).ravel(), s[-1:]])
-    y = surf.spline()(sf)
+    sp = surf.spline()
+    y = jnp.concatenate([sp.on_intervals(frac).reshape(n * sub, -1),
+                         sp.on_intervals(jnp.ones(1))[-1]], axis=0)
     Cp = y[:, SF["Cp"]]
     Css = y[:, SF["C"]] - Cp
     rho = 1.0 + 0.5 * (jnp.abs(Css) + jnp.abs(Cp))

@@ -75,6 +75,29 @@ class Surface(eqx.Module):
         return _SurfaceSpline(self.s, self.y)
 
 
+def on_intervals(spline, frac, nu: int = 0):
+    """Evaluate an interpax spline (axis 0) at s_i + frac_j h_i in every knot interval i:
+    (N, len(frac), ...). The interval of each point is known, so this skips the
+    `searchsorted` of `spline(r)` (a sequential loop on the CPU)."""
+    c = spline.c  # (4, N, ...): cubic coefficients, highest power first
+    frac = jnp.asarray(frac)
+    t = jnp.diff(spline.x)[:, None] * frac[None]  # (N, m)
+    t = t.reshape(t.shape + (1,) * (c.ndim - 2))
+    c3, c2, c1, c0 = (ci[:, None] for ci in c)
+    if nu == 0:
+        return ((c3 * t + c2) * t + c1) * t + c0
+    if nu == 1:
+        return (3 * c3 * t + 2 * c2) * t + c1
+    raise ValueError("nu must be 0 or 1")
+
+
+def at_nodes(spline, nu: int = 0):
+    """An interpax spline (axis 0) or its derivative at its own knots."""
+    inner = on_intervals(spline, jnp.zeros(1), nu)[:, 0]
+    last = on_intervals(spline, jnp.ones(1), nu)[-1:, 0]
+    return jnp.concatenate([inner, last], axis=0)
+
+
 class _SurfaceSpline:
     def __init__(self, s, y):
         xz = y[:, :2]
@@ -90,6 +113,11 @@ class _SurfaceSpline:
         with jax.numpy_dtype_promotion("standard"):
             return jnp.concatenate([self.xz(r, nu=nu), self.rest(r, nu=nu)], axis=-1)
 
+    def on_intervals(self, frac, nu=0):
+        """(N, len(frac), 8): the fields at s_i + frac_j h_i (see `on_intervals`)."""
+        return jnp.concatenate([on_intervals(self.xz, frac, nu),
+                                on_intervals(self.rest, frac, nu)], axis=-1)
+
 
 def sphere_surface(nodes_s0: jax.Array) -> Surface:
     """The undeformed unit sphere on nodes at reference arclengths `nodes_s0` (0 ... pi)."""
@@ -101,13 +129,13 @@ def sphere_surface(nodes_s0: jax.Array) -> Surface:
     return Surface(s=s, y=y)
 
 
-def geometry_at(surf: Surface, sg):
-    """Surface fields (dict of arrays shaped like `sg`) at interior points `sg`,
-    including d_s u from the spline derivative."""
+def geometry_at(surf: Surface, frac):
+    """Surface fields (dict of (N, len(frac)) arrays) at the points s_i + frac_j h_i of
+    every node interval, including d_s u from the spline derivative."""
     sp = surf.spline()
-    vals = sp(sg)
+    vals = sp.on_intervals(frac)
     d = {k: vals[..., i] for k, i in SF.items()}
-    d["du"] = sp(sg, nu=1)[..., SF["u"]]
+    d["du"] = sp.on_intervals(frac, nu=1)[..., SF["u"]]
     return d
 
 
@@ -198,29 +226,55 @@ class Velocity(eqx.Module):
     zc: jax.Array
 
 
+#: rows of y' = A y + B theta + g that only copy another component (v^s' = d_s v^s,
+#: mbar_s^s' = t_n^s + g_3, v_n' = d_s v_n; no B term), and the component each copies
+_COPY_ROWS = np.array([VF["vs"], VF["mss"], VF["vn"]])
+_COPY_SRC = np.array([VF["dvs"], VF["tns"], VF["dvn"]])
+#: the other rows, in the order of _COPY_SRC (so that a copy row's source is the same slot)
+_FULL_ROWS = _COPY_SRC
+
+
 def _interval_maps(h, A, B, gv, a=None):
     """Eliminate the stage derivatives of one interval.
 
     Returns Phi (6,6), Gam (6,2), c (6) with y_b = Phi y_a + Gam theta + c, and the stage
     values as affine maps: Ys = Sy y_a + St theta + Sc with Sy (3,6,6), St (3,6,2), Sc (3,6).
     With h -> -h and a_jk -> b_k - a_jk the same maps run backwards (y_a from y_b).
+
+    The stage equations K_j = A_j (y_a + h sum_k a_jk K_k) + B_j theta + g_j are 18 per
+    interval, but half of them only copy a component (`_COPY_ROWS`): K_j[t] = Y_j[src t]
+    + g_j[t]. Substituting those leaves a 9 x 9 system for the other three components,
+    whose LU is 8x cheaper than the 18 x 18 one; the algebra is exact.
     """
     m = 3
     a = jnp.asarray(GAUSS_A) if a is None else a
     b = jnp.asarray(GAUSS_B)
-    # K_j = A_j (y_a + h sum_k a_jk K_k) + B_j theta + g_j
-    big = jnp.einsum("jpq,jk->jpkq", A, a) * h  # (3,6,3,6)
-    M = jnp.eye(6 * m) - big.reshape(6 * m, 6 * m)
-    rhs = jnp.concatenate([A.reshape(6 * m, 6), B.reshape(6 * m, 2), gv.reshape(6 * m, 1)],
-                          axis=1)
-    sol = jnp.linalg.solve(M, rhs).reshape(m, 6, 9)
-    Ky, Kt, Kc = sol[..., :6], sol[..., 6:8], sol[..., 8]
-    Phi = jnp.eye(6) + h * jnp.einsum("j,jpq->pq", b, Ky)
-    Gam = h * jnp.einsum("j,jpq->pq", b, Kt)
-    c = h * jnp.einsum("j,jp->p", b, Kc)
-    Sy = jnp.eye(6)[None] + h * jnp.einsum("jk,kpq->jpq", a, Ky)
-    St = h * jnp.einsum("jk,kpq->jpq", a, Kt)
-    Sc = h * jnp.einsum("jk,kp->jp", a, Kc)
+    cvec = jnp.sum(a, axis=1)
+    n_, t_ = _FULL_ROWS, _COPY_ROWS
+    An = A[:, n_][:, :, n_]  # (3,3,3): full rows on full components
+    At = A[:, n_][:, :, t_]  # (3,3,3): full rows on copied components (slot = source)
+    # a copied component at stage k: K_k[t] = y_a[src] + g_k[t] + h sum_l a_kl K_l[src]
+    M = (jnp.eye(3 * m).reshape(m, 3, m, 3)
+         - h * jnp.einsum("jl,jpr->jplr", a, An)
+         - h * h * jnp.einsum("jl,jpr->jplr", a @ a, At)).reshape(3 * m, 3 * m)
+    sel = jnp.eye(6)[_COPY_SRC]  # (3,6): y_a[src]
+    Ry = A[:, n_, :] + h * cvec[:, None, None] * jnp.einsum("jpr,rq->jpq", At, sel)
+    Rt = B[:, n_, :]
+    gt_int = jnp.einsum("jk,kr->jr", a, gv[:, t_])  # sum_k a_jk g_k[t]
+    Rc = gv[:, n_] + h * jnp.einsum("jpr,jr->jp", At, gt_int)
+    rhs = jnp.concatenate([Ry, Rt, Rc[..., None]], axis=-1).reshape(3 * m, 9)
+    Kn = jnp.linalg.solve(M, rhs).reshape(m, 3, 9)
+    # the copied components: y_a[src] (y columns), g[t] (constant column), + h a Kn
+    base = jnp.concatenate([jnp.broadcast_to(sel, (m, 3, 6)), jnp.zeros((m, 3, 2)),
+                            gv[:, t_, None]], axis=-1)
+    Kt = base + h * jnp.einsum("jk,kpc->jpc", a, Kn)
+    sol = jnp.zeros((m, 6, 9)).at[:, n_].set(Kn).at[:, t_].set(Kt)
+    # y_b - y_a and Y_j - y_a as combinations of the stage derivatives, all 9 columns
+    eye_cols = jnp.concatenate([jnp.eye(6), jnp.zeros((6, 3))], axis=1)
+    step = eye_cols + h * jnp.einsum("j,jpc->pc", b, sol)
+    stage = eye_cols[None] + h * jnp.einsum("jk,kpc->jpc", a, sol)
+    Phi, Gam, c = step[:, :6], step[:, 6:8], step[:, 8]
+    Sy, St, Sc = stage[..., :6], stage[..., 6:8], stage[..., 8]
     return Phi, Gam, c, Sy, St, Sc
 
 
@@ -237,7 +291,7 @@ def solve_velocity(surf: Surface, kind: Kind, sv, amp, method: str = "structured
     n = s.shape[0] - 1
     h = jnp.diff(s)
     sg = s[:-1, None] + h[:, None] * jnp.asarray(GAUSS_C)[None]  # (N,3)
-    g = geometry_at(surf, sg)
+    g = geometry_at(surf, GAUSS_C)
     if kind.nematic:
         if nematic is None:
             raise ValueError("nematic: a nematic scene needs the NematicField on surf")
@@ -328,8 +382,12 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     n = h.shape[0]
     a_fwd = jnp.asarray(GAUSS_A)
     a_bwd = jnp.asarray(GAUSS_B)[None, :] - a_fwd
-    Phi, Gam, c, Sy, St, Sc = jax.vmap(_interval_maps)(h[:-1], A[:-1], B[:-1], gv[:-1])
-    PhiL, GamL, cL, SyL, StL, ScL = _interval_maps(-h[-1], A[-1], B[-1], gv[-1], a_bwd)
+    # one vmapped call for all intervals: the north one runs backwards from the pole
+    hs = h.at[-1].multiply(-1.0)
+    a_all = jnp.concatenate([jnp.broadcast_to(a_fwd, (n - 1, 3, 3)), a_bwd[None]], axis=0)
+    maps = jax.vmap(_interval_maps)(hs, A, B, gv, a_all)
+    Phi, Gam, c, Sy, St, Sc = (x[:-1] for x in maps)
+    PhiL, GamL, cL, SyL, StL, ScL = (x[-1] for x in maps)
     # right-hand sides: columns (1, P, f^c, a)
     rhs = jnp.concatenate([c[:, :, None], Gam, jnp.zeros((n - 1, 6, 1))], axis=2)
     rhsL = jnp.concatenate([cL[:, None], GamL, jnp.zeros((6, 1))], axis=1)
@@ -341,8 +399,7 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     left0 = -Phi[0][:, free0]  # (6,2)
     Q0, _ = jnp.linalg.qr(left0, mode="complete")
     U0, W0, r0 = (Q0.T @ left0)[:2], Q0.T[:2], (Q0.T @ b0)
-    pend = (Q0.T[2:], r0[2:])  # 4 rows on y_1
-
+    pend_R, pend_r = Q0.T[2:], r0[2:]  # 4 rows on y_1
     def fwd(carry, inp):
         R, r = carry
         P_, b_ = inp
@@ -353,8 +410,7 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
         Ul, Wr, rho = QT @ left, QT @ right, QT @ jnp.concatenate([r, b_], axis=0)
         return (Wr[6:], rho[6:]), (Ul[:6], Wr[:6], rho[:6])
 
-    (R, r), (U, W, rho) = jax.lax.scan(fwd, pend, (Phi[1:], rhs[1:]))
-    # last interval, backwards from the pole: y_{N-1} - PhiL[:, freeL] xiL = rhsL
+    (R, r), (U, W, rho) = jax.lax.scan(fwd, (pend_R, pend_r), (Phi[1:], rhs[1:]))
     keep = jnp.array([k for k in range(6) if k != VF["tns"]])
     top = jnp.concatenate([R, jnp.zeros((4, 3))], axis=1)
     bot = jnp.concatenate([eye[keep], -PhiL[keep][:, freeL]], axis=1)
@@ -378,9 +434,7 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     th_k = jnp.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
     c_k = jnp.array([1.0, 0.0, 0.0, 0.0])
     base = jnp.concatenate([Yk[:-2], Yk[-1:]], axis=0)  # the nodes the stage maps act on
-    Sy_all = jnp.concatenate([Sy, SyL[None]], axis=0)
-    St_all = jnp.concatenate([St, StL[None]], axis=0)
-    Sc_all = jnp.concatenate([Sc, ScL[None]], axis=0)
+    _, _, _, Sy_all, St_all, Sc_all = maps
     stages_k = (jnp.einsum("ijpq,iqk->ijpk", Sy_all, base)
                 + jnp.einsum("ijpq,kq->ijpk", St_all, th_k)
                 + Sc_all[..., None] * c_k)  # (N,3,6,4)

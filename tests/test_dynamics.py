@@ -264,3 +264,15 @@ def test_bending_run_relaxes_to_the_steady_state():
     assert abs(fc / P) < 1e-4
     vol = tr.observables["volume"]
     assert np.max(np.abs(vol - vol[0])) / vol[0] < 1e-8
+
+
+def test_trajectories_equal_the_stored_reference(bending_run, tension_run):
+    """The final shapes of the two runs above against those of the code before the
+    velocity solve was restructured (tests/data/dynamics_reference.npz, written by commit
+    e8ef3c1): the same discretisation solved differently, so equal to roundoff."""
+    ref = np.load(os.path.join(os.path.dirname(__file__), "data", "dynamics_reference.npz"))
+    for name, tr in (("bending", bending_run), ("tension", tension_run)):
+        f = tr.final()
+        assert int(tr.steps) == int(ref[f"{name}_steps"])
+        for k in ("s", "x", "z"):
+            assert np.max(np.abs(f[k] - ref[f"{name}_{k}"])) < 1e-8, (name, k)
