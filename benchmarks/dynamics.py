@@ -25,6 +25,7 @@ from epishell_jax import _velocity as V  # noqa: E402
 from epishell_jax._dynamics import delta_shape  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+sys.path.insert(0, os.path.dirname(__file__))
 from _velocity_reference import analytic_surface, solve_reference  # noqa: E402
 
 P = dict(la=0.3, zeta0=0.5, dzeta=2.0, zeta_c0=0.0, dzeta_c=5.0, width=0.02, K=1000.0,
@@ -303,12 +304,54 @@ def batch_bending(n=16, t_end=0.05):
           f"{min(steps)}..{max(steps)})")
 
 
+def against_scipy_scheme(with_steady=True, scipy_nodes=400):
+    """Fig. Bending h to relaxation: `evolve` at its defaults (headline), at the baseline's
+    tol_t = 1e-3, and with extrapolate=True, against the numpy/scipy scheme of
+    benchmarks/scipy_dynamics.py (trapezoidal collocation, one sparse LU a solve, 400
+    nodes, the same step doubling) in the same run. Delta_shape against the continued
+    steady state (skipped with with_steady=False)."""
+    import scipy_dynamics
+
+    sc = _fig_h_scene()
+    print("\nFig. Bending h to relaxation: evolve against the numpy/scipy scheme")
+    st = _steady_reference(sc) if with_steady else None
+    rows = []
+    t0 = time.perf_counter()
+    es.evolve(sc, t_end=0.002)
+    es.evolve(sc, t_end=0.002, extrapolate=True)
+    print(f"compile (two kernels, defaults and extrapolate=True): "
+          f"{time.perf_counter() - t0:.1f} s")
+    for label, kw in (("evolve, defaults (tol_t 1e-4, 129 nodes)", {}),
+                      ("evolve, tol_t 1e-3", dict(tol_t=1e-3)),
+                      ("evolve, tol_t 1e-3, extrapolate=True", dict(tol_t=1e-3,
+                                                                    extrapolate=True))):
+        t0 = time.perf_counter()
+        tr = es.evolve(sc, t_end=1.0, **kw)
+        w = time.perf_counter() - t0
+        n = int(tr.steps + tr.rejected)
+        d = delta_shape(tr.final(), st) if st is not None else float("nan")
+        rows.append((label, tr.stop_reason, float(tr.t_stop), int(tr.steps), int(tr.rejected),
+                     w, 1e3 * w / n, d))
+    res = scipy_dynamics.run(nodes=scipy_nodes, tol_t=1e-3, t_end=1.0)
+    d = delta_shape(res["final"], st) if st is not None else float("nan")
+    base = (f"numpy/scipy scheme, tol_t 1e-3, {scipy_nodes} nodes",
+            "relaxed" if res["relaxed"] else "not relaxed", res["t"], res["steps"],
+            res["rejected"], res["wall"], 1e3 * res["wall"] / (res["steps"] + res["rejected"]),
+            d)
+    print(f"{'run':>44} {'stop':>8} {'t':>7} {'steps':>6} {'rej':>5} {'wall s':>7} "
+          f"{'ms/step':>8} {'Delta_shape':>12} {'vs scipy':>9}")
+    for r in rows + [base]:
+        print(f"{r[0]:>44} {r[1]:>8} {r[2]:>7.4f} {r[3]:>6} {r[4]:>5} {r[5]:>7.2f} "
+              f"{r[6]:>8.2f} {r[7]:>12.2e} {base[5] / r[5]:>8.1f}x", flush=True)
+
+
 if __name__ == "__main__":
     parts = sys.argv[1:] or ["velocity", "evolve", "volume", "figh", "order", "convergence",
-                             "batch"]
+                             "batch", "scipy"]
     for name, f in (("velocity", velocity_vs_scipy), ("evolve", evolve_runs),
                     ("volume", volume_drift), ("figh", fig_bending_h),
                     ("order", order_and_remesh), ("convergence", convergence_case),
-                    ("batch", batch_bending)):
+                    ("batch", batch_bending), ("scipy", against_scipy_scheme),
+                    ("scipy-nosteady", lambda: against_scipy_scheme(False))):
         if name in parts:
             f()

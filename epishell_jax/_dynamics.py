@@ -16,6 +16,7 @@ from ._equations import IDX, L0
 from ._nematic import nematic_on_nodes, sphere_guess
 from ._observables import neck_radius_of
 from ._scene import Kind, Scene
+from ._steady import lane_sharding
 from ._stepping import STOP, STOP_REASONS, StepOptions, StepState, advance, ramp, volume_area
 from ._velocity import SF, SURFACE_FIELDS, VEL_FIELDS, VF, Surface, solve_velocity, sphere_surface
 
@@ -251,12 +252,19 @@ def evolve(
                          remeshes=jnp.zeros((), jnp.int64),
                          V0=volume_area(surf)[0])
 
+    svj = jnp.asarray(sv)
     if batch is None:
         state = init(sv)
     else:
         states = [init(sv[b]) for b in range(batch)]
         state = jax.tree.map(lambda *a: jnp.stack(a), *states)
-    svj = jnp.asarray(sv)
+        place, padded = lane_sharding(batch)
+        if place is not None:
+            # several devices (one a core by default): the lanes are sharded over them,
+            # padded with copies of lane 0 to a multiple of their number
+            pad = lambda a: place(np.concatenate([np.asarray(a), np.repeat(
+                np.asarray(a)[:1], padded - batch, 0)]))
+            state, svj = jax.tree.map(pad, state), pad(sv)
     n_save = int(math.ceil(t_end / save_every - 1e-9))
     targets = [min(t_end, (k + 1) * save_every) for k in range(n_save)]
     records = [(state, observe(state.surf, state.t, svj, state.nem))]
@@ -276,6 +284,10 @@ def evolve(
             break
     if bar is not None:
         bar.close()
+    if batch is not None:  # drop the padding lanes
+        cut = lambda tree: jax.tree.map(lambda a: np.asarray(a)[:batch], tree)
+        records = [(cut(st), cut(ob)) for st, ob in records]
+        state = cut(state)
     stop_code = np.asarray(state.stop)
     stop_code = np.where(stop_code == STOP["running"], STOP["t_end"], stop_code)
     reason = ([STOP_REASONS[int(c)] for c in stop_code] if batch is not None
