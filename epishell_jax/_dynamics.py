@@ -340,11 +340,6 @@ def surface_from_steady(state, nodes: int = 129) -> Surface:
                                                            axis=-1)))
 
 
-def velocity_on(surface: Surface, scene: Scene, amp: float = 1.0):
-    """The velocity BVP on a given surface at full activity (a thin public wrapper)."""
-    return solve_velocity(surface, scene.kind, scene.values(), jnp.asarray(amp))
-
-
 def delta_shape(state: dict, steady) -> float:
     """Delta_shape of App. "Numerical convergence to steady state": the mean distance
     between a dynamic state (`state`: a dict with s, x, z at the nodes, e.g.

@@ -9,7 +9,6 @@ that bad input never reaches a compiled function.
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -283,9 +282,6 @@ class Scene(eqx.Module):
         if self.coefficients is not None:
             fields["coefficients"] = np.asarray(self.coefficients)[i]
         return Scene(**fields, profile=self.profile, volume=self.volume, nematic=self.nematic)
-
-    def active_fraction_L0(self) -> float:
-        return float(self.la) * math.pi
 
 
 def stack_scenes(scenes: list[Scene]) -> Scene:

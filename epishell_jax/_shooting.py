@@ -87,9 +87,6 @@ class ShootingProblem:
         Y = z[p + 6 :].reshape(M - 2, n)
         return theta, south, north, Y
 
-    def pack(self, theta, south, north, Y):
-        return jnp.concatenate([theta, south, north, Y.reshape(-1)])
-
     # ---- per-segment data --------------------------------------------------------------
     def seg_scale(self, theta, half):
         """ds/dt on each segment."""

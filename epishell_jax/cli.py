@@ -25,8 +25,13 @@ def _scene_from(args: dict, scene_file: str | None, default: dict | None = None)
 
     fields: dict = {}
     if scene_file is not None:
-        with open(scene_file, "rb") as f:
-            data = tomllib.load(f)
+        try:
+            with open(scene_file, "rb") as f:
+                data = tomllib.load(f)
+        except OSError as e:
+            raise ValueError(f"--scene: cannot read {scene_file!r} ({e.strerror})") from e
+        except tomllib.TOMLDecodeError as e:
+            raise ValueError(f"--scene: {scene_file!r} is not valid TOML ({e})") from e
         fields.update(data.get("scene", data))
     given = {k: v for k, v in args.items() if v is not None}
     if not fields and not given:
@@ -257,11 +262,14 @@ def evolve(
     zeta_cn: Annotated[float | None, typer.Option(help="nematic bending jump")] = None,
     zeta0: Annotated[float | None, typer.Option()] = None,
     zeta_c0: Annotated[float | None, typer.Option()] = None,
+    zeta_n0: Annotated[float | None, typer.Option()] = None,
+    zeta_cn0: Annotated[float | None, typer.Option()] = None,
     profile: Annotated[str | None, typer.Option(help="sigmoid | gaussian | step (la=1)")
                        ] = None,
     width: Annotated[float | None, typer.Option(help="sigmoid width / L0")] = None,
     volume: Annotated[str | None, typer.Option(help="free | fixed")] = None,
     K: Annotated[float | None, typer.Option("--K", help="area modulus")] = None,
+    lc: Annotated[float | None, typer.Option(help="nematic length")] = None,
     scene: Annotated[str | None, typer.Option("--scene", help="TOML scene file")] = None,
     t_end: Annotated[float, typer.Option(help="final time (tau_a)")] = 1.0,
     tol_t: Annotated[float, typer.Option(help="step-doubling tolerance")] = 1e-4,
@@ -285,7 +293,8 @@ def evolve(
         typer.echo(f"error: --movie must end in .gif, got {movie!r}", err=True)
         raise typer.Exit(2)
     args = dict(la=la, zeta=zeta, zeta_c=zeta_c, zeta_n=zeta_n, zeta_cn=zeta_cn, zeta0=zeta0,
-                zeta_c0=zeta_c0, profile=profile, width=width, volume=volume, K=K)
+                zeta_c0=zeta_c0, zeta_n0=zeta_n0, zeta_cn0=zeta_cn0, profile=profile,
+                width=width, volume=volume, K=K, lc=lc)
     if profile is None and scene is None:
         args["profile"] = "sigmoid" if (la is None or la < 1) else "step"
     try:

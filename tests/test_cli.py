@@ -29,6 +29,18 @@ def test_steady_cli_scene_file_and_bad_input(tmp_path):
     assert json.loads(res.output.strip().splitlines()[-1])["L1"] is not None
     res = runner.invoke(app, ["steady", "--la", "1.5"])
     assert res.exit_code == 2 and "la" in res.output
+    # a missing or malformed scene file is a usage error naming --scene, not a traceback
+    res = runner.invoke(app, ["steady", "--scene", str(tmp_path / "missing.toml")])
+    assert res.exit_code == 2 and "--scene" in res.output and "missing.toml" in res.output
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scene\nla = 0.5\n")
+    for cmd in (["steady"], ["evolve"], ["branch", "--to", "1"]):
+        res = runner.invoke(app, [*cmd, "--scene", str(bad)])
+        assert res.exit_code == 2 and "not valid TOML" in res.output, (cmd, res.output)
+    # evolve takes the nematic and background flags of steady
+    res = runner.invoke(app, ["evolve", "--la", "0.3", "--zeta-n0", "1", "--zeta-cn0", "1",
+                              "--lc", "0.7", "--t-end", "0.01"])
+    assert res.exit_code == 2 and "lc" in res.output
 
 
 def test_branch_cli(tmp_path):
