@@ -13,10 +13,8 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import pickle
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 
@@ -24,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _exported
+from ._atomic import atomic_write
 from ._branch import Event
 from ._continuation import param_index, secant_point, step_kernel, weights
 from ._equations import Layout
@@ -568,17 +567,13 @@ class Driver:
                 callback(self)
 
     def save(self, path) -> None:
-        folder = os.path.dirname(os.path.abspath(path))
-        os.makedirs(folder, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(suffix=".tmp", dir=folder)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                pickle.dump(self.snapshot(), f)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            raise
+        snap = self.snapshot()
+
+        def write(tmp):
+            with open(tmp, "wb") as f:
+                pickle.dump(snap, f)
+
+        atomic_write(path, write)
 
     def snapshot(self) -> dict:
         return dict(opts=self.opts, sv=self.sv, lanes=self.lanes,

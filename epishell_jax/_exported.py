@@ -28,11 +28,12 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
-import tempfile
 
 import jax
 import jaxlib
 import numpy as np
+
+from ._atomic import atomic_write
 
 _loaded: dict[str, object] = {}
 MAX_AGE_DAYS = 7.0
@@ -90,17 +91,11 @@ def _key_of(fingerprint: str, tag: str, tree, spec) -> str:
 
 
 def _write(path: str, data: bytes) -> None:
-    folder = os.path.dirname(path)
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as f:
+    def write(tmp):
+        with open(tmp, "wb") as f:
             f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+
+    atomic_write(path, write)
 
 
 class Entry:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 
 import numpy as np
 import xarray as xr
+
+from ._atomic import atomic_write
 
 
 def steady_to_xarray(sol, n: int = 400) -> xr.Dataset:
@@ -34,15 +34,5 @@ def scene_to_dict(scene) -> dict:
 
 
 def write_netcdf_atomic(ds: xr.Dataset, path: str) -> None:
-    """Write to a temporary file in the target folder, then rename (atomic on POSIX)."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".nc.tmp", dir=folder)
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp, engine="h5netcdf")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    """Write a NetCDF file atomically (`_atomic.atomic_write`)."""
+    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"), suffix=".nc.tmp")
