@@ -165,13 +165,10 @@ def _disc_branch(K, lc=0.1):
     """la = 1, free volume: zeta_n from 0 to -64 K by continuation (through the collapse
     of the sphere to the disc); the measures at the rows nearest -16 K, -32 K, -64 K."""
     sc = es.Scene(la=1.0, volume="free", K=K, lc=lc)
-    # 64 segments: with 16 the K = 1e4 branch crawled (600 rows to -6355, the thin rim
-    # shrinks Newton's basin as in the tubes); 32 passed in session 9 (209 rows) but on
-    # session 10's machine the K = 1e3 branch failed in the corrector at zeta_n = -2519
-    # (the basin is that narrow: rounding decides); with 64: 152 and 192 rows, 39 s and
-    # 18 s
-    br = es.continue_branch(sc, "zeta_n", -64.0 * K, ds_max=8.0 * K, max_steps=400,
-                            segments=64)
+    # default segments: the thin rim makes the shape's rule double them along the branch
+    # (measured: K = 1e3 16 -> 64, 168 rows, 88 s; K = 1e4 16 -> 256, 174 rows, 387 s
+    # with compilation; before the rule, 16 fixed segments crawled, 600 rows to -6355)
+    br = es.continue_branch(sc, "zeta_n", -64.0 * K, ds_max=8.0 * K, max_steps=400)
     assert br.stop_reason == "reached"
     c = np.asarray(br.control)
     out = {}
