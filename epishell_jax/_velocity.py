@@ -28,11 +28,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._equations import IDX, activities
+from ._equations import IDX, KAPPA, activities
 from ._scene import Kind
 
-KAPPA = 1.0
-ETA = 1.0
+ETA = 1.0  # in-plane shear viscosity (units R0 = kappa = eta = 1)
 
 # Gauss-Legendre collocation, 3 stages (order 6 at the nodes for regular problems)
 _r15 = math.sqrt(15.0)
