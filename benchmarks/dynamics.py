@@ -345,6 +345,59 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
               f"{r[6]:>8.2f} {r[7]:>12.2e} {base[5] / r[5]:>8.1f}x", flush=True)
 
 
+def profile_step(nodes=129, reps=200):
+    """The parts of one explicit step on the sphere of Fig. Bending h (129 nodes), each
+    jitted alone (so each includes one dispatch, ~20 us), against 200 steps of
+    `_stepping.advance` with and without the remesh check (no stop events)."""
+    from epishell_jax import _stepping as S
+    from epishell_jax._dynamics import initial_nodes
+    from epishell_jax._observables import neck_radius_of, self_intersects_of
+
+    sc = _fig_h_scene()
+    kind, sv = sc.kind, jnp.asarray(sc.values())
+    surf = V.sphere_surface(jnp.asarray(initial_nodes(kind, np.asarray(sv), nodes)))
+    V0 = S.volume_area(surf)[0]
+    print(f"\none step, Fig. Bending h scene, {nodes} nodes (ms, each part jitted alone)")
+
+    def part(name, f, *args):
+        f = jax.jit(f)
+        jax.block_until_ready(f(*args))
+        t = time.perf_counter()
+        for _ in range(reps):
+            r = f(*args)
+        jax.block_until_ready(r)
+        print(f"{name:>36}: {1e3 * (time.perf_counter() - t) / reps:7.3f}")
+        return r
+
+    vel = part("velocity solve (two a step)", lambda su, v: V.solve_velocity(su, kind, v, 1.0),
+               surf, sv)
+    part("Euler update (three a step)",
+         lambda su, v, w: S.euler_update(su, v, kind, w, 1.0, 1e-4), surf, vel, sv)
+    part("volume projection + curvature reset",
+         lambda su: S.curvature_from_shape(S.project_volume(su, V0)), surf)
+    part("step-doubling error", S.step_error, surf, surf)
+    part("remesh check (monitor + imbalance)",
+         lambda su, v: S.mesh_imbalance(S.mesh_weights(kind, v, su)[1], nodes - 1), surf, sv)
+    part("neck radius", lambda su: neck_radius_of(su.s, su.y[:, 0], su.y[:, 2]), surf)
+    part("self contact", lambda su: self_intersects_of(su.y[:, 0], su.y[:, 1],
+                                                       su.y[-1, 1] - su.y[0, 1]), surf)
+    st = S.StepState(surf=surf, t=jnp.zeros(()), dt=jnp.asarray(1e-4),
+                     steps=jnp.zeros((), jnp.int64), rejected=jnp.zeros((), jnp.int64),
+                     stop=jnp.zeros((), jnp.int64), max_vn=jnp.asarray(jnp.inf), V0=V0,
+                     remeshes=jnp.zeros((), jnp.int64))
+    for remesh in (0.0, math.log(1.5)):
+        opts = S.StepOptions(tol_t=1e-3, max_steps=200, remesh=remesh, stops=())
+        f = jax.jit(lambda s_, v, o=opts: S.advance(s_, 1.0, kind, v, V0, o))
+        jax.block_until_ready(f(st, sv).t)
+        t = time.perf_counter()
+        r = f(st, sv)
+        jax.block_until_ready(r.t)
+        w = time.perf_counter() - t
+        print(f"{'advance, remesh ' + ('on' if remesh else 'off'):>36}: "
+              f"{1e3 * w / int(r.steps + r.rejected):7.3f} a step "
+              f"({int(r.steps)} accepted, {int(r.rejected)} rejected)")
+
+
 if __name__ == "__main__":
     parts = sys.argv[1:] or ["velocity", "evolve", "volume", "figh", "order", "convergence",
                              "batch", "scipy"]
@@ -352,6 +405,7 @@ if __name__ == "__main__":
                     ("volume", volume_drift), ("figh", fig_bending_h),
                     ("order", order_and_remesh), ("convergence", convergence_case),
                     ("batch", batch_bending), ("scipy", against_scipy_scheme),
+                    ("profile", profile_step),
                     ("scipy-nosteady", lambda: against_scipy_scheme(False))):
         if name in parts:
             f()
