@@ -361,13 +361,9 @@ def profile_step(nodes=129, reps=200):
 
     def part(name, f, *args):
         f = jax.jit(f)
-        jax.block_until_ready(f(*args))
-        t = time.perf_counter()
-        for _ in range(reps):
-            r = f(*args)
-        jax.block_until_ready(r)
-        print(f"{name:>36}: {1e3 * (time.perf_counter() - t) / reps:7.3f}")
-        return r
+        w = _timeit(lambda: jax.block_until_ready(f(*args)), reps)
+        print(f"{name:>36}: {1e3 * w:7.3f}")
+        return f(*args)
 
     vel = part("velocity solve (two a step)", lambda su, v: V.solve_velocity(su, kind, v, 1.0),
                surf, sv)

@@ -258,13 +258,11 @@ def evolve(
     else:
         states = [init(sv[b]) for b in range(batch)]
         state = jax.tree.map(lambda *a: jnp.stack(a), *states)
-        place, padded = lane_sharding(batch)
+        place, _ = lane_sharding(batch)
         if place is not None:
-            # several devices (one a core by default): the lanes are sharded over them,
-            # padded with copies of lane 0 to a multiple of their number
-            pad = lambda a: place(np.concatenate([np.asarray(a), np.repeat(
-                np.asarray(a)[:1], padded - batch, 0)]))
-            state, svj = jax.tree.map(pad, state), pad(sv)
+            # several devices: the lanes are sharded over them (padded to a multiple of
+            # their number; the padding is cut off below)
+            state, svj = jax.tree.map(place, state), place(sv)
     n_save = int(math.ceil(t_end / save_every - 1e-9))
     targets = [min(t_end, (k + 1) * save_every) for k in range(n_save)]
     records = [(state, observe(state.surf, state.t, svj, state.nem))]

@@ -648,8 +648,7 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
             # a 2-core CPU): the lanes are sharded over them, padded with copies of lane 0
             # to a multiple of their number; jit, not the stored export (which is for one
             # device)
-            pad = lambda a: np.concatenate([a, np.repeat(a[:1], padded - batch, 0)])
-            z0, sv = place(pad(np.asarray(z0))), place(pad(np.asarray(sv)))
+            z0, sv = place(z0), place(sv)
             out = kern(z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]),
                        np.asarray(False), extrap)
             return jax.tree.map(lambda a: a[:batch], out)
@@ -671,8 +670,8 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
 
 def lane_sharding(n_lanes: int):
     """(place, padded): `place` puts a lane-stacked array on all devices, sharded along
-    its first axis, and `padded` is n_lanes rounded up to a multiple of the device count;
-    (None, n_lanes) with a single device."""
+    its first axis, after padding it with copies of its lane 0 to `padded` lanes (n_lanes
+    rounded up to a multiple of the device count); (None, n_lanes) with a single device."""
     devices = jax.devices()
     if len(devices) < 2:
         return None, n_lanes
@@ -680,7 +679,13 @@ def lane_sharding(n_lanes: int):
 
     sharding = NamedSharding(Mesh(np.array(devices), ("lanes",)), PartitionSpec("lanes"))
     padded = int(math.ceil(n_lanes / len(devices)) * len(devices))
-    return (lambda a: jax.device_put(np.asarray(a), sharding)), padded
+
+    def place(a):
+        a = np.asarray(a)
+        a = np.concatenate([a, np.repeat(a[:1], padded - a.shape[0], 0)])
+        return jax.device_put(a, sharding)
+
+    return place, padded
 
 
 def _result_item(value):

@@ -385,8 +385,8 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     hs = h.at[-1].multiply(-1.0)
     a_all = jnp.concatenate([jnp.broadcast_to(a_fwd, (n - 1, 3, 3)), a_bwd[None]], axis=0)
     maps = jax.vmap(_interval_maps)(hs, A, B, gv, a_all)
-    Phi, Gam, c, Sy, St, Sc = (x[:-1] for x in maps)
-    PhiL, GamL, cL, SyL, StL, ScL = (x[-1] for x in maps)
+    Phi, Gam, c = (x[:-1] for x in maps[:3])
+    PhiL, GamL, cL = (x[-1] for x in maps[:3])
     # right-hand sides: columns (1, P, f^c, a)
     rhs = jnp.concatenate([c[:, :, None], Gam, jnp.zeros((n - 1, 6, 1))], axis=2)
     rhsL = jnp.concatenate([cL[:, None], GamL, jnp.zeros((6, 1))], axis=1)
@@ -398,7 +398,8 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     left0 = -Phi[0][:, free0]  # (6,2)
     Q0, _ = jnp.linalg.qr(left0, mode="complete")
     U0, W0, r0 = (Q0.T @ left0)[:2], Q0.T[:2], (Q0.T @ b0)
-    pend_R, pend_r = Q0.T[2:], r0[2:]  # 4 rows on y_1
+    pend = (Q0.T[2:], r0[2:])  # 4 rows on y_1
+
     def fwd(carry, inp):
         R, r = carry
         P_, b_ = inp
@@ -409,7 +410,8 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
         Ul, Wr, rho = QT @ left, QT @ right, QT @ jnp.concatenate([r, b_], axis=0)
         return (Wr[6:], rho[6:]), (Ul[:6], Wr[:6], rho[:6])
 
-    (R, r), (U, W, rho) = jax.lax.scan(fwd, (pend_R, pend_r), (Phi[1:], rhs[1:]))
+    (R, r), (U, W, rho) = jax.lax.scan(fwd, pend, (Phi[1:], rhs[1:]))
+    # last interval, backwards from the pole: y_{N-1} - PhiL[:, freeL] xiL = rhsL
     keep = jnp.array([k for k in range(6) if k != VF["tns"]])
     top = jnp.concatenate([R, jnp.zeros((4, 3))], axis=1)
     bot = jnp.concatenate([eye[keep], -PhiL[keep][:, freeL]], axis=1)
@@ -433,7 +435,7 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     th_k = jnp.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
     c_k = jnp.array([1.0, 0.0, 0.0, 0.0])
     base = jnp.concatenate([Yk[:-2], Yk[-1:]], axis=0)  # the nodes the stage maps act on
-    _, _, _, Sy_all, St_all, Sc_all = maps
+    Sy_all, St_all, Sc_all = maps[3:]  # all intervals, the north one included
     stages_k = (jnp.einsum("ijpq,iqk->ijpk", Sy_all, base)
                 + jnp.einsum("ijpq,kq->ijpk", St_all, th_k)
                 + Sc_all[..., None] * c_k)  # (N,3,6,4)
