@@ -40,8 +40,10 @@ def main():
     ap.add_argument("--segments", type=int, nargs="+", default=[16, 64, 256])
     a = ap.parse_args()
     sc = es.Scene(la=0.3, zeta_c=4.0, volume="fixed")
-    print("| segments | unknowns | linearise blocks / dense [ms] | factor+solve blocks / "
-          "dense LU [ms] | backward error blocks / LU |")
+    print(
+        "| segments | unknowns | linearise blocks / dense [ms] | factor+solve blocks / "
+        "dense LU [ms] | backward error blocks / LU |"
+    )
     print("|---|---|---|---|---|")
     for M in a.segments:
         _row(sc, M)
@@ -67,8 +69,12 @@ def _row(sc, M):
     def backward(x):
         return np.linalg.norm(Jn @ x - Fn) / (np.linalg.norm(Jn) * np.linalg.norm(x))
 
-    print(f"| {M} | {prob.size} | {t_lb:.2f} / {t_ld:.2f} | {t_fb:.2f} / {t_fd:.2f} | "
-          f"{backward(xb):.1e} / {backward(xd):.1e} |", flush=True)
+    print(
+        f"| {M} | {prob.size} | {t_lb:.2f} / {t_ld:.2f} | {t_fb:.2f} / {t_fd:.2f} | "
+        f"{backward(xb):.1e} / {backward(xd):.1e} |",
+        flush=True,
+    )
+
 
 if __name__ == "__main__":
     main()

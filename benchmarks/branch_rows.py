@@ -20,10 +20,20 @@ import numpy as np
 import epishell_jax as es
 
 BRANCHES = (
-    ("nematic bending, la 0.5, fixed V, zeta_cn -> 60", es.Scene(la=0.5, volume="fixed"),
-     "zeta_cn", 60.0, dict(max_steps=120)),
-    ("nematic tension, la 1, free V, zeta_n -> 3 (fold and back)",
-     es.Scene(la=1.0, volume="free"), "zeta_n", 3.0, dict(max_steps=60)),
+    (
+        "nematic bending, la 0.5, fixed V, zeta_cn -> 60",
+        es.Scene(la=0.5, volume="fixed"),
+        "zeta_cn",
+        60.0,
+        dict(max_steps=120),
+    ),
+    (
+        "nematic tension, la 1, free V, zeta_n -> 3 (fold and back)",
+        es.Scene(la=1.0, volume="free"),
+        "zeta_n",
+        3.0,
+        dict(max_steps=60),
+    ),
 )
 
 
@@ -50,16 +60,24 @@ def main(quick=False):
             solves.append((i, w, st.mesh.steps, st.mesh.segments))
             ratios.append(row / w)
         r = np.asarray(ratios)
-        meshes = sorted({(int(a), int(b)) for a, b in
-                         zip(br.mesh_segments, br.mesh_steps, strict=True)})
-        print(f"{name}: {n} rows ({br.stop_reason}), cold {cold:.1f} s, warm {warm:.2f} s "
-              f"= {1e3 * row:.1f} ms a row; meshes (segments x steps) along the branch "
-              f"{meshes}")
-        print(f"  warm solves of rows {[s[0] for s in solves]}: "
-              f"{[round(1e3 * s[1], 1) for s in solves]} ms on "
-              f"{sorted({(int(s[3]), int(s[2])) for s in solves})}")
-        print(f"  row cost / warm solve: median {np.median(r):.2f}, min {r.min():.2f}, "
-              f"max {r.max():.2f} (target <= ~3)", flush=True)
+        meshes = sorted(
+            {(int(a), int(b)) for a, b in zip(br.mesh_segments, br.mesh_steps, strict=True)}
+        )
+        print(
+            f"{name}: {n} rows ({br.stop_reason}), cold {cold:.1f} s, warm {warm:.2f} s "
+            f"= {1e3 * row:.1f} ms a row; meshes (segments x steps) along the branch "
+            f"{meshes}"
+        )
+        print(
+            f"  warm solves of rows {[s[0] for s in solves]}: "
+            f"{[round(1e3 * s[1], 1) for s in solves]} ms on "
+            f"{sorted({(int(s[3]), int(s[2])) for s in solves})}"
+        )
+        print(
+            f"  row cost / warm solve: median {np.median(r):.2f}, min {r.min():.2f}, "
+            f"max {r.max():.2f} (target <= ~3)",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -26,8 +26,9 @@ sys.path.insert(0, os.path.dirname(__file__))
 # and diagrams shard their lanes: one core each
 if "--host-devices" in sys.argv:
     _n = sys.argv[sys.argv.index("--host-devices") + 1]
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                               f" --xla_force_host_platform_device_count={_n}").strip()
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_n}"
+    ).strip()
 from scipy_baseline import solve_scipy  # noqa: E402
 
 import epishell_jax as es  # noqa: E402
@@ -40,19 +41,29 @@ def main():
     ap.add_argument("--volume", default="fixed")
     ap.add_argument("--max-steps", type=int, default=200)
     ap.add_argument("--quick", action="store_true", help="4 la, zeta_c to 6")
-    ap.add_argument("--rtol", type=float, default=1e-6,
-                    help="our error-estimate target (scipy runs at tol 1e-6)")
-    ap.add_argument("--no-extrapolate", action="store_true",
-                    help="RK4 rows (the session 8 solver) instead of extrapolated ones")
-    ap.add_argument("--host-devices", type=int, default=1,
-                    help="CPU devices to shard batches over (one core each)")
+    ap.add_argument(
+        "--rtol",
+        type=float,
+        default=1e-6,
+        help="our error-estimate target (scipy runs at tol 1e-6)",
+    )
+    ap.add_argument(
+        "--no-extrapolate",
+        action="store_true",
+        help="RK4 rows (the session 8 solver) instead of extrapolated ones",
+    )
+    ap.add_argument(
+        "--host-devices",
+        type=int,
+        default=1,
+        help="CPU devices to shard batches over (one core each)",
+    )
     a = ap.parse_args()
     n_la, to = (4, 6.0) if a.quick else (a.n_la, a.to)
     la = np.round(np.linspace(0.05, 0.95, n_la), 4)
     scene = es.Scene(volume=a.volume)
 
-    kw = dict(max_steps=a.max_steps, progress=False, rtol=a.rtol,
-              extrapolate=not a.no_extrapolate)
+    kw = dict(max_steps=a.max_steps, progress=False, rtol=a.rtol, extrapolate=not a.no_extrapolate)
     t = time.perf_counter()
     d = es.phase_diagram(scene, "zeta_c", la, to, **kw)
     t_cold = time.perf_counter() - t
@@ -62,14 +73,20 @@ def main():
     rows = sum(len(b) for b in d.branches if b is not None)
     import jax
 
-    print(f"phase_diagram: {n_la} la, zeta_c 0 -> {to}, {a.volume} volume, "
-          f"{jax.device_count()} device(s), rtol {a.rtol:g}, "
-          f"{'RK4' if a.no_extrapolate else 'extrapolated'} rows")
+    print(
+        f"phase_diagram: {n_la} la, zeta_c 0 -> {to}, {a.volume} volume, "
+        f"{jax.device_count()} device(s), rtol {a.rtol:g}, "
+        f"{'RK4' if a.no_extrapolate else 'extrapolated'} rows"
+    )
     steps = sorted({int(m) for b in d.branches if b is not None for m in b.mesh_steps})
-    print(f"  RK4 steps per segment used: {steps}; max error estimate "
-          f"{max(float(np.max(b.error_estimate)) for b in d.branches if b is not None):.1e}")
-    print(f"  accepted points {rows}; cold {t_cold:.1f} s (compile {t_cold - t_warm:.1f} s), "
-          f"warm {t_warm:.1f} s = {rows / t_warm:.2f} points/s")
+    print(
+        f"  RK4 steps per segment used: {steps}; max error estimate "
+        f"{max(float(np.max(b.error_estimate)) for b in d.branches if b is not None):.1e}"
+    )
+    print(
+        f"  accepted points {rows}; cold {t_cold:.1f} s (compile {t_cold - t_warm:.1f} s), "
+        f"warm {t_warm:.1f} s = {rows / t_warm:.2f} points/s"
+    )
     print(f"  stop reasons: {dict(zip(la.tolist(), d.stop_reasons, strict=True))}")
     for k in ("fold", "neck", "self_contact"):
         print(f"  {k} line: {np.round(d.line(k), 4).tolist()}")
@@ -89,8 +106,9 @@ def main():
         guess = None
         for i in range(stop):
             t = time.perf_counter()
-            r = solve_scipy(la=float(lv), zeta_c=float(c[i]), volume=a.volume, tol=1e-6,
-                            guess=guess)
+            r = solve_scipy(
+                la=float(lv), zeta_c=float(c[i]), volume=a.volume, tol=1e-6, guess=guess
+            )
             t_sp += time.perf_counter() - t
             n_pts += 1
             if r["success"]:
@@ -99,8 +117,10 @@ def main():
             else:
                 n_fail += 1
         n_ours_same += stop
-    print(f"scipy solve_bvp (tol 1e-6), sequential: {n_pts} points in {t_sp:.1f} s = "
-          f"{n_pts / t_sp:.2f} points/s ({n_fail} failed)")
+    print(
+        f"scipy solve_bvp (tol 1e-6), sequential: {n_pts} points in {t_sp:.1f} s = "
+        f"{n_pts / t_sp:.2f} points/s ({n_fail} failed)"
+    )
     print(f"  max |L_scipy - L_ours| = {max(dev):.2e}")
     # accuracy of both against a tight reference (scipy at tol 1e-9) at the last point
     # of every lane: relative errors of L and P, max(|dv| / (1 + |v|))
@@ -114,11 +134,15 @@ def main():
         rel = lambda v, w: abs(v - w) / (1 + abs(w))
         e_ours.append(max(rel(float(br.L[-1]), ref["L"]), rel(float(br.P[-1]), ref["P"])))
         e_sp.append(max(rel(r6["L"], ref["L"]), rel(r6["P"], ref["P"])))
-    print(f"  error at each lane's last point against scipy tol 1e-9 (max over L, P, "
-          f"relative): ours {max(e_ours):.1e}, scipy tol 1e-6 {max(e_sp):.1e}")
+    print(
+        f"  error at each lane's last point against scipy tol 1e-9 (max over L, P, "
+        f"relative): ours {max(e_ours):.1e}, scipy tol 1e-6 {max(e_sp):.1e}"
+    )
     ours_rate = rows / t_warm
-    print(f"throughput ratio (warm ours / scipy): {ours_rate / (n_pts / t_sp):.1f}x; "
-          f"including compilation: {rows / t_cold / (n_pts / t_sp):.1f}x")
+    print(
+        f"throughput ratio (warm ours / scipy): {ours_rate / (n_pts / t_sp):.1f}x; "
+        f"including compilation: {rows / t_cold / (n_pts / t_sp):.1f}x"
+    )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory (RSS): {peak:.0f} MiB")
 

@@ -28,8 +28,18 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 sys.path.insert(0, os.path.dirname(__file__))
 from _velocity_reference import analytic_surface, solve_reference  # noqa: E402
 
-P = dict(la=0.3, zeta0=0.5, dzeta=2.0, zeta_c0=0.0, dzeta_c=5.0, width=0.02, K=1000.0,
-         eta_b=1.0, eta_cb=1e-2, eta_V=1e-4)
+P = dict(
+    la=0.3,
+    zeta0=0.5,
+    dzeta=2.0,
+    zeta_c0=0.0,
+    dzeta_c=5.0,
+    width=0.02,
+    K=1000.0,
+    eta_b=1.0,
+    eta_cb=1e-2,
+    eta_V=1e-4,
+)
 
 
 def _timeit(f, reps=20):
@@ -41,8 +51,15 @@ def _timeit(f, reps=20):
 
 
 def velocity_vs_scipy():
-    scene = es.Scene(la=P["la"], zeta0=P["zeta0"], zeta=P["dzeta"], zeta_c=P["dzeta_c"],
-                     width=P["width"], profile="sigmoid", volume="fixed")
+    scene = es.Scene(
+        la=P["la"],
+        zeta0=P["zeta0"],
+        zeta=P["dzeta"],
+        zeta_c=P["dzeta_c"],
+        width=P["width"],
+        profile="sigmoid",
+        volume="fixed",
+    )
     print("velocity BVP, fixed volume, analytic test surface (psi = s + 0.12 sin 2s)")
     print(f"{'nodes':>6} {'method':>11} {'compile s':>10} {'solve ms':>9} {'err vs scipy':>13}")
     for n in (65, 129):
@@ -62,9 +79,11 @@ def velocity_vs_scipy():
             t_c = time.perf_counter() - t0
             t_s = _timeit(lambda f=f, su=surf: jax.block_until_ready(f(su, scene.values()).y))
             err = np.abs(np.asarray(v.y) - yr)[1:-1].max() / np.abs(yr).max()
-            print(f"{n:>6} {method:>11} {t_c:>10.2f} {1e3 * t_s:>9.2f} {err:>13.2e}"
-                  f"   scipy: {t_ref:.2f} s, {ref.x.size} nodes, status {ref.status};"
-                  f" ratio {t_ref / t_s:.0f}x")
+            print(
+                f"{n:>6} {method:>11} {t_c:>10.2f} {1e3 * t_s:>9.2f} {err:>13.2e}"
+                f"   scipy: {t_ref:.2f} s, {ref.x.size} nodes, status {ref.status};"
+                f" ratio {t_ref / t_s:.0f}x"
+            )
 
 
 def evolve_runs():
@@ -77,9 +96,11 @@ def evolve_runs():
     t2 = time.perf_counter()
     z = tr.fields["z"][-1]
     R = 0.5 * (z[-1] - z[0])
-    print(f"first call {t1 - t0:.1f} s (compile + run), second {t2 - t1:.1f} s; "
-          f"{int(tr.steps)} steps, {int(tr.rejected)} rejected, stop {tr.stop_reason}; "
-          f"R - sqrt(1 - zeta/2K) = {R - math.sqrt(1 - 50 / 2000):.2e}")
+    print(
+        f"first call {t1 - t0:.1f} s (compile + run), second {t2 - t1:.1f} s; "
+        f"{int(tr.steps)} steps, {int(tr.rejected)} rejected, stop {tr.stop_reason}; "
+        f"R - sqrt(1 - zeta/2K) = {R - math.sqrt(1 - 50 / 2000):.2e}"
+    )
     zetas = np.linspace(10.0, 60.0, 16)
     batch = es.stack_scenes([es.Scene(zeta=float(z)) for z in zetas])
     es.evolve(batch, t_end=0.2, save_every=0.1, nodes=33)  # compile
@@ -101,13 +122,25 @@ def volume_drift():
         tr = es.evolve(sc, t_end=0.05, save_every=0.025, nodes=33, project_volume=proj)
         vol = tr.observables["volume"]
         zc = tr.observables["zc"]
-        print(f"project_volume={proj}: max |V - V(0)| / V(0) = "
-              f"{np.max(np.abs(vol - vol[0])) / vol[0]:.2e}, max |z_c - z_c(0)| = "
-              f"{np.max(np.abs(zc - zc[0])):.2e}, steps {int(tr.steps)}")
+        print(
+            f"project_volume={proj}: max |V - V(0)| / V(0) = "
+            f"{np.max(np.abs(vol - vol[0])) / vol[0]:.2e}, max |z_c - z_c(0)| = "
+            f"{np.max(np.abs(zc - zc[0])):.2e}, steps {int(tr.steps)}"
+        )
 
 
-FIGH = dict(la=0.1, zeta0=0.0, dzeta=0.0, zeta_c0=0.0, dzeta_c=40.0, width=0.005, K=1000.0,
-            eta_b=1.0, eta_cb=1e-2, eta_V=1e-4)
+FIGH = dict(
+    la=0.1,
+    zeta0=0.0,
+    dzeta=0.0,
+    zeta_c0=0.0,
+    dzeta_c=40.0,
+    width=0.005,
+    K=1000.0,
+    eta_b=1.0,
+    eta_cb=1e-2,
+    eta_V=1e-4,
+)
 
 
 def _fig_h_scene():
@@ -176,8 +209,10 @@ def _scipy_scheme(n_steps, nodes, tol_t, bvp_tol):
         dt_new = dt * (min(max(fac, 0.3), 2.0) if ok else min(max(fac, 0.1), 0.7))
         if ok:
             # the relaxation stop of `advance`: max |v_n| of the step's first solve
-            relaxed = (t > opts.mu_t + 10 * opts.sigma_t
-                       and float(np.max(np.abs(np.asarray(v0.y[:, V.VF["vn"]])))) < 1e-4)
+            relaxed = (
+                t > opts.mu_t + 10 * opts.sigma_t
+                and float(np.max(np.abs(np.asarray(v0.y[:, V.VF["vn"]])))) < 1e-4
+            )
             surf, t, acc = post(two), t + dt, acc + 1
         else:
             rej += 1
@@ -192,8 +227,10 @@ def _steady_reference(sc):
     t0 = time.perf_counter()
     br = es.continue_branch(sc.replace(zeta_c=0.0), "zeta_c", to)
     st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
-    print(f"steady state by continue_branch 0 -> {to:g} ({br.stop_reason}, {len(br)} rows) + "
-          f"solve_steady: {time.perf_counter() - t0:.1f} s, P = {float(st.P):.5f}")
+    print(
+        f"steady state by continue_branch 0 -> {to:g} ({br.stop_reason}, {len(br)} rows) + "
+        f"solve_steady: {time.perf_counter() - t0:.1f} s, P = {float(st.P):.5f}"
+    )
     return st
 
 
@@ -201,17 +238,22 @@ def _relaxation_table(sc, st, nodes, tols=(1e-3, 3e-4, 1e-4)):
     """Runs to relaxation for each tol_t: steps, moves, wall, Delta_shape against `st`,
     |P - P_steady| / P and f^c / P (one compilation first: tol_t is traced)."""
     es.evolve(sc, t_end=0.002, nodes=nodes)  # compile
-    print(f"{'tol_t':>7} {'stop':>8} {'t_relax':>8} {'steps':>6} {'rej':>5} {'moves':>5} "
-          f"{'wall s':>7} {'ms/step':>8} {'Delta_shape':>12} {'|dP|/P':>9} {'fc/P':>9}")
+    print(
+        f"{'tol_t':>7} {'stop':>8} {'t_relax':>8} {'steps':>6} {'rej':>5} {'moves':>5} "
+        f"{'wall s':>7} {'ms/step':>8} {'Delta_shape':>12} {'|dP|/P':>9} {'fc/P':>9}"
+    )
     for tol in tols:
         t0 = time.perf_counter()
         tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=nodes, tol_t=tol)
         w = time.perf_counter() - t0
         P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
-        print(f"{tol:>7.0e} {tr.stop_reason:>8} {float(tr.t_stop):>8.4f} {int(tr.steps):>6} "
-              f"{int(tr.rejected):>5} {int(tr.remeshes):>5} {w:>7.1f} "
-              f"{1e3 * w / int(tr.steps):>8.2f} {delta_shape(tr.final(), st):>12.2e} "
-              f"{abs(P - float(st.P)) / P:>9.1e} {fc / P:>9.1e}", flush=True)
+        print(
+            f"{tol:>7.0e} {tr.stop_reason:>8} {float(tr.t_stop):>8.4f} {int(tr.steps):>6} "
+            f"{int(tr.rejected):>5} {int(tr.remeshes):>5} {w:>7.1f} "
+            f"{1e3 * w / int(tr.steps):>8.2f} {delta_shape(tr.final(), st):>12.2e} "
+            f"{abs(P - float(st.P)) / P:>9.1e} {fc / P:>9.1e}",
+            flush=True,
+        )
 
 
 def fig_bending_h(n_scipy=100, full_scipy=False):
@@ -232,21 +274,32 @@ def fig_bending_h(n_scipy=100, full_scipy=False):
     for bvp_tol in (1e-4,):
         acc, rej, w_sp, t_sp, su, _ = _scipy_scheme(n_scipy, 129, 1e-3, bvp_tol)
         f = tr.final()
-        dxz = max(np.max(np.abs(f["x"] - np.asarray(su.y[:, V.SF["x"]]))),
-                  np.max(np.abs(f["z"] - np.asarray(su.y[:, V.SF["z"]]))))
-        print(f"first {n_scipy} steps, tol_t 1e-3: ours {w_ours:.2f} s "
-              f"({int(tr.steps)} accepted, {int(tr.rejected)} rejected, t = "
-              f"{float(tr.t_stop):.2e}); scipy solve_bvp (tol {bvp_tol:.0e}, cold start) "
-              f"{w_sp:.1f} s ({acc} accepted, {rej} rejected, t = {t_sp:.2e}); "
-              f"per step {w_sp / (acc + rej):.2f} s vs {w_ours / int(tr.steps + tr.rejected):.4f}"
-              f" s: {w_sp / w_ours:.0f}x; max |x, z difference| {dxz:.1e}", flush=True)
+        dxz = max(
+            np.max(np.abs(f["x"] - np.asarray(su.y[:, V.SF["x"]]))),
+            np.max(np.abs(f["z"] - np.asarray(su.y[:, V.SF["z"]]))),
+        )
+        print(
+            f"first {n_scipy} steps, tol_t 1e-3: ours {w_ours:.2f} s "
+            f"({int(tr.steps)} accepted, {int(tr.rejected)} rejected, t = "
+            f"{float(tr.t_stop):.2e}); scipy solve_bvp (tol {bvp_tol:.0e}, cold start) "
+            f"{w_sp:.1f} s ({acc} accepted, {rej} rejected, t = {t_sp:.2e}); "
+            f"per step {w_sp / (acc + rej):.2f} s vs {w_ours / int(tr.steps + tr.rejected):.4f}"
+            f" s: {w_sp / w_ours:.0f}x; max |x, z difference| {dxz:.1e}",
+            flush=True,
+        )
     if full_scipy:
         acc, rej, w_sp, t_sp, su, relaxed = _scipy_scheme(10**6, 129, 1e-3, 1e-4)
-        f = {"s": np.asarray(su.s), "x": np.asarray(su.y[:, V.SF["x"]]),
-             "z": np.asarray(su.y[:, V.SF["z"]])}
-        print(f"full run with scipy solve_bvp, tol_t 1e-3: relaxed {relaxed} at "
-              f"t = {t_sp:.4f}, {acc} steps ({rej} rejected), {w_sp:.1f} s, Delta_shape "
-              f"{delta_shape(f, st):.2e}", flush=True)
+        f = {
+            "s": np.asarray(su.s),
+            "x": np.asarray(su.y[:, V.SF["x"]]),
+            "z": np.asarray(su.y[:, V.SF["z"]]),
+        }
+        print(
+            f"full run with scipy solve_bvp, tol_t 1e-3: relaxed {relaxed} at "
+            f"t = {t_sp:.4f}, {acc} steps ({rej} rejected), {w_sp:.1f} s, Delta_shape "
+            f"{delta_shape(f, st):.2e}",
+            flush=True,
+        )
 
 
 def order_and_remesh():
@@ -256,20 +309,31 @@ def order_and_remesh():
     sc = _fig_h_scene()
     print("\nFig. Bending h, 129 nodes: time scheme and remeshing, Delta_shape vs wall time")
     st = _steady_reference(sc)
-    print(f"{'scheme':>12} {'remesh':>6} {'tol_t':>7} {'stop':>8} {'t_relax':>8} "
-          f"{'steps':>6} {'rej':>5} {'moves':>5} {'wall s':>7} {'Delta_shape':>12}")
+    print(
+        f"{'scheme':>12} {'remesh':>6} {'tol_t':>7} {'stop':>8} {'t_relax':>8} "
+        f"{'steps':>6} {'rej':>5} {'moves':>5} {'wall s':>7} {'Delta_shape':>12}"
+    )
     for extrapolate, remesh in ((False, 1.5), (True, 1.5), (False, None)):
         es.evolve(sc, t_end=0.002, nodes=129, extrapolate=extrapolate, remesh=remesh)
         for tol in (1e-3, 3e-4, 1e-4):
             t0 = time.perf_counter()
-            tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=129, tol_t=tol,
-                           extrapolate=extrapolate, remesh=remesh)
+            tr = es.evolve(
+                sc,
+                t_end=1.0,
+                save_every=0.05,
+                nodes=129,
+                tol_t=tol,
+                extrapolate=extrapolate,
+                remesh=remesh,
+            )
             w = time.perf_counter() - t0
             name = "Richardson" if extrapolate else "Euler"
-            print(f"{name:>12} {str(remesh):>6} {tol:>7.0e} {tr.stop_reason:>8} "
-                  f"{float(tr.t_stop):>8.4f} {int(tr.steps):>6} {int(tr.rejected):>5} "
-                  f"{int(tr.remeshes):>5} {w:>7.1f} {delta_shape(tr.final(), st):>12.2e}",
-                  flush=True)
+            print(
+                f"{name:>12} {str(remesh):>6} {tol:>7.0e} {tr.stop_reason:>8} "
+                f"{float(tr.t_stop):>8.4f} {int(tr.steps):>6} {int(tr.rejected):>5} "
+                f"{int(tr.remeshes):>5} {w:>7.1f} {delta_shape(tr.final(), st):>12.2e}",
+                flush=True,
+            )
 
 
 def convergence_case():
@@ -284,8 +348,7 @@ def convergence_case():
 def batch_bending(n=16, t_end=0.05):
     """n Fig. Bending h-type scenes (zeta_c 25..40) as one vmapped run vs n runs."""
     zs = np.linspace(25.0, 40.0, n)
-    scenes = [es.Scene(la=0.1, zeta_c=float(z), profile="sigmoid", volume="fixed")
-              for z in zs]
+    scenes = [es.Scene(la=0.1, zeta_c=float(z), profile="sigmoid", volume="fixed") for z in zs]
     batch = es.stack_scenes(scenes)
     kw = dict(t_end=t_end, save_every=t_end, nodes=65, tol_t=1e-3)
     es.evolve(batch, **kw)
@@ -298,10 +361,12 @@ def batch_bending(n=16, t_end=0.05):
     for sc in scenes:
         steps.append(int(es.evolve(sc, **kw).steps))
     t_s = time.perf_counter() - t0
-    print(f"\n{n} scenes la = 0.1, zeta_c = 25..40, fixed volume, 65 nodes, t_end {t_end}: "
-          f"batch {t_b:.1f} s, sequential {t_s:.1f} s (ratio {t_s / t_b:.2f}); steps per "
-          f"lane {int(np.min(tb.steps))}..{int(np.max(tb.steps))} (sequential "
-          f"{min(steps)}..{max(steps)})")
+    print(
+        f"\n{n} scenes la = 0.1, zeta_c = 25..40, fixed volume, 65 nodes, t_end {t_end}: "
+        f"batch {t_b:.1f} s, sequential {t_s:.1f} s (ratio {t_s / t_b:.2f}); steps per "
+        f"lane {int(np.min(tb.steps))}..{int(np.max(tb.steps))} (sequential "
+        f"{min(steps)}..{max(steps)})"
+    )
 
 
 def against_scipy_scheme(with_steady=True, scipy_nodes=400):
@@ -319,30 +384,51 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
     t0 = time.perf_counter()
     es.evolve(sc, t_end=0.002)
     es.evolve(sc, t_end=0.002, extrapolate=True)
-    print(f"compile (two kernels, defaults and extrapolate=True): "
-          f"{time.perf_counter() - t0:.1f} s")
-    for label, kw in (("evolve, defaults (tol_t 1e-4, 129 nodes)", {}),
-                      ("evolve, tol_t 1e-3", dict(tol_t=1e-3)),
-                      ("evolve, tol_t 1e-3, extrapolate=True", dict(tol_t=1e-3,
-                                                                    extrapolate=True))):
+    print(f"compile (two kernels, defaults and extrapolate=True): {time.perf_counter() - t0:.1f} s")
+    for label, kw in (
+        ("evolve, defaults (tol_t 1e-4, 129 nodes)", {}),
+        ("evolve, tol_t 1e-3", dict(tol_t=1e-3)),
+        ("evolve, tol_t 1e-3, extrapolate=True", dict(tol_t=1e-3, extrapolate=True)),
+    ):
         t0 = time.perf_counter()
         tr = es.evolve(sc, t_end=1.0, **kw)
         w = time.perf_counter() - t0
         n = int(tr.steps + tr.rejected)
         d = delta_shape(tr.final(), st) if st is not None else float("nan")
-        rows.append((label, tr.stop_reason, float(tr.t_stop), int(tr.steps), int(tr.rejected),
-                     w, 1e3 * w / n, d))
+        rows.append(
+            (
+                label,
+                tr.stop_reason,
+                float(tr.t_stop),
+                int(tr.steps),
+                int(tr.rejected),
+                w,
+                1e3 * w / n,
+                d,
+            )
+        )
     res = scipy_dynamics.run(nodes=scipy_nodes, tol_t=1e-3, t_end=1.0)
     d = delta_shape(res["final"], st) if st is not None else float("nan")
-    base = (f"numpy/scipy scheme, tol_t 1e-3, {scipy_nodes} nodes",
-            "relaxed" if res["relaxed"] else "not relaxed", res["t"], res["steps"],
-            res["rejected"], res["wall"], 1e3 * res["wall"] / (res["steps"] + res["rejected"]),
-            d)
-    print(f"{'run':>44} {'stop':>8} {'t':>7} {'steps':>6} {'rej':>5} {'wall s':>7} "
-          f"{'ms/step':>8} {'Delta_shape':>12} {'vs scipy':>9}")
+    base = (
+        f"numpy/scipy scheme, tol_t 1e-3, {scipy_nodes} nodes",
+        "relaxed" if res["relaxed"] else "not relaxed",
+        res["t"],
+        res["steps"],
+        res["rejected"],
+        res["wall"],
+        1e3 * res["wall"] / (res["steps"] + res["rejected"]),
+        d,
+    )
+    print(
+        f"{'run':>44} {'stop':>8} {'t':>7} {'steps':>6} {'rej':>5} {'wall s':>7} "
+        f"{'ms/step':>8} {'Delta_shape':>12} {'vs scipy':>9}"
+    )
     for r in rows + [base]:
-        print(f"{r[0]:>44} {r[1]:>8} {r[2]:>7.4f} {r[3]:>6} {r[4]:>5} {r[5]:>7.2f} "
-              f"{r[6]:>8.2f} {r[7]:>12.2e} {base[5] / r[5]:>8.1f}x", flush=True)
+        print(
+            f"{r[0]:>44} {r[1]:>8} {r[2]:>7.4f} {r[3]:>6} {r[4]:>5} {r[5]:>7.2f} "
+            f"{r[6]:>8.2f} {r[7]:>12.2e} {base[5] / r[5]:>8.1f}x",
+            flush=True,
+        )
 
 
 def profile_step(nodes=129, reps=200):
@@ -365,22 +451,45 @@ def profile_step(nodes=129, reps=200):
         print(f"{name:>36}: {1e3 * w:7.3f}")
         return f(*args)
 
-    vel = part("velocity solve (two a step)", lambda su, v: V.solve_velocity(su, kind, v, 1.0),
-               surf, sv)
-    part("Euler update (three a step)",
-         lambda su, v, w: S.euler_update(su, v, kind, w, 1.0, 1e-4), surf, vel, sv)
-    part("volume projection + curvature reset",
-         lambda su: S.curvature_from_shape(S.project_volume(su, V0)), surf)
+    vel = part(
+        "velocity solve (two a step)", lambda su, v: V.solve_velocity(su, kind, v, 1.0), surf, sv
+    )
+    part(
+        "Euler update (three a step)",
+        lambda su, v, w: S.euler_update(su, v, kind, w, 1.0, 1e-4),
+        surf,
+        vel,
+        sv,
+    )
+    part(
+        "volume projection + curvature reset",
+        lambda su: S.curvature_from_shape(S.project_volume(su, V0)),
+        surf,
+    )
     part("step-doubling error", S.step_error, surf, surf)
-    part("remesh check (monitor + imbalance)",
-         lambda su, v: S.mesh_imbalance(S.mesh_weights(kind, v, su)[1], nodes - 1), surf, sv)
+    part(
+        "remesh check (monitor + imbalance)",
+        lambda su, v: S.mesh_imbalance(S.mesh_weights(kind, v, su)[1], nodes - 1),
+        surf,
+        sv,
+    )
     part("neck radius", lambda su: neck_radius_of(su.s, su.y[:, 0], su.y[:, 2]), surf)
-    part("self contact", lambda su: self_intersects_of(su.y[:, 0], su.y[:, 1],
-                                                       su.y[-1, 1] - su.y[0, 1]), surf)
-    st = S.StepState(surf=surf, t=jnp.zeros(()), dt=jnp.asarray(1e-4),
-                     steps=jnp.zeros((), jnp.int64), rejected=jnp.zeros((), jnp.int64),
-                     stop=jnp.zeros((), jnp.int64), max_vn=jnp.asarray(jnp.inf), V0=V0,
-                     remeshes=jnp.zeros((), jnp.int64))
+    part(
+        "self contact",
+        lambda su: self_intersects_of(su.y[:, 0], su.y[:, 1], su.y[-1, 1] - su.y[0, 1]),
+        surf,
+    )
+    st = S.StepState(
+        surf=surf,
+        t=jnp.zeros(()),
+        dt=jnp.asarray(1e-4),
+        steps=jnp.zeros((), jnp.int64),
+        rejected=jnp.zeros((), jnp.int64),
+        stop=jnp.zeros((), jnp.int64),
+        max_vn=jnp.asarray(jnp.inf),
+        V0=V0,
+        remeshes=jnp.zeros((), jnp.int64),
+    )
     for remesh in (0.0, math.log(1.5)):
         opts = S.StepOptions(tol_t=1e-3, max_steps=200, remesh=remesh, stops=())
         f = jax.jit(lambda s_, v, o=opts: S.advance(s_, 1.0, kind, v, V0, o))
@@ -389,19 +498,35 @@ def profile_step(nodes=129, reps=200):
         r = f(st, sv)
         jax.block_until_ready(r.t)
         w = time.perf_counter() - t
-        print(f"{'advance, remesh ' + ('on' if remesh else 'off'):>36}: "
-              f"{1e3 * w / int(r.steps + r.rejected):7.3f} a step "
-              f"({int(r.steps)} accepted, {int(r.rejected)} rejected)")
+        print(
+            f"{'advance, remesh ' + ('on' if remesh else 'off'):>36}: "
+            f"{1e3 * w / int(r.steps + r.rejected):7.3f} a step "
+            f"({int(r.steps)} accepted, {int(r.rejected)} rejected)"
+        )
 
 
 if __name__ == "__main__":
-    parts = sys.argv[1:] or ["velocity", "evolve", "volume", "figh", "order", "convergence",
-                             "batch", "scipy"]
-    for name, f in (("velocity", velocity_vs_scipy), ("evolve", evolve_runs),
-                    ("volume", volume_drift), ("figh", fig_bending_h),
-                    ("order", order_and_remesh), ("convergence", convergence_case),
-                    ("batch", batch_bending), ("scipy", against_scipy_scheme),
-                    ("profile", profile_step),
-                    ("scipy-nosteady", lambda: against_scipy_scheme(False))):
+    parts = sys.argv[1:] or [
+        "velocity",
+        "evolve",
+        "volume",
+        "figh",
+        "order",
+        "convergence",
+        "batch",
+        "scipy",
+    ]
+    for name, f in (
+        ("velocity", velocity_vs_scipy),
+        ("evolve", evolve_runs),
+        ("volume", volume_drift),
+        ("figh", fig_bending_h),
+        ("order", order_and_remesh),
+        ("convergence", convergence_case),
+        ("batch", batch_bending),
+        ("scipy", against_scipy_scheme),
+        ("profile", profile_step),
+        ("scipy-nosteady", lambda: against_scipy_scheme(False)),
+    ):
         if name in parts:
             f()

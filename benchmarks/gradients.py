@@ -54,8 +54,13 @@ def gradient_row(N, repeats):
     base = es.solve_steady(scene, rtol=1e-9, steps=64, max_steps_per_segment=64, throw=False)
 
     def pd(c):
-        return es.solve_steady(scene.replace(coefficients=c), rtol=1e-9, guess=base,
-                               max_steps_per_segment=64, throw=False).pole_distance
+        return es.solve_steady(
+            scene.replace(coefficients=c),
+            rtol=1e-9,
+            guess=base,
+            max_steps_per_segment=64,
+            throw=False,
+        ).pole_distance
 
     c = jnp.asarray(c0)
     _, t_solve_first, t_solve = _timed(lambda: pd(c0), repeats)
@@ -71,11 +76,18 @@ def gradient_row(N, repeats):
     t_fd = time.perf_counter() - t0
     g = np.asarray(g)
     return dict(
-        N=N, solve=t_solve, grad=t_grad, jacfwd=t_fwd, fd=t_fd,
-        ratio=t_grad / t_solve, ratio_fwd=t_fwd / t_solve,
+        N=N,
+        solve=t_solve,
+        grad=t_grad,
+        jacfwd=t_fwd,
+        fd=t_fd,
+        ratio=t_grad / t_solve,
+        ratio_fwd=t_fwd / t_solve,
         err_fd=float(np.max(np.abs(g - fd)) / np.max(np.abs(fd))),
         err_fwd=float(np.max(np.abs(g - np.asarray(jf))) / np.max(np.abs(g))),
-        compile_solve=t_solve_first, compile_grad=t_grad_first, compile_fwd=t_fwd_first,
+        compile_solve=t_solve_first,
+        compile_grad=t_grad_first,
+        compile_fwd=t_fwd_first,
     )
 
 
@@ -84,44 +96,69 @@ def main():
     ap.add_argument("--quick", action="store_true", help="N = 1, 8 only; no design problems")
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
-    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"jax {jax.__version__}, backend {jax.default_backend()}")
-    print("\n## gradient of the pole distance w.r.t. N profile coefficients "
-          "(16 x 64 mesh, warm solves)")
-    print("| N | solve (s) | jax.grad (s) | grad / solve | jax.jacfwd (s) | jacfwd / solve "
-          "| FD 2N solves (s) | FD / grad | max rel. diff grad-FD | grad-jacfwd "
-          "| compile solve / grad / jacfwd (s) |")
+    print(
+        f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"jax {jax.__version__}, backend {jax.default_backend()}"
+    )
+    print(
+        "\n## gradient of the pole distance w.r.t. N profile coefficients "
+        "(16 x 64 mesh, warm solves)"
+    )
+    print(
+        "| N | solve (s) | jax.grad (s) | grad / solve | jax.jacfwd (s) | jacfwd / solve "
+        "| FD 2N solves (s) | FD / grad | max rel. diff grad-FD | grad-jacfwd "
+        "| compile solve / grad / jacfwd (s) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for N in (1, 8) if args.quick else (1, 8, 32):
         r = gradient_row(N, args.repeats)
-        print(f"| {N} | {r['solve']:.3f} | {r['grad']:.3f} | {r['ratio']:.2f} | "
-              f"{r['jacfwd']:.3f} | {r['ratio_fwd']:.2f} | {r['fd']:.2f} | "
-              f"{r['fd'] / r['grad']:.1f} | {r['err_fd']:.1e} | {r['err_fwd']:.1e} | "
-              f"{r['compile_solve']:.0f} / {r['compile_grad']:.0f} / "
-              f"{r['compile_fwd']:.0f} |", flush=True)
+        print(
+            f"| {N} | {r['solve']:.3f} | {r['grad']:.3f} | {r['ratio']:.2f} | "
+            f"{r['jacfwd']:.3f} | {r['ratio_fwd']:.2f} | {r['fd']:.2f} | "
+            f"{r['fd'] / r['grad']:.1f} | {r['err_fd']:.1e} | {r['err_fwd']:.1e} | "
+            f"{r['compile_solve']:.0f} / {r['compile_grad']:.0f} / "
+            f"{r['compile_fwd']:.0f} |",
+            flush=True,
+        )
     if args.quick:
         return
-    print("\n## design problems (notebooks/inverse_design.py, 30 iterations at most; wall "
-          "time including compilation)")
+    print(
+        "\n## design problems (notebooks/inverse_design.py, 30 iterations at most; wall "
+        "time including compilation)"
+    )
     os.environ.setdefault("EPISHELL_FIGURES", os.path.join(HERE, "figures"))
     os.environ["EPISHELL_DESIGN_STEPS"] = "30"
-    ns = runpy.run_path(os.path.join(HERE, "..", "notebooks", "inverse_design.py"),
-                        run_name="__main__")
+    ns = runpy.run_path(
+        os.path.join(HERE, "..", "notebooks", "inverse_design.py"), run_name="__main__"
+    )
     print("| problem | parameters | iterations | final loss | result | wall (s) |")
     print("|---|---|---|---|---|---|")
     rows = [
-        ("1 tube length 6 (zeta_cn, nematic)", "res1",
-         lambda r: f"zeta_cn = {r.params[0]:.6f}, pole distance - 6 = "
-                   f"{float(r.state.pole_distance) - 6:.1e}"),
-        ("2 recover (la, zeta_c)", "res2",
-         lambda r: f"errors {r.params[0] - 0.37:.1e}, {r.params[1] - 6.1:.1e}"),
-        ("3 smooth zeta_c(s0) for an invagination", "res3",
-         lambda r: f"loss ratio {r.history['loss'][-1] / r.history['loss'][0]:.1e}"),
+        (
+            "1 tube length 6 (zeta_cn, nematic)",
+            "res1",
+            lambda r: (
+                f"zeta_cn = {r.params[0]:.6f}, pole distance - 6 = "
+                f"{float(r.state.pole_distance) - 6:.1e}"
+            ),
+        ),
+        (
+            "2 recover (la, zeta_c)",
+            "res2",
+            lambda r: f"errors {r.params[0] - 0.37:.1e}, {r.params[1] - 6.1:.1e}",
+        ),
+        (
+            "3 smooth zeta_c(s0) for an invagination",
+            "res3",
+            lambda r: f"loss ratio {r.history['loss'][-1] / r.history['loss'][0]:.1e}",
+        ),
     ]
     for (name, key, fmt), t in zip(rows, ns["timings"].values(), strict=True):
         r = ns[key]
-        print(f"| {name} | {len(r.params)} | {len(r.history['loss']) - 1} | "
-              f"{r.history['loss'][-1]:.1e} | {fmt(r)} | {t:.0f} |")
+        print(
+            f"| {name} | {len(r.params)} | {len(r.history['loss']) - 1} | "
+            f"{r.history['loss'][-1]:.1e} | {fmt(r)} | {t:.0f} |"
+        )
 
 
 if __name__ == "__main__":

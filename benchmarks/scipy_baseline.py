@@ -91,8 +91,9 @@ class _Problem:
         self.nematic = any(scene[k] != 0.0 for k in _NEMATIC)
         self.fixed = scene["volume"] == "fixed"
         if scene["profile"] not in ("step", "sigmoid", "gaussian"):
-            raise ValueError("profile must be 'step', 'sigmoid' or 'gaussian', got "
-                             f"{scene['profile']!r}")
+            raise ValueError(
+                f"profile must be 'step', 'sigmoid' or 'gaussian', got {scene['profile']!r}"
+            )
         if scene["volume"] not in ("free", "fixed"):
             raise ValueError(f"volume must be 'free' or 'fixed', got {scene['volume']!r}")
         if not 0.0 < scene["la"] <= 1.0:

@@ -80,8 +80,18 @@ L0 = math.pi
 #: Fig. Bending h (the parameter names of tests/_velocity_reference.py: activities are
 #: zeta0 + dzeta chi(s0), zeta_c0 + dzeta_c chi(s0), chi the sigmoid of centre la L0 and
 #: width `width` L0 in s0)
-FIGH = dict(la=0.1, zeta0=0.0, dzeta=0.0, zeta_c0=0.0, dzeta_c=40.0, width=0.005, K=1000.0,
-            eta_b=1.0, eta_cb=1e-2, eta_V=1e-4)
+FIGH = dict(
+    la=0.1,
+    zeta0=0.0,
+    dzeta=0.0,
+    zeta_c0=0.0,
+    dzeta_c=40.0,
+    width=0.005,
+    K=1000.0,
+    eta_b=1.0,
+    eta_cb=1e-2,
+    eta_V=1e-4,
+)
 
 #: surface fields at the nodes (columns of Y), as in tests/_velocity_reference.py
 FIELDS = R.FIELDS  # x, z, psi, C, dC, Cp, u, s0
@@ -107,8 +117,12 @@ def activity(p, s0, amp):
     """zeta, zeta_c and their s0-derivatives at s0, times the ramp amplitude."""
     mu, sig = p["la"] * L0, p["width"] * L0
     chi, dchi = sigmoid(s0, mu, sig), dsigmoid(s0, mu, sig)
-    return (amp * (p["zeta0"] + p["dzeta"] * chi), amp * (p["zeta_c0"] + p["dzeta_c"] * chi),
-            amp * p["dzeta"] * dchi, amp * p["dzeta_c"] * dchi)
+    return (
+        amp * (p["zeta0"] + p["dzeta"] * chi),
+        amp * (p["zeta_c0"] + p["dzeta_c"] * chi),
+        amp * p["dzeta"] * dchi,
+        amp * p["dzeta_c"] * dchi,
+    )
 
 
 def coefficients(Y, du, p, amp, zc):
@@ -188,9 +202,26 @@ def coefficients(Y, du, p, amp, zc):
 
 #: union of the nonzero entries of A (plus the diagonal), and of B
 _AMASK = np.eye(8, dtype=bool)
-for _k, _l in ((VS, DVS), (DVS, VS), (DVS, DVS), (DVS, TNS), (DVS, VN), (DVS, DVN),
-               (TNS, VS), (TNS, DVS), (TNS, TNS), (TNS, VN), (MSS, TNS), (VN, DVN),
-               (DVN, VS), (DVN, MSS), (DVN, VN), (DVN, DVN), (RV, VN), (RC, VN)):
+for _k, _l in (
+    (VS, DVS),
+    (DVS, VS),
+    (DVS, DVS),
+    (DVS, TNS),
+    (DVS, VN),
+    (DVS, DVN),
+    (TNS, VS),
+    (TNS, DVS),
+    (TNS, TNS),
+    (TNS, VN),
+    (MSS, TNS),
+    (VN, DVN),
+    (DVN, VS),
+    (DVN, MSS),
+    (DVN, VN),
+    (DVN, DVN),
+    (RV, VN),
+    (RC, VN),
+):
     _AMASK[_k, _l] = True
 _BMASK = np.zeros((8, 2), bool)
 _BMASK[DVS, 1] = _BMASK[TNS, 0] = _BMASK[TNS, 1] = True
@@ -232,13 +263,15 @@ class TrapezoidBVP:
         h2 = 0.5 * np.diff(s)[:, None]
         Aa = A[:, self.kA, self.lA]
         Ba = B[:, self.kB, self.mB]
-        data = np.concatenate([
-            (-self.eye[None] - h2 * Aa[:-1]).ravel(),
-            (self.eye[None] - h2 * Aa[1:]).ravel(),
-            (-h2 * (Ba[:-1] + Ba[1:])).ravel(),
-            np.ones(10),
-            [0.0 if fixed_volume else 1.0],
-        ])
+        data = np.concatenate(
+            [
+                (-self.eye[None] - h2 * Aa[:-1]).ravel(),
+                (self.eye[None] - h2 * Aa[1:]).ravel(),
+                (-h2 * (Ba[:-1] + Ba[1:])).ravel(),
+                np.ones(10),
+                [0.0 if fixed_volume else 1.0],
+            ]
+        )
         if not fixed_volume:
             data[-2] = eta_V  # the last north row: eta_V r_v(L) + P = 0
         M = sparse.csc_matrix((data, (self.rows, self.cols)), shape=(self.size, self.size))
@@ -249,7 +282,7 @@ class TrapezoidBVP:
         # two columns of (P, f^c); COLAMD reorders for no gain in fill, at 2x the time
         sol = splu(M, permc_spec="NATURAL").solve(rhs)
         t2 = time.perf_counter()
-        return sol[:8 * n].reshape(n, 8), sol[8 * n], sol[8 * n + 1], t1 - t0, t2 - t1
+        return sol[: 8 * n].reshape(n, 8), sol[8 * n], sol[8 * n + 1], t1 - t0, t2 - t1
 
 
 _SYSTEMS: dict[int, TrapezoidBVP] = {}
@@ -345,8 +378,9 @@ def euler_update(s, Y, vel, p, amp, dt):
     new[:, C_] = C + dt * (mss - 2 * KAPPA * C - zc_) / ecb
     stretch = 1.0 + dt * (vn * Css + dvs)
     new[:, DC] = (dC + dt * (tns - 2 * KAPPA * dC - dzc) / ecb) / stretch
-    new[:, CP] = np.where(pole, 0.5 * new[:, C_],
-                          Cp + dt * (-dvn * cot - vn * Cp**2 + vs * cot * (Css - Cp)))
+    new[:, CP] = np.where(
+        pole, 0.5 * new[:, C_], Cp + dt * (-dvn * cot - vn * Cp**2 + vs * cot * (Css - Cp))
+    )
     new[:, U] = u + dt * (1.0 + u) * (dvs + cot_vs + C * vn)
     new[:, S0] = s0
     return s + dt * vel["rs"], new
@@ -398,9 +432,23 @@ def step_error(Ya, Yb):
     return e if math.isfinite(e) else math.inf
 
 
-def run(nodes=400, tol_t=1e-3, t_end=1.0, max_steps=None, p=None, graded=False,
-        fixed_volume=True, mu_t=0.01, sigma_t=0.002, dt0=1e-4, dt_max=0.05, relax_tol=1e-4,
-        dt_min=1e-12, s_nodes=None, verbose=False):
+def run(
+    nodes=400,
+    tol_t=1e-3,
+    t_end=1.0,
+    max_steps=None,
+    p=None,
+    graded=False,
+    fixed_volume=True,
+    mu_t=0.01,
+    sigma_t=0.002,
+    dt0=1e-4,
+    dt_max=0.05,
+    relax_tol=1e-4,
+    dt_min=1e-12,
+    s_nodes=None,
+    verbose=False,
+):
     """Fig. Bending h from the unit sphere until relaxation (or t_end, max_steps accepted
     steps, failure). Returns a dict: steps (accepted), rejected, wall (s), t (at stop),
     relaxed, stop, final (s, x, z and the other fields at the nodes), P, fc, max_vn, and
@@ -468,14 +516,28 @@ def run(nodes=400, tol_t=1e-3, t_end=1.0, max_steps=None, p=None, graded=False,
             stop = "failed"
         dt = dt_new
         if verbose and ok and acc % 100 == 0:
-            print(f"  step {acc} t {t:.4f} dt {dt:.2e} max|vn| {max_vn:.2e} "
-                  f"rejected {rej}", flush=True)
+            print(
+                f"  step {acc} t {t:.4f} dt {dt:.2e} max|vn| {max_vn:.2e} rejected {rej}",
+                flush=True,
+            )
     wall = time.perf_counter() - t_start
     final = {k: Y[:, i].copy() for i, k in enumerate(FIELDS)}
     final["s"] = s.copy()
-    return dict(steps=acc, rejected=rej, wall=wall, t=t, relaxed=stop == "relaxed", stop=stop,
-                final=final, P=float(v0["P"]), fc=float(v0["fc"]), max_vn=max_vn,
-                timings=tim, nodes=nodes, tol_t=tol_t)
+    return dict(
+        steps=acc,
+        rejected=rej,
+        wall=wall,
+        t=t,
+        relaxed=stop == "relaxed",
+        stop=stop,
+        final=final,
+        P=float(v0["P"]),
+        fc=float(v0["fc"]),
+        max_vn=max_vn,
+        timings=tim,
+        nodes=nodes,
+        tol_t=tol_t,
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -484,8 +546,18 @@ def run(nodes=400, tol_t=1e-3, t_end=1.0, max_steps=None, p=None, graded=False,
 
 #: the test problem of tests/test_dynamics.py and benchmarks/dynamics.py (tension and
 #: bending gradients, both with smooth sigmoids, so that d_s zeta and the pole limits enter)
-ISO = dict(la=0.3, zeta0=0.5, dzeta=2.0, zeta_c0=0.0, dzeta_c=5.0, width=0.02, K=1000.0,
-           eta_b=1.0, eta_cb=1e-2, eta_V=1e-4)
+ISO = dict(
+    la=0.3,
+    zeta0=0.5,
+    dzeta=2.0,
+    zeta_c0=0.0,
+    dzeta_c=5.0,
+    width=0.02,
+    K=1000.0,
+    eta_b=1.0,
+    eta_cb=1e-2,
+    eta_V=1e-4,
+)
 
 
 class _Captured(Exception):
@@ -526,24 +598,34 @@ def check_velocity(n_list=(100, 200, 400, 800), tol=1e-6):
     fun = _reference_fun(s_c, Y_c, ISO)
     xq = CubicSpline(s_c, Y_c[:, :2], axis=0, bc_type=((1, [1.0, 0.0]), (1, [-1.0, 0.0])))
     from scipy.integrate import quad
-    zc = (quad(lambda r: xq(r)[0] * xq(r)[1], 0, s_c[-1], epsabs=1e-13, limit=200)[0]
-          / quad(lambda r: xq(r)[0], 0, s_c[-1], epsabs=1e-13, limit=200)[0])
+
+    zc = (
+        quad(lambda r: xq(r)[0] * xq(r)[1], 0, s_c[-1], epsabs=1e-13, limit=200)[0]
+        / quad(lambda r: xq(r)[0], 0, s_c[-1], epsabs=1e-13, limit=200)[0]
+    )
     rng = np.random.default_rng(0)
     yr, th = rng.standard_normal((8, s_c.size)), rng.standard_normal(2)
     A, B, g = coefficients(Y_c, CubicSpline(s_c, Y_c[:, U])(s_c, 1), ISO, 1.0, zc)
     mine = np.einsum("nij,jn->in", A, yr) + (B @ th).T + g.T
     ref = fun(s_c, yr, th)
-    print(f"coefficients vs tests/_velocity_reference.py fun ({s_c.size} nodes, random y, "
-          f"theta): max |diff| / max |f| = {np.max(np.abs(mine - ref)) / np.max(np.abs(ref)):.1e}")
+    print(
+        f"coefficients vs tests/_velocity_reference.py fun ({s_c.size} nodes, random y, "
+        f"theta): max |diff| / max |f| = {np.max(np.abs(mine - ref)) / np.max(np.abs(ref)):.1e}"
+    )
     # 2. convergence against solve_bvp
     t0 = time.perf_counter()
     sol, zc_ref = solve_reference(s_f, Y_f, ISO, True, tol=tol, max_nodes=200000)
     t_ref = time.perf_counter() - t0
-    print(f"solve_bvp reference (tol {tol:g}): status {sol.status}, {sol.x.size} mesh points, "
-          f"{t_ref:.1f} s; P = {sol.p[0]:.8f}, f^c = {sol.p[1]:.3e}")
+    print(
+        f"solve_bvp reference (tol {tol:g}): status {sol.status}, {sol.x.size} mesh points, "
+        f"{t_ref:.1f} s; P = {sol.p[0]:.8f}, f^c = {sol.p[1]:.3e}"
+    )
     names = ("vs", "dvs", "tns", "mss", "vn", "dvn")
-    print(f"{'N':>5} {'solve ms':>8} " + " ".join(f"{k:>9}" for k in names)
-          + f" {'max':>9} {'order':>6} {'|dP|/P':>9} {'order':>6} {'dfc':>9}")
+    print(
+        f"{'N':>5} {'solve ms':>8} "
+        + " ".join(f"{k:>9}" for k in names)
+        + f" {'max':>9} {'order':>6} {'|dP|/P':>9} {'order':>6} {'dfc':>9}"
+    )
     prev = None
     rows = []
     for N in sorted(n_list):
@@ -561,8 +643,11 @@ def check_velocity(n_list=(100, 200, 400, 800), tol=1e-6):
         efc = abs(v["fc"] - sol.p[1])
         o = "" if prev is None else f"{math.log2(prev[0] / e):6.2f}"
         oP = "" if prev is None else f"{math.log2(prev[1] / eP):6.2f}"
-        print(f"{N:>5} {ms:>8.2f} " + " ".join(f"{x:>9.2e}" for x in errs)
-              + f" {e:>9.2e} {o:>6} {eP:>9.2e} {oP:>6} {efc:>9.2e}")
+        print(
+            f"{N:>5} {ms:>8.2f} "
+            + " ".join(f"{x:>9.2e}" for x in errs)
+            + f" {e:>9.2e} {o:>6} {eP:>9.2e} {oP:>6} {efc:>9.2e}"
+        )
         prev = (e, eP)
         rows.append((N, e, eP))
     Ns = np.array([r[0] for r in rows], float)
@@ -574,8 +659,10 @@ def check_velocity(n_list=(100, 200, 400, 800), tol=1e-6):
 
 def _row(res, dshape):
     n = res["steps"]
-    return (f"{res['nodes']:>6} {n:>6} ({res['rejected']}) {res['wall']:>8.1f} "
-            f"{1e3 * res['wall'] / max(n, 1):>8.2f} {res['t']:>8.4f} {dshape:>12.2e}")
+    return (
+        f"{res['nodes']:>6} {n:>6} ({res['rejected']}) {res['wall']:>8.1f} "
+        f"{1e3 * res['wall'] / max(n, 1):>8.2f} {res['t']:>8.4f} {dshape:>12.2e}"
+    )
 
 
 def main(argv):
@@ -594,18 +681,28 @@ def main(argv):
     if a.mode == "check":
         check_velocity()
         return
-    res = run(nodes=a.nodes, tol_t=a.tol_t, t_end=a.t_end, max_steps=a.max_steps,
-              graded=a.graded, verbose=a.verbose)
+    res = run(
+        nodes=a.nodes,
+        tol_t=a.tol_t,
+        t_end=a.t_end,
+        max_steps=a.max_steps,
+        graded=a.graded,
+        verbose=a.verbose,
+    )
     tim = res["timings"]
     attempts = res["steps"] + res["rejected"]
-    print(f"Fig. Bending h, numpy/scipy trapezoid + splu, {a.nodes} nodes "
-          f"({'graded' if a.graded else 'uniform'}), tol_t {a.tol_t:g}: stop {res['stop']} at "
-          f"t = {res['t']:.4f}, max|v_n| {res['max_vn']:.2e}, P {res['P']:.5f}, "
-          f"f^c {res['fc']:.2e}")
-    print(f"per attempted step ({attempts}, 2 velocity solves each): assembly "
-          f"{1e3 * tim['assembly'] / attempts:.2f} ms, LU {1e3 * tim['lu'] / attempts:.2f} ms, "
-          f"update {1e3 * tim['update'] / attempts:.2f} ms (wall "
-          f"{1e3 * res['wall'] / attempts:.2f} ms)")
+    print(
+        f"Fig. Bending h, numpy/scipy trapezoid + splu, {a.nodes} nodes "
+        f"({'graded' if a.graded else 'uniform'}), tol_t {a.tol_t:g}: stop {res['stop']} at "
+        f"t = {res['t']:.4f}, max|v_n| {res['max_vn']:.2e}, P {res['P']:.5f}, "
+        f"f^c {res['fc']:.2e}"
+    )
+    print(
+        f"per attempted step ({attempts}, 2 velocity solves each): assembly "
+        f"{1e3 * tim['assembly'] / attempts:.2f} ms, LU {1e3 * tim['lu'] / attempts:.2f} ms, "
+        f"update {1e3 * tim['update'] / attempts:.2f} ms (wall "
+        f"{1e3 * res['wall'] / attempts:.2f} ms)"
+    )
     dshape = float("nan")
     if not a.no_steady:
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -617,15 +714,24 @@ def main(argv):
 
         sc = es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid", volume="fixed")
         sv = np.asarray(sc.values())
-        for k, v in (("la", FIGH["la"]), ("zeta_c", FIGH["dzeta_c"]), ("width", FIGH["width"]),
-                     ("K", FIGH["K"]), ("eta_b", FIGH["eta_b"]), ("eta_cb", FIGH["eta_cb"]),
-                     ("zeta", FIGH["dzeta"]), ("zeta0", FIGH["zeta0"]),
-                     ("zeta_c0", FIGH["zeta_c0"])):
+        for k, v in (
+            ("la", FIGH["la"]),
+            ("zeta_c", FIGH["dzeta_c"]),
+            ("width", FIGH["width"]),
+            ("K", FIGH["K"]),
+            ("eta_b", FIGH["eta_b"]),
+            ("eta_cb", FIGH["eta_cb"]),
+            ("zeta", FIGH["dzeta"]),
+            ("zeta0", FIGH["zeta0"]),
+            ("zeta_c0", FIGH["zeta_c0"]),
+        ):
             assert abs(float(sv[IDX[k]]) - v) < 1e-15, (k, sv[IDX[k]], v)
         st = _steady_reference(sc)
         dshape = delta_shape(res["final"], st)
-    print(f"{'nodes':>6} {'steps (rej)':>12} {'wall s':>8} {'ms/step':>8} {'t_relax':>8} "
-          f"{'Delta_shape':>12}")
+    print(
+        f"{'nodes':>6} {'steps (rej)':>12} {'wall s':>8} {'ms/step':>8} {'t_relax':>8} "
+        f"{'Delta_shape':>12}"
+    )
     print(_row(res, dshape))
 
 

@@ -80,7 +80,7 @@ class BlockFactors(eqx.Module):
         rho = self.Q0T @ f[0]
         g0, carry = rho[:2], rho[2:]
         if self.split:
-            carry = jnp.concatenate([carry, F[(M - 1) * n:]])
+            carry = jnp.concatenate([carry, F[(M - 1) * n :]])
 
         def body(c, inp):
             Q, fk = inp
@@ -100,13 +100,12 @@ class BlockFactors(eqx.Module):
             return u, u
 
         u1, us = jax.lax.scan(body, nxt, (self.R, self.S, self.Tt, g), reverse=True)
-        u0 = jsl.solve_triangular(self.R0, g0 - self.S0 @ u1 - self.Tt0 @ theta,
-                                  lower=False)
+        u0 = jsl.solve_triangular(self.R0, g0 - self.S0 @ u1 - self.Tt0 @ theta, lower=False)
         return u0, us
 
     def _to_z(self, u0, us, uN, theta):
         """(theta[:p], south, north, Y) followed by the extra columns of theta."""
-        return jnp.concatenate([theta[: self.p], u0, uN, us.reshape(-1), theta[self.p:]])
+        return jnp.concatenate([theta[: self.p], u0, uN, us.reshape(-1), theta[self.p :]])
 
     # ---- solves ---------------------------------------------------------------------------
     def solve(self, F):
@@ -207,8 +206,21 @@ def _block_factor(bs: BlockSystem) -> BlockFactors:
     (cu, ct), (QT, R, S, Tt) = jax.lax.scan(body, (cu, ct), (ks_idx, bs.A, nexts, bs.T[1:]))
     final = jnp.concatenate([cu[:, :4], ct], axis=1)
     final_lu = jsl.lu_factor(final) if final.shape[0] == final.shape[1] else None
-    return BlockFactors(Q0T=Q0T, R0=R0, S0=S0, Tt0=Tt0, QT=QT, R=R, S=S, Tt=Tt,
-                        final=final, final_lu=final_lu, n=n, p=bs.p, split=split)
+    return BlockFactors(
+        Q0T=Q0T,
+        R0=R0,
+        S0=S0,
+        Tt0=Tt0,
+        QT=QT,
+        R=R,
+        S=S,
+        Tt=Tt,
+        final=final,
+        final_lu=final_lu,
+        n=n,
+        p=bs.p,
+        split=split,
+    )
 
 
 def dense(bs: BlockSystem):
@@ -220,14 +232,16 @@ def dense(bs: BlockSystem):
     Y = jnp.zeros((M - 1, n, M - 2, n))
     Y = Y.at[jnp.arange(1, M - 1), :, jnp.arange(0, M - 2), :].set(bs.A)
     Y = Y.at[jnp.arange(0, M - 2), :, jnp.arange(0, M - 2), :].add(
-        jnp.broadcast_to(-jnp.eye(n), (M - 2, n, n)))
+        jnp.broadcast_to(-jnp.eye(n), (M - 2, n, n))
+    )
     south = jnp.zeros((M - 1, n, 2)).at[0].set(bs.C0)
     north = jnp.zeros((M - 1, n, 4)).at[M - 2].set(bs.D)
-    J = jnp.concatenate([bs.T[..., :p], south, north, Y.reshape(M - 1, n, -1),
-                         bs.T[..., p:]], axis=2).reshape((M - 1) * n, -1)
+    J = jnp.concatenate(
+        [bs.T[..., :p], south, north, Y.reshape(M - 1, n, -1), bs.T[..., p:]], axis=2
+    ).reshape((M - 1) * n, -1)
     if bs.ks < 0:
         return J
     col = p + 6 + (bs.ks - 1) * n
-    row = jnp.zeros(J.shape[1]).at[col:col + n].set(bs.split_u)
-    row = row.at[:p].set(bs.split_t[:p]).at[J.shape[1] - (q - p):].set(bs.split_t[p:])
+    row = jnp.zeros(J.shape[1]).at[col : col + n].set(bs.split_u)
+    row = row.at[:p].set(bs.split_t[:p]).at[J.shape[1] - (q - p) :].set(bs.split_t[p:])
     return jnp.concatenate([J, row[None]], axis=0)

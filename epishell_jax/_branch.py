@@ -13,9 +13,27 @@ from ._mesh import MultipleShooting
 from ._scene import Kind, Scene
 
 #: per-row observables of a branch (arrays of shape (n_rows,))
-ROW_FIELDS = ("control", "L", "L1", "P", "fc", "W0", "WL", "volume", "area",
-              "pole_distance", "neck_radius", "max_abs_C", "error_estimate", "dparam_ds",
-              "ds", "newton_steps", "mesh_steps", "mesh_segments", "result")
+ROW_FIELDS = (
+    "control",
+    "L",
+    "L1",
+    "P",
+    "fc",
+    "W0",
+    "WL",
+    "volume",
+    "area",
+    "pole_distance",
+    "neck_radius",
+    "max_abs_C",
+    "error_estimate",
+    "dparam_ds",
+    "ds",
+    "newton_steps",
+    "mesh_steps",
+    "mesh_segments",
+    "result",
+)
 
 #: why a branch stopped
 STOP_REASONS = ("reached", "neck", "self_contact", "newton_failed", "max_steps")
@@ -101,13 +119,20 @@ class Branch(eqx.Module):
         from ._steady import solve_from_unknowns
 
         i = range(len(self))[i]
-        mcfg = MultipleShooting(segments=int(self.mesh_segments[i]),
-                                steps=int(self.mesh_steps[i]), eps=self.eps)
+        mcfg = MultipleShooting(
+            segments=int(self.mesh_segments[i]), steps=int(self.mesh_steps[i]), eps=self.eps
+        )
         # rows of fewer segments than the last are padded with NaN
         z, nodes = np.asarray(self.z[i]), np.asarray(self.nodes[i])
         z, nodes = z[np.isfinite(z)], nodes[np.isfinite(nodes)]
-        return solve_from_unknowns(self.scene_at(i), z, mcfg, self.rtol, nodes=nodes,
-                                   extrapolate="full" if self.extrapolate else False)
+        return solve_from_unknowns(
+            self.scene_at(i),
+            z,
+            mcfg,
+            self.rtol,
+            nodes=nodes,
+            extrapolate="full" if self.extrapolate else False,
+        )
 
     @property
     def final(self):
@@ -123,10 +148,12 @@ class Branch(eqx.Module):
         ds["z"] = (("step", "unknown"), np.asarray(self.z))
         ds["nodes"] = (("step", "node"), np.asarray(self.nodes))
         ds.attrs.update(
-            param=self.param, stop_reason=self.stop_reason,
-            events=";".join(f"{e.kind}@{e.value!r}@{e.row}@{int(e.terminal)}"
-                            for e in self.events),
-            segments=self.segments, eps=self.eps, rtol=self.rtol,
+            param=self.param,
+            stop_reason=self.stop_reason,
+            events=";".join(f"{e.kind}@{e.value!r}@{e.row}@{int(e.terminal)}" for e in self.events),
+            segments=self.segments,
+            eps=self.eps,
+            rtol=self.rtol,
             extrapolate=int(self.extrapolate),
             **{f"scene_{k}": v for k, v in scene_to_dict(self.scene).items()},
         )
@@ -138,25 +165,50 @@ class Branch(eqx.Module):
         write_netcdf_atomic(self.to_xarray(), str(path))
 
 
-def rows_to_branch(rows: list[dict], scene, param, stop_reason, events, kind, segments,
-                   eps, rtol, extrapolate=True) -> Branch:
+def rows_to_branch(
+    rows: list[dict], scene, param, stop_reason, events, kind, segments, eps, rtol, extrapolate=True
+) -> Branch:
     def col(f):
         v = [r[f] for r in rows]
-        dt = np.int32 if f in ("newton_steps", "mesh_steps", "mesh_segments", "result") \
+        dt = (
+            np.int32
+            if f in ("newton_steps", "mesh_steps", "mesh_segments", "result")
             else np.float64
+        )
         return jnp.asarray(np.asarray(v, dtype=dt))
 
     fields = {f: col(f) for f in ROW_FIELDS}
+
     def padded(key):
         # segments may grow along a branch: shorter rows are padded with NaN
         n = max(len(r[key]) for r in rows)
-        return jnp.asarray(np.stack([np.pad(np.asarray(r[key], dtype=float),
-                                            (0, n - len(r[key])), constant_values=np.nan)
-                                     for r in rows]))
+        return jnp.asarray(
+            np.stack(
+                [
+                    np.pad(
+                        np.asarray(r[key], dtype=float),
+                        (0, n - len(r[key])),
+                        constant_values=np.nan,
+                    )
+                    for r in rows
+                ]
+            )
+        )
 
     z, nodes = padded("z"), padded("nodes")
     meridian = jnp.asarray(np.stack([r["meridian"] for r in rows]))
-    return Branch(**fields, z=z, nodes=nodes, meridian=meridian, scene=scene, param=param,
-                  stop_reason=stop_reason, events=tuple(events), kind=kind,
-                  segments=segments, eps=eps, rtol=rtol, extrapolate=extrapolate)
-
+    return Branch(
+        **fields,
+        z=z,
+        nodes=nodes,
+        meridian=meridian,
+        scene=scene,
+        param=param,
+        stop_reason=stop_reason,
+        events=tuple(events),
+        kind=kind,
+        segments=segments,
+        eps=eps,
+        rtol=rtol,
+        extrapolate=extrapolate,
+    )

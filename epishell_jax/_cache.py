@@ -29,7 +29,10 @@ def _avoid_cpu_lapack_deadlock() -> None:
         warnings.warn(
             "epishell_jax was imported after JAX initialised its backends, so it could not "
             f"set XLA_FLAGS={CPU_DEADLOCK_FLAG}; batched solves on CPU may deadlock. Import "
-            "epishell_jax first or set the flag yourself.", RuntimeWarning, stacklevel=3)
+            "epishell_jax first or set the flag yourself.",
+            RuntimeWarning,
+            stacklevel=3,
+        )
         return
     os.environ["XLA_FLAGS"] = (flags + " " + CPU_DEADLOCK_FLAG).strip()
 
@@ -39,8 +42,11 @@ def configure(cache_dir: str | None = None) -> None:
     ~/.cache/epishell_jax/jax); set the XLA:CPU flag above unless XLA_FLAGS names it."""
     _avoid_cpu_lapack_deadlock()
     jax.config.update("jax_enable_x64", True)
-    d = cache_dir or os.environ.get("EPISHELL_JAX_CACHE") or os.path.join(
-        os.path.expanduser("~"), ".cache", "epishell_jax", "jax")
+    d = (
+        cache_dir
+        or os.environ.get("EPISHELL_JAX_CACHE")
+        or os.path.join(os.path.expanduser("~"), ".cache", "epishell_jax", "jax")
+    )
     try:
         os.makedirs(d, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", d)

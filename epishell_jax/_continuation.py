@@ -50,8 +50,7 @@ def weights(prob: ShootingProblem) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=32)
-def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
-                max_iter: int):
+def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float, max_iter: int):
     """The compiled attempt, vmapped over lanes (every argument, the mesh included, has
     a leading lane axis, but `extrap`, a boolean for all lanes):
     (u_pred, u0, tau0, c, g, sv, mesh, extrap) -> dict. With `extrap` the returned row
@@ -93,17 +92,24 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
             fail = (~finite) | ((it >= 1) & (theta > 1.0) & (size > 100 * newton_tol))
             # converged when this correction is small, or when the contraction theta
             # bounds the error left after it, theta |du| / (1 - theta) (Deuflhard)
-            done = finite & ((size <= newton_tol) |
-                             ((it >= 1) & (theta < 0.5) &
-                              (theta * size <= (1.0 - theta) * newton_tol)))
+            done = finite & (
+                (size <= newton_tol)
+                | ((it >= 1) & (theta < 0.5) & (theta * size <= (1.0 - theta) * newton_tol))
+            )
             return u_new, it + 1, size, done, fail, fac
 
         # the factored Jacobian of the last iteration (at the converged point up to
         # newton_tol) gives the tangent and the error estimate without another one
         _, fac0 = jax.eval_shape(lin, u_pred, sv, mesh)
         zeros = lambda t: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), t)
-        init = (u_pred, jnp.array(0), jnp.array(jnp.inf), jnp.array(False),
-                jnp.array(False), zeros(fac0))
+        init = (
+            u_pred,
+            jnp.array(0),
+            jnp.array(jnp.inf),
+            jnp.array(False),
+            jnp.array(False),
+            zeros(fac0),
+        )
         u, it, last, done, fail, fac = jax.lax.while_loop(cond, body, init)
         converged = done & ~fail
         # tangent: [dR/du; c] t = [0; 1], then W-normalised and oriented along tau0
@@ -125,8 +131,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         use = extrap & jnp.all(jnp.isfinite(du)) & (err <= 1e-3)
         ux = jnp.where(use, u + jnp.where(jnp.isfinite(du), du, 0.0), u)
         # one chord iteration more on the (nonlinear) extrapolated system
-        d = -fac.solve_bordered(prob.residual_x(ux[:N], with_param(sv, ux[N]), mesh)[0], c,
-                                0.0)
+        d = -fac.solve_bordered(prob.residual_x(ux[:N], with_param(sv, ux[N]), mesh)[0], c, 0.0)
         ux = jnp.where(use & jnp.all(jnp.isfinite(d)), ux + d, ux)
         zx, svx = ux[:N], with_param(sv, ux[N])
         R = prob.richardson(zx, svx, mesh)
@@ -139,11 +144,20 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         obs["seg_error"] = jnp.where(use, jnp.max(jnp.abs(R["local"]), axis=-1), seg)
         obs["ux"] = ux
         valid = obs.pop("valid") & jnp.all(jnp.isfinite(t))
-        result = RESULTS.where(converged, RESULTS.where(valid, RESULTS.successful,
-                                                        RESULTS.invalid_shape),
-                               RESULTS.nonlinear_divergence)
-        return dict(u=u, tau=t, iters=it, result=result._value, cos=jnp.sum(W * t * tau0),
-                    last_correction=last, **obs)
+        result = RESULTS.where(
+            converged,
+            RESULTS.where(valid, RESULTS.successful, RESULTS.invalid_shape),
+            RESULTS.nonlinear_divergence,
+        )
+        return dict(
+            u=u,
+            tau=t,
+            iters=it,
+            result=result._value,
+            cos=jnp.sum(W * t * tau0),
+            last_correction=last,
+            **obs,
+        )
 
     return jax.jit(jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None)))
 

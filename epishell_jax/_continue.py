@@ -16,29 +16,43 @@ CONTROL_PARAMS = (*ACTIVITY_FIELDS, "K", "lc")
 
 
 def _positive(name, v):
-    if isinstance(v, bool) or not isinstance(v, int | float | np.floating) \
-            or not math.isfinite(v) or v <= 0:
+    if (
+        isinstance(v, bool)
+        or not isinstance(v, int | float | np.floating)
+        or not math.isfinite(v)
+        or v <= 0
+    ):
         raise ValueError(f"{name} must be a positive finite number, got {v!r}")
 
 
-def check_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, neck_stop,
-                  rtol, segments) -> float:
+def check_options(
+    scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments
+) -> float:
     """Validate the continuation options (before anything compiles); returns the start
     value of the control parameter (a single one, or the common one of a batch)."""
     if param not in CONTROL_PARAMS:
         raise ValueError(f"param must be one of {CONTROL_PARAMS}, got {param!r}")
-    if isinstance(to, bool) or not isinstance(to, int | float | np.floating) \
-            or not math.isfinite(to):
+    if (
+        isinstance(to, bool)
+        or not isinstance(to, int | float | np.floating)
+        or not math.isfinite(to)
+    ):
         raise ValueError(f"to must be a finite number, got {to!r}")
-    for name, v in (("ds", ds), ("ds_min", ds_min), ("ds_max", ds_max),
-                    ("neck_stop", neck_stop), ("rtol", rtol)):
+    for name, v in (
+        ("ds", ds),
+        ("ds_min", ds_min),
+        ("ds_max", ds_max),
+        ("neck_stop", neck_stop),
+        ("rtol", rtol),
+    ):
         _positive(name, v)
     if not ds_min <= ds <= ds_max:
         raise ValueError(f"need ds_min <= ds <= ds_max, got {ds_min}, {ds}, {ds_max}")
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if segments is not None and (isinstance(segments, bool) or not isinstance(segments, int)
-                                 or segments < 4 or segments % 2):
+    if segments is not None and (
+        isinstance(segments, bool) or not isinstance(segments, int) or segments < 4 or segments % 2
+    ):
         raise ValueError(f"segments must be None or an even integer >= 4, got {segments!r}")
     start = np.asarray(getattr(scene, param), dtype=float)
     if start.size > 1 and not np.all(start == start.flat[0]):
@@ -51,8 +65,21 @@ def check_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, n
     return start
 
 
-def make_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, neck_stop,
-                 rtol, segments, eps, max_steps_per_segment, extrapolate=True) -> Options:
+def make_options(
+    scene: Scene,
+    param: str,
+    to,
+    ds,
+    ds_min,
+    ds_max,
+    max_steps,
+    neck_stop,
+    rtol,
+    segments,
+    eps,
+    max_steps_per_segment,
+    extrapolate=True,
+) -> Options:
     """Validated continuation `Options` (one place for `continue_branch` and
     `phase_diagram`)."""
     check_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments)
@@ -61,10 +88,21 @@ def make_options(scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, ne
     adapt = segments is None
     if adapt:
         segments = _default_segments(scene.kind, np.asarray(scene.values()))
-    return Options(extrapolate=bool(extrapolate), param=param, to=float(to), ds=float(ds),
-                   ds_min=float(ds_min), ds_max=float(ds_max), max_steps=max_steps,
-                   neck_stop=float(neck_stop), rtol=float(rtol), segments=segments, eps=float(eps),
-                   max_steps_per_segment=max_steps_per_segment, adapt_segments=adapt)
+    return Options(
+        extrapolate=bool(extrapolate),
+        param=param,
+        to=float(to),
+        ds=float(ds),
+        ds_min=float(ds_min),
+        ds_max=float(ds_max),
+        max_steps=max_steps,
+        neck_stop=float(neck_stop),
+        rtol=float(rtol),
+        segments=segments,
+        eps=float(eps),
+        max_steps_per_segment=max_steps_per_segment,
+        adapt_segments=adapt,
+    )
 
 
 def continuation_scene(scene: Scene, param: str) -> Scene:
@@ -133,10 +171,22 @@ def continue_branch(
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")
     if scene.batched:
-        raise ValueError("scene: continue_branch takes one scene; use phase_diagram for "
-                         "batches")
-    opts = make_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol,
-                        segments, eps, max_steps_per_segment, extrapolate)
+        raise ValueError("scene: continue_branch takes one scene; use phase_diagram for batches")
+    opts = make_options(
+        scene,
+        param,
+        to,
+        ds,
+        ds_min,
+        ds_max,
+        max_steps,
+        neck_stop,
+        rtol,
+        segments,
+        eps,
+        max_steps_per_segment,
+        extrapolate,
+    )
     scene = continuation_scene(scene, param)
     drv = Driver([scene], opts)
     drv.run(progress=tqdm_progress(max_steps, f"branch {param}") if progress else None)
@@ -149,13 +199,15 @@ def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch | None
     lane = drv.lanes[b]
     if not lane["rows"]:
         if throw:
-            raise SolverError(f"continue_branch: no point of the branch converged "
-                              f"({lane['stop']})")
+            raise SolverError(f"continue_branch: no point of the branch converged ({lane['stop']})")
         return None
     o = drv.opts
     rejected = lane.get("rejected", {}).get("corrector", 0)
-    if lane["stop"] in ("max_steps", "newton_failed") and lane["ds"] < 0.05 * o.ds_max \
-            and rejected >= max(10, len(lane["rows"]) // 4):
+    if (
+        lane["stop"] in ("max_steps", "newton_failed")
+        and lane["ds"] < 0.05 * o.ds_max
+        and rejected >= max(10, len(lane["rows"]) // 4)
+    ):
         import warnings
 
         warnings.warn(
@@ -163,6 +215,18 @@ def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch | None
             f"ds down to {lane['ds']:.1e}: the {drv.segments} shooting segments are probably "
             "too long for this shape (e.g. a long thin tube); retry with segments=None "
             "(adapted) or more segments",
-            RuntimeWarning, stacklevel=3)
-    return rows_to_branch(lane["rows"], scene, o.param, lane["stop"], lane["events"],
-                          drv.kind, drv.segments, o.eps, o.rtol, o.extrapolate)
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    return rows_to_branch(
+        lane["rows"],
+        scene,
+        o.param,
+        lane["stop"],
+        lane["events"],
+        drv.kind,
+        drv.segments,
+        o.eps,
+        o.rtol,
+        o.extrapolate,
+    )

@@ -93,8 +93,11 @@ def meridian_at(state: SteadyState, sigma):
     flat_y = jnp.concatenate([y[0], y[1:, 1:].reshape(-1, lay.n)])
     x, z, psi = (flat_y[:, lay.i(k)] for k in ("x", "z", "psi"))
     sq = jnp.clip(jnp.asarray(sigma) * state.L, flat_s[0], flat_s[-1])
-    i = jnp.clip(jnp.searchsorted(jax.lax.stop_gradient(flat_s),
-                                  jax.lax.stop_gradient(sq)) - 1, 0, flat_s.shape[0] - 2)
+    i = jnp.clip(
+        jnp.searchsorted(jax.lax.stop_gradient(flat_s), jax.lax.stop_gradient(sq)) - 1,
+        0,
+        flat_s.shape[0] - 2,
+    )
     h = flat_s[i + 1] - flat_s[i]
     u = (sq - flat_s[i]) / h
     h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
@@ -167,8 +170,9 @@ def _residual_fn(target, loss, n_points):
 
 def _expand(scene: Scene, params: Sequence[str]) -> tuple[tuple[str, ...], np.ndarray]:
     if isinstance(params, str) or not isinstance(params, Sequence) or len(params) == 0:
-        raise ValueError(f"params must be a non-empty sequence of Scene field names, "
-                         f"got {params!r}")
+        raise ValueError(
+            f"params must be a non-empty sequence of Scene field names, got {params!r}"
+        )
     if len(set(params)) != len(params):
         raise ValueError(f"params has duplicates: {params!r}")
     names, p0 = [], []
@@ -184,8 +188,10 @@ def _expand(scene: Scene, params: Sequence[str]) -> tuple[tuple[str, ...], np.nd
             ok = [f for f in NUMERIC_FIELDS if f not in _NOT_DESIGNABLE] + ["coefficients"]
             raise ValueError(f"params: {name!r} is not a designable Scene field ({ok})")
         if name == "la" and scene.kind.profile == "step" and not scene.kind.split:
-            raise ValueError("params: 'la' cannot vary from la = 1 with a step profile "
-                             "(la < 1 splits the interval: another kind of scene)")
+            raise ValueError(
+                "params: 'la' cannot vary from la = 1 with a step profile "
+                "(la < 1 splits the interval: another kind of scene)"
+            )
         names.append(name)
         p0.append(float(getattr(scene, name)))
     return tuple(names), np.asarray(p0)
@@ -216,13 +222,14 @@ def _check_target(scene, target, loss, n_points):
     if isinstance(target, tuple) and len(target) == 2:
         x, z = (np.asarray(a) for a in target)
         if x.ndim != 1 or x.shape != z.shape or x.size < 3:
-            raise ValueError("target: a meridian (x, z) needs two 1-D arrays of equal length "
-                             ">= 3")
+            raise ValueError("target: a meridian (x, z) needs two 1-D arrays of equal length >= 3")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
             raise ValueError("target: the meridian (x, z) must be finite")
         return
-    raise ValueError("target must be a dict {observable: value}, a meridian (x, z) or a "
-                     f"SteadyState, got {type(target).__name__}")
+    raise ValueError(
+        "target must be a dict {observable: value}, a meridian (x, z) or a "
+        f"SteadyState, got {type(target).__name__}"
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -238,8 +245,9 @@ def _with(scene: Scene, names, p) -> Scene:
         else:
             changes[n] = v
     if coef:
-        changes["coefficients"] = jnp.stack(coef) if isinstance(coef[0], jax.Array) \
-            else np.asarray(coef)
+        changes["coefficients"] = (
+            jnp.stack(coef) if isinstance(coef[0], jax.Array) else np.asarray(coef)
+        )
     return scene.replace(**changes)
 
 
@@ -291,8 +299,9 @@ def design(
     if isinstance(optimizer, str):
         table = {"levenberg-marquardt": LevenbergMarquardt}
         if optimizer not in table:
-            raise ValueError(f"optimizer must be one of {tuple(table)} or an optimizer "
-                             f"object, got {optimizer!r}")
+            raise ValueError(
+                f"optimizer must be one of {tuple(table)} or an optimizer object, got {optimizer!r}"
+            )
         optimizer = table[optimizer]()
     if not isinstance(optimizer, LevenbergMarquardt):
         raise ValueError(f"optimizer must be a LevenbergMarquardt, got {optimizer!r}")
@@ -318,8 +327,7 @@ def design(
 
     def solve(pv, g):
         # from a previous solution: its (refined) mesh, not the starting one
-        o = opts if g is None else {k: v for k, v in opts.items()
-                                    if k not in ("segments", "steps")}
+        o = opts if g is None else {k: v for k, v in opts.items() if k not in ("segments", "steps")}
         return solve_steady(_with(scene, names, pv), rtol=rtol, guess=g, **o)
 
     # the mesh of a traced solve is the guess's: only eps (part of the mesh) and the Newton
@@ -328,11 +336,17 @@ def design(
 
     def linear(pv, g):
         """(r, J) at pv: forward mode, one implicit tangent per parameter."""
+
         def r_of(q):
-            st = solve_steady(_with(scene, names, [q[i] for i in range(len(names))]),
-                              rtol=rtol, guess=g, **traced_opts)
+            st = solve_steady(
+                _with(scene, names, [q[i] for i in range(len(names))]),
+                rtol=rtol,
+                guess=g,
+                **traced_opts,
+            )
             r = residual(st)
             return r, r
+
         J, r = jax.jacfwd(r_of, has_aux=True)(jnp.asarray(pv))
         return np.asarray(r), np.asarray(J)
 
@@ -392,5 +406,12 @@ def design(
             bar.close()
     history = {k: np.asarray(val) for k, val in hist.items()}
     final = _with(scene, names, p)
-    return DesignResult(scene=final, state=state, params=p, names=names, history=history,
-                        converged=converged, message=message)
+    return DesignResult(
+        scene=final,
+        state=state,
+        params=p,
+        names=names,
+        history=history,
+        converged=converged,
+        message=message,
+    )

@@ -120,18 +120,35 @@ def phase_diagram(
         raise ValueError(f"la values must be in (0, 1], got {la}")
     if np.any(np.diff(la) <= 0):
         raise ValueError("la must be strictly increasing")
-    opts = make_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol,
-                        segments, eps, max_steps_per_segment, extrapolate)
+    opts = make_options(
+        scene,
+        param,
+        to,
+        ds,
+        ds_min,
+        ds_max,
+        max_steps,
+        neck_stop,
+        rtol,
+        segments,
+        eps,
+        max_steps_per_segment,
+        extrapolate,
+    )
     scenes = [continuation_scene(scene.replace(la=float(v)), param) for v in la]
     if len({s.kind for s in scenes}) != 1:
-        raise ValueError("la: with a step profile, la = 1 and la < 1 are different kinds "
-                         "of scene; run them as two diagrams")
-    return run_lanes(scenes, opts, la, checkpoint=checkpoint, resume=resume,
-                     progress=progress, callback=callback)
+        raise ValueError(
+            "la: with a step profile, la = 1 and la < 1 are different kinds "
+            "of scene; run them as two diagrams"
+        )
+    return run_lanes(
+        scenes, opts, la, checkpoint=checkpoint, resume=resume, progress=progress, callback=callback
+    )
 
 
-def run_lanes(scenes, opts: Options, la, *, checkpoint=None, resume=True, progress=True,
-              callback=None) -> Diagram:
+def run_lanes(
+    scenes, opts: Options, la, *, checkpoint=None, resume=True, progress=True, callback=None
+) -> Diagram:
     """Run the lanes of `scenes` (same kind) to their ends and collect a `Diagram`."""
     import pickle
 
@@ -142,11 +159,18 @@ def run_lanes(scenes, opts: Options, la, *, checkpoint=None, resume=True, progre
     if checkpoint is not None and resume and os.path.exists(checkpoint):
         with open(checkpoint, "rb") as f:
             drv.restore(pickle.load(f))
-    bar = tqdm_progress(len(scenes) * (opts.max_steps + 1), f"diagram {opts.param}") \
-        if progress else None
+    bar = (
+        tqdm_progress(len(scenes) * (opts.max_steps + 1), f"diagram {opts.param}")
+        if progress
+        else None
+    )
     drv.run(progress=bar, checkpoint=checkpoint, callback=callback)
     if checkpoint is not None:
         drv.save(checkpoint)
     branches = [lane_branch(drv, b, scenes[b], throw=False) for b in range(len(scenes))]
-    return Diagram(la=np.asarray(la, dtype=float), param=opts.param, branches=branches,
-                   stop_reasons=[lane["stop"] for lane in drv.lanes])
+    return Diagram(
+        la=np.asarray(la, dtype=float),
+        param=opts.param,
+        branches=branches,
+        stop_reasons=[lane["stop"] for lane in drv.lanes],
+    )

@@ -101,12 +101,27 @@ class Driver:
             z0 = sphere_guess(prob, self.sv[b], mesh0)
             tau = np.zeros(self.N + 1)
             tau[-1] = 1.0 if opts.to > p0 else -1.0
-            self.lanes.append(dict(
-                phase="init", u=np.concatenate([z0, [p0]]), tau=tau, ds=opts.ds,
-                natural=True, stop=None, rows=[], events=[], search=None, final=False,
-                fallback=False, steps=steps, nodes=mesh0.nodes, dense=None,
-                saved=None, moves=0, rejected={},
-            ))
+            self.lanes.append(
+                dict(
+                    phase="init",
+                    u=np.concatenate([z0, [p0]]),
+                    tau=tau,
+                    ds=opts.ds,
+                    natural=True,
+                    stop=None,
+                    rows=[],
+                    events=[],
+                    search=None,
+                    final=False,
+                    fallback=False,
+                    steps=steps,
+                    nodes=mesh0.nodes,
+                    dense=None,
+                    saved=None,
+                    moves=0,
+                    rejected={},
+                )
+            )
 
     # ---- mesh -----------------------------------------------------------------------
     def _prob(self, steps):
@@ -133,8 +148,9 @@ class Driver:
 
     def _mesh(self, b, steps):
         """Lane b's mesh: its own (possibly moved) nodes, `steps` RK4 steps each."""
-        return self._mcfg(steps).build(self.kind.split, nodes=self.lanes[b]["nodes"],
-                                       fine_poles=self.kind.nematic)
+        return self._mcfg(steps).build(
+            self.kind.split, nodes=self.lanes[b]["nodes"], fine_poles=self.kind.nematic
+        )
 
     def _mesh_np(self, b, steps) -> dict:
         """Lane b's mesh as the kernel takes it (numpy), kept until its nodes or steps
@@ -153,8 +169,9 @@ class Driver:
         return float(np.clip(1e-3 * self.opts.rtol, 1e-12, 1e-9))
 
     def _kernel(self, steps):
-        return step_kernel(self.kind, self.M, steps, self.pidx,
-                           self._newton_tol, self.opts.max_iter)
+        return step_kernel(
+            self.kind, self.M, steps, self.pidx, self._newton_tol, self.opts.max_iter
+        )
 
     def _call(self, steps, args):
         """One kernel call; through its stored export (no tracing in a fresh process)
@@ -163,8 +180,7 @@ class Driver:
         if self.place is not None:
             return kern(*args)
         o = self.opts
-        tag = (f"step|{self.kind}|{self.M}|{steps}|{self.pidx}|{self._newton_tol!r}|"
-               f"{o.max_iter}")
+        tag = f"step|{self.kind}|{self.M}|{steps}|{self.pidx}|{self._newton_tol!r}|{o.max_iter}"
         entry = _exported.load(tag, (args[0], args[5], args[6]), lambda: (kern, args))
         return (entry.call if entry is not None else kern)(*args)
 
@@ -223,6 +239,7 @@ class Driver:
         for steps, group in sorted(groups.items()):
             fill = [group[k % len(group)] for k in range(self.pad_to - len(group))]
             rows = group + fill
+
             # padding lanes repeat a live lane's request; their outputs are dropped
             def stack(k, rows=rows):
                 return np.stack([np.asarray(reqs[b][k], dtype=float) for b in rows])
@@ -232,9 +249,14 @@ class Driver:
             mesh = {k: np.stack([m[k] for m in meshes]) for k in meshes[0]}
             args = [stack(0), stack(1), stack(2), stack(3), g, self.sv[rows]]
             put = self.place or jnp.asarray
-            out = self._call(steps, [*[put(a) for a in args],
-                                     {k: put(v) for k, v in mesh.items()},
-                                     np.asarray(self.opts.extrapolate)])
+            out = self._call(
+                steps,
+                [
+                    *[put(a) for a in args],
+                    {k: put(v) for k, v in mesh.items()},
+                    np.asarray(self.opts.extrapolate),
+                ],
+            )
             out = {k: np.asarray(v) for k, v in out.items()}
             for j, b in enumerate(group):
                 lane = self.lanes[b]
@@ -255,8 +277,12 @@ class Driver:
         error is unevenly spread, else double the lane's RK4 steps; the caller retries."""
         if float(ob["error_estimate"]) <= self.opts.rtol:
             return False
-        if move and lane["dense"] is not None and lane["moves"] < 2 \
-                and uneven(ob["seg_error"], lane["nodes"], pole=self.chunks):
+        if (
+            move
+            and lane["dense"] is not None
+            and lane["moves"] < 2
+            and uneven(ob["seg_error"], lane["nodes"], pole=self.chunks)
+        ):
             self._move_nodes(lane, ob["seg_error"])
             return True
         if lane["steps"] < self.opts.max_steps_per_segment:
@@ -269,11 +295,13 @@ class Driver:
         """Re-place the nodes for the error of the attempted point; the current point is
         carried over by interpolation and re-converged (phase "remesh")."""
         edges, rho = monitor_density(lane["nodes"], seg_error, pole=self.chunks)
-        new = self._mcfg(lane["steps"]).build(self.kind.split, density_function(edges, rho),
-                                              fine_poles=self.kind.nematic).nodes
+        new = (
+            self._mcfg(lane["steps"])
+            .build(self.kind.split, density_function(edges, rho), fine_poles=self.kind.nematic)
+            .nodes
+        )
         u, tau = self._carried(lane, new, self.segments)
-        lane["saved"] = dict(u=lane["u"], tau=lane["tau"], nodes=lane["nodes"],
-                             dense=lane["dense"])
+        lane["saved"] = dict(u=lane["u"], tau=lane["tau"], nodes=lane["nodes"], dense=lane["dense"])
         lane.update(u=u, tau=tau, nodes=new, phase="remesh")
         lane["moves"] += 1
 
@@ -284,8 +312,9 @@ class Driver:
         its direction matters); the global and pole unknowns unchanged."""
         # the stored dense states may come from before the last doubling of the steps
         n_old = lane["dense"].shape[1] - 1
-        old_mesh = MultipleShooting(segments=old_segments, steps=n_old, eps=self.opts.eps) \
-            .build(self.kind.split, nodes=lane["nodes"], fine_poles=self.kind.nematic)
+        old_mesh = MultipleShooting(segments=old_segments, steps=n_old, eps=self.opts.eps).build(
+            self.kind.split, nodes=lane["nodes"], fine_poles=self.kind.nematic
+        )
         t_old = old_mesh.grids.copy()
         t_old[-1] = t_old[-1, ::-1]
         Y = transfer(t_old, lane["dense"], self.kind.split, new[1:-2])
@@ -301,15 +330,15 @@ class Driver:
         saved = lane["saved"]
         lane["saved"] = None
         if int(ob["result"]) == _OK and float(ob["cos"]) > self.opts.cos_min:
-            lane.update(u=ob["u"].copy(), tau=ob["tau"].copy(), dense=ob["y"].copy(),
-                        phase="step")
+            lane.update(u=ob["u"].copy(), tau=ob["tau"].copy(), dense=ob["y"].copy(), phase="step")
             return
         if saved is None:  # a new segment count (`_regrid`): nothing to go back to
             lane["stop"] = "newton_failed"
             return
         # the moved mesh did not work out: back to the old nodes, more steps instead
-        lane.update(u=saved["u"], tau=saved["tau"], nodes=saved["nodes"],
-                    dense=saved["dense"], phase="step")
+        lane.update(
+            u=saved["u"], tau=saved["tau"], nodes=saved["nodes"], dense=saved["dense"], phase="step"
+        )
         lane["steps"] = min(2 * lane["steps"], self.opts.max_steps_per_segment)
 
     def _row(self, lane, ob, ds, result=None):
@@ -321,15 +350,28 @@ class Driver:
             res = int(RESULTS.tolerance_not_met._value)
         n_free = len(lay.params) + 2
         return dict(
-            control=float(u[N]), L=th("L"), L1=th("L1"),
-            P=th("P") if "P" in lay.params else 0.0, fc=th("fc"), W0=th("W0"), WL=th("WL"),
-            volume=float(ob["volume"]), area=float(ob["area"]),
-            pole_distance=float(u[n_free + 3]), neck_radius=float(ob["neck_radius"]),
-            max_abs_C=float(ob["max_abs_C"]), error_estimate=float(ob["error_estimate"]),
-            dparam_ds=float(ob["tau"][N]), ds=float(ds), newton_steps=int(ob["iters"]),
-            mesh_steps=lane["steps"], mesh_segments=self.segments, result=res,
+            control=float(u[N]),
+            L=th("L"),
+            L1=th("L1"),
+            P=th("P") if "P" in lay.params else 0.0,
+            fc=th("fc"),
+            W0=th("W0"),
+            WL=th("WL"),
+            volume=float(ob["volume"]),
+            area=float(ob["area"]),
+            pole_distance=float(u[n_free + 3]),
+            neck_radius=float(ob["neck_radius"]),
+            max_abs_C=float(ob["max_abs_C"]),
+            error_estimate=float(ob["error_estimate"]),
+            dparam_ds=float(ob["tau"][N]),
+            ds=float(ds),
+            newton_steps=int(ob["iters"]),
+            mesh_steps=lane["steps"],
+            mesh_segments=self.segments,
+            result=res,
             z=np.asarray(ob["u"][:N]).copy(),
-            nodes=np.asarray(lane["nodes"]).copy(), meridian=self._meridian(lane, ob),
+            nodes=np.asarray(lane["nodes"]).copy(),
+            meridian=self._meridian(lane, ob),
             self_intersects=bool(ob["self_intersects"]),
         )
 
@@ -371,7 +413,8 @@ class Driver:
             return
         t, s = self._dense_coordinates(lane, ob["ux"])
         need = segments_needed(
-            curvature_integral_dense(self.layout, t, s, np.asarray(ob["y"])), self.segments)
+            curvature_integral_dense(self.layout, t, s, np.asarray(ob["y"])), self.segments
+        )
         self.grow_to = max(self.grow_to, need)
 
     def _maybe_regrid(self) -> None:
@@ -395,12 +438,26 @@ class Driver:
         for b, lane in enumerate(self.lanes):
             if lane["stop"] is not None:
                 continue
-            new = self._mcfg(lane["steps"]).build(
-                self.kind.split, _default_density(self.kind, self.sv[b]),
-                fine_poles=self.kind.nematic).nodes
+            new = (
+                self._mcfg(lane["steps"])
+                .build(
+                    self.kind.split,
+                    _default_density(self.kind, self.sv[b]),
+                    fine_poles=self.kind.nematic,
+                )
+                .nodes
+            )
             u, tau = self._carried(lane, new, old_segments)
-            lane.update(u=u, tau=tau, nodes=new, phase="remesh", saved=None, moves=0,
-                        small_failures=0, ds=max(lane["ds"], self.opts.ds))
+            lane.update(
+                u=u,
+                tau=tau,
+                nodes=new,
+                phase="remesh",
+                saved=None,
+                moves=0,
+                small_failures=0,
+                ds=max(lane["ds"], self.opts.ds),
+            )
 
     def _init_done(self, b, lane, ob) -> None:
         if int(ob["result"]) == _OK:
@@ -416,9 +473,15 @@ class Driver:
             return
         # the undamped corrector did not converge from the sphere: damped solve_steady
         lane["fallback"] = True
-        sol = solve_steady(self.scenes[b], rtol=self.opts.rtol, segments=self.segments,
-                           steps=lane["steps"], eps=self.opts.eps, throw=False,
-                           max_steps_per_segment=self.opts.max_steps_per_segment)
+        sol = solve_steady(
+            self.scenes[b],
+            rtol=self.opts.rtol,
+            segments=self.segments,
+            steps=lane["steps"],
+            eps=self.opts.eps,
+            throw=False,
+            max_steps_per_segment=self.opts.max_steps_per_segment,
+        )
         if not bool(sol.success) or sol.mesh.segments != self.segments:
             lane["stop"] = "newton_failed"
             return
@@ -426,21 +489,35 @@ class Driver:
         lane["steps"] = sol.mesh.steps
         # the solution's own nodes: below 16 steps the pole segments are shorter (their
         # geometric grid reaches less far), so the nodes depend on the steps
-        lane["nodes"] = self._mcfg(sol.mesh.steps).build(
-            self.kind.split, _default_density(self.kind, self.sv[b]),
-            fine_poles=self.kind.nematic).nodes
+        lane["nodes"] = (
+            self._mcfg(sol.mesh.steps)
+            .build(
+                self.kind.split,
+                _default_density(self.kind, self.sv[b]),
+                fine_poles=self.kind.nematic,
+            )
+            .nodes
+        )
 
     def _step_done(self, lane, ob, ds) -> None:
         o = self.opts
         ok = int(ob["result"]) == _OK and float(ob["cos"]) > o.cos_min
         if not ok:
-            why = "tangent_turn" if int(ob["result"]) == _OK else \
-                ("invalid_shape" if int(ob["result"]) == _INVALID else "corrector")
+            why = (
+                "tangent_turn"
+                if int(ob["result"]) == _OK
+                else ("invalid_shape" if int(ob["result"]) == _INVALID else "corrector")
+            )
             rej = lane.setdefault("rejected", {})
             rej[why] = rej.get(why, 0) + 1
-            log.debug("rejected ds=%.3g (%s): iterations %d, last correction %.2e, "
-                      "cos %.4f", ds, why, int(ob["iters"]), float(ob["last_correction"]),
-                      float(ob["cos"]))
+            log.debug(
+                "rejected ds=%.3g (%s): iterations %d, last correction %.2e, cos %.4f",
+                ds,
+                why,
+                int(ob["iters"]),
+                float(ob["last_correction"]),
+                float(ob["cos"]),
+            )
             lane["ds"] = 0.5 * ds
             if why == "corrector" and ds < 0.05 * o.ds_max:
                 # the corrector's signature of too long segments: it keeps failing at
@@ -462,15 +539,21 @@ class Driver:
         prev = lane["rows"][-1]
         # terminal events first: the branch ends where they happen
         if bool(ob["self_intersects"]) and not prev["self_intersects"]:
-            self._start_search(lane, "self_contact", u0, t0, (0.0, 1.0, prev),
-                               (sig, -1.0, self._row(lane, ob, ds)))
+            self._start_search(
+                lane, "self_contact", u0, t0, (0.0, 1.0, prev), (sig, -1.0, self._row(lane, ob, ds))
+            )
             return
         neck = float(ob["neck_radius"])
         if math.isfinite(neck) and neck < o.neck_stop:
-            f0 = prev["neck_radius"] - o.neck_stop if math.isfinite(prev["neck_radius"]) \
-                else 1.0
-            self._start_search(lane, "neck", u0, t0, (0.0, f0, prev),
-                               (sig, neck - o.neck_stop, self._row(lane, ob, ds)))
+            f0 = prev["neck_radius"] - o.neck_stop if math.isfinite(prev["neck_radius"]) else 1.0
+            self._start_search(
+                lane,
+                "neck",
+                u0,
+                t0,
+                (0.0, f0, prev),
+                (sig, neck - o.neck_stop, self._row(lane, ob, ds)),
+            )
             return
         # accept
         lane["u"], lane["tau"] = ob["u"].copy(), ob["tau"].copy()
@@ -484,15 +567,23 @@ class Driver:
         it = int(ob["iters"])
         # a corrector of <= 4 iterations (to newton_tol, from the tangent predictor)
         # is easy: grow; 5-6: keep; more: shrink
-        lane["ds"] = min(o.ds_max, ds * o.grow) if it <= 4 else \
-            (ds if it <= 6 else max(o.ds_min, 0.7 * ds))
+        lane["ds"] = (
+            min(o.ds_max, ds * o.grow) if it <= 4 else (ds if it <= 6 else max(o.ds_min, 0.7 * ds))
+        )
         if lane["final"]:
             lane["stop"] = "reached"
         elif len(lane["rows"]) - 1 >= o.max_steps:
             lane["stop"] = "max_steps"
         if tp_old * tp_new < 0:
-            self._start_search(lane, "fold", u0, t0, (0.0, tp_old, prev),
-                               (sig, tp_new, lane["rows"][-1]), resume_stop=lane["stop"])
+            self._start_search(
+                lane,
+                "fold",
+                u0,
+                t0,
+                (0.0, tp_old, prev),
+                (sig, tp_new, lane["rows"][-1]),
+                resume_stop=lane["stop"],
+            )
             lane["stop"] = None
 
     def _start_search(self, lane, kind, u0, t0, lo, hi, resume_stop=None):
@@ -500,8 +591,17 @@ class Driver:
         from u0 along the plane normal to t0, where f changes sign."""
         # the row just before the event (a fold's far point is already appended)
         row = len(lane["rows"]) - (2 if kind == "fold" else 1)
-        lane["search"] = dict(kind=kind, u0=u0.copy(), tau0=t0.copy(), lo=lo, hi=hi,
-                              side=None, n=0, row=row, resume_stop=resume_stop)
+        lane["search"] = dict(
+            kind=kind,
+            u0=u0.copy(),
+            tau0=t0.copy(),
+            lo=lo,
+            hi=hi,
+            side=None,
+            n=0,
+            row=row,
+            resume_stop=resume_stop,
+        )
 
     def _search_done(self, lane, ob, sig) -> None:
         sr = lane["search"]
@@ -576,15 +676,26 @@ class Driver:
         atomic_write(path, write)
 
     def snapshot(self) -> dict:
-        return dict(opts=self.opts, sv=self.sv, lanes=self.lanes,
-                    iterations=self.iterations, segments=self.segments,
-                    grow_to=self.grow_to, version=2)
+        return dict(
+            opts=self.opts,
+            sv=self.sv,
+            lanes=self.lanes,
+            iterations=self.iterations,
+            segments=self.segments,
+            grow_to=self.grow_to,
+            version=2,
+        )
 
     def restore(self, snap: dict) -> None:
-        if snap.get("version") != 2 or snap["opts"] != self.opts or \
-                not np.array_equal(snap["sv"], self.sv):
-            raise ValueError("checkpoint belongs to another computation (different scenes "
-                             "or options); delete it or pass resume=False")
+        if (
+            snap.get("version") != 2
+            or snap["opts"] != self.opts
+            or not np.array_equal(snap["sv"], self.sv)
+        ):
+            raise ValueError(
+                "checkpoint belongs to another computation (different scenes "
+                "or options); delete it or pass resume=False"
+            )
         self.lanes = snap["lanes"]
         self.iterations = snap["iterations"]
         self.segments, self.grow_to = snap["segments"], snap["grow_to"]
@@ -611,8 +722,7 @@ def tqdm_progress(total: int, desc: str):
         bar.n = min(n, total)
         ctrl = [lane["rows"][-1]["control"] for lane in driver.lanes if lane["rows"]]
         done = sum(lane["stop"] is not None for lane in driver.lanes)
-        bar.set_postfix(lanes_done=f"{done}/{driver.B}",
-                        control=f"{ctrl[-1]:.4g}" if ctrl else "-")
+        bar.set_postfix(lanes_done=f"{done}/{driver.B}", control=f"{ctrl[-1]:.4g}" if ctrl else "-")
         if driver.done:
             bar.close()
 

@@ -59,18 +59,32 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
         nem = None
         extra = {}
         if kind.nematic:
-            nem = nematic_on_nodes(surf.s, surf.y[:, SF["x"]], surf.y[:, SF["psi"]],
-                                   sv[IDX["lc"]], nem_guess[:, 0], nem_guess[:, 1])
+            nem = nematic_on_nodes(
+                surf.s,
+                surf.y[:, SF["x"]],
+                surf.y[:, SF["psi"]],
+                sv[IDX["lc"]],
+                nem_guess[:, 0],
+                nem_guess[:, 1],
+            )
             extra = dict(q=nem.q, w=nem.w)
         v = solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t), nematic=nem)
         vol, area = volume_area(surf)
         x = surf.y[:, SF["x"]]
         neck = neck_radius_of(surf.s, x, surf.y[:, SF["psi"]])
         return dict(
-            velocity=v.y, P=v.P, fc=v.fc, dVdt=v.dVdt, zc=v.zc, volume=vol, area=area,
+            velocity=v.y,
+            P=v.P,
+            fc=v.fc,
+            dVdt=v.dVdt,
+            zc=v.zc,
+            volume=vol,
+            area=area,
             pole_distance=surf.y[-1, SF["z"]] - surf.y[0, SF["z"]],
-            equator_radius=jnp.max(x), neck_radius=neck,
-            max_vn=jnp.max(jnp.abs(v.y[:, VF["vn"]])), **extra,
+            equator_radius=jnp.max(x),
+            neck_radius=neck,
+            max_vn=jnp.max(jnp.abs(v.y[:, VF["vn"]])),
+            **extra,
         )
 
     if batched:
@@ -118,13 +132,20 @@ class Trajectory:
         if not self.batched:
             raise TypeError("only a batched Trajectory can be indexed")
         return Trajectory(
-            scene=self.scene[i], t=self.t[i], saved=self.saved[i], s=self.s[i],
+            scene=self.scene[i],
+            t=self.t[i],
+            saved=self.saved[i],
+            s=self.s[i],
             fields={k: v[i] for k, v in self.fields.items()},
             velocity={k: v[i] for k, v in self.velocity.items()},
             observables={k: v[i] for k, v in self.observables.items()},
-            stop_reason=self.stop_reason[i], t_stop=self.t_stop[i], steps=self.steps[i],
+            stop_reason=self.stop_reason[i],
+            t_stop=self.t_stop[i],
+            steps=self.steps[i],
             rejected=self.rejected[i],
-            remeshes=None if self.remeshes is None else self.remeshes[i], options=self.options)
+            remeshes=None if self.remeshes is None else self.remeshes[i],
+            options=self.options,
+        )
 
     def final(self) -> dict:
         """The last saved state: s and the fields (numpy)."""
@@ -208,8 +229,12 @@ def evolve(
     _check_positive("sigma_t", sigma_t)
     if not isinstance(nodes, int) or nodes < 9:
         raise ValueError(f"nodes must be an integer >= 9, got {nodes!r}")
-    if remesh is not None and (isinstance(remesh, bool) or not isinstance(remesh, int | float)
-                               or not math.isfinite(remesh) or remesh <= 1.0):
+    if remesh is not None and (
+        isinstance(remesh, bool)
+        or not isinstance(remesh, int | float)
+        or not math.isfinite(remesh)
+        or remesh <= 1.0
+    ):
         raise ValueError(f"remesh must be None or a finite factor > 1, got {remesh!r}")
     if curvature not in ("geometric", "carried"):
         raise ValueError(f"curvature must be 'geometric' or 'carried', got {curvature!r}")
@@ -220,20 +245,30 @@ def evolve(
         raise ValueError(f"stop: unknown events {bad}; allowed: relaxed, neck, self_contact")
     kind = scene.kind
     if kind.split:
-        raise ValueError("scene.profile: the dynamics needs a smooth profile ('sigmoid' or "
-                         "'gaussian'), or 'step' with la = 1")
+        raise ValueError(
+            "scene.profile: the dynamics needs a smooth profile ('sigmoid' or "
+            "'gaussian'), or 'step' with la = 1"
+        )
     sv = np.asarray(scene.values())
     if np.any(sv[..., IDX["eta_cb"]] <= 0):
         raise ValueError("scene.eta_cb must be > 0 for the dynamics")
     if np.any(sv[..., IDX["eta_b"]] <= 0):
         raise ValueError("scene.eta_b must be > 0 for the dynamics (explicit stepping)")
     batch = scene.batch_size
-    opts = StepOptions(tol_t=float(tol_t), mu_t=float(mu_t), sigma_t=float(sigma_t),
-                       relax_tol=float(relax_tol), neck_threshold=float(neck_threshold),
-                       stops=tuple(stop), dt_max=float(dt_max), max_steps=int(max_steps),
-                       project_volume=bool(project_volume), curvature=curvature,
-                       extrapolate=bool(extrapolate),
-                       remesh=0.0 if remesh is None else math.log(float(remesh)))
+    opts = StepOptions(
+        tol_t=float(tol_t),
+        mu_t=float(mu_t),
+        sigma_t=float(sigma_t),
+        relax_tol=float(relax_tol),
+        neck_threshold=float(neck_threshold),
+        stops=tuple(stop),
+        dt_max=float(dt_max),
+        max_steps=int(max_steps),
+        project_volume=bool(project_volume),
+        curvature=curvature,
+        extrapolate=bool(extrapolate),
+        remesh=0.0 if remesh is None else math.log(float(remesh)),
+    )
     # tol_t enters the kernel traced: one compilation serves every tolerance
     adv, observe = _kernels(kind, dataclasses.replace(opts, tol_t=0.0), batch is not None)
 
@@ -246,11 +281,18 @@ def evolve(
         nem = None
         if kind.nematic:
             nem = jnp.asarray(np.stack(sphere_guess(s0, float(svb[IDX["lc"]])), axis=-1))
-        return StepState(surf=surf, t=jnp.zeros(()), dt=jnp.asarray(float(dt0)), nem=nem,
-                         steps=jnp.zeros((), jnp.int64), rejected=jnp.zeros((), jnp.int64),
-                         stop=jnp.zeros((), jnp.int64), max_vn=jnp.asarray(jnp.inf),
-                         remeshes=jnp.zeros((), jnp.int64),
-                         V0=volume_area(surf)[0])
+        return StepState(
+            surf=surf,
+            t=jnp.zeros(()),
+            dt=jnp.asarray(float(dt0)),
+            nem=nem,
+            steps=jnp.zeros((), jnp.int64),
+            rejected=jnp.zeros((), jnp.int64),
+            stop=jnp.zeros((), jnp.int64),
+            max_vn=jnp.asarray(jnp.inf),
+            remeshes=jnp.zeros((), jnp.int64),
+            V0=volume_area(surf)[0],
+        )
 
     svj = jnp.asarray(sv)
     if batch is None:
@@ -276,8 +318,9 @@ def evolve(
         records.append((state, observe(state.surf, state.t, svj, state.nem)))
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(t=float(np.max(np.asarray(state.t))),
-                            steps=int(np.max(np.asarray(state.steps))))
+            bar.set_postfix(
+                t=float(np.max(np.asarray(state.t))), steps=int(np.max(np.asarray(state.steps)))
+            )
         if np.all(np.asarray(state.stop) != STOP["running"]):
             break
     if bar is not None:
@@ -288,8 +331,11 @@ def evolve(
         state = cut(state)
     stop_code = np.asarray(state.stop)
     stop_code = np.where(stop_code == STOP["running"], STOP["t_end"], stop_code)
-    reason = ([STOP_REASONS[int(c)] for c in stop_code] if batch is not None
-              else STOP_REASONS[int(stop_code)])
+    reason = (
+        [STOP_REASONS[int(c)] for c in stop_code]
+        if batch is not None
+        else STOP_REASONS[int(stop_code)]
+    )
     ax = 1 if batch is not None else 0
     stackr = lambda f: np.stack([np.asarray(f(r)) for r in records], axis=ax)
     t = stackr(lambda r: r[0].t)
@@ -298,16 +344,29 @@ def evolve(
     if t.shape[-1] > 1:
         saved[..., 1:] = np.diff(t, axis=-1) > 0
     return Trajectory(
-        scene=scene, t=t, saved=saved, s=stackr(lambda r: r[0].surf.s),
-        fields={**{k: stackr(lambda r, i=i: r[0].surf.y[..., i]) for i, k in
-                   enumerate(SURFACE_FIELDS)},
-                **{k: stackr(lambda r, k=k: r[1][k]) for k in ("q", "w") if kind.nematic}},
-        velocity={k: stackr(lambda r, i=i: r[1]["velocity"][..., i]) for i, k in
-                  enumerate(VEL_FIELDS)},
-        observables={k: stackr(lambda r, k=k: r[1][k]) for k in records[0][1]
-                     if k not in ("velocity", "q", "w")},
-        stop_reason=reason, t_stop=np.asarray(state.t), steps=np.asarray(state.steps),
-        rejected=np.asarray(state.rejected), remeshes=np.asarray(state.remeshes), options=opts)
+        scene=scene,
+        t=t,
+        saved=saved,
+        s=stackr(lambda r: r[0].surf.s),
+        fields={
+            **{k: stackr(lambda r, i=i: r[0].surf.y[..., i]) for i, k in enumerate(SURFACE_FIELDS)},
+            **{k: stackr(lambda r, k=k: r[1][k]) for k in ("q", "w") if kind.nematic},
+        },
+        velocity={
+            k: stackr(lambda r, i=i: r[1]["velocity"][..., i]) for i, k in enumerate(VEL_FIELDS)
+        },
+        observables={
+            k: stackr(lambda r, k=k: r[1][k])
+            for k in records[0][1]
+            if k not in ("velocity", "q", "w")
+        },
+        stop_reason=reason,
+        t_stop=np.asarray(state.t),
+        steps=np.asarray(state.steps),
+        rejected=np.asarray(state.rejected),
+        remeshes=np.asarray(state.remeshes),
+        options=opts,
+    )
 
 
 def surface_from_steady(state, nodes: int = 129) -> Surface:
@@ -322,7 +381,7 @@ def surface_from_steady(state, nodes: int = 129) -> Surface:
     if isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 9:
         raise ValueError(f"nodes must be an integer >= 9, got {nodes!r}")
     lay = state.layout
-    (sp, region, _), = half_interpolants(state)
+    ((sp, region, _),) = half_interpolants(state)
     s = np.linspace(0.0, float(state.L), nodes)
     Y = sp(s)
     d = {k: Y[:, lay.i(k)] for k in ("x", "z", "psi", "C", "s0")}
@@ -334,8 +393,9 @@ def surface_from_steady(state, nodes: int = 129) -> Surface:
     pole[[0, -1]] = True
     d["Cp"] = np.where(pole, 0.5 * d["C"], np.sin(d["psi"]) / np.where(pole, 1.0, d["x"]))
     d["u"] = np.asarray(strain(lay, jnp.asarray(Y), region, jnp.asarray(state.scene.values())))
-    return Surface(s=jnp.asarray(s), y=jnp.asarray(np.stack([d[k] for k in SURFACE_FIELDS],
-                                                           axis=-1)))
+    return Surface(
+        s=jnp.asarray(s), y=jnp.asarray(np.stack([d[k] for k in SURFACE_FIELDS], axis=-1))
+    )
 
 
 def delta_shape(state: dict, steady) -> float:

@@ -93,7 +93,7 @@ def profile_shape(kind: Kind, s0, region, sv):
     if kind.profile == "sigmoid":
         return _sigmoid(s0, la * L0, sv[IDX["width"]] * L0)
     if kind.profile == "sigmoids":
-        return sigmoids_shape(s0, sv[len(NUMERIC_FIELDS):])
+        return sigmoids_shape(s0, sv[len(NUMERIC_FIELDS) :])
     # gaussian: antisymmetric pair centred on the poles, width la (fraction of L0)
     r = s0 / L0
     w2 = la**2
@@ -108,8 +108,12 @@ def activities(kind: Kind, s0, region, sv):
     """(zeta, zeta_c, zeta_n, zeta_cn) at s0 and their derivatives with respect to s0."""
     chi, dchi = profile_shape(kind, s0, region, sv)
     out, dout = [], []
-    for jump, base in (("zeta", "zeta0"), ("zeta_c", "zeta_c0"), ("zeta_n", "zeta_n0"),
-                       ("zeta_cn", "zeta_cn0")):
+    for jump, base in (
+        ("zeta", "zeta0"),
+        ("zeta_c", "zeta_c0"),
+        ("zeta_n", "zeta_n0"),
+        ("zeta_cn", "zeta_cn0"),
+    ):
         out.append(sv[IDX[base]] + sv[IDX[jump]] * chi)
         dout.append(sv[IDX[jump]] * dchi)
     return tuple(out), tuple(dout)
@@ -134,8 +138,9 @@ def shape_rhs(layout: Layout, y, theta, region, sv):
     """d y / d s, eq:ode_tss ... eq:ode_I and eq:volume, away from the poles (x != 0)."""
     kind = layout.kind
     d = unpack(layout, y)
-    tss, tns, C, psi, x, s0, q, w, I = (d[k] for k in ("tss", "tns", "C", "psi", "x", "s0",
-                                                          "q", "w", "I"))
+    tss, tns, C, psi, x, s0, q, w, I = (
+        d[k] for k in ("tss", "tns", "C", "psi", "x", "s0", "q", "w", "I")
+    )
     fc = theta[layout.p("fc")]
     P = theta[layout.p("P")] if kind.fixed_volume else 0.0
     K = sv[IDX["K"]]
@@ -167,8 +172,9 @@ def shape_rhs(layout: Layout, y, theta, region, sv):
 
 def _pole_state(layout: Layout, vals: dict, like):
     z = jnp.zeros_like(like)
-    return jnp.stack([jnp.asarray(vals.get(k, z), dtype=jnp.float64) + z
-                      for k in layout.state], axis=-1)
+    return jnp.stack(
+        [jnp.asarray(vals.get(k, z), dtype=jnp.float64) + z for k in layout.state], axis=-1
+    )
 
 
 def south_series(layout: Layout, free, theta, e, region, sv):

@@ -60,9 +60,14 @@ def _fingerprint() -> str:
             h.update(name.encode())
             with open(os.path.join(pkg, name), "rb") as f:
                 h.update(f.read())
-    for part in (jax.__version__, jaxlib.__version__, *_library_versions(),
-                 jax.default_backend(),
-                 str(jax.config.jax_enable_x64), os.environ.get("XLA_FLAGS", "")):
+    for part in (
+        jax.__version__,
+        jaxlib.__version__,
+        *_library_versions(),
+        jax.default_backend(),
+        str(jax.config.jax_enable_x64),
+        os.environ.get("XLA_FLAGS", ""),
+    ):
         h.update(part.encode())
     return h.hexdigest()
 
@@ -76,16 +81,17 @@ def _folder() -> str | None:
 
 def _key(tag: str, args) -> str:
     leaves, tree = jax.tree.flatten(args)
-    spec = tuple((tuple(getattr(a, "shape", ())), getattr(a, "dtype", type(a)))
-                 for a in leaves)
+    spec = tuple((tuple(getattr(a, "shape", ())), getattr(a, "dtype", type(a))) for a in leaves)
     return _key_of(_fingerprint(), tag, tree, spec)
 
 
 @functools.lru_cache(maxsize=1024)
 def _key_of(fingerprint: str, tag: str, tree, spec) -> str:
     # cached: hashing the fingerprint and the spec's strings was ~0.1 ms of a warm solve
-    spec = [(shape, str(dtype) if not isinstance(dtype, type) else dtype.__name__)
-            for shape, dtype in spec]
+    spec = [
+        (shape, str(dtype) if not isinstance(dtype, type) else dtype.__name__)
+        for shape, dtype in spec
+    ]
     h = hashlib.sha256(f"{fingerprint}|{tag}|{tree}|{spec}".encode())
     return h.hexdigest()[:32]
 

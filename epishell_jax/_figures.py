@@ -10,8 +10,11 @@ import numpy as np
 
 from ._plot import ACTIVE, PASSIVE
 
-LINE_STYLE = {"fold": ("k", "-", "fold"), "neck": ("m", "--", "neck constriction"),
-              "self_contact": ("0.4", ":", "self-contact")}
+LINE_STYLE = {
+    "fold": ("k", "-", "fold"),
+    "neck": ("m", "--", "neck constriction"),
+    "self_contact": ("0.4", ":", "self-contact"),
+}
 
 
 def ideal_neck_curve(la: np.ndarray) -> np.ndarray:
@@ -34,8 +37,12 @@ def _draw_shape(ax, mer, la, cx, cy, size, profile, stretch=1.0):
         for mask, color in ((active, ACTIVE), (~active, PASSIVE)):
             # extend each part by one point so that the colours meet
             m = mask | np.r_[mask[1:], False] | np.r_[False, mask[:-1]]
-            ax.plot(cx + sign * k * np.where(m, x, np.nan),
-                    cy + stretch * k * np.where(m, z - zc, np.nan), color=color, lw=1.0)
+            ax.plot(
+                cx + sign * k * np.where(m, x, np.nan),
+                cy + stretch * k * np.where(m, z - zc, np.nan),
+                color=color,
+                lw=1.0,
+            )
 
 
 def plot_diagram(diagram, ax=None, shapes_per_lane: int = 5, ideal_neck: bool | None = None):
@@ -75,8 +82,7 @@ def plot_diagram(diagram, ax=None, shapes_per_lane: int = 5, ideal_neck: bool | 
             ax.plot(la[m], v[m], color=color, ls=ls, lw=1.5, label=label)
     scene = next((b.scene for b in diagram.branches if b is not None), None)
     if ideal_neck is None:
-        ideal_neck = (scene is not None and diagram.param == "zeta_c"
-                      and scene.volume == "free")
+        ideal_neck = scene is not None and diagram.param == "zeta_c" and scene.volume == "free"
     if ideal_neck:
         ll = np.linspace(0.02, 0.98, 400)
         ll = ll[np.abs(ll - 0.5) > 0.02]

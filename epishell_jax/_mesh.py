@@ -114,8 +114,7 @@ class MultipleShooting:
         """The number of shooting segments of the discretisation (pole chunks included)."""
         return int(self.segments) + 2 * (self.pole_chunks(fine, split) - 1)
 
-    def build(self, split: bool, density=None, fine_poles: bool = False,
-              nodes=None) -> MeshArrays:
+    def build(self, split: bool, density=None, fine_poles: bool = False, nodes=None) -> MeshArrays:
         """Node positions and step grids (numpy, outside jit).
 
         `density(t)` (optional) is a positive function on [0, T]: interior nodes are placed
@@ -140,8 +139,11 @@ class MultipleShooting:
             n_pole = int(south) + int(north)
             # interior segment length d: (m_half - n_pole) d + sum(pole lengths) = b - a
             # the pole region's length beyond eps (fine poles: the chunks, fixed)
-            pole_len = (lambda d: eps * (4.0**c - 1)) if fine else \
-                (lambda d: _pole_grid(eps, d / n, n)[-1] - eps)
+            pole_len = (
+                (lambda d: eps * (4.0**c - 1))
+                if fine
+                else (lambda d: _pole_grid(eps, d / n, n)[-1] - eps)
+            )
             d = (b - a) / m_half
             for _ in range(50):
                 d_new = ((b - a) - n_pole * (pole_len(d) + eps)) / (m_half - n_pole)
@@ -156,12 +158,16 @@ class MultipleShooting:
                 pts = np.linspace(lo, hi_, inner + 1)
             else:
                 tt = np.linspace(lo, hi_, 2001)
-                cum = np.concatenate([[0.0], np.cumsum(0.5 * (density(tt[1:]) + density(tt[:-1]))
-                                                       * np.diff(tt))])
+                cum = np.concatenate(
+                    [[0.0], np.cumsum(0.5 * (density(tt[1:]) + density(tt[:-1])) * np.diff(tt))]
+                )
                 pts = np.interp(np.linspace(0, cum[-1], inner + 1), cum, tt)
             chunks = eps * 4.0 ** np.arange(c)  # chunk starts' distances from the pole
-            seg_nodes = ((list(a + chunks)) if south else []) + list(pts) + \
-                (list(b - chunks[::-1]) if north else [])
+            seg_nodes = (
+                ((list(a + chunks)) if south else [])
+                + list(pts)
+                + (list(b - chunks[::-1]) if north else [])
+            )
             if nodes:
                 seg_nodes = seg_nodes[1:]
             nodes.extend(seg_nodes)
@@ -190,10 +196,20 @@ class MultipleShooting:
             else:
                 g = np.linspace(a, b, n + 1)
             grids[k] = g
-        half = (0.5 * (nodes_arr[:-1] + nodes_arr[1:]) > 1.0).astype(np.int32) if split \
+        half = (
+            (0.5 * (nodes_arr[:-1] + nodes_arr[1:]) > 1.0).astype(np.int32)
+            if split
             else np.zeros(M, np.int32)
-        return MeshArrays(nodes=nodes_arr, grids=grids, half=half, T=T,
-                          split=split, split_node=M // 2 if split else -1, chunks=c)
+        )
+        return MeshArrays(
+            nodes=nodes_arr,
+            grids=grids,
+            half=half,
+            T=T,
+            split=split,
+            split_node=M // 2 if split else -1,
+            chunks=c,
+        )
 
 
 @functools.lru_cache(maxsize=1024)

@@ -94,8 +94,7 @@ def hermite_stages(s, q, w):
 
 def _rhs(cot, y, lc):
     q, w = y[..., 0], y[..., 1]
-    return jnp.stack([w, q * (q * q - 1.0) / (2.0 * lc**2) + cot * (4.0 * cot * q - w)],
-                     axis=-1)
+    return jnp.stack([w, q * (q * q - 1.0) / (2.0 * lc**2) + cot * (4.0 * cot * q - w)], axis=-1)
 
 
 def _jac(cot, y, lc):
@@ -148,8 +147,9 @@ def _linear_solve(h, A, g):
     return Y, stages
 
 
-def nematic_collocation(s, cot, lc, q0, w0, *, tol: float = 1e-10, max_steps: int = 30
-                        ) -> NematicField:
+def nematic_collocation(
+    s, cot, lc, q0, w0, *, tol: float = 1e-10, max_steps: int = 30
+) -> NematicField:
     """Solve eq:ode_nematic_1/2 with q(0) = q(L) = 0 by collocation and Newton.
 
     `s`: (N+1,) nodes (s[0] = 0, s[-1] = L); `cot`: (N, 3) cos psi / x at the Gauss
@@ -187,17 +187,29 @@ def nematic_collocation(s, cot, lc, q0, w0, *, tol: float = 1e-10, max_steps: in
     WL = jnp.asarray(_ELL1) @ F[-1, :, 1]
     ok = (corr <= tol) & jnp.all(jnp.isfinite(Y))
     result = RESULTS.where(ok, RESULTS.successful, RESULTS.nonlinear_divergence)
-    return NematicField(s=s, q=Y[:, 0], w=Y[:, 1], s_stages=stage_points(s),
-                        q_stages=Ys[..., 0], w_stages=Ys[..., 1], W0=W0, WL=WL,
-                        result=result, steps=k, correction=corr)
+    return NematicField(
+        s=s,
+        q=Y[:, 0],
+        w=Y[:, 1],
+        s_stages=stage_points(s),
+        q_stages=Ys[..., 0],
+        w_stages=Ys[..., 1],
+        W0=W0,
+        WL=WL,
+        result=result,
+        steps=k,
+        correction=corr,
+    )
 
 
-def nematic_on_nodes(s, x, psi, lc, q0, w0, *, tol: float = 1e-10, max_steps: int = 30
-                     ) -> NematicField:
+def nematic_on_nodes(
+    s, x, psi, lc, q0, w0, *, tol: float = 1e-10, max_steps: int = 30
+) -> NematicField:
     """`nematic_collocation` on a shape given by node values (s, x, psi), interpolated
     as a `Surface` is (pure; jit / vmap)."""
-    return nematic_collocation(s, cot_from_nodes(s, x, psi), lc, q0, w0, tol=tol,
-                               max_steps=max_steps)
+    return nematic_collocation(
+        s, cot_from_nodes(s, x, psi), lc, q0, w0, tol=tol, max_steps=max_steps
+    )
 
 
 def sphere_guess(s, lc):
@@ -208,8 +220,9 @@ def sphere_guess(s, lc):
     s = np.asarray(s, dtype=float)
     ref = sphere_nematic(float(lc))
     if ref is None:
-        raise ValueError(f"scene.lc = {lc}: no ordered nematic state on the sphere "
-                         "(lc >= 1/2 has only q = 0)")
+        raise ValueError(
+            f"scene.lc = {lc}: no ordered nematic state on the sphere (lc >= 1/2 has only q = 0)"
+        )
     ss, qq, ww = ref[0], ref[1], ref[2]
     f = math.pi / s[-1]
     return np.interp(s * f, ss, qq), np.interp(s * f, ss, ww) * f
@@ -246,9 +259,16 @@ def _steady_cot(state, sg: np.ndarray) -> np.ndarray:
     return out
 
 
-def solve_nematic(shape, scene=None, *, nodes: int | None = None,
-                  guess: NematicField | None = None, tol: float = 1e-10,
-                  max_steps: int = 30, throw: bool = True) -> NematicField:
+def solve_nematic(
+    shape,
+    scene=None,
+    *,
+    nodes: int | None = None,
+    guess: NematicField | None = None,
+    tol: float = 1e-10,
+    max_steps: int = 30,
+    throw: bool = True,
+) -> NematicField:
     """The nematic field q (and w = d_s q) minimising eq:nematic_freeEnergy_q on a given
     shape, q > 0 circumferential, q = 0 at the poles (eq:ode_nematic_1/2).
 
@@ -288,8 +308,7 @@ def solve_nematic(shape, scene=None, *, nodes: int | None = None,
         if s.ndim != 1 or s.shape[0] < 5 or np.any(np.diff(s) <= 0) or s[0] != 0.0:
             raise ValueError("shape: a single Surface with >= 5 increasing nodes from s = 0")
     else:
-        raise ValueError("shape must be a SteadyState or a Surface, got "
-                         f"{type(shape).__name__}")
+        raise ValueError(f"shape must be a SteadyState or a Surface, got {type(shape).__name__}")
     if not isinstance(scene, Scene) or scene.batch_size is not None:
         raise ValueError("scene must be a single epishell_jax.Scene")
     if not (isinstance(tol, float) and 0 < tol < 1):
@@ -305,15 +324,18 @@ def solve_nematic(shape, scene=None, *, nodes: int | None = None,
         q0, w0 = sphere_guess(s, lc)
     if isinstance(shape, Surface):
         y = shape.y
-        out = _jit_nodes(tol, max_steps)(jnp.asarray(s), y[:, SF["x"]], y[:, SF["psi"]],
-                                         lc, jnp.asarray(q0), jnp.asarray(w0))
+        out = _jit_nodes(tol, max_steps)(
+            jnp.asarray(s), y[:, SF["x"]], y[:, SF["psi"]], lc, jnp.asarray(q0), jnp.asarray(w0)
+        )
     else:
         cot = _steady_cot(shape, np.asarray(stage_points(jnp.asarray(s))))
-        out = _jit_core(tol, max_steps)(jnp.asarray(s), jnp.asarray(cot), lc,
-                                        jnp.asarray(q0), jnp.asarray(w0))
+        out = _jit_core(tol, max_steps)(
+            jnp.asarray(s), jnp.asarray(cot), lc, jnp.asarray(q0), jnp.asarray(w0)
+        )
     if throw and out.result != RESULTS.successful:
-        raise SolverError(f"solve_nematic: {RESULTS[out.result]} (last correction "
-                          f"{float(out.correction):.2e})")
+        raise SolverError(
+            f"solve_nematic: {RESULTS[out.result]} (last correction {float(out.correction):.2e})"
+        )
     return out
 
 
@@ -323,14 +345,18 @@ _CACHE: dict = {}
 def _jit_core(tol, max_steps):
     key = ("core", tol, max_steps)
     if key not in _CACHE:
-        _CACHE[key] = jax.jit(lambda s, c, lc, q, w: nematic_collocation(
-            s, c, lc, q, w, tol=tol, max_steps=max_steps))
+        _CACHE[key] = jax.jit(
+            lambda s, c, lc, q, w: nematic_collocation(s, c, lc, q, w, tol=tol, max_steps=max_steps)
+        )
     return _CACHE[key]
 
 
 def _jit_nodes(tol, max_steps):
     key = ("nodes", tol, max_steps)
     if key not in _CACHE:
-        _CACHE[key] = jax.jit(lambda s, x, p, lc, q, w: nematic_on_nodes(
-            s, x, p, lc, q, w, tol=tol, max_steps=max_steps))
+        _CACHE[key] = jax.jit(
+            lambda s, x, p, lc, q, w: nematic_on_nodes(
+                s, x, p, lc, q, w, tol=tol, max_steps=max_steps
+            )
+        )
     return _CACHE[key]

@@ -39,8 +39,9 @@ def sphere_nematic(lc: float):
     ga, gb = np.exp(-((s / ell) ** 2)), np.exp(-(((math.pi - s) / ell) ** 2))
     q = (1.0 - ga) * (1.0 - gb)
     w = 2 * s / ell**2 * ga * (1.0 - gb) - 2 * (math.pi - s) / ell**2 * gb * (1.0 - ga)
-    sol = solve_bvp(fun, bc, s, np.vstack([q, w]), p=[2.0 / ell**2, 2.0 / ell**2],
-                    tol=1e-8, max_nodes=200000)
+    sol = solve_bvp(
+        fun, bc, s, np.vstack([q, w]), p=[2.0 / ell**2, 2.0 / ell**2], tol=1e-8, max_nodes=200000
+    )
     if not sol.success or float(np.max(sol.sol(s)[0])) < 0.05:
         return None
     ss = np.linspace(0.0, math.pi, 4001)

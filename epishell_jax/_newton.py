@@ -86,10 +86,18 @@ class DampedNewton(optx.AbstractRootFinder):
             op = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), op_struct)
             reuse = jnp.array(False)
         F = jnp.zeros(f_struct.shape, f_struct.dtype)
-        return _DampedNewtonState(step=jnp.array(0), diffsize=inf, lam=jnp.array(1.0),
-                                  fnorm=inf, result=optx.RESULTS.successful, op=op,
-                                  reuse=reuse, F=F, F_valid=jnp.array(False),
-                                  dnext=jnp.zeros_like(y))
+        return _DampedNewtonState(
+            step=jnp.array(0),
+            diffsize=inf,
+            lam=jnp.array(1.0),
+            fnorm=inf,
+            result=optx.RESULTS.successful,
+            op=op,
+            reuse=reuse,
+            F=F,
+            F_valid=jnp.array(False),
+            dnext=jnp.zeros_like(y),
+        )
 
     def step(self, fn, y, args, options, state, tags):
         del options, tags
@@ -105,15 +113,20 @@ class DampedNewton(optx.AbstractRootFinder):
                 # a full, damped Newton step.
                 branch = jax.lax.pmax(jnp.where(_finished(state), 0, branch), self.axis_name)
                 chord = chord & (branch != 2)
+
             # a chord step at the last trial point has its correction already: the
             # monotonicity test solved op dy = F there (one block solve fewer a step)
             def fresh(F, op):
                 return F, op, op.solve(F)
 
-            F, op, dy = jax.lax.switch(branch, [
-                lambda: (state.F, state.op, state.dnext),
-                lambda: fresh(fn(y, args)[0], state.op),
-                lambda: fresh(*self.linearise(y, args))])
+            F, op, dy = jax.lax.switch(
+                branch,
+                [
+                    lambda: (state.F, state.op, state.dnext),
+                    lambda: fresh(fn(y, args)[0], state.op),
+                    lambda: fresh(*self.linearise(y, args)),
+                ],
+            )
         else:
             chord = jnp.array(False)
             F, op = self.linearise(y, args)
@@ -152,8 +165,17 @@ class DampedNewton(optx.AbstractRootFinder):
 
         lam0 = jnp.array(1.0, dtype=y.dtype)
         lam, ok, it, dbar, n1, Ft = jax.lax.while_loop(
-            cond, body, (lam0, tiny, jnp.array(0), jnp.full_like(y, jnp.inf),
-                         jnp.array(jnp.inf, dtype=y.dtype), jnp.zeros_like(F)))
+            cond,
+            body,
+            (
+                lam0,
+                tiny,
+                jnp.array(0),
+                jnp.full_like(y, jnp.inf),
+                jnp.array(jnp.inf, dtype=y.dtype),
+                jnp.zeros_like(F),
+            ),
+        )
         ok = ok & finite0
         refresh = chord & ~ok  # a chord step that failed: linearise at y next
         # rounding floor: a full Newton correction below STALL relative is noise (the
@@ -177,15 +199,24 @@ class DampedNewton(optx.AbstractRootFinder):
         simplified = ok & (lam == 1.0) & (it > 0) & jnp.all(jnp.isfinite(dbar)) & (dsize <= 1.0)
         new_y = jnp.where(simplified, new_y - dbar, new_y)
         diffsize = jnp.where(simplified, dsize, diffsize)
-        result = optx.RESULTS.where(ok | refresh, optx.RESULTS.successful,
-                                     optx.RESULTS.nonlinear_divergence)
+        result = optx.RESULTS.where(
+            ok | refresh, optx.RESULTS.successful, optx.RESULTS.nonlinear_divergence
+        )
         reuse = self.chord & ok & (lam == 1.0) & (it > 0) & (n1 <= self.reuse_theta * n0)
         # the accepted trial point is the new iterate: its residual is known
         F_valid = ok & (it > 0) & ~simplified & ~stalled
-        new_state = _DampedNewtonState(step=state.step + 1, diffsize=diffsize,
-                                       lam=jnp.where(refresh, 1.0, lam), fnorm=self.norm(F),
-                                       result=result, op=op, reuse=reuse, F=Ft,
-                                       F_valid=F_valid, dnext=dbar)
+        new_state = _DampedNewtonState(
+            step=state.step + 1,
+            diffsize=diffsize,
+            lam=jnp.where(refresh, 1.0, lam),
+            fnorm=self.norm(F),
+            result=result,
+            op=op,
+            reuse=reuse,
+            F=Ft,
+            F_valid=F_valid,
+            dnext=dbar,
+        )
         return new_y, new_state, None
 
     def terminate(self, fn, y, args, options, state, tags):
@@ -208,9 +239,20 @@ def last_factor(sol):
     return sol.state.op
 
 
-def newton_solve(residual: Callable, linearise: Callable, y0, args, *, rtol: float,
-                 atol: float, max_steps: int, chord: bool = False, op0=None,
-                 reuse0=False, axis_name: str | None = None) -> Any:
+def newton_solve(
+    residual: Callable,
+    linearise: Callable,
+    y0,
+    args,
+    *,
+    rtol: float,
+    atol: float,
+    max_steps: int,
+    chord: bool = False,
+    op0=None,
+    reuse0=False,
+    axis_name: str | None = None,
+) -> Any:
     """Run `DampedNewton` through `optimistix.root_find` (throw=False) and attach the
     implicit-function-theorem derivative of the root.
 
@@ -227,12 +269,18 @@ def newton_solve(residual: Callable, linearise: Callable, y0, args, *, rtol: flo
     and whether to use them (e.g. a warm start's last Jacobian); `axis_name`: the vmap
     axis of a batched solve (one chord/linearise choice for the batch).
     """
-    solver = DampedNewton(rtol=rtol, atol=atol, linearise=linearise, chord=chord,
-                          axis_name=axis_name)
+    solver = DampedNewton(
+        rtol=rtol, atol=atol, linearise=linearise, chord=chord, axis_name=axis_name
+    )
     options = None if op0 is None else {"op0": jax.lax.stop_gradient(op0), "reuse0": reuse0}
     sol = optx.root_find(
-        residual, solver, jax.lax.stop_gradient(y0), jax.lax.stop_gradient(args),
-        options=options, max_steps=max_steps, throw=False,
+        residual,
+        solver,
+        jax.lax.stop_gradient(y0),
+        jax.lax.stop_gradient(args),
+        options=options,
+        max_steps=max_steps,
+        throw=False,
     )
     value = _implicit_root(residual, linearise, jax.lax.stop_gradient(sol.value), args)
     return eqx.tree_at(lambda s: s.value, sol, value)

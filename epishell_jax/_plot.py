@@ -44,8 +44,12 @@ def plot_meridian(sol, ax=None, n: int = 400, title: str | None = None):
             else:  # meridional director: a tick along the meridian
                 t = np.array([np.cos(prof["psi"][i]), np.sin(prof["psi"][i])]) * 0.06
                 for sign in (1, -1):
-                    ax.plot([sign * x[i] - sign * t[0], sign * x[i] + sign * t[0]],
-                            [z[i] - t[1], z[i] + t[1]], color="k", lw=1.0)
+                    ax.plot(
+                        [sign * x[i] - sign * t[0], sign * x[i] + sign * t[0]],
+                        [z[i] - t[1], z[i] + t[1]],
+                        color="k",
+                        lw=1.0,
+                    )
     ax.set_aspect("equal")
     ax.set_xlabel("x / R0")
     ax.set_ylabel("z / R0")

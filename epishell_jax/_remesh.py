@@ -15,16 +15,15 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 
-def monitor_density(nodes: np.ndarray, seg_error: np.ndarray, floor: float = 0.05,
-                    pole: int = 1):
+def monitor_density(nodes: np.ndarray, seg_error: np.ndarray, floor: float = 0.05, pole: int = 1):
     """A piecewise-constant density on [nodes[pole], nodes[-1 - pole]] from per-segment
     errors (the `pole` segments of each pole region excluded); neighbours differ by at
     most a factor 3 (smooth grading)."""
     inner = slice(pole, len(nodes) - 1 - pole)
-    edges = nodes[pole: len(nodes) - pole]
+    edges = nodes[pole : len(nodes) - pole]
     h = np.diff(edges)
     err = np.maximum(np.asarray(seg_error)[inner], 1e-300)
-    rho = err ** 0.2 / h
+    rho = err**0.2 / h
     rho = np.maximum(rho, floor * rho.max())
     for _ in range(len(rho)):  # grading: at most x3 between neighbours
         lo = np.maximum(np.r_[rho[1:], 0.0], np.r_[0.0, rho[:-1]]) / 3.0
@@ -42,8 +41,7 @@ def density_function(edges: np.ndarray, rho: np.ndarray):
     return density
 
 
-def uneven(seg_error: np.ndarray, nodes: np.ndarray, ratio: float = 4.0,
-           pole: int = 1) -> bool:
+def uneven(seg_error: np.ndarray, nodes: np.ndarray, ratio: float = 4.0, pole: int = 1) -> bool:
     """Whether moving nodes would pay: the interior densities differ by more than ratio."""
     _, rho = monitor_density(nodes, seg_error, floor=0.0, pole=pole)
     return bool(rho.max() > ratio * rho.min())

@@ -50,8 +50,11 @@ def _slopes(state, ss, yy, region) -> np.ndarray:
     pole = np.abs(yy[:, lay.i("x")]) < 1e-12
     nb[pole & (nb == 0)] = 1
     nb[pole & (nb == len(ss) - 1)] = len(ss) - 2
-    return np.asarray(eq.shape_rhs(lay, jnp.asarray(yy[nb]), theta,
-                                   jnp.asarray(float(region)), state.scene.values()))
+    return np.asarray(
+        eq.shape_rhs(
+            lay, jnp.asarray(yy[nb]), theta, jnp.asarray(float(region)), state.scene.values()
+        )
+    )
 
 
 def half_interpolants(state) -> list:
@@ -59,8 +62,13 @@ def half_interpolants(state) -> list:
     cubic Hermite interpolant of the dense output in s, on [s_lo, s_hi]."""
     out = []
     for ss, yy, region in _halves(state):
-        out.append((CubicHermiteSpline(ss, yy, _slopes(state, ss, yy, region), axis=0),
-                    region, (ss[0], ss[-1])))
+        out.append(
+            (
+                CubicHermiteSpline(ss, yy, _slopes(state, ss, yy, region), axis=0),
+                region,
+                (ss[0], ss[-1]),
+            )
+        )
     return out
 
 
@@ -88,5 +96,17 @@ def sample_state(state, n: int) -> dict:
     q = d.get("q", np.zeros(n))
     sv = np.asarray(state.scene.values())
     u = np.asarray(eq.strain(lay, Y, reg, sv))
-    return {"s": s_out, "x": x, "z": d["z"], "psi": psi, "C": C, "Css": C - cpp, "Cpp": cpp,
-            "tss": d["tss"], "tns": d["tns"], "q": q, "s0": d["s0"], "u": u}
+    return {
+        "s": s_out,
+        "x": x,
+        "z": d["z"],
+        "psi": psi,
+        "C": C,
+        "Css": C - cpp,
+        "Cpp": cpp,
+        "tss": d["tss"],
+        "tns": d["tns"],
+        "q": q,
+        "s0": d["s0"],
+        "u": u,
+    }

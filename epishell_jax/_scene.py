@@ -42,8 +42,7 @@ NUMERIC_FIELDS = (
 )
 _NEMATIC_FIELDS = ("zeta_n", "zeta_cn", "zeta_n0", "zeta_cn0")
 #: every activity (jumps and backgrounds)
-ACTIVITY_FIELDS = ("zeta", "zeta_c", "zeta_n", "zeta_cn", "zeta0", "zeta_c0", "zeta_n0",
-                   "zeta_cn0")
+ACTIVITY_FIELDS = ("zeta", "zeta_c", "zeta_n", "zeta_cn", "zeta0", "zeta_c0", "zeta_n0", "zeta_cn0")
 
 
 @dataclass(frozen=True)
@@ -161,7 +160,8 @@ class Scene(eqx.Module):
     eta_V: float | jax.Array = 1e-4
     coefficients: jax.Array | None = eqx.field(default=None, converter=_as_coefficients)
     profile: Literal["step", "sigmoid", "gaussian", "sigmoids"] = eqx.field(
-        static=True, default="step")
+        static=True, default="step"
+    )
     volume: Literal["free", "fixed"] = eqx.field(static=True, default="free")
     nematic: bool | None = eqx.field(static=True, default=None)
     batched: bool = eqx.field(static=True, default=False)
@@ -195,17 +195,21 @@ class Scene(eqx.Module):
         c = self.coefficients
         if self.profile != "sigmoids":
             if c is not None:
-                raise ValueError("Scene.coefficients is only used with profile='sigmoids', "
-                                 f"got profile={self.profile!r}")
+                raise ValueError(
+                    "Scene.coefficients is only used with profile='sigmoids', "
+                    f"got profile={self.profile!r}"
+                )
             return
         if c is None:
             raise ValueError("Scene.coefficients must be given for profile='sigmoids'")
         ndim = 2 if self.batched else 1
         lo, hi = COEFFICIENT_RANGE
         if np.ndim(c) != ndim or not (lo <= np.shape(c)[-1] <= hi):
-            raise ValueError(f"Scene.coefficients must be a {ndim}-D array of {lo} to {hi} "
-                             f"coefficients (one row a scene in a batch), got shape "
-                             f"{np.shape(c)}")
+            raise ValueError(
+                f"Scene.coefficients must be a {ndim}-D array of {lo} to {hi} "
+                f"coefficients (one row a scene in a batch), got shape "
+                f"{np.shape(c)}"
+            )
         _check_value("coefficients", c)
 
     def _has_nematic_activity(self) -> bool:
@@ -239,8 +243,13 @@ class Scene(eqx.Module):
             full = False
         split = self.profile == "step" and not full
         n_coef = 0 if self.coefficients is None else int(np.shape(self.coefficients)[-1])
-        return Kind(profile=self.profile, volume=self.volume, nematic=bool(nematic), split=split,
-                    n_coefficients=n_coef)
+        return Kind(
+            profile=self.profile,
+            volume=self.volume,
+            nematic=bool(nematic),
+            split=split,
+            n_coefficients=n_coef,
+        )
 
     @_plain_method
     def values(self) -> jax.Array:

@@ -150,8 +150,9 @@ class ShootingProblem:
         return jax.vmap(fn)(starts, grids, mesh["half"])
 
     def ends(self, starts, theta, sv, mesh, refined: int = 0):
-        return self.map_segments(lambda y0, g, h: self.flow_end(y0, theta, g, h, sv),
-                                 starts, mesh, refined)
+        return self.map_segments(
+            lambda y0, g, h: self.flow_end(y0, theta, g, h, sv), starts, mesh, refined
+        )
 
     # ---- residual -----------------------------------------------------------------------
     def algebraic(self, z, E, sv):
@@ -241,8 +242,16 @@ class ShootingProblem:
             T = jnp.concatenate([T, extra[: (M - 1) * n].reshape(M - 1, n, e)], axis=2)
             if self.layout.kind.split:
                 split_t = jnp.concatenate([split_t, extra[-1]])
-        bs = BlockSystem(C0=C0, A=Ak, D=D, T=T, split_u=split_u, split_t=split_t,
-                         ks=self.split_node if self.layout.kind.split else -1, p=p)
+        bs = BlockSystem(
+            C0=C0,
+            A=Ak,
+            D=D,
+            T=T,
+            split_u=split_u,
+            split_t=split_t,
+            ks=self.split_node if self.layout.kind.split else -1,
+            p=p,
+        )
         return F, bs, E
 
     def propagate_local(self, z, E, sv, local):
@@ -322,14 +331,25 @@ class ShootingProblem:
         # chord iteration on the extrapolated system, see `_steady.observe`).
         d1, d2 = jnp.abs(E1 - E2), jnp.abs(E2 - E4)
         asym = (d1 <= 1e-13 * (1.0 + jnp.abs(E1))) | ((d1 >= 8 * d2) & (d1 <= 32 * d2))
-        local = jnp.where(asym, local,
-                          jnp.where(local < 0, -1.0, 1.0) *
-                          jnp.maximum(jnp.abs(local), d2 * (16.0 / 15.0)))
+        local = jnp.where(
+            asym,
+            local,
+            jnp.where(local < 0, -1.0, 1.0) * jnp.maximum(jnp.abs(local), d2 * (16.0 / 15.0)),
+        )
         # x2: the leading-order estimate alone was measured at 0.8-1.0 of the true error
         # of the extrapolated unknowns (tests/test_error_control.py): higher-order terms
         # of either sign remain. Doubled, it bounds the error and stays within ~2x of it.
-        return dict(s=s, y=rich(y1, y2), area=rich(a1, a2), volume=rich(v1, v2), y_h=y1,
-                    area_h=a1, volume_h=v1, E=E1, local=ESTIMATE_SAFETY * local)
+        return dict(
+            s=s,
+            y=rich(y1, y2),
+            area=rich(a1, a2),
+            volume=rich(v1, v2),
+            y_h=y1,
+            area_h=a1,
+            volume_h=v1,
+            E=E1,
+            local=ESTIMATE_SAFETY * local,
+        )
 
     # ---- dense output -------------------------------------------------------------------
     def dense_pass(self, z, sv, mesh, refined: int = 0):
@@ -354,8 +374,7 @@ class ShootingProblem:
                 y = ya[:-2]
                 x, psi = y[ix], y[ipsi]
                 extra = jnp.stack([2 * jnp.pi * x, jnp.pi * x**2 * jnp.sin(psi)])
-                return jnp.concatenate([self.rhs_t(y, theta, scale, region, sv),
-                                        scale * extra])
+                return jnp.concatenate([self.rhs_t(y, theta, scale, region, sv), scale * extra])
 
             return rk4_path(rhs, jnp.concatenate([y0, jnp.zeros(2)]), grid)
 
@@ -392,4 +411,3 @@ class ShootingProblem:
         y0 = eq.south_series(lay, south, theta, 0.0, 1.0, sv)
         yL = eq.north_series(lay, north, theta, 0.0, 0.0 if lay.kind.split else 1.0, sv)
         return y0, yL
-

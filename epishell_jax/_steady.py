@@ -25,8 +25,16 @@ from ._shooting import ShootingProblem
 
 
 @functools.lru_cache(maxsize=64)
-def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batched: bool,
-            estimate: bool = True, full: bool = False):
+def _kernel(
+    kind: Kind,
+    M: int,
+    n: int,
+    newton_tol: float,
+    max_steps: int,
+    batched: bool,
+    estimate: bool = True,
+    full: bool = False,
+):
     # `full` (static: it adds three integrations, h/4 the longest): return the
     # Richardson extrapolation (unknowns, dense shape, area, volume) with its own
     # three-level error estimate; `extrap` (an argument, so that a kernel serves both)
@@ -42,6 +50,7 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
     def single(z0, sv, mesh, op0, reuse0, extrap):
         args = (sv, mesh)
         res = lambda z, a: prob.residual(z, *a)
+
         def lin(z, a):
             F, bs, _ = prob.linearise_blocks(z, *a)
             return F, factor(bs)
@@ -49,16 +58,33 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
         # op0 and the returned "jac" are the factors' leaves (no custom pytree crosses
         # the kernel's boundary: it can be exported, see _exported)
         op_def = jax.tree.structure(jax.eval_shape(lambda: lin(z0, args)[1]))
-        sol = newton_solve(res, lin, z0, args, rtol=newton_tol, atol=newton_tol,
-                           max_steps=max_steps, chord=True,
-                           axis_name="lanes" if batched else None,
-                           op0=jax.tree.unflatten(op_def, op0), reuse0=reuse0)
+        sol = newton_solve(
+            res,
+            lin,
+            z0,
+            args,
+            rtol=newton_tol,
+            atol=newton_tol,
+            max_steps=max_steps,
+            chord=True,
+            axis_name="lanes" if batched else None,
+            op0=jax.tree.unflatten(op_def, op0),
+            reuse0=reuse0,
+        )
         z = sol.value
         op = last_factor(sol)
         # the extrapolation is refined once: after chord steps the last factors may be
         # a few per cent off the Jacobian at z (a warm start's)
-        obs = observe(prob, z, sv, mesh, with_error=estimate, op=op, refine=1,
-                      extrap=extrap if estimate and full else None)
+        obs = observe(
+            prob,
+            z,
+            sv,
+            mesh,
+            with_error=estimate,
+            op=op,
+            refine=1,
+            extrap=extrap if estimate and full else None,
+        )
         obs.pop("ends")
         if estimate and full:
             z = obs.pop("z")
@@ -68,26 +94,41 @@ def _kernel(kind: Kind, M: int, n: int, newton_tol: float, max_steps: int, batch
             obs.update(error_estimate=jnp.array(jnp.nan), seg_error=jnp.full((M,), jnp.nan))
         obs.pop("dz", None)
         nres = RESULTS.promote(sol.result)
-        nres = RESULTS.where((nres == RESULTS.nonlinear_divergence) & (sol.stats["lam"] == 0),
-                             RESULTS.line_search_failed, nres)
-        result = RESULTS.where(nres == RESULTS.successful,
-                               RESULTS.where(obs.pop("valid"), RESULTS.successful,
-                                             RESULTS.invalid_shape),
-                               nres)
+        nres = RESULTS.where(
+            (nres == RESULTS.nonlinear_divergence) & (sol.stats["lam"] == 0),
+            RESULTS.line_search_failed,
+            nres,
+        )
+        result = RESULTS.where(
+            nres == RESULTS.successful,
+            RESULTS.where(obs.pop("valid"), RESULTS.successful, RESULTS.invalid_shape),
+            nres,
+        )
         lay = prob.layout
         zero = jnp.zeros_like(z[0])
         named = dict(
-            L=z[lay.p("L")], fc=z[lay.p("fc")],
+            L=z[lay.p("L")],
+            fc=z[lay.p("fc")],
             P=z[lay.p("P")] if kind.fixed_volume else zero,
             L1=z[lay.p("L1")] if kind.split else zero,
             W0=z[lay.p("W0")] if kind.nematic else zero,
             WL=z[lay.p("WL")] if kind.nematic else zero,
-            pole_distance=z[len(lay.params) + 5])
-        return dict(z=z, result=result._value, steps=sol.stats["num_steps"],
-                    jac=jax.tree.leaves(op), **named, **obs)
+            pole_distance=z[len(lay.params) + 5],
+        )
+        return dict(
+            z=z,
+            result=result._value,
+            steps=sol.stats["num_steps"],
+            jac=jax.tree.leaves(op),
+            **named,
+            **obs,
+        )
 
-    fn = jax.vmap(single, in_axes=(0, 0, None, None, None, None), axis_name="lanes") \
-        if batched else single
+    fn = (
+        jax.vmap(single, in_axes=(0, 0, None, None, None, None), axis_name="lanes")
+        if batched
+        else single
+    )
     return jax.jit(fn)
 
 
@@ -96,17 +137,26 @@ def _zero_factors(kind: Kind, M: int, n: int, n_sv: int):
     """Zeros in the structure of the factored Jacobian (the kernels' `op0` when there is
     no Jacobian to reuse)."""
     prob = ShootingProblem(Layout(kind), M, n)
-    mesh = {"grids": jax.ShapeDtypeStruct((M, n + 1), jnp.float64),
-            "half": jax.ShapeDtypeStruct((M,), jnp.int32)}
+    mesh = {
+        "grids": jax.ShapeDtypeStruct((M, n + 1), jnp.float64),
+        "half": jax.ShapeDtypeStruct((M,), jnp.int32),
+    }
     z = jax.ShapeDtypeStruct((prob.size,), jnp.float64)
     sv = jax.ShapeDtypeStruct((n_sv,), jnp.float64)
-    st = jax.eval_shape(lambda z, sv, m: factor(prob.linearise_blocks(z, sv, m)[1]), z, sv,
-                        mesh)
+    st = jax.eval_shape(lambda z, sv, m: factor(prob.linearise_blocks(z, sv, m)[1]), z, sv, mesh)
     return [np.zeros(a.shape, a.dtype) for a in jax.tree.leaves(st)]
 
 
-def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None,
-            refine: int = 0, extrap=None) -> dict:
+def observe(
+    prob: ShootingProblem,
+    z,
+    sv,
+    mesh,
+    with_error: bool = True,
+    op=None,
+    refine: int = 0,
+    extrap=None,
+) -> dict:
     """Everything a converged z gives (inside jit, vmappable): the error estimate, area,
     volume, the dense meridian, pole states, neck radius, self-intersection, max |C_k^k|
     and whether the shape is valid (x > 0 inside, all finite). `op`: Newton's last
@@ -128,8 +178,9 @@ def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None
         zs = jax.lax.stop_gradient(z)
         if extrap is None:
             s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
-            dz, local = jax.lax.stop_gradient(prob.error_estimate(z, sv, mesh, op=op, E=E,
-                                                                  refine=refine))
+            dz, local = jax.lax.stop_gradient(
+                prob.error_estimate(z, sv, mesh, op=op, E=E, refine=refine)
+            )
         else:
             # chord iterations on the extrapolated system from the RK4 root: the first
             # correction is the RK4 solution's error estimate
@@ -157,8 +208,7 @@ def observe(prob: ShootingProblem, z, sv, mesh, with_error: bool = True, op=None
         out = dict(error_estimate=err, seg_error=seg, z=z, dz=jnp.where(ok, dz, 0.0))
     else:
         s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
-    return dict(out, **shape_observables(prob, z, sv, s, ys), area=area, volume=volume,
-                ends=E)
+    return dict(out, **shape_observables(prob, z, sv, s, ys), area=area, volume=volume, ends=E)
 
 
 def _rel_max(dz, z):
@@ -181,8 +231,16 @@ def shape_observables(prob: ShootingProblem, z, sv, s, ys) -> dict:
     neck = neck_radius_of(flat_s, flat_y[:, lay.i("x")], flat_y[:, lay.i("psi")])
     inter = self_intersects_of(flat_y[:, lay.i("x")], flat_y[:, lay.i("z")], north[3])
     max_c = jnp.max(jnp.abs(flat_y[:, lay.i("C")]))
-    return dict(s=s, y=ys, y0=y0, yL=yL, neck_radius=neck, self_intersects=inter,
-                max_abs_C=max_c, valid=valid)
+    return dict(
+        s=s,
+        y=ys,
+        y0=y0,
+        yL=yL,
+        neck_radius=neck,
+        self_intersects=inter,
+        max_abs_C=max_c,
+        valid=valid,
+    )
 
 
 def sphere_guess(prob: ShootingProblem, sv: np.ndarray, mesh) -> np.ndarray:
@@ -205,9 +263,9 @@ def sphere_guess(prob: ShootingProblem, sv: np.ndarray, mesh) -> np.ndarray:
     t_nodes = mesh.nodes[1:-2]
     s = _t_to_s_np(t_nodes, lay.kind.split, L0, la * L0)
     Y = np.stack([_sphere_state(lay, si, lc, sphere_q) for si in s])
-    return np.concatenate([
-        [theta[k] for k in lay.params], [0.0, 2.0], [0.0, 0.0, 2.0, 2.0], Y.reshape(-1)
-    ])
+    return np.concatenate(
+        [[theta[k] for k in lay.params], [0.0, 2.0], [0.0, 0.0, 2.0, 2.0], Y.reshape(-1)]
+    )
 
 
 def _t_to_s_np(t, split, L, L1):
@@ -227,9 +285,17 @@ def _nematic_guess(s, lc):
 
 
 def _sphere_state(lay: Layout, s: float, lc: float, sphere_q=None) -> np.ndarray:
-    vals = {"tss": 0.0, "tns": 0.0, "C": 2.0, "psi": s, "x": math.sin(s),
-            "z": 1.0 - math.cos(s), "s0": s, "I": 0.0,
-            "v": V0 * (2.0 + math.cos(s)) * math.sin(s / 2) ** 4}
+    vals = {
+        "tss": 0.0,
+        "tns": 0.0,
+        "C": 2.0,
+        "psi": s,
+        "x": math.sin(s),
+        "z": 1.0 - math.cos(s),
+        "s0": s,
+        "I": 0.0,
+        "v": V0 * (2.0 + math.cos(s)) * math.sin(s / 2) ** 4,
+    }
     if lay.kind.nematic:
         if sphere_q is not None:
             ss, qq, ww = sphere_q[:3]
@@ -322,13 +388,23 @@ class SteadyState(eqx.Module):
         f = lambda v: None if v is None else float(v)
         nr = self.neck_radius
         return {
-            "result": self.message, "success": bool(self.success),
-            "L": f(self.L), "L1": f(self.L1), "P": f(self.P), "fc": f(self.fc),
-            "W0": f(self.W0), "WL": f(self.WL), "volume": f(self.volume), "area": f(self.area),
-            "pole_distance": f(self.pole_distance), "neck_radius": f(nr),
+            "result": self.message,
+            "success": bool(self.success),
+            "L": f(self.L),
+            "L1": f(self.L1),
+            "P": f(self.P),
+            "fc": f(self.fc),
+            "W0": f(self.W0),
+            "WL": f(self.WL),
+            "volume": f(self.volume),
+            "area": f(self.area),
+            "pole_distance": f(self.pole_distance),
+            "neck_radius": f(nr),
             "self_intersects": bool(self.self_intersects),
-            "error_estimate": f(self.error_estimate), "newton_steps": int(self.newton_steps),
-            "segments": self.mesh.segments, "steps": self.mesh.steps,
+            "error_estimate": f(self.error_estimate),
+            "newton_steps": int(self.newton_steps),
+            "segments": self.mesh.segments,
+            "steps": self.mesh.steps,
         }
 
     def sample(self, n: int = 200) -> dict:
@@ -339,6 +415,7 @@ class SteadyState(eqx.Module):
         if self.batched:
             raise TypeError("index a batched SteadyState first")
         return sample_state(self, n)
+
 
 # ---------------------------------------------------------------------------------------
 # solve
@@ -367,8 +444,9 @@ _EXTRAP_ERR8 = {False: 1e-8, True: 7e-6}  # keyed by kind.nematic
 _EXTRAP_ORDER = 5.0
 
 
-def _default_steps(kind: Kind, sv: np.ndarray, segments: int, rtol: float | None = None,
-                   extrapolate: bool = True) -> int:
+def _default_steps(
+    kind: Kind, sv: np.ndarray, segments: int, rtol: float | None = None, extrapolate: bool = True
+) -> int:
     """Initial RK4 steps per segment, a power of two.
 
     Where the nematic coherence length is short, a step of the undeformed sphere's
@@ -429,15 +507,15 @@ def _guess_vector(prob, mesh, mcfg, sv, guess, batch):
     if guess.batched and batch is None:
         raise ValueError("guess is batched but the scene is not")
     if batch is not None and not guess.batched:
-        return np.stack([_guess_vector(prob, mesh, mcfg, sv[b], guess, None)
-                         for b in range(batch)])
+        return np.stack([_guess_vector(prob, mesh, mcfg, sv[b], guess, None) for b in range(batch)])
     if guess.mesh == mcfg:
         # numpy, like a sphere guess: a kernel's (committed) output array as input would
         # make jit lower and compile the kernel a second time
         return np.asarray(guess.z)
     if guess.batched:
-        return np.stack([_guess_vector(prob, mesh, mcfg, sv[b], guess[b], None)
-                         for b in range(batch)])
+        return np.stack(
+            [_guess_vector(prob, mesh, mcfg, sv[b], guess[b], None) for b in range(batch)]
+        )
     return _remesh_guess(prob, mesh, guess)
 
 
@@ -455,8 +533,13 @@ def _remesh_guess(prob, mesh, g: SteadyState) -> np.ndarray:
         yy = np.concatenate([y[k] for k in segs])
         order = np.argsort(tt, kind="stable")
         tt, yy = tt[order], yy[order]
-        sel = (tn < 1.0) if (lay.kind.split and h == 0) else (tn >= 1.0) if lay.kind.split \
+        sel = (
+            (tn < 1.0)
+            if (lay.kind.split and h == 0)
+            else (tn >= 1.0)
+            if lay.kind.split
             else np.ones(len(tn), bool)
+        )
         for c in range(lay.n):
             Y[sel, c] = np.interp(tn[sel], tt, yy[:, c])
     # the global parameters and pole unknowns lead z on every mesh
@@ -542,40 +625,73 @@ def solve_steady(
     # with twice as many; `segments=` given, or under tracing, the count stays
     auto_segments = segments is None and guess is not None and not traced
     if segments is None:
-        segments = segments_for_shape(guess, at_least=guess.mesh.segments) \
-            if auto_segments else guess.mesh.segments if guess is not None else \
-            _default_segments(kind, sv_np) if sv_np is not None else 16
+        segments = (
+            segments_for_shape(guess, at_least=guess.mesh.segments)
+            if auto_segments
+            else guess.mesh.segments
+            if guess is not None
+            else _default_segments(kind, sv_np)
+            if sv_np is not None
+            else 16
+        )
     if steps is None:
-        steps = guess.mesh.steps if guess is not None else \
-            min(_default_steps(kind, sv_np, segments, rtol, bool(extrapolate)),
-                max_steps_per_segment) \
-            if sv_np is not None else 16
+        steps = (
+            guess.mesh.steps
+            if guess is not None
+            else min(
+                _default_steps(kind, sv_np, segments, rtol, bool(extrapolate)),
+                max_steps_per_segment,
+            )
+            if sv_np is not None
+            else 16
+        )
     mcfg = MultipleShooting(segments=segments, steps=steps, eps=eps)
     newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
     if traced and guess is None:
         raise ValueError("solve_steady under tracing needs guess= (a concrete solution)")
     # under tracing the node density is the guess's (its mesh is reused, so z matches)
-    density = _default_density(kind, sv_np if not traced else
-                               np.asarray(jax.lax.stop_gradient(guess.scene.values())))
+    density = _default_density(
+        kind, sv_np if not traced else np.asarray(jax.lax.stop_gradient(guess.scene.values()))
+    )
     cur_guess = guess
     if guess is None and kind.nematic and not traced and _has_activity(scene):
         # Newton from a crude q falls onto q = 0 or q = -1 or diverges: solve the nematic
         # field on the undeformed sphere first (same kind, same compiled kernel).
-        quiet = {f: np.zeros_like(np.asarray(getattr(scene, f), dtype=float))
-                 for f in ACTIVITY_FIELDS}
-        pre = solve_steady(scene.replace(**quiet, nematic=True), rtol=rtol, segments=segments,
-                           steps=steps, eps=eps, max_newton_steps=max_newton_steps,
-                           max_steps_per_segment=max_steps_per_segment,
-                           extrapolate=extrapolate, throw=False)
+        quiet = {
+            f: np.zeros_like(np.asarray(getattr(scene, f), dtype=float)) for f in ACTIVITY_FIELDS
+        }
+        pre = solve_steady(
+            scene.replace(**quiet, nematic=True),
+            rtol=rtol,
+            segments=segments,
+            steps=steps,
+            eps=eps,
+            max_newton_steps=max_newton_steps,
+            max_steps_per_segment=max_steps_per_segment,
+            extrapolate=extrapolate,
+            throw=False,
+        )
         if bool(np.all(np.asarray(pre.success))):
             cur_guess = pre
             mcfg = pre.mesh
     while True:
         out, mcfg, mesh, ok, err = _solve_refining(
-            scene, kind, batch, traced, sv, sv_np, mcfg, density, cur_guess, newton_tol,
-            max_newton_steps, max_steps_per_segment, rtol, extrapolate)
-        if not auto_segments or batch is not None or bool(ok) or \
-                2 * mcfg.segments > MAX_SEGMENTS:
+            scene,
+            kind,
+            batch,
+            traced,
+            sv,
+            sv_np,
+            mcfg,
+            density,
+            cur_guess,
+            newton_tol,
+            max_newton_steps,
+            max_steps_per_segment,
+            rtol,
+            extrapolate,
+        )
+        if not auto_segments or batch is not None or bool(ok) or 2 * mcfg.segments > MAX_SEGMENTS:
             break
         # a warm start that failed: twice the segments, from the guess again
         cur_guess = guess
@@ -586,17 +702,33 @@ def solve_steady(
         bad_tol = ok & (err > rtol)
         if np.any(bad_tol):
             # per lane (RESULTS.where takes a scalar predicate only)
-            res = _result_item(jnp.where(jnp.asarray(bad_tol),
-                                         RESULTS.tolerance_not_met._value,
-                                         state.result._value))
+            res = _result_item(
+                jnp.where(
+                    jnp.asarray(bad_tol), RESULTS.tolerance_not_met._value, state.result._value
+                )
+            )
             state = eqx.tree_at(lambda s: s.result, state, res)
         if throw and batch is None and not bool(np.all(ok & ~bad_tol)):
             raise SolverError(f"solve_steady failed: {state.message}")
     return state
 
 
-def _solve_refining(scene, kind, batch, traced, sv, sv_np, mcfg, density, guess,
-                    newton_tol, max_newton_steps, max_steps_per_segment, rtol, extrapolate):
+def _solve_refining(
+    scene,
+    kind,
+    batch,
+    traced,
+    sv,
+    sv_np,
+    mcfg,
+    density,
+    guess,
+    newton_tol,
+    max_newton_steps,
+    max_steps_per_segment,
+    rtol,
+    extrapolate,
+):
     """Kernel calls on `mcfg`'s segments, the RK4 steps multiplied (by a power of two the
     estimate's order asks for) until every converged lane meets rtol. Returns the last
     call's (out, mcfg, mesh, ok, err); ok and err are None under tracing."""
@@ -606,12 +738,27 @@ def _solve_refining(scene, kind, batch, traced, sv, sv_np, mcfg, density, guess,
         mesh = mcfg.build(kind.split, density, fine_poles=kind.nematic)
         if traced and guess is None:
             raise ValueError("solve_steady under tracing needs guess= (a concrete solution)")
-        z0 = _guess_vector(prob, mesh, mcfg, sv_np if sv_np is not None else
-                           np.asarray(jax.lax.stop_gradient(guess.scene.values())),
-                           guess, batch)
-        out = _run_kernel(kind, mcfg, newton_tol, max_newton_steps, batch, not traced,
-                          jnp.asarray(z0) if traced else np.asarray(z0), sv,
-                          mesh_arrays(mesh), guess, extrapolate)
+        z0 = _guess_vector(
+            prob,
+            mesh,
+            mcfg,
+            sv_np if sv_np is not None else np.asarray(jax.lax.stop_gradient(guess.scene.values())),
+            guess,
+            batch,
+        )
+        out = _run_kernel(
+            kind,
+            mcfg,
+            newton_tol,
+            max_newton_steps,
+            batch,
+            not traced,
+            jnp.asarray(z0) if traced else np.asarray(z0),
+            sv,
+            mesh_arrays(mesh),
+            guess,
+            extrapolate,
+        )
         if traced:
             return out, mcfg, mesh, ok, err
         err = np.asarray(out["error_estimate"])
@@ -628,8 +775,9 @@ def _solve_refining(scene, kind, batch, traced, sv, sv_np, mcfg, density, guess,
         mcfg = MultipleShooting(segments=mcfg.segments, steps=new_steps, eps=mcfg.eps)
 
 
-def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh, guess,
-                extrapolate=True):
+def _run_kernel(
+    kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh, guess, extrapolate=True
+):
     """One call of the solve kernel, through its stored export when concrete.
 
     Newton's first factors are the guess's own last Jacobian when it is a single
@@ -649,16 +797,31 @@ def _run_kernel(kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh
             # to a multiple of their number; jit, not the stored export (which is for one
             # device)
             z0, sv = place(z0), place(sv)
-            out = kern(z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]),
-                       np.asarray(False), extrap)
+            out = kern(
+                z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]), np.asarray(False), extrap
+            )
             return jax.tree.map(lambda a: a[:batch], out)
     entry = None
     if not traced:
-        tag = (f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batch is not None}|"
-               f"{estimate}|{full}")
-        entry = _exported.load(tag, (z0, sv, mesh), lambda: (
-            kern, (z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]), np.asarray(False),
-                   np.asarray(True))))
+        tag = (
+            f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batch is not None}|"
+            f"{estimate}|{full}"
+        )
+        entry = _exported.load(
+            tag,
+            (z0, sv, mesh),
+            lambda: (
+                kern,
+                (
+                    z0,
+                    sv,
+                    mesh,
+                    _zero_factors(kind, M, n, sv.shape[-1]),
+                    np.asarray(False),
+                    np.asarray(True),
+                ),
+            ),
+        )
     if batch is None and guess is not None and not guess.batched and guess.mesh == mcfg:
         # numpy (uncommitted) like the zeros: see _guess_vector
         op0, reuse0 = [np.asarray(a) for a in guess.jac], np.asarray(True)
@@ -702,14 +865,31 @@ def _assemble(out, scene, kind, mcfg, mesh, batch) -> SteadyState:
     if batch is not None:
         t_grid = jnp.broadcast_to(t_grid, (batch, *t_grid.shape))
     return _new_state(
-        result=_result_item(out["result"]), scene=scene, z=out["z"], L=out["L"],
-        L1=out["L1"] if kind.split else None, P=out["P"], fc=out["fc"],
-        W0=out["W0"] if kind.nematic else None, WL=out["WL"] if kind.nematic else None,
-        volume=out["volume"], area=out["area"], pole_distance=out["pole_distance"],
-        neck_radius_array=out["neck_radius"], self_intersects=out["self_intersects"],
-        error_estimate=out["error_estimate"], newton_steps=out["steps"], jac=out["jac"],
-        t_grid=t_grid, s_grid=out["s"], y_grid=out["y"], y_south=out["y0"],
-        y_north=out["yL"], kind=kind, mesh=mcfg, batched=batch is not None,
+        result=_result_item(out["result"]),
+        scene=scene,
+        z=out["z"],
+        L=out["L"],
+        L1=out["L1"] if kind.split else None,
+        P=out["P"],
+        fc=out["fc"],
+        W0=out["W0"] if kind.nematic else None,
+        WL=out["WL"] if kind.nematic else None,
+        volume=out["volume"],
+        area=out["area"],
+        pole_distance=out["pole_distance"],
+        neck_radius_array=out["neck_radius"],
+        self_intersects=out["self_intersects"],
+        error_estimate=out["error_estimate"],
+        newton_steps=out["steps"],
+        jac=out["jac"],
+        t_grid=t_grid,
+        s_grid=out["s"],
+        y_grid=out["y"],
+        y_south=out["y0"],
+        y_north=out["yL"],
+        kind=kind,
+        mesh=mcfg,
+        batched=batch is not None,
     )
 
 
@@ -733,27 +913,44 @@ def _new_state(**fields) -> SteadyState:
 
 
 def _has_activity(scene: Scene) -> bool:
-    return any(np.any(np.asarray(getattr(scene, f), dtype=float) != 0)
-               for f in ACTIVITY_FIELDS)
+    return any(np.any(np.asarray(getattr(scene, f), dtype=float) != 0) for f in ACTIVITY_FIELDS)
 
 
-def solve_from_unknowns(scene: Scene, z: np.ndarray, mcfg: MultipleShooting,
-                        rtol: float, nodes=None,
-                        extrapolate: bool | str = "full") -> SteadyState:
+def solve_from_unknowns(
+    scene: Scene,
+    z: np.ndarray,
+    mcfg: MultipleShooting,
+    rtol: float,
+    nodes=None,
+    extrapolate: bool | str = "full",
+) -> SteadyState:
     """One Newton solve on a given mesh (optionally with given node positions) from given
     unknowns (e.g. a stored branch row); no refinement. The result code says whether it
     converged and met `rtol`."""
     kind = scene.kind
     newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
     sv = scene.values()
-    mesh = mcfg.build(kind.split, _default_density(kind, np.asarray(sv)),
-                      fine_poles=kind.nematic, nodes=nodes)
-    out = _run_kernel(kind, mcfg, newton_tol, 60, None, True, jnp.asarray(z), sv,
-                      mesh_arrays(mesh), None, extrapolate)
+    mesh = mcfg.build(
+        kind.split, _default_density(kind, np.asarray(sv)), fine_poles=kind.nematic, nodes=nodes
+    )
+    out = _run_kernel(
+        kind,
+        mcfg,
+        newton_tol,
+        60,
+        None,
+        True,
+        jnp.asarray(z),
+        sv,
+        mesh_arrays(mesh),
+        None,
+        extrapolate,
+    )
     state = _assemble(out, scene, kind, mcfg, mesh, None)
     if bool(state.success) and float(state.error_estimate) > rtol:
-        state = eqx.tree_at(lambda s: s.result, state,
-                            RESULTS.where(True, RESULTS.tolerance_not_met, state.result))
+        state = eqx.tree_at(
+            lambda s: s.result, state, RESULTS.where(True, RESULTS.tolerance_not_met, state.result)
+        )
     return state
 
 
@@ -770,12 +967,14 @@ def _per_mesh(mesh, name: str, make):
 def mesh_arrays(mesh) -> dict:
     """The traced part of a built mesh, as the kernels take it (on the device once per
     cached mesh)."""
-    return _per_mesh(mesh, "_device", lambda: {
-        "grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half)})
+    return _per_mesh(
+        mesh, "_device", lambda: {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half)}
+    )
 
 
 def _t_grid(mesh):
     """The normalised coordinate of the dense points, every segment in increasing s."""
+
     def make():
         t = np.array(mesh.grids)
         t[-1] = t[-1, ::-1]

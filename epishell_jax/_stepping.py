@@ -196,8 +196,9 @@ def mesh_weights(kind: Kind, sv, surf: Surface, sub: int = 4, grade: float = 0.5
     frac = jnp.arange(sub) / sub
     sf = jnp.concatenate([(s[:-1, None] + jnp.diff(s)[:, None] * frac[None]).ravel(), s[-1:]])
     sp = surf.spline()
-    y = jnp.concatenate([sp.on_intervals(frac).reshape(n * sub, -1),
-                         sp.on_intervals(jnp.ones(1))[-1]], axis=0)
+    y = jnp.concatenate(
+        [sp.on_intervals(frac).reshape(n * sub, -1), sp.on_intervals(jnp.ones(1))[-1]], axis=0
+    )
     Cp = y[:, SF["Cp"]]
     Css = y[:, SF["C"]] - Cp
     rho = 1.0 + 0.5 * (jnp.abs(Css) + jnp.abs(Cp))
@@ -260,8 +261,9 @@ def redistribute(surf: Surface, s_new, nem=None):
     y = y.at[:, SF["x"]].set(jnp.where(pole, 0.0, y[:, SF["x"]]))
     y = y.at[:, SF["psi"]].set(y[:, SF["psi"]].at[0].set(0.0).at[-1].set(jnp.pi))
     for k in ("z", "s0"):
-        y = y.at[:, SF[k]].set(y[:, SF[k]].at[0].set(surf.y[0, SF[k]])
-                               .at[-1].set(surf.y[-1, SF[k]]))
+        y = y.at[:, SF[k]].set(
+            y[:, SF[k]].at[0].set(surf.y[0, SF[k]]).at[-1].set(surf.y[-1, SF[k]])
+        )
     if nem is not None:
         with jax.numpy_dtype_promotion("standard"):
             nem = interpax.CubicSpline(s, nem, axis=0, check=False)(s_new)
@@ -278,8 +280,9 @@ def step_error(a: Surface, b: Surface):
     def rel(i):
         ref = ya[:, i]
         ok = jnp.abs(ref) > 1e-3
-        return jnp.max(jnp.where(ok, jnp.abs(ref - yb[:, i]) / jnp.where(ok, jnp.abs(ref), 1.0),
-                                 0.0))
+        return jnp.max(
+            jnp.where(ok, jnp.abs(ref - yb[:, i]) / jnp.where(ok, jnp.abs(ref), 1.0), 0.0)
+        )
 
     e = jnp.maximum(jnp.maximum(rel(SF["x"]), rel(SF["z"])), rel(SF["dC"]))
     return jnp.where(jnp.isfinite(e), e, jnp.inf)
@@ -317,8 +320,9 @@ class StepState(eqx.Module):
     remeshes: jax.Array | None = None  # number of node redistributions so far
 
 
-def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions,
-            tol_t=None) -> StepState:
+def advance(
+    state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions, tol_t=None
+) -> StepState:
     """Step until t reaches `t_target` or a stop event; freeze the lane once stopped.
 
     `tol_t` (a traced scalar, so that one compiled kernel serves every tolerance)
@@ -331,8 +335,14 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions,
         # previous nodal q is within O(dt) of the new one and Newton takes 2-3 steps
         if not kind.nematic:
             return None
-        return nematic_on_nodes(surf.s, surf.y[:, SF["x"]], surf.y[:, SF["psi"]],
-                                sv[IDX["lc"]], guess[:, 0], guess[:, 1])
+        return nematic_on_nodes(
+            surf.s,
+            surf.y[:, SF["x"]],
+            surf.y[:, SF["psi"]],
+            sv[IDX["lc"]],
+            guess[:, 0],
+            guess[:, 1],
+        )
 
     def vel(surf, t, nem):
         return solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t), nematic=nem)
@@ -365,8 +375,9 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions,
         half = euler_update(surf, v0, kind, sv, amp0, 0.5 * dt, nem0)
         nemh = None if nem0 is None else nematic(half, jnp.stack([nem0.q, nem0.w], -1))
         vh = vel(half, t + 0.5 * dt, nemh)
-        two = euler_update(half, vh, kind, sv, ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t),
-                           0.5 * dt, nemh)
+        two = euler_update(
+            half, vh, kind, sv, ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t), 0.5 * dt, nemh
+        )
         err = step_error(full, two)
         if nemh is not None:
             # no converged q on the half-step shape: reject, as for a too large error
@@ -389,8 +400,7 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions,
         if nem0 is not None:
             # a nematic Newton that did not converge (lost the q ~ 1 branch) ends the lane
             finite = finite & (nem0.result == RESULTS.successful)
-            nem_n = jnp.where(ok, jnp.stack([nemh.q, nemh.w], -1),
-                              jnp.stack([nem0.q, nem0.w], -1))
+            nem_n = jnp.where(ok, jnp.stack([nemh.q, nemh.w], -1), jnp.stack([nem0.q, nem0.w], -1))
         else:
             nem_n = None
         remeshes = st.remeshes
@@ -413,8 +423,9 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions,
         stop = jnp.where(dt_new < opts.dt_min, STOP["failed"], stop)
         ramp_done = t > opts.mu_t + 10 * opts.sigma_t
         if "relaxed" in opts.stops:
-            stop = jnp.where((stop == 0) & ok & ramp_done & (max_vn < opts.relax_tol),
-                             STOP["relaxed"], stop)
+            stop = jnp.where(
+                (stop == 0) & ok & ramp_done & (max_vn < opts.relax_tol), STOP["relaxed"], stop
+            )
         if "neck" in opts.stops:
             neck = neck_radius_of(surf_n.s, x, psi)
             stop = jnp.where((stop == 0) & (neck < opts.neck_threshold), STOP["neck"], stop)
@@ -423,8 +434,17 @@ def advance(state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions,
             stop = jnp.where((stop == 0) & inter, STOP["self_contact"], stop)
         steps = st.steps + ok.astype(st.steps.dtype)
         stop = jnp.where((stop == 0) & (steps >= opts.max_steps), STOP["max_steps"], stop)
-        return StepState(surf=surf_n, t=t_n, dt=dt_new, steps=steps,
-                         rejected=st.rejected + (~ok).astype(st.rejected.dtype), stop=stop,
-                         max_vn=max_vn, V0=st.V0, nem=nem_n, remeshes=remeshes)
+        return StepState(
+            surf=surf_n,
+            t=t_n,
+            dt=dt_new,
+            steps=steps,
+            rejected=st.rejected + (~ok).astype(st.rejected.dtype),
+            stop=stop,
+            max_vn=max_vn,
+            V0=st.V0,
+            nem=nem_n,
+            remeshes=remeshes,
+        )
 
     return jax.lax.while_loop(cond, body, state)

@@ -25,10 +25,14 @@ def trajectory_to_xarray(tr) -> xr.Dataset:
     data.update({k: ("time", np.asarray(v)) for k, v in tr.observables.items()})
     data["saved"] = ("time", tr.saved.astype(np.int8))
     ds = xr.Dataset(data, coords={"time": tr.t, "node": np.arange(tr.s.shape[-1])})
-    ds.attrs.update(stop_reason=tr.stop_reason, t_stop=float(tr.t_stop),
-                    steps=int(tr.steps), rejected=int(tr.rejected),
-                    remeshes=int(tr.remeshes if tr.remeshes is not None else 0),
-                    scene=json.dumps(scene_to_dict(tr.scene)))
+    ds.attrs.update(
+        stop_reason=tr.stop_reason,
+        t_stop=float(tr.t_stop),
+        steps=int(tr.steps),
+        rejected=int(tr.rejected),
+        remeshes=int(tr.remeshes if tr.remeshes is not None else 0),
+        scene=json.dumps(scene_to_dict(tr.scene)),
+    )
     return ds
 
 
@@ -49,8 +53,7 @@ def plot_snapshots(tr, path: str | None = None, n_panels: int = 5, arrows: bool 
     fig, axes = plt.subplots(1, len(idx), figsize=(2.4 * len(idx), 3.0), squeeze=False)
     la = float(tr.scene.la) * np.pi
     # one arrow scale for all panels, so that arrow lengths compare across times
-    vmax = max(float(np.max(np.hypot(tr.velocity["vn"][k], tr.velocity["vs"][k])))
-               for k in idx)
+    vmax = max(float(np.max(np.hypot(tr.velocity["vn"][k], tr.velocity["vs"][k]))) for k in idx)
     scale = 8.0 * max(vmax, 1e-300)
     for ax, k in zip(axes[0], idx, strict=True):
         x, z, s0 = tr.fields["x"][k], tr.fields["z"][k], tr.fields["s0"][k]
@@ -58,15 +61,22 @@ def plot_snapshots(tr, path: str | None = None, n_panels: int = 5, arrows: bool 
         act = s0 <= la
         for sign in (1.0, -1.0):
             ax.plot(sign * np.where(act, x, np.nan), np.where(act, z, np.nan), color=ACTIVE)
-            ax.plot(sign * np.where(~act, x, np.nan), np.where(~act, z, np.nan),
-                    color=PASSIVE)
+            ax.plot(sign * np.where(~act, x, np.nan), np.where(~act, z, np.nan), color=PASSIVE)
         if arrows:
             vn, vs, psi = (tr.velocity["vn"][k], tr.velocity["vs"][k], tr.fields["psi"][k])
             ux = vn * np.sin(psi) + vs * np.cos(psi)
             uz = vs * np.sin(psi) - vn * np.cos(psi)
             step = max(1, len(x) // 16)
-            ax.quiver(x[::step], z[::step], ux[::step], uz[::step], color="0.3", width=0.006,
-                      scale=scale, scale_units="width")
+            ax.quiver(
+                x[::step],
+                z[::step],
+                ux[::step],
+                uz[::step],
+                color="0.3",
+                width=0.006,
+                scale=scale,
+                scale_units="width",
+            )
         ax.set_aspect("equal")
         ax.set_title(f"t = {tr.t[k]:.3g}", fontsize=9)
         ax.axis("off")
@@ -99,8 +109,9 @@ def write_movie(tr, path: str, fps: int = 10, arrows: bool = True) -> None:
     xmax = float(np.max(tr.fields["x"][frames])) * 1.1
     zlo, zhi = float(np.min(z_all)), float(np.max(z_all))
     pad = 0.05 * (zhi - zlo + 2 * xmax)
-    vmax = max(float(np.max(np.hypot(tr.velocity["vn"][frames], tr.velocity["vs"][frames]))),
-               1e-300)
+    vmax = max(
+        float(np.max(np.hypot(tr.velocity["vn"][frames], tr.velocity["vs"][frames]))), 1e-300
+    )
     fig, ax = plt.subplots(figsize=(4.0, 4.0 * (zhi - zlo + 2 * pad) / (2 * xmax + 2 * pad)))
     ax.set_xlim(-xmax - pad, xmax + pad)
     ax.set_ylim(zlo - pad, zhi + pad)
@@ -122,8 +133,18 @@ def write_movie(tr, path: str, fps: int = 10, arrows: bool = True) -> None:
             ux = vn * np.sin(psi) + vs * np.cos(psi)
             uz = vs * np.sin(psi) - vn * np.cos(psi)
             st = max(1, len(x) // 16)
-            quiv.append(ax.quiver(x[::st], z[::st], ux[::st], uz[::st], color="0.3",
-                                  width=0.006, scale=8.0 * vmax, scale_units="width"))
+            quiv.append(
+                ax.quiver(
+                    x[::st],
+                    z[::st],
+                    ux[::st],
+                    uz[::st],
+                    color="0.3",
+                    width=0.006,
+                    scale=8.0 * vmax,
+                    scale_units="width",
+                )
+            )
         title.set_text(f"t = {tr.t[k]:.3g}")
         return [*lines, title, *quiv]
 

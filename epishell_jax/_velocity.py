@@ -37,11 +37,13 @@ ETA = 1.0  # in-plane shear viscosity (units R0 = kappa = eta = 1)
 _r15 = math.sqrt(15.0)
 GAUSS_C = np.array([0.5 - _r15 / 10, 0.5, 0.5 + _r15 / 10])
 GAUSS_B = np.array([5 / 18, 4 / 9, 5 / 18])
-GAUSS_A = np.array([
-    [5 / 36, 2 / 9 - _r15 / 15, 5 / 36 - _r15 / 30],
-    [5 / 36 + _r15 / 24, 2 / 9, 5 / 36 - _r15 / 24],
-    [5 / 36 + _r15 / 30, 2 / 9 + _r15 / 15, 5 / 36],
-])
+GAUSS_A = np.array(
+    [
+        [5 / 36, 2 / 9 - _r15 / 15, 5 / 36 - _r15 / 30],
+        [5 / 36 + _r15 / 24, 2 / 9, 5 / 36 - _r15 / 24],
+        [5 / 36 + _r15 / 30, 2 / 9 + _r15 / 15, 5 / 36],
+    ]
+)
 
 #: columns of the surface state carried at the nodes
 SURFACE_FIELDS = ("x", "z", "psi", "C", "dC", "Cp", "u", "s0")
@@ -104,8 +106,7 @@ class _SurfaceSpline:
         dL = jnp.array([-1.0, 0.0])
         # interpax mixes integer and float arrays internally (clamped end conditions)
         with jax.numpy_dtype_promotion("standard"):
-            self.xz = interpax.CubicSpline(s, xz, axis=0, bc_type=((1, d0), (1, dL)),
-                                           check=False)
+            self.xz = interpax.CubicSpline(s, xz, axis=0, bc_type=((1, d0), (1, dL)), check=False)
             self.rest = interpax.CubicSpline(s, y[:, 2:], axis=0, check=False)
 
     def __call__(self, r, nu=0):
@@ -114,16 +115,18 @@ class _SurfaceSpline:
 
     def on_intervals(self, frac, nu=0):
         """(N, len(frac), 8): the fields at s_i + frac_j h_i (see `on_intervals`)."""
-        return jnp.concatenate([on_intervals(self.xz, frac, nu),
-                                on_intervals(self.rest, frac, nu)], axis=-1)
+        return jnp.concatenate(
+            [on_intervals(self.xz, frac, nu), on_intervals(self.rest, frac, nu)], axis=-1
+        )
 
 
 def sphere_surface(nodes_s0: jax.Array) -> Surface:
     """The undeformed unit sphere on nodes at reference arclengths `nodes_s0` (0 ... pi)."""
     s = jnp.asarray(nodes_s0, dtype=jnp.float64)
     one = jnp.ones_like(s)
-    y = jnp.stack([jnp.sin(s), 1.0 - jnp.cos(s), s, 2.0 * one, 0.0 * one, one, 0.0 * one, s],
-                  axis=-1)
+    y = jnp.stack(
+        [jnp.sin(s), 1.0 - jnp.cos(s), s, 2.0 * one, 0.0 * one, one, 0.0 * one, s], axis=-1
+    )
     y = y.at[0, SF["x"]].set(0.0).at[-1, SF["x"]].set(0.0)
     return Surface(s=s, y=y)
 
@@ -253,9 +256,11 @@ def _interval_maps(h, A, B, gv, a=None):
     An = A[:, n_][:, :, n_]  # (3,3,3): full rows on full components
     At = A[:, n_][:, :, t_]  # (3,3,3): full rows on copied components (slot = source)
     # a copied component at stage k: K_k[t] = y_a[src] + g_k[t] + h sum_l a_kl K_l[src]
-    M = (jnp.eye(3 * m).reshape(m, 3, m, 3)
-         - h * jnp.einsum("jl,jpr->jplr", a, An)
-         - h * h * jnp.einsum("jl,jpr->jplr", a @ a, At)).reshape(3 * m, 3 * m)
+    M = (
+        jnp.eye(3 * m).reshape(m, 3, m, 3)
+        - h * jnp.einsum("jl,jpr->jplr", a, An)
+        - h * h * jnp.einsum("jl,jpr->jplr", a @ a, At)
+    ).reshape(3 * m, 3 * m)
     sel = jnp.eye(6)[_COPY_SRC]  # (3,6): y_a[src]
     Ry = A[:, n_, :] + h * cvec[:, None, None] * jnp.einsum("jpr,rq->jpq", At, sel)
     Rt = B[:, n_, :]
@@ -264,8 +269,9 @@ def _interval_maps(h, A, B, gv, a=None):
     rhs = jnp.concatenate([Ry, Rt, Rc[..., None]], axis=-1).reshape(3 * m, 9)
     Kn = jnp.linalg.solve(M, rhs).reshape(m, 3, 9)
     # the copied components: y_a[src] (y columns), g[t] (constant column), + h a Kn
-    base = jnp.concatenate([jnp.broadcast_to(sel, (m, 3, 6)), jnp.zeros((m, 3, 2)),
-                            gv[:, t_, None]], axis=-1)
+    base = jnp.concatenate(
+        [jnp.broadcast_to(sel, (m, 3, 6)), jnp.zeros((m, 3, 2)), gv[:, t_, None]], axis=-1
+    )
     Kt = base + h * jnp.einsum("jk,kpc->jpc", a, Kn)
     sol = jnp.zeros((m, 6, 9)).at[:, n_].set(Kn).at[:, t_].set(Kt)
     # y_b - y_a and Y_j - y_a as combinations of the stage derivatives, all 9 columns
@@ -277,8 +283,9 @@ def _interval_maps(h, A, B, gv, a=None):
     return Phi, Gam, c, Sy, St, Sc
 
 
-def solve_velocity(surf: Surface, kind: Kind, sv, amp, method: str = "structured",
-                   nematic=None) -> Velocity:
+def solve_velocity(
+    surf: Surface, kind: Kind, sv, amp, method: str = "structured", nematic=None
+) -> Velocity:
     """Solve the velocity BVP on `surf` for the scene values `sv` at activity ramp `amp`.
 
     `method`: "structured" (default; O(N), `_structured_solve`) or "dense" (one LU of
@@ -301,8 +308,9 @@ def solve_velocity(surf: Surface, kind: Kind, sv, amp, method: str = "structured
     a = activity_at(kind, sv, g, amp)
     A, B, gv, w_vol, w_cen = linear_coefficients(g, a, sv, zc)
     if method == "structured":
-        Y, theta, stages = _structured_solve(h, A, B, gv, wq, w_vol, w_cen,
-                                             kind.fixed_volume, sv[IDX["eta_V"]])
+        Y, theta, stages = _structured_solve(
+            h, A, B, gv, wq, w_vol, w_cen, kind.fixed_volume, sv[IDX["eta_V"]]
+        )
         return _finish(Y, theta, stages, sg, g, wq, w_vol, zc)
     Phi, Gam, c, Sy, St, Sc = jax.vmap(_interval_maps)(h, A, B, gv)
     # One dense system for the nodal values and theta = (P, f^c). (With theta given,
@@ -349,9 +357,8 @@ def solve_velocity(surf: Surface, kind: Kind, sv, amp, method: str = "structured
     scale = 1.0 / jnp.max(jnp.abs(M), axis=1)
     sol = jnp.linalg.solve(M * scale[:, None], rhs * scale)
     Y = sol[: 6 * (n + 1)].reshape(n + 1, 6)
-    theta = sol[6 * (n + 1):]
-    stages = (jnp.einsum("ijpq,iq->ijp", Sy, Y[:-1]) + jnp.einsum("ijpq,q->ijp", St, theta)
-              + Sc)
+    theta = sol[6 * (n + 1) :]
+    stages = jnp.einsum("ijpq,iq->ijp", Sy, Y[:-1]) + jnp.einsum("ijpq,q->ijp", St, theta) + Sc
     return _finish(Y, theta, stages, sg, g, wq, w_vol, zc)
 
 
@@ -361,8 +368,9 @@ def _finish(Y, theta, stages, sg, g, wq, w_vol, zc) -> Velocity:
     Css = g["C"] - g["Cp"]
     drs = jnp.sum(wq * (stages[..., ivn] * Css + stages[..., VF["dvs"]]), axis=1)
     rs = jnp.concatenate([jnp.zeros(1), jnp.cumsum(drs)])
-    return Velocity(y=Y, stages=stages, s_stages=sg, P=theta[0], fc=theta[1], dVdt=dVdt,
-                    rs=rs, zc=zc)
+    return Velocity(
+        y=Y, stages=stages, s_stages=sg, P=theta[0], fc=theta[1], dVdt=dVdt, rs=rs, zc=zc
+    )
 
 
 def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
@@ -415,8 +423,9 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     keep = jnp.array([k for k in range(6) if k != VF["tns"]])
     top = jnp.concatenate([R, jnp.zeros((4, 3))], axis=1)
     bot = jnp.concatenate([eye[keep], -PhiL[keep][:, freeL]], axis=1)
-    sol = jnp.linalg.solve(jnp.concatenate([top, bot], axis=0),
-                           jnp.concatenate([r, rhsL[keep]], axis=0))  # (9,4)
+    sol = jnp.linalg.solve(
+        jnp.concatenate([top, bot], axis=0), jnp.concatenate([r, rhsL[keep]], axis=0)
+    )  # (9,4)
     y_last, xiL = sol[:6], sol[6:]
 
     def bwd(y_next, inp):
@@ -431,14 +440,16 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     yN = jnp.zeros((6, 4)).at[freeL].set(xiL)
     Yk = jnp.concatenate([y0[None], ys, y_last[None], yN[None]], axis=0)  # (N+1,6,4)
     # the left-out row, and the constraints, for each column
-    res_tns = (Yk[-2, VF["tns"]] - PhiL[VF["tns"]] @ Yk[-1] - rhsL[VF["tns"]])  # (4,)
+    res_tns = Yk[-2, VF["tns"]] - PhiL[VF["tns"]] @ Yk[-1] - rhsL[VF["tns"]]  # (4,)
     th_k = jnp.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
     c_k = jnp.array([1.0, 0.0, 0.0, 0.0])
     base = jnp.concatenate([Yk[:-2], Yk[-1:]], axis=0)  # the nodes the stage maps act on
     Sy_all, St_all, Sc_all = maps[3:]  # all intervals, the north one included
-    stages_k = (jnp.einsum("ijpq,iqk->ijpk", Sy_all, base)
-                + jnp.einsum("ijpq,kq->ijpk", St_all, th_k)
-                + Sc_all[..., None] * c_k)  # (N,3,6,4)
+    stages_k = (
+        jnp.einsum("ijpq,iqk->ijpk", Sy_all, base)
+        + jnp.einsum("ijpq,kq->ijpk", St_all, th_k)
+        + Sc_all[..., None] * c_k
+    )  # (N,3,6,4)
     vn_k = stages_k[:, :, VF["vn"], :]
     vol = jnp.einsum("ij,ijk->k", wq * w_vol, vn_k)
     cen = jnp.einsum("ij,ijk->k", wq * w_cen, vn_k)

@@ -9,8 +9,11 @@ from typing import Annotated
 import tomllib
 import typer
 
-app = typer.Typer(add_completion=False, pretty_exceptions_enable=False,
-                  help="Mechanics of active epithelial shells.")
+app = typer.Typer(
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    help="Mechanics of active epithelial shells.",
+)
 
 DEFAULT_SCENE = {"la": 0.3, "zeta_c": 4.0, "volume": "fixed"}
 
@@ -69,9 +72,22 @@ def steady(
     fixed volume)."""
     import epishell_jax as es
 
-    args = dict(la=la, zeta=zeta, zeta_c=zeta_c, zeta_n=zeta_n, zeta_cn=zeta_cn, zeta0=zeta0,
-                zeta_c0=zeta_c0, zeta_n0=zeta_n0, zeta_cn0=zeta_cn0, profile=profile,
-                width=width, volume=volume, K=K, lc=lc)
+    args = dict(
+        la=la,
+        zeta=zeta,
+        zeta_c=zeta_c,
+        zeta_n=zeta_n,
+        zeta_cn=zeta_cn,
+        zeta0=zeta0,
+        zeta_c0=zeta_c0,
+        zeta_n0=zeta_n0,
+        zeta_cn0=zeta_cn0,
+        profile=profile,
+        width=width,
+        volume=volume,
+        K=K,
+        lc=lc,
+    )
     try:
         sc = _scene_from(args, scene)
         sol = es.solve_steady(sc, rtol=rtol, throw=False)
@@ -97,8 +113,22 @@ def steady(
         raise typer.Exit(1)
 
 
-SCENE_FLAGS = ("la", "zeta", "zeta_c", "zeta_n", "zeta_cn", "zeta0", "zeta_c0", "zeta_n0",
-               "zeta_cn0", "profile", "width", "volume", "K", "lc")
+SCENE_FLAGS = (
+    "la",
+    "zeta",
+    "zeta_c",
+    "zeta_n",
+    "zeta_cn",
+    "zeta0",
+    "zeta_c0",
+    "zeta_n0",
+    "zeta_cn0",
+    "profile",
+    "width",
+    "volume",
+    "K",
+    "lc",
+)
 
 
 def _scene_options(fn):
@@ -111,8 +141,10 @@ def _scene_options(fn):
     def resolved(f):
         # evaluated annotations (this module uses `from __future__ import annotations`)
         hints = typing.get_type_hints(f, include_extras=True)
-        return {k: p.replace(annotation=hints.get(k, p.annotation))
-                for k, p in inspect.signature(f).parameters.items()}
+        return {
+            k: p.replace(annotation=hints.get(k, p.annotation))
+            for k, p in inspect.signature(f).parameters.items()
+        }
 
     base = resolved(steady)
     extra = [base[k] for k in SCENE_FLAGS] + [base["scene"]]
@@ -129,8 +161,9 @@ def _scene_options(fn):
 
 
 def _continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol):
-    return dict(ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps,
-                neck_stop=neck_stop, rtol=rtol)
+    return dict(
+        ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps, neck_stop=neck_stop, rtol=rtol
+    )
 
 
 @app.command()
@@ -138,8 +171,12 @@ def _continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol):
 def branch(
     scene_args: dict,
     scene_file: str | None,
-    param: Annotated[str, typer.Option(help="control parameter: zeta, zeta_c, zeta_n, "
-                                            "zeta_cn (or a background), K, lc")] = "zeta_c",
+    param: Annotated[
+        str,
+        typer.Option(
+            help="control parameter: zeta, zeta_c, zeta_n, zeta_cn (or a background), K, lc"
+        ),
+    ] = "zeta_c",
     to: Annotated[float, typer.Option(help="end value of the control parameter")] = 15.0,
     ds: Annotated[float, typer.Option(help="initial step (arclength)")] = 0.2,
     ds_min: Annotated[float, typer.Option(help="smallest step")] = 1e-5,
@@ -149,28 +186,39 @@ def branch(
     rtol: Annotated[float, typer.Option(help="target error estimate")] = 1e-6,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the branch")] = None,
-    plot: Annotated[str | None, typer.Option(help="PNG: the branch in the (control, V) "
-                                                  "and (control, P) planes")] = None,
+    plot: Annotated[
+        str | None, typer.Option(help="PNG: the branch in the (control, V) and (control, P) planes")
+    ] = None,
 ) -> None:
     """Follow a solution branch from the sphere (through folds) until an event or `to`."""
     import epishell_jax as es
 
     try:
         sc = _scene_from(scene_args, scene_file, default={"la": 0.3, "volume": "fixed"})
-        br = es.continue_branch(sc, param, to, progress=True, throw=False,
-                                **_continuation_kwargs(ds, ds_min, ds_max, max_steps,
-                                                       neck_stop, rtol))
+        br = es.continue_branch(
+            sc,
+            param,
+            to,
+            progress=True,
+            throw=False,
+            **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol),
+        )
     except ValueError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from e
     if br is None:
         typer.echo("no point of the branch converged", err=True)
         raise typer.Exit(1)
-    summary = {"param": param, "rows": len(br), "stop_reason": br.stop_reason,
-               "control_end": float(br.control[-1]),
-               "events": [e._asdict() for e in br.events]}
-    typer.echo(json.dumps(summary) if as_json else "\n".join(
-        f"{k:>12}: {v}" for k, v in summary.items()))
+    summary = {
+        "param": param,
+        "rows": len(br),
+        "stop_reason": br.stop_reason,
+        "control_end": float(br.control[-1]),
+        "events": [e._asdict() for e in br.events],
+    }
+    typer.echo(
+        json.dumps(summary) if as_json else "\n".join(f"{k:>12}: {v}" for k, v in summary.items())
+    )
     if out:
         br.to_netcdf(out)
     if plot:
@@ -205,9 +253,12 @@ def diagram(
     scene_file: str | None,
     param: Annotated[str, typer.Option(help="control parameter (as for branch)")] = "zeta_c",
     to: Annotated[float, typer.Option(help="end value of the control parameter")] = 15.0,
-    la_values: Annotated[str | None, typer.Option(
-        "--la-values", help="comma-separated la values (else --la-min/--la-max/--n-la)")]
-        = None,
+    la_values: Annotated[
+        str | None,
+        typer.Option(
+            "--la-values", help="comma-separated la values (else --la-min/--la-max/--n-la)"
+        ),
+    ] = None,
     la_min: Annotated[float, typer.Option(help="smallest la")] = 0.05,
     la_max: Annotated[float, typer.Option(help="largest la")] = 0.95,
     n_la: Annotated[int, typer.Option(help="number of la values")] = 16,
@@ -227,24 +278,37 @@ def diagram(
     import epishell_jax as es
 
     if scene_args.get("la") is not None:
-        typer.echo("error: la is set per lane; use --la-values or --la-min/--la-max/--n-la",
-                   err=True)
+        typer.echo(
+            "error: la is set per lane; use --la-values or --la-min/--la-max/--n-la", err=True
+        )
         raise typer.Exit(2)
     try:
         sc = _scene_from(scene_args, scene_file, default={"volume": "fixed"})
-        d = es.phase_diagram(sc, param, _la_values(la_values, la_min, la_max, n_la), to,
-                             checkpoint=checkpoint, resume=resume, progress=True,
-                             **_continuation_kwargs(ds, ds_min, ds_max, max_steps,
-                                                    neck_stop, rtol))
+        d = es.phase_diagram(
+            sc,
+            param,
+            _la_values(la_values, la_min, la_max, n_la),
+            to,
+            checkpoint=checkpoint,
+            resume=resume,
+            progress=True,
+            **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol),
+        )
     except ValueError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from e
-    summary = {"param": param, "la": [float(v) for v in d.la],
-               "stop_reason": d.stop_reasons,
-               **{f"{k}_line": [None if v != v else float(v) for v in d.line(k)]
-                  for k in ("fold", "neck", "self_contact")}}
-    typer.echo(json.dumps(summary) if as_json else "\n".join(
-        f"{k:>18}: {v}" for k, v in summary.items()))
+    summary = {
+        "param": param,
+        "la": [float(v) for v in d.la],
+        "stop_reason": d.stop_reasons,
+        **{
+            f"{k}_line": [None if v != v else float(v) for v in d.line(k)]
+            for k in ("fold", "neck", "self_contact")
+        },
+    }
+    typer.echo(
+        json.dumps(summary) if as_json else "\n".join(f"{k:>18}: {v}" for k, v in summary.items())
+    )
     if out:
         d.to_netcdf(out)
     if plot:
@@ -264,8 +328,7 @@ def evolve(
     zeta_c0: Annotated[float | None, typer.Option()] = None,
     zeta_n0: Annotated[float | None, typer.Option()] = None,
     zeta_cn0: Annotated[float | None, typer.Option()] = None,
-    profile: Annotated[str | None, typer.Option(help="sigmoid | gaussian | step (la=1)")
-                       ] = None,
+    profile: Annotated[str | None, typer.Option(help="sigmoid | gaussian | step (la=1)")] = None,
     width: Annotated[float | None, typer.Option(help="sigmoid width / L0")] = None,
     volume: Annotated[str | None, typer.Option(help="free | fixed")] = None,
     K: Annotated[float | None, typer.Option("--K", help="area modulus")] = None,
@@ -273,17 +336,19 @@ def evolve(
     scene: Annotated[str | None, typer.Option("--scene", help="TOML scene file")] = None,
     t_end: Annotated[float, typer.Option(help="final time (tau_a)")] = 1.0,
     tol_t: Annotated[float, typer.Option(help="step-doubling tolerance")] = 1e-4,
-    save_every: Annotated[float | None, typer.Option(help="interval of saved states")
-                          ] = None,
+    save_every: Annotated[float | None, typer.Option(help="interval of saved states")] = None,
     nodes: Annotated[int, typer.Option(help="number of nodes")] = 129,
-    remesh: Annotated[float, typer.Option(
-        help="redistribute the nodes when an interval's share exceeds this factor "
-             "(0: material nodes only)")] = 1.5,
+    remesh: Annotated[
+        float,
+        typer.Option(
+            help="redistribute the nodes when an interval's share exceeds this factor "
+            "(0: material nodes only)"
+        ),
+    ] = 1.5,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the trajectory")] = None,
     plot: Annotated[str | None, typer.Option(help="PNG of snapshot panels")] = None,
-    movie: Annotated[str | None, typer.Option(help="animated GIF of the saved states")
-                     ] = None,
+    movie: Annotated[str | None, typer.Option(help="animated GIF of the saved states")] = None,
     progress: Annotated[bool, typer.Option(help="progress bar")] = True,
 ) -> None:
     """Evolve a shell from the sphere (default profile sigmoid)."""
@@ -292,23 +357,47 @@ def evolve(
     if movie is not None and not movie.lower().endswith(".gif"):
         typer.echo(f"error: --movie must end in .gif, got {movie!r}", err=True)
         raise typer.Exit(2)
-    args = dict(la=la, zeta=zeta, zeta_c=zeta_c, zeta_n=zeta_n, zeta_cn=zeta_cn, zeta0=zeta0,
-                zeta_c0=zeta_c0, zeta_n0=zeta_n0, zeta_cn0=zeta_cn0, profile=profile,
-                width=width, volume=volume, K=K, lc=lc)
+    args = dict(
+        la=la,
+        zeta=zeta,
+        zeta_c=zeta_c,
+        zeta_n=zeta_n,
+        zeta_cn=zeta_cn,
+        zeta0=zeta0,
+        zeta_c0=zeta_c0,
+        zeta_n0=zeta_n0,
+        zeta_cn0=zeta_cn0,
+        profile=profile,
+        width=width,
+        volume=volume,
+        K=K,
+        lc=lc,
+    )
     if profile is None and scene is None:
         args["profile"] = "sigmoid" if (la is None or la < 1) else "step"
     try:
         sc = _scene_from(args, scene)
-        tr = es.evolve(sc, t_end=t_end, tol_t=tol_t, save_every=save_every, nodes=nodes,
-                       remesh=None if remesh == 0 else remesh,
-                       progress=progress and not as_json)
+        tr = es.evolve(
+            sc,
+            t_end=t_end,
+            tol_t=tol_t,
+            save_every=save_every,
+            nodes=nodes,
+            remesh=None if remesh == 0 else remesh,
+            progress=progress and not as_json,
+        )
     except ValueError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from e
     obs = {k: float(v[-1]) for k, v in tr.observables.items()}
-    summary = {"stop_reason": tr.stop_reason, "t_stop": float(tr.t_stop),
-               "steps": int(tr.steps), "rejected": int(tr.rejected),
-               "remeshes": int(tr.remeshes), **obs}
+    summary = {
+        "stop_reason": tr.stop_reason,
+        "t_stop": float(tr.t_stop),
+        "steps": int(tr.steps),
+        "rejected": int(tr.rejected),
+        "remeshes": int(tr.remeshes),
+        **obs,
+    }
     if as_json:
         typer.echo(json.dumps(summary))
     else:

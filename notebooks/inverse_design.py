@@ -29,8 +29,9 @@ import epishell_jax as es  # noqa: E402
 from epishell_jax import _equations as eq  # noqa: E402
 
 STEPS = int(os.environ.get("EPISHELL_DESIGN_STEPS", "30"))
-FIGURES = os.environ.get("EPISHELL_FIGURES", os.path.join(os.path.dirname(
-    os.path.abspath(__file__)), "figures"))
+FIGURES = os.environ.get(
+    "EPISHELL_FIGURES", os.path.join(os.path.dirname(os.path.abspath(__file__)), "figures")
+)
 os.makedirs(FIGURES, exist_ok=True)
 PROGRESS = STEPS > 4
 timings = {}
@@ -38,7 +39,7 @@ timings = {}
 
 def meridian(ax, sol, **kw):
     p = sol.sample(400)
-    line, = ax.plot(p["x"], p["z"], **kw)
+    (line,) = ax.plot(p["x"], p["z"], **kw)
     ax.plot(-p["x"], p["z"], color=line.get_color(), ls=line.get_linestyle(), lw=kw.get("lw"))
     ax.set_aspect("equal")
     return p
@@ -47,8 +48,9 @@ def meridian(ax, sol, **kw):
 def convergence(ax, res, title):
     h = res.history
     ax.semilogy(np.arange(len(h["loss"])), np.maximum(h["loss"], 1e-32), "o-", label="loss")
-    ax.semilogy(np.arange(len(h["loss"])), np.maximum(h["grad_norm"], 1e-32), "s--",
-                label="|gradient|")
+    ax.semilogy(
+        np.arange(len(h["loss"])), np.maximum(h["grad_norm"], 1e-32), "s--", label="|gradient|"
+    )
     ax.set_xlabel("iteration")
     ax.set_title(title)
     ax.legend()
@@ -65,15 +67,24 @@ def convergence(ax, res, title):
 t0 = time.perf_counter()
 scene1 = es.Scene(la=1.0, zeta_cn=-4.0, volume="free")
 start1 = es.solve_steady(scene1, rtol=1e-8, steps=128, max_steps_per_segment=128)
-res1 = es.design(scene1, {"pole_distance": 6.0}, ("zeta_cn",), steps=STEPS, rtol=1e-8,
-                 guess=start1, solve_options=dict(max_steps_per_segment=128),
-                 progress=PROGRESS)
+res1 = es.design(
+    scene1,
+    {"pole_distance": 6.0},
+    ("zeta_cn",),
+    steps=STEPS,
+    rtol=1e-8,
+    guess=start1,
+    solve_options=dict(max_steps_per_segment=128),
+    progress=PROGRESS,
+)
 timings["problem 1"] = time.perf_counter() - t0
 zcn = float(res1.params[0])
 x_mid = res1.state.sample(401)["x"][200]
-print(f"zeta_cn = {zcn:.8f}: pole distance {float(res1.state.pole_distance):.10f} "
-      f"(target 6), tube radius {x_mid:.6f} vs eq:cylinder_radius {-2 / zcn:.6f}, "
-      f"eq:cylinder_length {-zcn * (1 - math.cos(math.pi)) / 2:.4f} (end caps: the rest)")
+print(
+    f"zeta_cn = {zcn:.8f}: pole distance {float(res1.state.pole_distance):.10f} "
+    f"(target 6), tube radius {x_mid:.6f} vs eq:cylinder_radius {-2 / zcn:.6f}, "
+    f"eq:cylinder_length {-zcn * (1 - math.cos(math.pi)) / 2:.4f} (end caps: the rest)"
+)
 
 fig, axes = plt.subplots(1, 2, figsize=(9, 4))
 meridian(axes[0], start1, color="0.6", ls="--", lw=1.5, label="start zeta_cn = -4")
@@ -94,16 +105,25 @@ t0 = time.perf_counter()
 known = es.Scene(la=0.37, zeta_c=6.1, volume="fixed")
 target2 = es.solve_steady(known, rtol=1e-9, steps=128)
 start2 = known.replace(la=0.3, zeta_c=4.0)
-res2 = es.design(start2, target2, ("la", "zeta_c"), steps=STEPS,
-                 solve_options=dict(steps=128), progress=PROGRESS)
+res2 = es.design(
+    start2, target2, ("la", "zeta_c"), steps=STEPS, solve_options=dict(steps=128), progress=PROGRESS
+)
 timings["problem 2"] = time.perf_counter() - t0
-print(f"recovered la = {res2.params[0]:.10f}, zeta_c = {res2.params[1]:.10f} "
-      f"(errors {res2.params[0] - 0.37:.1e}, {res2.params[1] - 6.1:.1e})")
+print(
+    f"recovered la = {res2.params[0]:.10f}, zeta_c = {res2.params[1]:.10f} "
+    f"(errors {res2.params[0] - 0.37:.1e}, {res2.params[1] - 6.1:.1e})"
+)
 
 fig, axes = plt.subplots(1, 3, figsize=(12, 4))
 meridian(axes[0], target2, color="k", lw=3, label="target (0.37, 6.1)")
-meridian(axes[0], es.solve_steady(start2, rtol=1e-6), color="0.6", ls="--", lw=1.5,
-         label="start (0.3, 4)")
+meridian(
+    axes[0],
+    es.solve_steady(start2, rtol=1e-6),
+    color="0.6",
+    ls="--",
+    lw=1.5,
+    label="start (0.3, 4)",
+)
 meridian(axes[0], res2.state, color="C1", lw=1.5, label="recovered")
 axes[0].legend(loc="upper center", fontsize=8)
 axes[0].set_title("shape")
@@ -133,14 +153,17 @@ def residual3(st):
     return jnp.stack([st.pole_distance - 1.5, es.indentation_depth(st) - 0.03])
 
 
-res3 = es.design(scene3, None, ("coefficients",), loss=residual3, steps=STEPS, guess=start3,
-                 progress=PROGRESS)
+res3 = es.design(
+    scene3, None, ("coefficients",), loss=residual3, steps=STEPS, guess=start3, progress=PROGRESS
+)
 timings["problem 3"] = time.perf_counter() - t0
 h3 = res3.history
-print(f"loss {h3['loss'][0]:.3e} -> {h3['loss'][-1]:.3e} (ratio "
-      f"{h3['loss'][-1] / h3['loss'][0]:.1e}); pole distance "
-      f"{float(res3.state.pole_distance):.8f}, depth "
-      f"{float(es.indentation_depth(res3.state)):.8f}")
+print(
+    f"loss {h3['loss'][0]:.3e} -> {h3['loss'][-1]:.3e} (ratio "
+    f"{h3['loss'][-1] / h3['loss'][0]:.1e}); pole distance "
+    f"{float(res3.state.pole_distance):.8f}, depth "
+    f"{float(es.indentation_depth(res3.state)):.8f}"
+)
 
 fig, axes = plt.subplots(1, 3, figsize=(12, 4))
 meridian(axes[0], start3, color="0.6", ls="--", lw=1.5, label="start")

@@ -27,10 +27,18 @@ def analytic_surface(n_nodes: int = 129, a: float = 0.12, du: float = 1e-4, dens
     psi = s + a * np.sin(2 * s)
     dpsi = 1 + 2 * a * np.cos(2 * s)
     ddpsi = -4 * a * np.sin(2 * s)
-    x = np.array([quad(lambda r: np.cos(r + a * np.sin(2 * r)), 0, si, epsabs=1e-14,
-                       epsrel=1e-14)[0] for si in s])
-    z = np.array([quad(lambda r: np.sin(r + a * np.sin(2 * r)), 0, si, epsabs=1e-14,
-                       epsrel=1e-14)[0] for si in s])
+    x = np.array(
+        [
+            quad(lambda r: np.cos(r + a * np.sin(2 * r)), 0, si, epsabs=1e-14, epsrel=1e-14)[0]
+            for si in s
+        ]
+    )
+    z = np.array(
+        [
+            quad(lambda r: np.sin(r + a * np.sin(2 * r)), 0, si, epsabs=1e-14, epsrel=1e-14)[0]
+            for si in s
+        ]
+    )
     x[0] = x[-1] = 0.0
     pole = np.zeros_like(s, bool)
     pole[0] = pole[-1] = True
@@ -60,8 +68,9 @@ def dsigmoid(x, mu, sigma):
     return -e / (sigma * (1 + e) ** 2)
 
 
-def solve_reference(s_nodes, Y, p: dict, fixed_volume: bool, tol: float = 1e-9,
-                    max_nodes: int = 200000):
+def solve_reference(
+    s_nodes, Y, p: dict, fixed_volume: bool, tol: float = 1e-9, max_nodes: int = 200000
+):
     """scipy solve_bvp of the velocity problem on the spline surface (s_nodes, Y).
 
     `p`: la, zeta0, dzeta, zeta_c0, dzeta_c, width (fractions of L0), K, eta_b, eta_cb,
@@ -76,8 +85,10 @@ def solve_reference(s_nodes, Y, p: dict, fixed_volume: bool, tol: float = 1e-9,
     K, eb, ecb, eV = p["K"], p["eta_b"], p["eta_cb"], p["eta_V"]
     mu, sig = p["la"] * np.pi, p["width"] * np.pi
     xq = lambda r: sp(r)[0]
-    zc = (quad(lambda r: sp(r)[0] * sp(r)[1], 0, L, epsabs=1e-13, limit=200)[0]
-          / quad(xq, 0, L, epsabs=1e-13, limit=200)[0])
+    zc = (
+        quad(lambda r: sp(r)[0] * sp(r)[1], 0, L, epsabs=1e-13, limit=200)[0]
+        / quad(xq, 0, L, epsabs=1e-13, limit=200)[0]
+    )
 
     def coeffs(r):
         v = sp(r).T
@@ -97,12 +108,21 @@ def solve_reference(s_nodes, Y, p: dict, fixed_volume: bool, tol: float = 1e-9,
         x, z, psi, C, dC, Cp, u, du, ze, zc_, dze, pole, xs = coeffs(r)
         cot = np.cos(psi) / xs
         Css = C - Cp
-        tss = 2 * K * u + ze + (eta + eb) * dvs + (eb - eta) * cot * vs \
+        tss = (
+            2 * K * u
+            + ze
+            + (eta + eb) * dvs
+            + (eb - eta) * cot * vs
             + (eb * C + eta * (Css - Cp)) * vn
+        )
         dt = 2 * eta * (cot * vs - dvs + (Cp - Css) * vn)
-        d_dvs = (-cot * (dvs - cot * vs) - vn * dC - (eta - eb) / (eta + eb) * Css * Cp * vs
-                 - (eb * C + eta * (Css - Cp)) / (eta + eb) * dvn
-                 + (-2 * K * du - dze - Css * tns - fc * np.sin(psi)) / (eta + eb))
+        d_dvs = (
+            -cot * (dvs - cot * vs)
+            - vn * dC
+            - (eta - eb) / (eta + eb) * Css * Cp * vs
+            - (eb * C + eta * (Css - Cp)) / (eta + eb) * dvn
+            + (-2 * K * du - dze - Css * tns - fc * np.sin(psi)) / (eta + eb)
+        )
         d_tns = Cp * dt + C * tss - cot * tns - P + fc * np.cos(psi)
         d_mss = tns
         bend = (mss - 2 * kap * C - zc_) / ecb
@@ -119,18 +139,27 @@ def solve_reference(s_nodes, Y, p: dict, fixed_volume: bool, tol: float = 1e-9,
         # the pole (its terms in d_s C, d_s u, d_s zeta vanish for exact data, not for
         # splines), which keeps the reference consistent with its own interior equations
         lim_dvs = 2.0 / 3.0 * (-vn * dC + (-2 * K * du - dze) / (eta + eb))
-        out = np.array([dvs, np.where(pole, lim_dvs, d_dvs), np.where(pole, lim_tns, d_tns),
-                        np.where(pole, 0.0, d_mss), np.where(pole, 0.0, dvn),
-                        np.where(pole, lim_dvn, d_dvn), d_rv, d_rc])
+        out = np.array(
+            [
+                dvs,
+                np.where(pole, lim_dvs, d_dvs),
+                np.where(pole, lim_tns, d_tns),
+                np.where(pole, 0.0, d_mss),
+                np.where(pole, 0.0, dvn),
+                np.where(pole, lim_dvn, d_dvn),
+                d_rv,
+                d_rc,
+            ]
+        )
         return out
 
     def bc(ya, yb, th):
         P = th[0]
         last = yb[6] if fixed_volume else P + eV * yb[6]
-        return np.array([ya[0], ya[2], ya[5], ya[6], ya[7], yb[0], yb[2], yb[5], yb[7],
-                         last])
+        return np.array([ya[0], ya[2], ya[5], ya[6], ya[7], yb[0], yb[2], yb[5], yb[7], last])
 
     mesh = np.linspace(0, L, 401)
-    sol = solve_bvp(fun, bc, mesh, np.zeros((8, mesh.size)), p=np.zeros(2), tol=tol,
-                    max_nodes=max_nodes)
+    sol = solve_bvp(
+        fun, bc, mesh, np.zeros((8, mesh.size)), p=np.zeros(2), tol=tol, max_nodes=max_nodes
+    )
     return sol, zc

@@ -3,8 +3,9 @@ import os
 import jax
 import pytest
 
-os.environ.setdefault("EPISHELL_JAX_CACHE", os.path.join(os.path.dirname(__file__), "..",
-                                                         ".jax_cache"))
+os.environ.setdefault(
+    "EPISHELL_JAX_CACHE", os.path.join(os.path.dirname(__file__), "..", ".jax_cache")
+)
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 

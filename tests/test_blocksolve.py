@@ -23,8 +23,7 @@ def _problem(scene, M, steps=16):
     kind = scene.kind
     sv = scene.values()
     mcfg = MultipleShooting(segments=M, steps=steps)
-    mesh = mcfg.build(kind.split, _default_density(kind, np.asarray(sv)),
-                      fine_poles=kind.nematic)
+    mesh = mcfg.build(kind.split, _default_density(kind, np.asarray(sv)), fine_poles=kind.nematic)
     # the nematic kinds' pole regions are several shooting segments (`fine_poles`)
     prob = ShootingProblem(Layout(kind), mcfg.total(kind.nematic, kind.split), steps)
     z = sphere_guess(prob, np.asarray(sv), mesh)
@@ -44,11 +43,18 @@ def _agree(x, x_ref, J):
 SLOW = pytest.mark.slow
 
 
-@pytest.mark.parametrize(("name", "M"), [
-    pytest.param("free", 4, marks=SLOW), pytest.param("free", 12, marks=SLOW),
-    ("fixed-split", 4), pytest.param("fixed-split", 6, marks=SLOW),
-    pytest.param("fixed-split", 12, marks=SLOW),
-    pytest.param("nematic-fixed-split", 6, marks=SLOW), ("nematic-fixed-split", 12)])
+@pytest.mark.parametrize(
+    ("name", "M"),
+    [
+        pytest.param("free", 4, marks=SLOW),
+        pytest.param("free", 12, marks=SLOW),
+        ("fixed-split", 4),
+        pytest.param("fixed-split", 6, marks=SLOW),
+        pytest.param("fixed-split", 12, marks=SLOW),
+        pytest.param("nematic-fixed-split", 6, marks=SLOW),
+        ("nematic-fixed-split", 12),
+    ],
+)
 def test_blocks_are_the_jacobian_and_solve_like_dense(name, M):
     prob, z, sv, mesh = _problem(SCENES[name], M)
     M = prob.segments
@@ -73,8 +79,9 @@ def test_blocks_are_the_jacobian_and_solve_like_dense(name, M):
     n = prob.n
     T = jnp.concatenate([bs.T, jnp.asarray(e[: (M - 1) * n].reshape(M - 1, n, 1))], 2)
     st = None if bs.split_t is None else jnp.concatenate([bs.split_t, jnp.asarray(e[-1])])
-    bs2 = BlockSystem(C0=bs.C0, A=bs.A, D=bs.D, T=T, split_u=bs.split_u, split_t=st,
-                      ks=bs.ks, p=bs.p)
+    bs2 = BlockSystem(
+        C0=bs.C0, A=bs.A, D=bs.D, T=T, split_u=bs.split_u, split_t=st, ks=bs.ks, p=bs.p
+    )
     c = rng.standard_normal(J.shape[1] + 1)
     Ja = np.concatenate([np.concatenate([J, e], 1), c[None]], 0)
     xa = np.linalg.solve(Ja, np.concatenate([r, [0.7]]))
@@ -104,10 +111,16 @@ def test_block_elimination_is_stable_where_condensing_is_not():
         Q1, _ = np.linalg.qr(rng.standard_normal((n, n)))
         Q2, _ = np.linalg.qr(rng.standard_normal((n, n)))
         A.append(Q1 @ growth @ Q2.T)
-    bs = BlockSystem(C0=jnp.asarray(rng.standard_normal((n, 2))), A=jnp.asarray(np.array(A)),
-                     D=jnp.asarray(rng.standard_normal((n, 4))),
-                     T=jnp.asarray(rng.standard_normal((M - 1, n, p))), split_u=None,
-                     split_t=None, ks=-1, p=p)
+    bs = BlockSystem(
+        C0=jnp.asarray(rng.standard_normal((n, 2))),
+        A=jnp.asarray(np.array(A)),
+        D=jnp.asarray(rng.standard_normal((n, 4))),
+        T=jnp.asarray(rng.standard_normal((M - 1, n, p))),
+        split_u=None,
+        split_t=None,
+        ks=-1,
+        p=p,
+    )
     J = np.asarray(dense(bs))
     assert J.shape[0] == J.shape[1] == p + 6 + (M - 2) * n
     F = rng.standard_normal(J.shape[0])
@@ -119,8 +132,8 @@ def test_block_elimination_is_stable_where_condensing_is_not():
     assert backward < 10 * backward_lu + 1e-16
     # condensing: u_{k+1} = A_k u_k + ... from the exact u_1 amplifies its rounding
     # error by exp(12) a node
-    us = x[p + 6:].reshape(M - 2, n)
+    us = x[p + 6 :].reshape(M - 2, n)
     u = us[0]
     for k in range(1, M - 2):
-        u = np.asarray(bs.A[k - 1]) @ u + np.asarray(bs.T[k]) @ x[:p] - F[k * n:(k + 1) * n]
+        u = np.asarray(bs.A[k - 1]) @ u + np.asarray(bs.T[k]) @ x[:p] - F[k * n : (k + 1) * n]
     assert not np.allclose(u, us[-1], rtol=1e-3)

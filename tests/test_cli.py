@@ -11,8 +11,23 @@ runner = CliRunner()
 
 def test_steady_cli_json_netcdf_png(tmp_path):
     out, png = tmp_path / "s.nc", tmp_path / "s.png"
-    res = runner.invoke(app, ["steady", "--la", "0.3", "--zeta", "5", "--volume", "fixed",
-                              "--json", "--out", str(out), "--plot", str(png)])
+    res = runner.invoke(
+        app,
+        [
+            "steady",
+            "--la",
+            "0.3",
+            "--zeta",
+            "5",
+            "--volume",
+            "fixed",
+            "--json",
+            "--out",
+            str(out),
+            "--plot",
+            str(png),
+        ],
+    )
     assert res.exit_code == 0, res.output
     summary = json.loads(res.output.strip().splitlines()[-1])
     assert summary["success"] and abs(summary["L"] - 3.141592653589793) < 1e-7
@@ -38,16 +53,46 @@ def test_steady_cli_scene_file_and_bad_input(tmp_path):
         res = runner.invoke(app, [*cmd, "--scene", str(bad)])
         assert res.exit_code == 2 and "not valid TOML" in res.output, (cmd, res.output)
     # evolve takes the nematic and background flags of steady
-    res = runner.invoke(app, ["evolve", "--la", "0.3", "--zeta-n0", "1", "--zeta-cn0", "1",
-                              "--lc", "0.7", "--t-end", "0.01"])
+    res = runner.invoke(
+        app,
+        [
+            "evolve",
+            "--la",
+            "0.3",
+            "--zeta-n0",
+            "1",
+            "--zeta-cn0",
+            "1",
+            "--lc",
+            "0.7",
+            "--t-end",
+            "0.01",
+        ],
+    )
     assert res.exit_code == 2 and "lc" in res.output
 
 
 def test_branch_cli(tmp_path):
     out, png = tmp_path / "b.nc", tmp_path / "b.png"
-    res = runner.invoke(app, ["branch", "--la", "0.35", "--volume", "free", "--to", "3",
-                              "--max-steps", "4", "--json", "--out", str(out), "--plot",
-                              str(png)])
+    res = runner.invoke(
+        app,
+        [
+            "branch",
+            "--la",
+            "0.35",
+            "--volume",
+            "free",
+            "--to",
+            "3",
+            "--max-steps",
+            "4",
+            "--json",
+            "--out",
+            str(out),
+            "--plot",
+            str(png),
+        ],
+    )
     assert res.exit_code == 0, res.output
     summary = json.loads(res.output.strip().splitlines()[-1])
     assert summary["stop_reason"] in ("max_steps", "reached")
@@ -59,9 +104,24 @@ def test_branch_cli(tmp_path):
 
 def test_diagram_cli_resume(tmp_path):
     out, png, ck = tmp_path / "d.nc", tmp_path / "d.png", tmp_path / "ck.pkl"
-    args = ["diagram", "--la-values", "0.3,0.35", "--volume", "free", "--to", "3",
-            "--max-steps", "3", "--json", "--out", str(out), "--plot", str(png),
-            "--checkpoint", str(ck)]
+    args = [
+        "diagram",
+        "--la-values",
+        "0.3,0.35",
+        "--volume",
+        "free",
+        "--to",
+        "3",
+        "--max-steps",
+        "3",
+        "--json",
+        "--out",
+        str(out),
+        "--plot",
+        str(png),
+        "--checkpoint",
+        str(ck),
+    ]
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
     first = xr.open_dataset(out)["L"].values

@@ -111,18 +111,21 @@ def test_ideal_neck_law_single(la):
     assert abs(zc - ideal_neck(la, outward)) < 1e-2 * ideal_neck(la, outward)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(param="eta_b"), "param"),
-    (dict(to=0.0), "to must differ"),
-    (dict(to=float("nan")), "to"),
-    (dict(ds=-0.1), "ds"),
-    (dict(ds=0.0), "ds"),
-    (dict(ds=2.0), "ds_min <= ds <= ds_max"),
-    (dict(max_steps=0), "max_steps"),
-    (dict(neck_stop=-1e-3), "neck_stop"),
-    (dict(rtol=-1e-6), "rtol"),
-    (dict(param="K", to=-1.0), "K must stay > 0"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(param="eta_b"), "param"),
+        (dict(to=0.0), "to must differ"),
+        (dict(to=float("nan")), "to"),
+        (dict(ds=-0.1), "ds"),
+        (dict(ds=0.0), "ds"),
+        (dict(ds=2.0), "ds_min <= ds <= ds_max"),
+        (dict(max_steps=0), "max_steps"),
+        (dict(neck_stop=-1e-3), "neck_stop"),
+        (dict(rtol=-1e-6), "rtol"),
+        (dict(param="K", to=-1.0), "K must stay > 0"),
+    ],
+)
 def test_bad_input(kwargs, match):
     args = dict(param="zeta_c", to=5.0)
     args.update(kwargs)

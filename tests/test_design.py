@@ -20,24 +20,27 @@ def no_compile(monkeypatch):
     monkeypatch.setattr(st, "_kernel", boom)
 
 
-@pytest.mark.parametrize("args, kwargs, match", [
-    ((STEP, {"L": 3.0}, ()), {}, "params"),
-    ((STEP, {"L": 3.0}, "la"), {}, "params"),
-    ((STEP, {"L": 3.0}, ("la", "la")), {}, "duplicates"),
-    ((STEP, {"L": 3.0}, ("eta_b",)), {}, "designable"),
-    ((STEP, {"L": 3.0}, ("coefficients",)), {}, "sigmoids"),
-    ((es.Scene(zeta_cn=-2.0), {"L": 3.0}, ("la",)), {}, "la = 1"),
-    ((STEP, {"length": 3.0}, ("la",)), {}, "unknown observable"),
-    ((STEP, {"L": math.nan}, ("la",)), {}, "finite"),
-    ((STEP, {}, ("la",)), {}, "empty"),
-    ((STEP, (np.ones(5), np.ones(4)), ("la",)), {}, "meridian"),
-    ((STEP, [1.0, 2.0], ("la",)), {}, "target must be"),
-    ((STEP, {"L": 3.0}, ("la",)), {"steps": 0}, "steps"),
-    ((STEP, {"L": 3.0}, ("la",)), {"optimizer": "sgd"}, "optimizer"),
-    ((STEP, {"L": 3.0}, ("la",)), {"loss": "l1"}, "loss"),
-    ((STEP, {"L": 3.0}, ("la",)), {"loss": lambda s: s.L}, "target must be None"),
-    ((STEP, {"L": 3.0}, ("la",)), {"n_points": 2}, "n_points"),
-])
+@pytest.mark.parametrize(
+    "args, kwargs, match",
+    [
+        ((STEP, {"L": 3.0}, ()), {}, "params"),
+        ((STEP, {"L": 3.0}, "la"), {}, "params"),
+        ((STEP, {"L": 3.0}, ("la", "la")), {}, "duplicates"),
+        ((STEP, {"L": 3.0}, ("eta_b",)), {}, "designable"),
+        ((STEP, {"L": 3.0}, ("coefficients",)), {}, "sigmoids"),
+        ((es.Scene(zeta_cn=-2.0), {"L": 3.0}, ("la",)), {}, "la = 1"),
+        ((STEP, {"length": 3.0}, ("la",)), {}, "unknown observable"),
+        ((STEP, {"L": math.nan}, ("la",)), {}, "finite"),
+        ((STEP, {}, ("la",)), {}, "empty"),
+        ((STEP, (np.ones(5), np.ones(4)), ("la",)), {}, "meridian"),
+        ((STEP, [1.0, 2.0], ("la",)), {}, "target must be"),
+        ((STEP, {"L": 3.0}, ("la",)), {"steps": 0}, "steps"),
+        ((STEP, {"L": 3.0}, ("la",)), {"optimizer": "sgd"}, "optimizer"),
+        ((STEP, {"L": 3.0}, ("la",)), {"loss": "l1"}, "loss"),
+        ((STEP, {"L": 3.0}, ("la",)), {"loss": lambda s: s.L}, "target must be None"),
+        ((STEP, {"L": 3.0}, ("la",)), {"n_points": 2}, "n_points"),
+    ],
+)
 def test_bad_input_raises_before_compilation(args, kwargs, match, no_compile):
     with pytest.raises(ValueError, match=match):
         es.design(*args, **kwargs, progress=False)
@@ -56,8 +59,14 @@ def test_problem2_recovers_la_and_zeta_c_from_the_shape():
     (0.3, 4): Levenberg-Marquardt on 64 meridian points at equal s / L."""
     known = es.Scene(la=0.37, zeta_c=6.1, volume="fixed")
     target = es.solve_steady(known, rtol=1e-9, steps=128)
-    res = es.design(known.replace(la=0.3, zeta_c=4.0), target, ("la", "zeta_c"), steps=30,
-                    solve_options=dict(steps=128), progress=False)
+    res = es.design(
+        known.replace(la=0.3, zeta_c=4.0),
+        target,
+        ("la", "zeta_c"),
+        steps=30,
+        solve_options=dict(steps=128),
+        progress=False,
+    )
     assert res.converged, res.message
     print("recovered", res.params, "loss", res.history["loss"])
     assert abs(res.params[0] - 0.37) < 1e-5 and abs(res.params[1] - 6.1) < 1e-5
@@ -75,9 +84,16 @@ def test_problem1_zeta_cn_for_a_tube_length():
     tube regime (zeta_cn ~ -1.9 gives a rounded shape); 6 is a tube (see below)."""
     scene = es.Scene(la=1.0, zeta_cn=-4.0, volume="free")
     start = es.solve_steady(scene, rtol=1e-8, steps=128, max_steps_per_segment=128)
-    res = es.design(scene, {"pole_distance": 6.0}, ("zeta_cn",), steps=30, rtol=1e-8,
-                    guess=start, solve_options=dict(max_steps_per_segment=128),
-                    progress=False)
+    res = es.design(
+        scene,
+        {"pole_distance": 6.0},
+        ("zeta_cn",),
+        steps=30,
+        rtol=1e-8,
+        guess=start,
+        solve_options=dict(max_steps_per_segment=128),
+        progress=False,
+    )
     assert res.converged, res.message
     zcn = float(res.params[0])
     print("zeta_cn", zcn, "history", res.history["loss"])
@@ -106,8 +122,9 @@ def test_problem3_smooth_profile_for_an_invaginated_shape():
     def residual(st):
         return jnp.stack([st.pole_distance - 1.5, es.indentation_depth(st) - 0.03])
 
-    res = es.design(scene, None, ("coefficients",), loss=residual, steps=30, guess=start,
-                    progress=False)
+    res = es.design(
+        scene, None, ("coefficients",), loss=residual, steps=30, guess=start, progress=False
+    )
     h = res.history
     print("loss", h["loss"], "coefficients", res.params)
     assert res.converged, res.message

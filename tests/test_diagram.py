@@ -17,24 +17,35 @@ KW = dict(max_steps=12)
 
 
 def _opts(**kw):
-    base = dict(param="zeta_c", to=15.0, ds=0.2, ds_min=1e-5, ds_max=1.0, max_steps=12,
-                neck_stop=1e-3, rtol=1e-6, segments=16, eps=1e-5, max_steps_per_segment=256)
+    base = dict(
+        param="zeta_c",
+        to=15.0,
+        ds=0.2,
+        ds_min=1e-5,
+        ds_max=1.0,
+        max_steps=12,
+        neck_stop=1e-3,
+        rtol=1e-6,
+        segments=16,
+        eps=1e-5,
+        max_steps_per_segment=256,
+    )
     base.update(kw)
     return Options(**base)
 
 
 @pytest.fixture(scope="module")
 def diagram():
-    return es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False,
-                            **KW)
+    return es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False, **KW)
 
 
 def test_lane_equals_single_branch(diagram):
     single = es.continue_branch(es.Scene(la=LA[1], volume="free"), "zeta_c", 15.0, **KW)
     lane = diagram.branches[1]
     assert len(lane) == len(single)
-    np.testing.assert_allclose(np.asarray(lane.control), np.asarray(single.control),
-                               rtol=0, atol=1e-10)
+    np.testing.assert_allclose(
+        np.asarray(lane.control), np.asarray(single.control), rtol=0, atol=1e-10
+    )
     np.testing.assert_allclose(np.asarray(lane.L), np.asarray(single.L), rtol=0, atol=1e-10)
     assert lane.stop_reason == single.stop_reason == "max_steps"
 
@@ -48,8 +59,9 @@ def test_failed_lane_leaves_others(diagram):
     assert list(d.failed) == [False, True, False]
     assert d.stop_reasons[1] == "newton_failed"
     for i, j in ((0, 0), (2, 1)):
-        np.testing.assert_allclose(np.asarray(d.branches[i].L),
-                                   np.asarray(diagram.branches[j].L), rtol=0, atol=1e-10)
+        np.testing.assert_allclose(
+            np.asarray(d.branches[i].L), np.asarray(diagram.branches[j].L), rtol=0, atol=1e-10
+        )
 
 
 def test_dataset_and_lines(diagram, tmp_path):
@@ -78,37 +90,57 @@ def test_resume_after_interruption(diagram, tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False,
-                         checkpoint=ck, callback=interrupt, **KW)
+        es.phase_diagram(
+            es.Scene(volume="free"),
+            "zeta_c",
+            LA,
+            15.0,
+            progress=False,
+            checkpoint=ck,
+            callback=interrupt,
+            **KW,
+        )
     assert ck.exists()
     count = {"n": 0}
-    d = es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False,
-                         checkpoint=ck, callback=lambda drv: count.__setitem__(
-                             "n", count["n"] + 1), **KW)
+    d = es.phase_diagram(
+        es.Scene(volume="free"),
+        "zeta_c",
+        LA,
+        15.0,
+        progress=False,
+        checkpoint=ck,
+        callback=lambda drv: count.__setitem__("n", count["n"] + 1),
+        **KW,
+    )
     # the resumed run did only the remaining iterations and gives the same dataset
     assert 0 < count["n"] < calls["n"] + count["n"]
     for k in ("control", "L", "volume", "error_estimate"):
         np.testing.assert_array_equal(d.dataset[k].values, diagram.dataset[k].values)
     # a checkpoint of another computation is refused
     with pytest.raises(ValueError, match="checkpoint"):
-        es.phase_diagram(es.Scene(volume="free"), "zeta_c", [0.3, 0.4], 15.0,
-                         progress=False, checkpoint=ck, **KW)
+        es.phase_diagram(
+            es.Scene(volume="free"), "zeta_c", [0.3, 0.4], 15.0, progress=False, checkpoint=ck, **KW
+        )
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(la=[0.3, 0.2]), "increasing"),
-    (dict(la=[0.3, 1.2]), "la"),
-    (dict(la=[]), "la"),
-    (dict(la=[0.5, 1.0]), "kinds"),
-    (dict(param="volume"), "param"),
-    (dict(ds=-1.0), "ds"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(la=[0.3, 0.2]), "increasing"),
+        (dict(la=[0.3, 1.2]), "la"),
+        (dict(la=[]), "la"),
+        (dict(la=[0.5, 1.0]), "kinds"),
+        (dict(param="volume"), "param"),
+        (dict(ds=-1.0), "ds"),
+    ],
+)
 def test_bad_input(kwargs, match):
     args = dict(param="zeta_c", la=[0.3, 0.4], to=5.0)
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
-        es.phase_diagram(es.Scene(), args.pop("param"), args.pop("la"), args.pop("to"),
-                         progress=False, **args)
+        es.phase_diagram(
+            es.Scene(), args.pop("param"), args.pop("la"), args.pop("to"), progress=False, **args
+        )
 
 
 SHARDED = """
@@ -124,10 +156,10 @@ def test_sharded_over_four_host_devices(tmp_path):
     """With 4 (host) devices the lanes are sharded; the result equals the one-device run."""
     out = tmp_path / "L.npy"
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
-    subprocess.run([sys.executable, "-c", SHARDED, str(out)], check=True, env=env,
-                   timeout=900)
-    d = es.phase_diagram(es.Scene(volume="free"), "zeta_c", [0.3, 0.35], 15.0,
-                         progress=False, max_steps=4)
+    subprocess.run([sys.executable, "-c", SHARDED, str(out)], check=True, env=env, timeout=900)
+    d = es.phase_diagram(
+        es.Scene(volume="free"), "zeta_c", [0.3, 0.35], 15.0, progress=False, max_steps=4
+    )
     np.testing.assert_allclose(np.load(out), d.dataset["L"].values, rtol=0, atol=1e-10)
 
 
@@ -137,8 +169,9 @@ def test_ideal_neck_law_diagram():
     1 % of the analytic ideal-neck curve (measured: < 2e-5 relative)."""
     from test_continuation import ideal_neck
 
-    d = es.phase_diagram(es.Scene(volume="free"), "zeta_c", [0.1, 0.15, 0.85, 0.9], 35.0,
-                         progress=False)
+    d = es.phase_diagram(
+        es.Scene(volume="free"), "zeta_c", [0.1, 0.15, 0.85, 0.9], 35.0, progress=False
+    )
     for la, br in zip(d.la, d.branches, strict=True):
         assert br.stop_reason == "neck"
         nr, c = np.asarray(br.neck_radius), np.asarray(br.control)

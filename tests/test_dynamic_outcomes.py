@@ -54,8 +54,7 @@ def test_bending_la01_fixed_volume_relaxes_to_the_budded_steady_state():
     sc = es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid", volume="fixed")
     tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=129, tol_t=1e-3)
     assert tr.stop_reason == "relaxed"
-    br = es.continue_branch(es.Scene(la=0.1, profile="sigmoid", volume="fixed"),
-                            "zeta_c", 40.0)
+    br = es.continue_branch(es.Scene(la=0.1, profile="sigmoid", volume="fixed"), "zeta_c", 40.0)
     assert br.stop_reason == "reached"
     st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
     assert delta_shape(tr.final(), st) < 3e-4
@@ -133,8 +132,7 @@ def test_convergence_case_relaxes_to_the_steady_state_on_257_nodes():
     redistribution). On 129 nodes with material nodes only the run stalled at
     max |v_n| = 2.1e-4: the sigmoid transition was under-resolved."""
     sc = es.Scene(la=0.3, zeta_c=80.73, profile="sigmoid", volume="fixed")
-    br = es.continue_branch(es.Scene(la=0.3, profile="sigmoid", volume="fixed"),
-                            "zeta_c", 80.73)
+    br = es.continue_branch(es.Scene(la=0.3, profile="sigmoid", volume="fixed"), "zeta_c", 80.73)
     assert br.stop_reason == "reached"
     st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
     dshape, fcP = {}, {}

@@ -18,14 +18,31 @@ from epishell_jax._dynamics import delta_shape
 sys.path.insert(0, os.path.dirname(__file__))
 from _velocity_reference import analytic_surface, solve_reference  # noqa: E402
 
-ISO = dict(la=0.3, zeta0=0.5, dzeta=2.0, zeta_c0=0.0, dzeta_c=5.0, width=0.02, K=1000.0,
-           eta_b=1.0, eta_cb=1e-2, eta_V=1e-4)
+ISO = dict(
+    la=0.3,
+    zeta0=0.5,
+    dzeta=2.0,
+    zeta_c0=0.0,
+    dzeta_c=5.0,
+    width=0.02,
+    K=1000.0,
+    eta_b=1.0,
+    eta_cb=1e-2,
+    eta_V=1e-4,
+)
 
 
 def _iso_scene(volume):
     p = ISO
-    return es.Scene(la=p["la"], zeta0=p["zeta0"], zeta=p["dzeta"], zeta_c=p["dzeta_c"],
-                    width=p["width"], profile="sigmoid", volume=volume)
+    return es.Scene(
+        la=p["la"],
+        zeta0=p["zeta0"],
+        zeta=p["dzeta"],
+        zeta_c=p["dzeta_c"],
+        width=p["width"],
+        profile="sigmoid",
+        volume=volume,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -126,8 +143,7 @@ def test_velocity_converges_at_fourth_order():
             s, Y = analytic_surface(n)
             sols[n] = np.asarray(_solve(V.Surface(jnp.asarray(s), jnp.asarray(Y)), scene).y)
     fine = sols[513]
-    errs = [np.max(np.abs(sols[n] - fine[:: (512 // (n - 1))])) / np.max(np.abs(fine))
-            for n in ns]
+    errs = [np.max(np.abs(sols[n] - fine[:: (512 // (n - 1))])) / np.max(np.abs(fine)) for n in ns]
     order = -np.polyfit(np.log(np.array(ns) - 1.0), np.log(errs), 1)[0]
     assert 3.6 < order < 4.6, (errs, order)
     assert errs[-1] < 1e-8
@@ -229,9 +245,27 @@ def test_evolve_cli_netcdf_and_snapshots(tmp_path):
     from epishell_jax.cli import app
 
     out, png = tmp_path / "t.nc", tmp_path / "t.png"
-    res = CliRunner().invoke(app, ["evolve", "--la", "1", "--zeta", "50", "--t-end", "0.2",
-                                   "--save-every", "0.02", "--nodes", "33", "--json",
-                                   "--out", str(out), "--plot", str(png)])
+    res = CliRunner().invoke(
+        app,
+        [
+            "evolve",
+            "--la",
+            "1",
+            "--zeta",
+            "50",
+            "--t-end",
+            "0.2",
+            "--save-every",
+            "0.02",
+            "--nodes",
+            "33",
+            "--json",
+            "--out",
+            str(out),
+            "--plot",
+            str(png),
+        ],
+    )
     assert res.exit_code == 0, res.output
     summary = json.loads(res.output.strip().splitlines()[-1])
     assert summary["stop_reason"] == "relaxed"
@@ -240,8 +274,7 @@ def test_evolve_cli_netcdf_and_snapshots(tmp_path):
     assert ds["x"].dims == ("time", "node") and ds["x"].shape[1] == 33
     assert ds.attrs["stop_reason"] == "relaxed"
     assert png.stat().st_size > 1000
-    res = CliRunner().invoke(app, ["evolve", "--la", "0.3", "--zeta-c", "1", "--profile",
-                                   "step"])
+    res = CliRunner().invoke(app, ["evolve", "--la", "0.3", "--zeta-c", "1", "--profile", "step"])
     assert res.exit_code == 2 and "profile" in res.output
 
 

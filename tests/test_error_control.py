@@ -39,11 +39,17 @@ def true_error(sol, ref_steps=None, upper=False) -> float:
     (the triangle inequality), for solutions near the rounding floor (rtol 1e-10), where
     no reference on these nodes is 20x more accurate than the solution."""
     sc, k = sol.scene, sol.kind
-    nodes = sol.mesh.build(k.split, _default_density(k, np.asarray(sc.values())),
-                           fine_poles=k.nematic).nodes
+    nodes = sol.mesh.build(
+        k.split, _default_density(k, np.asarray(sc.values())), fine_poles=k.nematic
+    ).nodes
     steps = ref_steps or max(128, 8 * sol.mesh.steps)
-    ref = solve_from_unknowns(sc, np.asarray(sol.z), MultipleShooting(
-        segments=sol.mesh.segments, steps=steps, eps=sol.mesh.eps), 1e-12, nodes=nodes)
+    ref = solve_from_unknowns(
+        sc,
+        np.asarray(sol.z),
+        MultipleShooting(segments=sol.mesh.segments, steps=steps, eps=sol.mesh.eps),
+        1e-12,
+        nodes=nodes,
+    )
     assert ref.result in (es.RESULTS.successful, es.RESULTS.tolerance_not_met)
     z, zr = np.asarray(sol.z), np.asarray(ref.z)
     diff = float(np.max(np.abs(z - zr) / (1.0 + np.abs(zr))))
@@ -55,8 +61,9 @@ def true_error(sol, ref_steps=None, upper=False) -> float:
 
 
 def _check_bound(case, steps):
-    sol = es.solve_steady(es.Scene(**case), steps=steps, max_steps_per_segment=steps,
-                          rtol=1e-12, throw=False)
+    sol = es.solve_steady(
+        es.Scene(**case), steps=steps, max_steps_per_segment=steps, rtol=1e-12, throw=False
+    )
     assert sol.result == es.RESULTS.tolerance_not_met  # converged, rtol = 1e-12 unmet
     est, true = float(sol.error_estimate), true_error(sol)
     assert true <= est <= 10 * true, (case, steps, true, est)
@@ -98,8 +105,10 @@ _MISS = "scene 3: the extrapolation's estimate is outside its asymptotic range (
 
 
 def _cases(miss):
-    return [pytest.param(c, marks=pytest.mark.xfail(reason=miss, strict=True))
-            if i == 3 else c for i, c in enumerate(SCENES)]
+    return [
+        pytest.param(c, marks=pytest.mark.xfail(reason=miss, strict=True)) if i == 3 else c
+        for i, c in enumerate(SCENES)
+    ]
 
 
 @pytest.mark.slow
@@ -128,8 +137,7 @@ def test_batch_marks_the_lanes_that_miss_rtol():
     """A stacked batch on a capped mesh: lanes whose estimate misses rtol are marked
     tolerance_not_met, the others stay successful (no exception)."""
     scenes = [es.Scene(la=0.3, zeta_c=z, volume="fixed") for z in (0.2, 4.0)]
-    sols = es.solve_steady(es.stack_scenes(scenes), steps=8, max_steps_per_segment=8,
-                           rtol=1e-8)
+    sols = es.solve_steady(es.stack_scenes(scenes), steps=8, max_steps_per_segment=8, rtol=1e-8)
     est = np.asarray(sols.error_estimate)
     assert est.min() <= 1e-8 < est.max()  # one lane of each (measured 5.6e-9, 1.3e-8)
     for i in range(2):

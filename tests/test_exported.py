@@ -64,8 +64,7 @@ def test_fingerprint_changes_with_the_traced_libraries(monkeypatch):
     _exported._fingerprint.cache_clear()
     fp = _exported._fingerprint()
     real = md.version
-    monkeypatch.setattr(md, "version",
-                        lambda n: "0.0.11" if n == "optimistix" else real(n))
+    monkeypatch.setattr(md, "version", lambda n: "0.0.11" if n == "optimistix" else real(n))
     _exported._fingerprint.cache_clear()
     try:
         assert _exported._fingerprint() != fp
@@ -105,9 +104,13 @@ def test_stale_modules_of_other_fingerprints_are_pruned(folder):
 
     mine = _exported._fingerprint()[:12]
     old = time.time() - (_exported.MAX_AGE_DAYS + 1) * 86400.0
-    names = {"other_old": "0123456789ab-aa.jaxexport", "other_new": "0123456789ab-bb.jaxexport",
-             "legacy_old": "cc.jaxexport", "mine_old": f"{mine}-dd.jaxexport",
-             "unrelated_old": "notes.txt"}
+    names = {
+        "other_old": "0123456789ab-aa.jaxexport",
+        "other_new": "0123456789ab-bb.jaxexport",
+        "legacy_old": "cc.jaxexport",
+        "mine_old": f"{mine}-dd.jaxexport",
+        "unrelated_old": "notes.txt",
+    }
     for k, n in names.items():
         (folder / n).write_bytes(b"x")
         if k.endswith("_old"):

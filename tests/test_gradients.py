@@ -24,18 +24,25 @@ CASES = {
     "zeta-free": (dict(la=0.3, zeta=-1.0, volume="free"), ("la", "zeta", "zeta0", "K")),
     "zeta-fixed": (dict(la=0.3, zeta=-1.0, volume="fixed"), ("la", "zeta", "zeta0", "K")),
     "zeta_c-free": (dict(la=0.3, zeta_c=2.0, volume="free"), ("la", "zeta_c", "zeta_c0", "K")),
-    "zeta_c-fixed": (dict(la=0.3, zeta_c=2.0, volume="fixed"),
-                     ("la", "zeta_c", "zeta_c0", "K")),
+    "zeta_c-fixed": (dict(la=0.3, zeta_c=2.0, volume="fixed"), ("la", "zeta_c", "zeta_c0", "K")),
 }
 NEMATIC_CASES = {
-    "zeta_n-free": (dict(la=0.5, zeta_n=1.0, volume="free"),
-                    ("la", "zeta_n", "zeta_n0", "K", "lc")),
-    "zeta_n-fixed": (dict(la=0.5, zeta_n=2.0, volume="fixed"),
-                     ("la", "zeta_n", "zeta_n0", "K", "lc")),
-    "zeta_cn-free": (dict(la=0.5, zeta_cn=-2.0, volume="free"),
-                     ("la", "zeta_cn", "zeta_cn0", "K", "lc")),
-    "zeta_cn-fixed": (dict(la=0.5, zeta_cn=-2.0, volume="fixed"),
-                      ("la", "zeta_cn", "zeta_cn0", "K", "lc")),
+    "zeta_n-free": (
+        dict(la=0.5, zeta_n=1.0, volume="free"),
+        ("la", "zeta_n", "zeta_n0", "K", "lc"),
+    ),
+    "zeta_n-fixed": (
+        dict(la=0.5, zeta_n=2.0, volume="fixed"),
+        ("la", "zeta_n", "zeta_n0", "K", "lc"),
+    ),
+    "zeta_cn-free": (
+        dict(la=0.5, zeta_cn=-2.0, volume="free"),
+        ("la", "zeta_cn", "zeta_cn0", "K", "lc"),
+    ),
+    "zeta_cn-fixed": (
+        dict(la=0.5, zeta_cn=-2.0, volume="fixed"),
+        ("la", "zeta_cn", "zeta_cn0", "K", "lc"),
+    ),
 }
 
 
@@ -44,15 +51,23 @@ def observables(sol):
     lay = sol.layout
     y = sol.y_grid
     M = y.shape[-3]
-    return jnp.stack([sol.L, sol.P, sol.pole_distance, sol.volume, sol.area,
-                      y[..., M // 4, 0, lay.i("z")], y[..., 3 * M // 4, 0, lay.i("x")]],
-                     axis=-1)
+    return jnp.stack(
+        [
+            sol.L,
+            sol.P,
+            sol.pole_distance,
+            sol.volume,
+            sol.area,
+            y[..., M // 4, 0, lay.i("z")],
+            y[..., 3 * M // 4, 0, lay.i("x")],
+        ],
+        axis=-1,
+    )
 
 
 def _setup(spec, names):
     scene = es.Scene(**spec)
-    base = es.solve_steady(scene, rtol=RTOL, steps=STEPS, max_steps_per_segment=STEPS,
-                           throw=False)
+    base = es.solve_steady(scene, rtol=RTOL, steps=STEPS, max_steps_per_segment=STEPS, throw=False)
     # the Newton solve converged (the error estimate may exceed RTOL on this fixed mesh:
     # irrelevant, derivatives and differences are of the same discrete problem)
     assert base.result in (es.RESULTS.successful, es.RESULTS.tolerance_not_met), base.message
@@ -62,8 +77,9 @@ def _setup(spec, names):
         s = scene.replace(**{n: p[i] for i, n in enumerate(names)})
         # extrapolate=False: the finite differences (concrete solves) are then of the
         # RK4 solution, which is what a traced solve returns and differentiates
-        sol = es.solve_steady(s, rtol=RTOL, guess=base, max_steps_per_segment=STEPS,
-                              extrapolate=False, throw=False)
+        sol = es.solve_steady(
+            s, rtol=RTOL, guess=base, max_steps_per_segment=STEPS, extrapolate=False, throw=False
+        )
         return observables(sol)
 
     return scene, base, p0, f
@@ -75,16 +91,19 @@ def _run_case(spec, names):
     fd, H = central_differences(f, p0)
     ok, rel = agrees(J, fd, H, f(p0))
     for i, o in enumerate(OBS):
-        print(o, " ".join(f"d/d{n}={J[i, j]:+.6e} (rel {rel[i, j]:.1e})"
-                          for j, n in enumerate(names)))
-    assert ok.all(), [(OBS[i], names[j], J[i, j], fd[i, j])
-                     for i, j in zip(*np.where(~ok), strict=True)]
+        print(
+            o, " ".join(f"d/d{n}={J[i, j]:+.6e} (rel {rel[i, j]:.1e})" for j, n in enumerate(names))
+        )
+    assert ok.all(), [
+        (OBS[i], names[j], J[i, j], fd[i, j]) for i, j in zip(*np.where(~ok), strict=True)
+    ]
     return scene, J
 
 
 # zeta-free (~30 s) runs with -m slow; zeta-fixed, with its Laplace-law checks, by default
-@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow)
-                                  if c == "zeta-free" else c for c in CASES])
+@pytest.mark.parametrize(
+    "case", [pytest.param(c, marks=pytest.mark.slow) if c == "zeta-free" else c for c in CASES]
+)
 def test_jacobian_matches_central_differences(case):
     spec, names = CASES[case]
     scene, J = _run_case(spec, names)
@@ -128,5 +147,6 @@ def test_vmapped_gradient_equals_single():
     ps = jnp.stack([p0, p0.at[1].add(0.25)])  # two scenes, one vmapped solve
     gv = jax.vmap(grad)(ps)
     for k in range(2):
-        np.testing.assert_allclose(np.asarray(gv[k]), np.asarray(grad(ps[k])), rtol=1e-10,
-                                   atol=1e-14)
+        np.testing.assert_allclose(
+            np.asarray(gv[k]), np.asarray(grad(ps[k])), rtol=1e-10, atol=1e-14
+        )

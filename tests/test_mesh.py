@@ -23,10 +23,10 @@ def test_fine_pole_chunks_are_geometric_and_do_not_move_with_the_steps(split, se
         mesh = mcfg.build(split, fine_poles=True)
         assert mesh.grids.shape == (M, n + 1) and mesh.chunks == c
         # chunk nodes at eps 4^j from either pole, the same at every n
-        np.testing.assert_allclose(mesh.nodes[: c + 1], eps * 4.0 ** np.arange(c + 1),
-                                   rtol=1e-12)
-        np.testing.assert_allclose(T - mesh.nodes[::-1][: c + 1],
-                                   eps * 4.0 ** np.arange(c + 1), rtol=1e-9)  # T - (T - d)
+        np.testing.assert_allclose(mesh.nodes[: c + 1], eps * 4.0 ** np.arange(c + 1), rtol=1e-12)
+        np.testing.assert_allclose(
+            T - mesh.nodes[::-1][: c + 1], eps * 4.0 ** np.arange(c + 1), rtol=1e-9
+        )  # T - (T - d)
         if nodes is not None:
             np.testing.assert_array_equal(mesh.nodes, nodes)
         nodes = mesh.nodes

@@ -16,8 +16,9 @@ def _velocity_on_steady(st, n, zero_q=False):
     surf = surface_from_steady(st, n)
     nem = N.solve_nematic(surf, st.scene)
     if zero_q:
-        nem = N.NematicField(**{**vars(nem), "q_stages": 0 * nem.q_stages,
-                                "w_stages": 0 * nem.w_stages})
+        nem = N.NematicField(
+            **{**vars(nem), "q_stages": 0 * nem.q_stages, "w_stages": 0 * nem.w_stages}
+        )
     kind = st.scene.kind
     f = jax.jit(lambda su, sv, ne: V.solve_velocity(su, kind, sv, 1.0, nematic=ne))
     return f(surf, st.scene.values(), nem)
@@ -53,8 +54,12 @@ def test_steady_nematic_tension_shape_has_zero_velocity():
 
 
 def _deltas(tr, st):
-    return np.array([delta_shape({"s": tr.s[k], "x": tr.fields["x"][k],
-                                   "z": tr.fields["z"][k]}, st) for k in range(len(tr.t))])
+    return np.array(
+        [
+            delta_shape({"s": tr.s[k], "x": tr.fields["x"][k], "z": tr.fields["z"][k]}, st)
+            for k in range(len(tr.t))
+        ]
+    )
 
 
 @pytest.mark.slow  # the steady shape has zero velocity (default run) checks the terms
@@ -108,9 +113,27 @@ def test_evolve_cli_movie_gif(tmp_path):
     from epishell_jax.cli import app
 
     gif = tmp_path / "m.gif"
-    res = CliRunner().invoke(app, ["evolve", "--la", "1", "--zeta-cn", "-2", "--t-end", "0.04",
-                                   "--save-every", "0.01", "--nodes", "33", "--tol-t", "1e-3",
-                                   "--json", "--movie", str(gif)])
+    res = CliRunner().invoke(
+        app,
+        [
+            "evolve",
+            "--la",
+            "1",
+            "--zeta-cn",
+            "-2",
+            "--t-end",
+            "0.04",
+            "--save-every",
+            "0.01",
+            "--nodes",
+            "33",
+            "--tol-t",
+            "1e-3",
+            "--json",
+            "--movie",
+            str(gif),
+        ],
+    )
     assert res.exit_code == 0, res.output
     summary = json.loads(res.output.strip().splitlines()[-1])
     assert summary["stop_reason"] == "t_end"

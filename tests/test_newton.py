@@ -23,8 +23,7 @@ jax.tree_util.register_pytree_node(_Dense, lambda d: ((d.J,), None), lambda _, c
 
 def _solve(residual, y0, tol):
     lin = lambda y, a: (residual(y, a), _Dense(jax.jacfwd(residual)(y, a)))
-    return newton_solve(residual, lin, y0, None, rtol=tol,
-                        atol=tol, max_steps=60)
+    return newton_solve(residual, lin, y0, None, rtol=tol, atol=tol, max_steps=60)
 
 
 def _noisy(y, _):

@@ -26,15 +26,15 @@ def test_convergence_orders():
     extrapolated unknowns (the default) at order >= 5, and >= 1000x closer to the
     reference on the same mesh (measured: 2.3e-8, 6.1e-10 against 1.3e-4, 6.2e-6 at 8
     and 16 steps; 3.9e-7 at 32 for RK4)."""
-    ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14,
-                          throw=False)
+    ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14, throw=False)
     errs, raw_errs, hs = [], [], []
     for n in (8, 16, 32):
         # the extrapolated solution at 8 and 16 steps only (at 32 its error, ~1e-11,
         # nears the reference's own)
         for ex, out in ((False, raw_errs), (True, errs)) if n < 32 else ((False, raw_errs),):
-            sol = es.solve_steady(BENDING, steps=n, max_steps_per_segment=n, rtol=1.0,
-                                  extrapolate=ex)
+            sol = es.solve_steady(
+                BENDING, steps=n, max_steps_per_segment=n, rtol=1.0, extrapolate=ex
+            )
             out.append(abs(float(sol.L) - float(ref.L)) + abs(float(sol.P) - float(ref.P)))
         hs.append(1.0 / n)
     slope = np.polyfit(np.log(hs), np.log(raw_errs), 1)[0]
@@ -61,15 +61,16 @@ def test_error_estimate_bounds_the_true_error(scene, steps):
     extrapolated solution's error, is >= 100x below the RK4 estimate and within 100x
     of the true error. (TENSION at 8 steps is the case where one chord iteration on the
     extrapolated system was needed: without it the error was 16x the estimate.)"""
-    ref = es.solve_steady(scene, steps=128, max_steps_per_segment=128, rtol=1e-14,
-                          throw=False)
-    sol = es.solve_steady(scene, steps=steps, max_steps_per_segment=steps, rtol=1.0,
-                          extrapolate=False)
+    ref = es.solve_steady(scene, steps=128, max_steps_per_segment=128, rtol=1e-14, throw=False)
+    sol = es.solve_steady(
+        scene, steps=steps, max_steps_per_segment=steps, rtol=1.0, extrapolate=False
+    )
     true = _named_error(sol, ref)
     assert true <= 2 * float(sol.error_estimate)
     assert float(sol.error_estimate) < 50 * true
-    ex = es.solve_steady(scene, steps=steps, max_steps_per_segment=steps, rtol=1.0,
-                         extrapolate="full")
+    ex = es.solve_steady(
+        scene, steps=steps, max_steps_per_segment=steps, rtol=1.0, extrapolate="full"
+    )
     true_ex = _named_error(ex, ref)
     assert true_ex <= float(ex.error_estimate) <= 100 * true_ex
     assert float(ex.error_estimate) <= float(sol.error_estimate) / 100
@@ -83,17 +84,19 @@ def test_sample_is_as_accurate_between_the_integration_points_as_at_them():
     passive side: v 4.2e-6 against 2.9e-7 at the points, zeta_c = 4)."""
     from epishell_jax._sampling import _halves, half_interpolants
 
-    ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14,
-                          throw=False)
-    sol = es.solve_steady(BENDING, steps=8, max_steps_per_segment=8, rtol=1.0,
-                          extrapolate=False)
+    ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14, throw=False)
+    sol = es.solve_steady(BENDING, steps=8, max_steps_per_segment=8, rtol=1.0, extrapolate=False)
     L1, L, L1r, Lr = (float(v) for v in (sol.L1, sol.L, ref.L1, ref.L))
     fine = half_interpolants(ref)
     for h, ((ss, yy, _), (interp, _, (lo, hi))) in enumerate(
-            zip(_halves(sol), half_interpolants(sol), strict=True)):
+        zip(_halves(sol), half_interpolants(sol), strict=True)
+    ):
         # the same material point of the reference: s mapped half by half (L1, L fixed)
-        to_ref = (lambda s: s * L1r / L1) if h == 0 else \
-            (lambda s: L1r + (s - L1) * (Lr - L1r) / (L - L1))
+        to_ref = (
+            (lambda s: s * L1r / L1)
+            if h == 0
+            else (lambda s: L1r + (s - L1) * (Lr - L1r) / (L - L1))
+        )
         at_points = np.max(np.abs(yy - fine[h][0](to_ref(ss))), axis=0)
         sd = np.linspace(lo, hi, 20001)
         between = np.max(np.abs(interp(sd) - fine[h][0](to_ref(sd))), axis=0)
@@ -158,13 +161,11 @@ def test_batch_sharded_over_four_host_devices(tmp_path):
 
     out = tmp_path / "sharded.npy"
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
-    subprocess.run([sys.executable, "-c", SHARDED, str(out)], check=True, env=env,
-                   timeout=900)
+    subprocess.run([sys.executable, "-c", SHARDED, str(out)], check=True, env=env, timeout=900)
     zs = [0.5, 1.0, 1.5, 2.0, 2.5]
     scenes = [es.Scene(la=0.3, zeta_c=z, volume="fixed") for z in zs]
     bad = es.Scene(la=0.3, zeta_c=1.0, zeta=2500.0, volume="fixed")
-    sols = es.solve_steady(es.stack_scenes([*scenes[:2], bad, *scenes[2:]]), steps=16,
-                           rtol=1.0)
+    sols = es.solve_steady(es.stack_scenes([*scenes[:2], bad, *scenes[2:]]), steps=16, rtol=1.0)
     L, P, res = np.load(out)
     ok = res == es.RESULTS.successful._value
     assert not ok[2] and ok[[0, 1, 3, 4, 5]].all()

@@ -39,8 +39,9 @@ def test_tube_radius_and_length(la, to, segments):
     """Free volume, nematic bending: the tube radius follows eq:cylinder_radius to 1e-3
     and the tube length eq:cylinder_length to 5 %. (With 16 segments the la = 0.7 branch
     stalls before -10: see `continue_branch`'s `segments`.)"""
-    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", to, max_steps=300,
-                            segments=segments)
+    br = es.continue_branch(
+        es.Scene(la=la, volume="free"), "zeta_cn", to, max_steps=300, segments=segments
+    )
     assert br.stop_reason == "reached"
     s_tube, cpp, p = tube_measures(br.final, la)
     assert abs(cpp / (-to / 2) - 1) < 1e-3
@@ -57,8 +58,9 @@ def test_tube_radius_at_large_activity(to, segments):
     segments keep l / R_c ~ 3.5 (with 16 the steps collapse beyond ~ -13); 512 of them are
     affordable because the shooting system is factored block by block (measured: -40 in
     301 rows / 91 s, -60 in 91 rows / 170 s, C_phi(L/2) to 1.2e-7 and 2.6e-8)."""
-    br = es.continue_branch(es.Scene(la=1.0, volume="free"), "zeta_cn", to, max_steps=600,
-                            segments=segments)
+    br = es.continue_branch(
+        es.Scene(la=1.0, volume="free"), "zeta_cn", to, max_steps=600, segments=segments
+    )
     assert br.stop_reason == "reached"
     p = br.final.sample(40001)
     cpp = float(np.interp(float(br.final.L) / 2, p["s"], p["Cpp"]))
@@ -70,8 +72,9 @@ def test_short_segments_warn_in_a_long_tube():
     corrector (Newton leaves its basin: the second correction exceeds the first); the
     branch says so instead of silently crawling."""
     with pytest.warns(RuntimeWarning, match="more segments"):
-        br = es.continue_branch(es.Scene(la=1.0, volume="free"), "zeta_cn", -20.0,
-                                max_steps=200, throw=False)
+        br = es.continue_branch(
+            es.Scene(la=1.0, volume="free"), "zeta_cn", -20.0, max_steps=200, throw=False
+        )
     assert br.stop_reason == "max_steps" and float(br.control[-1]) > -15.0
 
 
@@ -83,8 +86,7 @@ def test_tube_la03_against_scipy():
     scipy solve_bvp of the same equations gives the same tube to 1e-6, so the deviation
     belongs to the model at lc = 0.1, not to the numerics."""
     la, to = 0.3, -12.0
-    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", to, max_steps=300,
-                            rtol=1e-7)
+    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", to, max_steps=300, rtol=1e-7)
     assert br.stop_reason == "reached"
     s_tube, _, _ = tube_measures(br.final, la)
     refs = scipy_continuation("zeta_cn", np.linspace(-0.5, to, 24), la=la, tol=1e-7)
@@ -106,8 +108,9 @@ def test_tube_la03_deficit_is_a_finite_lc_effect():
     la, to = 0.3, -12.0
     ratios = []
     for lc in (0.1, 0.05, 0.025):
-        br = es.continue_branch(es.Scene(la=la, volume="free", lc=lc), "zeta_cn", to,
-                                max_steps=400, segments=32)
+        br = es.continue_branch(
+            es.Scene(la=la, volume="free", lc=lc), "zeta_cn", to, max_steps=400, segments=32
+        )
         assert br.stop_reason == "reached"
         ratios.append(tube_measures(br.final, la)[0] / cylinder_length(to, la))
     assert ratios[0] < 0.92 and ratios[1] > ratios[0] + 0.03 and ratios[2] > ratios[1]
@@ -125,8 +128,9 @@ def test_tube_la03_deficit_does_not_shrink_with_activity():
     the O(1/|zeta_cn|) end effects eq:cylinder_length neglects; it falls with lc (the
     test above)."""
     la = 0.3
-    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_cn", -40.0,
-                            max_steps=600, segments=64)
+    br = es.continue_branch(
+        es.Scene(la=la, volume="free"), "zeta_cn", -40.0, max_steps=600, segments=64
+    )
     assert br.stop_reason == "reached"
     ctrl = np.asarray(br.control)
     ratios = []
@@ -152,8 +156,12 @@ def disc_measures(st):
     the centres of the two flat discs), u_t = u at the rim, and max q."""
     p = st.sample(4001)
     i = int(np.argmax(p["x"]))
-    return dict(Rd=float(p["x"][i]), two_h=float(st.pole_distance), ut=float(p["u"][i]),
-                qmax=float(np.max(p["q"])))
+    return dict(
+        Rd=float(p["x"][i]),
+        two_h=float(st.pole_distance),
+        ut=float(p["u"][i]),
+        qmax=float(np.max(p["q"])),
+    )
 
 
 def flat_nematic_prediction(ut, K, lc):
@@ -205,8 +213,10 @@ def test_disc_asymptotics_improve_with_K(discs):
     dev = {}
     for K, m in discs.items():
         d = m[-64.0 * K]
-        dev[K] = (d["Rd"] / (math.sqrt(2) * 0.1 * BETA0) - 1,
-                  d["two_h"] / d["Rd"] / flat_nematic_prediction(d["ut"], K, 0.1) - 1)
+        dev[K] = (
+            d["Rd"] / (math.sqrt(2) * 0.1 * BETA0) - 1,
+            d["two_h"] / d["Rd"] / flat_nematic_prediction(d["ut"], K, 0.1) - 1,
+        )
         print(f"K={K:g}: R_d {dev[K][0]:+.2%}, 2h/R_d {dev[K][1]:+.2%}")
     assert abs(dev[1e4][0]) < 0.6 * abs(dev[1e3][0])
     assert abs(dev[1e4][1]) < 0.6 * abs(dev[1e3][1])

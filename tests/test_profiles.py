@@ -31,14 +31,17 @@ def base():
     return sol
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(profile="sigmoids"), "coefficients must be given"),
-    (dict(profile="step", coefficients=np.ones(4)), "coefficients is only used"),
-    (dict(profile="sigmoids", coefficients=np.ones((2, 4))), "coefficients must be a 1-D"),
-    (dict(profile="sigmoids", coefficients=np.ones(0)), "coefficients"),
-    (dict(profile="sigmoids", coefficients=np.ones(65)), "coefficients"),
-    (dict(profile="sigmoids", coefficients=np.array([1.0, math.nan])), "coefficients"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(profile="sigmoids"), "coefficients must be given"),
+        (dict(profile="step", coefficients=np.ones(4)), "coefficients is only used"),
+        (dict(profile="sigmoids", coefficients=np.ones((2, 4))), "coefficients must be a 1-D"),
+        (dict(profile="sigmoids", coefficients=np.ones(0)), "coefficients"),
+        (dict(profile="sigmoids", coefficients=np.ones(65)), "coefficients"),
+        (dict(profile="sigmoids", coefficients=np.array([1.0, math.nan])), "coefficients"),
+    ],
+)
 def test_bad_coefficients_raise_naming_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
         es.Scene(**kwargs)
@@ -79,8 +82,7 @@ def _scipy_sigmoids(coef, monkeypatch, **scene):
         return (coef * f).sum(-1), (coef * (-f * (1 - f) / sig)).sum(-1)
 
     monkeypatch.setattr(scipy_baseline._Problem, "chi", chi)
-    return scipy_baseline.solve_scipy(profile="sigmoid", la=0.5, **scene, tol=1e-9,
-                                      n_sample=101)
+    return scipy_baseline.solve_scipy(profile="sigmoid", la=0.5, **scene, tol=1e-9, n_sample=101)
 
 
 def test_matches_scipy_with_the_same_profile(monkeypatch, base):
@@ -99,8 +101,13 @@ def test_matches_scipy_with_the_same_profile(monkeypatch, base):
 @pytest.mark.slow  # design problem 3 (notebook test) differentiates the same profile
 def test_gradient_wrt_coefficients_matches_central_differences(base):
     def f(c):
-        sol = es.solve_steady(SCENE.replace(coefficients=c), rtol=1e-9, guess=base,
-                              max_steps_per_segment=64, throw=False)
+        sol = es.solve_steady(
+            SCENE.replace(coefficients=c),
+            rtol=1e-9,
+            guess=base,
+            max_steps_per_segment=64,
+            throw=False,
+        )
         return jnp.stack([sol.L, sol.P, sol.pole_distance, sol.area])
 
     c0 = jnp.asarray(COEF)

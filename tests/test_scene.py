@@ -32,9 +32,16 @@ def test_bad_scene_raises_naming_the_field(kwargs, name):
         es.Scene(**kwargs)
 
 
-@pytest.mark.parametrize("kwargs, name", [({"rtol": -1e-6}, "rtol"), ({"rtol": 0.0}, "rtol"),
-                                          ({"rtol": math.nan}, "rtol"), ({"eps": -1.0}, "eps"),
-                                          ({"extrapolate": "yes"}, "extrapolate")])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"rtol": -1e-6}, "rtol"),
+        ({"rtol": 0.0}, "rtol"),
+        ({"rtol": math.nan}, "rtol"),
+        ({"eps": -1.0}, "eps"),
+        ({"extrapolate": "yes"}, "extrapolate"),
+    ],
+)
 def test_bad_tolerance_raises_before_compilation(kwargs, name, monkeypatch):
     import epishell_jax._steady as st
 
@@ -88,11 +95,13 @@ def test_kind_and_values_are_kept_on_a_concrete_scene_and_never_as_tracers():
     # first asked for inside a trace: a tracer, which must not be kept
     out = jax.jit(lambda x: scene.values() * x)(2.0)
     assert "_values" not in scene.__dict__
-    np.testing.assert_array_equal(np.asarray(out), 2.0 * np.asarray(es.Scene(
-        la=0.3, zeta_c=2.0, volume="fixed").values()))
+    np.testing.assert_array_equal(
+        np.asarray(out), 2.0 * np.asarray(es.Scene(la=0.3, zeta_c=2.0, volume="fixed").values())
+    )
     v = scene.values()
     assert not isinstance(v, jax.core.Tracer) and scene.values() is v
     assert scene.kind is scene.kind
+
     # traced fields: computed every time, never kept
     def f(la):
         s = es.Scene(la=la, zeta_c=2.0, volume="fixed", nematic=False)
@@ -100,6 +109,7 @@ def test_kind_and_values_are_kept_on_a_concrete_scene_and_never_as_tracers():
         s.values()
         assert "_values" not in s.__dict__
         return s.values()[0]
+
     assert float(jax.jit(f)(0.4)) == 0.4
     # a changed copy is a new scene with its own values
     assert float(scene.replace(la=0.5).values()[0]) == 0.5 and float(scene.values()[0]) == 0.3

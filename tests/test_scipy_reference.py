@@ -17,14 +17,19 @@ CASES = [
     # (cases marked slow below keep the default run under 15 min: the sigmoid's d_s zeta
     # terms are also checked against scipy in test_profiles, nematic tension in the
     # free-volume case)
-    pytest.param(dict(la=0.3, zeta_c=4.0, volume="fixed", profile="sigmoid", width=0.02),
-                 marks=pytest.mark.slow),
+    pytest.param(
+        dict(la=0.3, zeta_c=4.0, volume="fixed", profile="sigmoid", width=0.02),
+        marks=pytest.mark.slow,
+    ),
     dict(la=0.5, zeta_c=3.0, volume="free"),
     # the authors' antisymmetric Gaussians (width la), with a tension and a bending part
-    pytest.param(dict(la=0.2, zeta_c=2.0, volume="fixed", profile="gaussian"),
-                 marks=pytest.mark.slow),
-    pytest.param(dict(la=0.3, zeta=5.0, zeta_c=1.0, volume="free", profile="gaussian"),
-                 marks=pytest.mark.slow),
+    pytest.param(
+        dict(la=0.2, zeta_c=2.0, volume="fixed", profile="gaussian"), marks=pytest.mark.slow
+    ),
+    pytest.param(
+        dict(la=0.3, zeta=5.0, zeta_c=1.0, volume="free", profile="gaussian"),
+        marks=pytest.mark.slow,
+    ),
     dict(la=1.0, zeta_n=1.0, volume="free"),  # below the fold of this branch
     pytest.param(dict(la=0.5, zeta_n=2.0, volume="fixed"), marks=pytest.mark.slow),
     dict(la=1.0, zeta_cn=-2.0, volume="free"),
@@ -38,8 +43,7 @@ def _case_id(c):
     return "-".join(f"{k}{v}" for k, v in c.items())
 
 
-@pytest.mark.parametrize("case", CASES, ids=lambda c: _case_id(c) if isinstance(c, dict)
-                         else None)
+@pytest.mark.parametrize("case", CASES, ids=lambda c: _case_id(c) if isinstance(c, dict) else None)
 def test_matches_scipy_solve_bvp(case):
     ref = solve_scipy(**case, tol=1e-9, n_sample=101)
     assert ref["success"], ref["message"]

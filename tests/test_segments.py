@@ -84,6 +84,6 @@ def test_default_branch_reaches_the_thin_tube(la):
     tube = np.flatnonzero(inner & (np.abs(x / np.median(x[inner]) - 1) < 0.01))
     assert len(tube) > 1000
     # its middle half (away from the cap and the junction)
-    mid = tube[len(tube) // 4: 3 * len(tube) // 4]
+    mid = tube[len(tube) // 4 : 3 * len(tube) // 4]
     cpp = np.sin(psi[mid]) / x[mid]
     assert np.max(np.abs(cpp - 30.0)) / 30.0 < 1e-3

@@ -35,8 +35,12 @@ def _sphere_errors(n):
     ss, qq, ww, W0, _ = sphere_nematic(LC)
     f = es.solve_nematic(V.sphere_surface(jnp.linspace(0.0, math.pi, n)), es.Scene(lc=LC))
     k = 4000 // (n - 1)
-    return (np.max(np.abs(np.asarray(f.q) - qq[::k])), np.max(np.abs(np.asarray(f.w) - ww[::k])),
-            abs(float(f.W0) - W0), f)
+    return (
+        np.max(np.abs(np.asarray(f.q) - qq[::k])),
+        np.max(np.abs(np.asarray(f.w) - ww[::k])),
+        abs(float(f.W0) - W0),
+        f,
+    )
 
 
 def test_sphere_matches_scipy_profile():
@@ -115,7 +119,8 @@ def test_core_is_jittable_and_vmaps():
     out = core(*map(jnp.asarray, (s, x, psi, q0, w0)))
     for b in range(2):
         one = jax.jit(lambda a, b_, c, d, e: N.nematic_on_nodes(a, b_, c, LC, d, e))(
-            *map(jnp.asarray, (s[b], x[b], psi[b], q0[b], w0[b])))
+            *map(jnp.asarray, (s[b], x[b], psi[b], q0[b], w0[b]))
+        )
         assert np.max(np.abs(np.asarray(out.q[b]) - np.asarray(one.q))) < 1e-12
     scaled = es.solve_nematic(V.sphere_surface(jnp.asarray(s1)), es.Scene(lc=LC / 1.2))
     assert np.max(np.abs(np.asarray(out.q[1]) - np.asarray(scaled.q))) < 1e-9

@@ -30,8 +30,9 @@ print("finished")
 
 def test_batched_lapack_pair_does_not_deadlock():
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    out = subprocess.run([sys.executable, "-c", PROGRAM], env=env, capture_output=True,
-                         text=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", PROGRAM], env=env, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "finished" in out.stdout
 
@@ -39,6 +40,12 @@ def test_batched_lapack_pair_does_not_deadlock():
 def test_user_choice_is_kept():
     env = dict(os.environ, XLA_FLAGS="--xla_cpu_enable_concurrency_optimized_scheduler=true")
     code = "import os, epishell_jax; print(os.environ['XLA_FLAGS'])"
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                         text=True, timeout=300, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
     assert out.stdout.strip() == "--xla_cpu_enable_concurrency_optimized_scheduler=true"
