@@ -18,10 +18,11 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 import epishell_jax as es
-from epishell_jax._blocksolve import factor
-from epishell_jax._equations import Layout
-from epishell_jax._shooting import ShootingProblem
-from epishell_jax._steady import _default_density, mesh_arrays
+from epishell_jax._discretisation.shooting import ShootingProblem
+from epishell_jax._model.equations import Layout
+from epishell_jax._solver.blocksolve import factor
+from epishell_jax._steady.defaults import default_density
+from epishell_jax._steady.kernel import mesh_arrays
 
 
 def _time(f, *args, reps=20):
@@ -53,7 +54,7 @@ def _row(sc, M):
     kind, sv = sc.kind, sc.values()
     st = es.solve_steady(sc, segments=M)
     prob = ShootingProblem(Layout(kind), M, st.mesh.steps)
-    mesh = mesh_arrays(st.mesh.build(kind.split, _default_density(kind, np.asarray(sv))))
+    mesh = mesh_arrays(st.mesh.build(kind.split, default_density(kind, np.asarray(sv))))
     z = st.z
     blocks = lambda z: prob.linearise_blocks(z, sv, mesh)[1]
     full = lambda z: prob.linearise(z, sv, mesh)[1]

@@ -21,8 +21,8 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 
 import epishell_jax as es  # noqa: E402
-from epishell_jax import _velocity as V  # noqa: E402
-from epishell_jax._dynamics import delta_shape  # noqa: E402
+from epishell_jax._collocation import velocity as V  # noqa: E402
+from epishell_jax._dynamics.evolve import delta_shape  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 sys.path.insert(0, os.path.dirname(__file__))
@@ -178,8 +178,8 @@ def _scipy_scheme(n_steps, nodes, tol_t, bvp_tol):
     control, stability cap, volume projection and curvature reset), with the velocity
     from scipy at each of the two solves per step.
     Returns (accepted, rejected, wall, t, surface)."""
-    from epishell_jax import _stepping as S
-    from epishell_jax._dynamics import initial_nodes
+    from epishell_jax._dynamics import stepping as S
+    from epishell_jax._dynamics.evolve import initial_nodes
 
     sc = _fig_h_scene()
     kind, sv = sc.kind, sc.values()
@@ -435,9 +435,9 @@ def profile_step(nodes=129, reps=200):
     """The parts of one explicit step on the sphere of Fig. Bending h (129 nodes), each
     jitted alone (so each includes one dispatch, ~20 us), against 200 steps of
     `_stepping.advance` with and without the remesh check (no stop events)."""
-    from epishell_jax import _stepping as S
-    from epishell_jax._dynamics import initial_nodes
-    from epishell_jax._observables import neck_radius_of, self_intersects_of
+    from epishell_jax._dynamics import stepping as S
+    from epishell_jax._dynamics.evolve import initial_nodes
+    from epishell_jax._model.observables import neck_radius_of, self_intersects_of
 
     sc = _fig_h_scene()
     kind, sv = sc.kind, jnp.asarray(sc.values())

@@ -709,8 +709,8 @@ def main(argv):
         from dynamics import _steady_reference  # (sets jax x64)
 
         import epishell_jax as es
-        from epishell_jax._dynamics import delta_shape
-        from epishell_jax._equations import IDX
+        from epishell_jax._dynamics.evolve import delta_shape
+        from epishell_jax._model.equations import IDX
 
         sc = es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid", volume="fixed")
         sv = np.asarray(sc.values())

@@ -8,6 +8,7 @@ import numpy as np
 import xarray as xr
 
 from ._atomic import atomic_write
+from ._model.scene import NUMERIC_FIELDS
 
 
 def steady_to_xarray(sol, n: int = 400) -> xr.Dataset:
@@ -24,7 +25,6 @@ def steady_to_xarray(sol, n: int = 400) -> xr.Dataset:
 
 
 def scene_to_dict(scene) -> dict:
-    from ._scene import NUMERIC_FIELDS
 
     d = {f: float(np.asarray(getattr(scene, f))) for f in NUMERIC_FIELDS}
     d.update(profile=scene.profile, volume=scene.volume)

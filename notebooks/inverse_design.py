@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import epishell_jax as es  # noqa: E402
-from epishell_jax import _equations as eq  # noqa: E402
+from epishell_jax._model import equations as eq  # noqa: E402
 
 STEPS = int(os.environ.get("EPISHELL_DESIGN_STEPS", "30"))
 FIGURES = os.environ.get(

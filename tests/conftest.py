@@ -33,7 +33,7 @@ def _release_compiled_kernels():
     yield
     import gc
 
-    from epishell_jax import _steady
+    from epishell_jax._steady import kernel as _steady
 
     _steady._kernel.cache_clear()
     jax.clear_caches()

@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax._blocksolve import BlockSystem, dense, factor
-from epishell_jax._equations import Layout
-from epishell_jax._mesh import MultipleShooting
-from epishell_jax._shooting import ShootingProblem
-from epishell_jax._steady import _default_density, mesh_arrays, sphere_guess
+from epishell_jax._discretisation.mesh import MultipleShooting
+from epishell_jax._discretisation.shooting import ShootingProblem
+from epishell_jax._model.equations import Layout
+from epishell_jax._solver.blocksolve import BlockSystem, dense, factor
+from epishell_jax._steady.defaults import default_density
+from epishell_jax._steady.guesses import sphere_guess
+from epishell_jax._steady.kernel import mesh_arrays
 
 SCENES = {
     "free": es.Scene(la=1.0, zeta_c=2.0),
@@ -23,7 +25,7 @@ def _problem(scene, M, steps=16):
     kind = scene.kind
     sv = scene.values()
     mcfg = MultipleShooting(segments=M, steps=steps)
-    mesh = mcfg.build(kind.split, _default_density(kind, np.asarray(sv)), fine_poles=kind.nematic)
+    mesh = mcfg.build(kind.split, default_density(kind, np.asarray(sv)), fine_poles=kind.nematic)
     # the nematic kinds' pole regions are several shooting segments (`fine_poles`)
     prob = ShootingProblem(Layout(kind), mcfg.total(kind.nematic, kind.split), steps)
     z = sphere_guess(prob, np.asarray(sv), mesh)

@@ -12,7 +12,7 @@ STEP = es.Scene(la=0.3, zeta_c=4.0, volume="fixed")
 
 @pytest.fixture
 def no_compile(monkeypatch):
-    import epishell_jax._steady as st
+    import epishell_jax._steady.kernel as st
 
     def boom(*a, **k):  # any compilation would go through _kernel
         raise AssertionError("compiled before validating")

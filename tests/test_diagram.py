@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax._diagram import run_lanes
-from epishell_jax._driver import Options
+from epishell_jax._continuation.diagram import run_lanes
+from epishell_jax._continuation.driver import Options
 
 LA = [0.3, 0.35]
 KW = dict(max_steps=12)

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax._dynamics import delta_shape
-from epishell_jax._equations import L0
+from epishell_jax._dynamics.evolve import delta_shape
+from epishell_jax._model.equations import L0
 
 sys.path.insert(0, os.path.dirname(__file__))
 from _shapes import neck_node  # noqa: E402

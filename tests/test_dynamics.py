@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax import _velocity as V
-from epishell_jax._dynamics import delta_shape
+from epishell_jax._collocation import velocity as V
+from epishell_jax._dynamics.evolve import delta_shape
 
 sys.path.insert(0, os.path.dirname(__file__))
 from _velocity_reference import analytic_surface, solve_reference  # noqa: E402

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax._mesh import MultipleShooting
-from epishell_jax._steady import _default_density, solve_from_unknowns
+from epishell_jax._discretisation.mesh import MultipleShooting
+from epishell_jax._steady.defaults import default_density
+from epishell_jax._steady.solve import solve_from_unknowns
 
 BENDING = dict(la=0.3, zeta_c=4.0, volume="fixed")
 NEMATIC_BENDING = dict(la=1.0, zeta_cn=-2.0, volume="free")
@@ -40,7 +41,7 @@ def true_error(sol, ref_steps=None, upper=False) -> float:
     no reference on these nodes is 20x more accurate than the solution."""
     sc, k = sol.scene, sol.kind
     nodes = sol.mesh.build(
-        k.split, _default_density(k, np.asarray(sc.values())), fine_poles=k.nematic
+        k.split, default_density(k, np.asarray(sc.values())), fine_poles=k.nematic
     ).nodes
     steps = ref_steps or max(128, 8 * sol.mesh.steps)
     ref = solve_from_unknowns(

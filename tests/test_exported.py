@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax import _exported
+from epishell_jax._solver import exported as _exported
 
 
 @pytest.fixture

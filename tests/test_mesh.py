@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax._equations import Layout
-from epishell_jax._mesh import MultipleShooting
+from epishell_jax._discretisation.mesh import MultipleShooting
+from epishell_jax._model.equations import Layout
 
 
 @pytest.mark.parametrize("split", [False, True])

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax import _nematic as N
-from epishell_jax import _velocity as V
-from epishell_jax._dynamics import delta_shape, surface_from_steady
+from epishell_jax._collocation import nematic as N
+from epishell_jax._collocation import velocity as V
+from epishell_jax._dynamics.evolve import delta_shape, surface_from_steady
 
 
 def _velocity_on_steady(st, n, zero_q=False):

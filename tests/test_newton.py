@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from epishell_jax._newton import STALL, newton_solve
+from epishell_jax._solver.newton import STALL, newton_solve
 
 
 class _Dense:

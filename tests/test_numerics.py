@@ -82,7 +82,7 @@ def test_sample_is_as_accurate_between_the_integration_points_as_at_them():
     a dense grid on both sides of L1, is that of the integration points themselves
     (within 10 %; a cubic spline through the values alone was up to 14x worse on the
     passive side: v 4.2e-6 against 2.9e-7 at the points, zeta_c = 4)."""
-    from epishell_jax._sampling import _halves, half_interpolants
+    from epishell_jax._discretisation.sampling import _halves, half_interpolants
 
     ref = es.solve_steady(BENDING, steps=128, max_steps_per_segment=128, rtol=1e-14, throw=False)
     sol = es.solve_steady(BENDING, steps=8, max_steps_per_segment=8, rtol=1.0, extrapolate=False)

@@ -13,7 +13,7 @@ from fdcheck import agrees, central_differences
 from scipy.special import expit
 
 import epishell_jax as es
-from epishell_jax import _equations as eq
+from epishell_jax._model import equations as eq
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
 import scipy_baseline  # noqa: E402

@@ -15,9 +15,9 @@ from scipy.integrate import cumulative_trapezoid
 from scipy.interpolate import CubicSpline
 
 import epishell_jax as es
-from epishell_jax._dynamics import initial_nodes
-from epishell_jax._equations import L0
-from epishell_jax._stepping import (
+from epishell_jax._collocation.velocity import SF, SURFACE_FIELDS, Surface, sphere_surface
+from epishell_jax._dynamics.evolve import initial_nodes
+from epishell_jax._dynamics.stepping import (
     curvature_from_shape,
     equidistributed,
     mesh_imbalance,
@@ -25,7 +25,7 @@ from epishell_jax._stepping import (
     redistribute,
     volume_area,
 )
-from epishell_jax._velocity import SF, SURFACE_FIELDS, Surface, sphere_surface
+from epishell_jax._model.equations import L0
 
 sys.path.insert(0, os.path.dirname(__file__))
 from _shapes import neck_node  # noqa: E402

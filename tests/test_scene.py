@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax._equations import Layout
-from epishell_jax._shooting import ShootingProblem
+from epishell_jax._discretisation.shooting import ShootingProblem
+from epishell_jax._model.equations import Layout
 
 
 @pytest.mark.parametrize(
@@ -43,7 +43,7 @@ def test_bad_scene_raises_naming_the_field(kwargs, name):
     ],
 )
 def test_bad_tolerance_raises_before_compilation(kwargs, name, monkeypatch):
-    import epishell_jax._steady as st
+    import epishell_jax._steady.kernel as st
 
     def boom(*a, **k):  # any compilation would go through _kernel
         raise AssertionError("compiled before validating")

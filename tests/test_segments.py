@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax._segment_rule import MAX_LENGTH_OVER_RADIUS, curvature_integral
+from epishell_jax._discretisation.segment_rule import MAX_LENGTH_OVER_RADIUS, curvature_integral
 
 TUBE = es.Scene(la=1.0, volume="free")  # homogeneous nematic bending: a tube as zeta_cn < 0
 

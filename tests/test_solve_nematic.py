@@ -10,10 +10,10 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 import epishell_jax as es
-from epishell_jax import _nematic as N
-from epishell_jax import _velocity as V
-from epishell_jax._nematic_sphere import sphere_nematic
-from epishell_jax._sampling import _halves
+from epishell_jax._collocation import nematic as N
+from epishell_jax._collocation import velocity as V
+from epishell_jax._discretisation.sampling import _halves
+from epishell_jax._model.nematic_sphere import sphere_nematic
 
 LC = 0.1
 

@@ -1,4 +1,4 @@
-"""XLA:CPU deadlock between concurrent batched LAPACK calls (see epishell_jax._cache).
+"""XLA:CPU deadlock between concurrent batched LAPACK calls (see epishell_jax._config).
 
 Without the flag that `import epishell_jax` sets, the program below (two independent
 batched LU solves in one jitted function) hung in every one of 3 runs here within its

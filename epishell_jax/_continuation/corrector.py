@@ -29,13 +29,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _equations as eq
-from ._blocksolve import factor
-from ._equations import Layout
-from ._results import RESULTS
-from ._scene import Kind
-from ._shooting import ShootingProblem
-from ._steady import _rel_max, shape_observables
+from .._discretisation.shooting import ShootingProblem
+from .._model import equations as eq
+from .._model.equations import Layout
+from .._model.scene import Kind
+from .._results import RESULTS
+from .._solver.blocksolve import factor
+from .._steady.kernel import rel_max, shape_observables
 
 
 def weights(prob: ShootingProblem) -> np.ndarray:
@@ -122,7 +122,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         # the branch point is well determined by [dR/dz, dR/dp; c]
         Fx, local = prob.residual_x(z, svp, mesh)
         du = -fac.solve_bordered(Fx, c, 0.0)
-        err = _rel_max(du, u)
+        err = rel_max(du, u)
         seg = jnp.max(jnp.abs(local), axis=-1)
         # the row: the Richardson extrapolation u + du (on the same constraint plane), its
         # dense shape, area, volume and its own error estimate (a third level of steps);
@@ -140,7 +140,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         obs = shape_observables(prob, zx, svx, R["s"], pick("y"))
         obs.update(area=pick("area"), volume=pick("volume"))
         obs.pop("s")
-        obs["error_estimate"] = jnp.where(use, _rel_max(dux, ux), err)
+        obs["error_estimate"] = jnp.where(use, rel_max(dux, ux), err)
         obs["seg_error"] = jnp.where(use, jnp.max(jnp.abs(R["local"]), axis=-1), seg)
         obs["ux"] = ux
         valid = obs.pop("valid") & jnp.all(jnp.isfinite(t))

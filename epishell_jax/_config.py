@@ -6,6 +6,7 @@ import os
 import warnings
 
 import jax
+from jax._src import xla_bridge
 
 # XLA:CPU (jaxlib 0.10) can deadlock when two *batched* LAPACK custom calls (LU, SVD, ...)
 # of one program are started concurrently: each runs on a worker of the intra-op pool and
@@ -23,7 +24,6 @@ def _avoid_cpu_lapack_deadlock() -> None:
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_enable_concurrency_optimized_scheduler" in flags:
         return  # the user chose
-    from jax._src import xla_bridge
 
     if getattr(xla_bridge, "_backends", None):
         warnings.warn(

@@ -28,19 +28,20 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import time
+from importlib.metadata import PackageNotFoundError, version
 
 import jax
 import jaxlib
 import numpy as np
 
-from ._atomic import atomic_write
+from .._atomic import atomic_write
 
 _loaded: dict[str, object] = {}
 MAX_AGE_DAYS = 7.0
 
 
 def _library_versions() -> list[str]:
-    from importlib.metadata import PackageNotFoundError, version
 
     out = []
     for name in ("equinox", "optimistix", "lineax"):
@@ -162,7 +163,6 @@ def load(tag: str, key_args, build) -> Entry | None:
 
 def _prune(folder: str) -> None:
     """Remove stored modules of other fingerprints unused for MAX_AGE_DAYS."""
-    import time
 
     mine = _fingerprint()[:12] + "-"
     limit = time.time() - MAX_AGE_DAYS * 86400.0

@@ -19,9 +19,9 @@ from functools import cached_property
 import jax
 import jax.numpy as jnp
 
-from . import _equations as eq
-from ._blocksolve import BlockSystem, factor
-from ._equations import IDX, L0, Layout
+from .._model import equations as eq
+from .._model.equations import IDX, L0, Layout
+from .._solver.blocksolve import BlockSystem, factor
 
 UNROLL = 1
 ESTIMATE_SAFETY = 2.0  # factor on the three-level error estimate (see `richardson`)

@@ -8,9 +8,12 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import xarray as xr
 
-from ._mesh import MultipleShooting
-from ._scene import Kind, Scene
+from .._discretisation.mesh import MultipleShooting
+from .._io import scene_to_dict, write_netcdf_atomic
+from .._model.scene import Kind, Scene
+from .._steady.solve import solve_from_unknowns
 
 #: per-row observables of a branch (arrays of shape (n_rows,))
 ROW_FIELDS = (
@@ -116,7 +119,6 @@ class Branch(eqx.Module):
     def state(self, i: int):
         """The `SteadyState` of row i (re-assembled by one Newton solve from the stored
         unknowns, which converges at once)."""
-        from ._steady import solve_from_unknowns
 
         i = range(len(self))[i]
         mcfg = MultipleShooting(
@@ -139,9 +141,6 @@ class Branch(eqx.Module):
         return self.state(-1)
 
     def to_xarray(self):
-        import xarray as xr
-
-        from ._io import scene_to_dict
 
         data = {f: ("step", np.asarray(getattr(self, f))) for f in ROW_FIELDS}
         ds = xr.Dataset(data, coords={"step": np.arange(len(self))})
@@ -160,7 +159,6 @@ class Branch(eqx.Module):
         return ds
 
     def to_netcdf(self, path) -> None:
-        from ._io import write_netcdf_atomic
 
         write_netcdf_atomic(self.to_xarray(), str(path))
 

@@ -15,12 +15,8 @@ import interpax
 import jax
 import jax.numpy as jnp
 
-from ._equations import IDX
-from ._nematic import nematic_on_nodes
-from ._observables import neck_radius_of, self_intersects_of
-from ._results import RESULTS
-from ._scene import Kind
-from ._velocity import (
+from .._collocation.nematic import nematic_on_nodes
+from .._collocation.velocity import (
     GAUSS_B,
     GAUSS_C,
     KAPPA,
@@ -32,6 +28,10 @@ from ._velocity import (
     at_nodes,
     solve_velocity,
 )
+from .._model.equations import IDX, L0, profile_shape
+from .._model.observables import neck_radius_of, self_intersects_of
+from .._model.scene import Kind
+from .._results import RESULTS
 
 #: stop codes of a lane (index into STOP_REASONS)
 STOP_REASONS = ("running", "t_end", "relaxed", "neck", "self_contact", "max_steps", "failed")
@@ -189,7 +189,6 @@ def mesh_weights(kind: Kind, sv, surf: Surface, sub: int = 4, grade: float = 0.5
     implied spacing h ~ 1 / rho is then limited to |dh/ds| <= `grade` (h in units of the
     real node spacing), so that neighbouring intervals differ by a factor of at most
     ~(1 + grade / 2) / (1 - grade / 2) (5/3 at the default 0.5)."""
-    from ._equations import L0, profile_shape
 
     s = surf.s
     n = s.shape[0] - 1

@@ -28,8 +28,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._equations import IDX, KAPPA, activities
-from ._scene import Kind
+from .._model.equations import IDX, KAPPA, activities
+from .._model.scene import Kind
 
 ETA = 1.0  # in-plane shear viscosity (units R0 = kappa = eta = 1)
 

@@ -11,14 +11,35 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.interpolate import CubicSpline
+from tqdm import tqdm
 
-from ._equations import IDX, L0
-from ._nematic import nematic_on_nodes, sphere_guess
-from ._observables import neck_radius_of
-from ._scene import Kind, Scene
-from ._steady import lane_sharding
-from ._stepping import STOP, STOP_REASONS, StepOptions, StepState, advance, ramp, volume_area
-from ._velocity import SF, SURFACE_FIELDS, VEL_FIELDS, VF, Surface, solve_velocity, sphere_surface
+from .._collocation.nematic import nematic_on_nodes, sphere_guess
+from .._collocation.velocity import (
+    SF,
+    SURFACE_FIELDS,
+    VEL_FIELDS,
+    VF,
+    Surface,
+    solve_velocity,
+    sphere_surface,
+)
+from .._discretisation.sampling import half_interpolants
+from .._dynamics.stepping import (
+    STOP,
+    STOP_REASONS,
+    StepOptions,
+    StepState,
+    advance,
+    equidistributed,
+    mesh_weights,
+    ramp,
+    volume_area,
+)
+from .._model.equations import IDX, L0, strain
+from .._model.observables import neck_radius_of
+from .._model.scene import Kind, Scene
+from .._solver.sharding import lane_sharding
 
 
 def initial_nodes(kind: Kind, sv: np.ndarray, n_nodes: int) -> np.ndarray:
@@ -36,7 +57,6 @@ def initial_nodes(kind: Kind, sv: np.ndarray, n_nodes: int) -> np.ndarray:
 
 @functools.lru_cache(maxsize=16)
 def _sphere_equidistribution(kind: Kind, n_nodes: int):
-    from ._stepping import equidistributed, mesh_weights
 
     def f(sv):
         def it(s, _):
@@ -310,8 +330,6 @@ def evolve(
     records = [(state, observe(state.surf, state.t, svj, state.nem))]
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(targets), desc="evolve", unit="save")
     for tt in targets:
         state = adv(state, jnp.asarray(tt), svj, jnp.asarray(float(tol_t)))
@@ -373,8 +391,6 @@ def surface_from_steady(state, nodes: int = 129) -> Surface:
     """The `Surface` of a steady state on `nodes` nodes uniform in s (the Hermite
     interpolant of its dense output; C_phi^phi = sin psi / x, C_s^s at the poles; d_s
     C_k^k from the interpolant of C). A smooth scene only (no split interval, where C jumps)."""
-    from ._equations import strain
-    from ._sampling import half_interpolants
 
     if state.batched or state.kind.split:
         raise ValueError("state: a single steady state of a smooth scene (no split at L1)")
@@ -403,7 +419,6 @@ def delta_shape(state: dict, steady) -> float:
     between a dynamic state (`state`: a dict with s, x, z at the nodes, e.g.
     `Trajectory.final()`) and a `SteadyState`, on 1000 points uniform in s / L, both
     south poles at z = 0."""
-    from scipy.interpolate import CubicSpline
 
     pr = steady.sample(4000)
     sg = np.linspace(0.0, 1.0, 1000)

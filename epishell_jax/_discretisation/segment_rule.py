@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._discretisation.sampling import _halves
+
 # the largest segment length over the smaller radius of curvature, l / R
 MAX_LENGTH_OVER_RADIUS = 3.0
 MAX_SEGMENTS = 1024
@@ -31,7 +33,6 @@ def _kappa_integral(ss, yy, lay) -> float:
 def curvature_integral(state) -> list[float]:
     """Integral of max(|C_s^s|, |C_phi^phi|) ds over each side of L1 (one value without
     a split) of a single steady state (numpy, outside jit)."""
-    from ._sampling import _halves
 
     return [_kappa_integral(ss, yy, state.layout) for ss, yy, _ in _halves(state)]
 

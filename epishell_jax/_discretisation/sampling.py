@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
-from . import _equations as eq
+from .._model import equations as eq
 
 
 def _halves(state):

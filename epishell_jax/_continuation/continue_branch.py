@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
-from ._branch import Branch, rows_to_branch
-from ._driver import Driver, Options, tqdm_progress
-from ._scene import _NEMATIC_FIELDS, ACTIVITY_FIELDS, Scene
-from ._steady import _default_segments
+from .._continuation.branch import Branch, rows_to_branch
+from .._continuation.driver import Driver, Options, tqdm_progress
+from .._model.scene import _NEMATIC_FIELDS, ACTIVITY_FIELDS, Scene
+from .._results import SolverError
+from .._steady.defaults import default_segments
 
 #: the parameters a branch can be continued in
 CONTROL_PARAMS = (*ACTIVITY_FIELDS, "K", "lc")
@@ -87,7 +89,7 @@ def make_options(
         raise ValueError(f"extrapolate must be a bool, got {extrapolate!r}")
     adapt = segments is None
     if adapt:
-        segments = _default_segments(scene.kind, np.asarray(scene.values()))
+        segments = default_segments(scene.kind, np.asarray(scene.values()))
     return Options(
         extrapolate=bool(extrapolate),
         param=param,
@@ -194,7 +196,6 @@ def continue_branch(
 
 
 def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch | None:
-    from ._results import SolverError
 
     lane = drv.lanes[b]
     if not lane["rows"]:
@@ -208,8 +209,6 @@ def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch | None
         and lane["ds"] < 0.05 * o.ds_max
         and rejected >= max(10, len(lane["rows"]) // 4)
     ):
-        import warnings
-
         warnings.warn(
             f"continue_branch: {rejected} corrector failures in {len(lane['rows'])} steps, "
             f"ds down to {lane['ds']:.1e}: the {drv.segments} shooting segments are probably "

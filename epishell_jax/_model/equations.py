@@ -14,7 +14,7 @@ from functools import cached_property
 
 import jax.numpy as jnp
 
-from ._scene import NUMERIC_FIELDS, Kind
+from .._model.scene import NUMERIC_FIELDS, Kind
 
 KAPPA = 1.0
 L0 = math.pi

@@ -18,10 +18,12 @@ from typing import Any, Literal
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm.auto import tqdm
 
-from ._results import SolverError
-from ._scene import NUMERIC_FIELDS, Scene
-from ._steady import SteadyState, solve_steady
+from .._model.scene import NUMERIC_FIELDS, Scene
+from .._results import SolverError
+from .._steady.solve import solve_steady
+from .._steady.state import SteadyState
 
 #: observables a target dict may name (attributes of `SteadyState`)
 OBSERVABLES = ("L", "L1", "P", "volume", "area", "pole_distance")
@@ -360,8 +362,6 @@ def design(
 
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-
         bar = tqdm(total=steps, desc="design", leave=False)
     converged, message = False, f"no convergence in {steps} steps"
     mu = optimizer.damping

@@ -29,8 +29,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._results import RESULTS, SolverError
-from ._velocity import GAUSS_A, GAUSS_B, GAUSS_C, SF, Surface
+from .._collocation.velocity import GAUSS_A, GAUSS_B, GAUSS_C, SF, Surface
+from .._discretisation.sampling import half_interpolants
+from .._model.nematic_sphere import sphere_nematic
+from .._model.scene import Scene
+from .._results import RESULTS, SolverError
+from .._steady.state import SteadyState
 
 # Lagrange basis of the Gauss points evaluated at t = 0 and t = 1: extrapolates the
 # stage derivatives to the interval ends (the pole curvatures W0 = q''(0), WL = q''(L))
@@ -215,7 +219,6 @@ def nematic_on_nodes(
 def sphere_guess(s, lc):
     """Nodal (q, w) of the unit-sphere solution (`_nematic_sphere`), stretched to
     [0, L] = [0, s[-1]]: the default Newton start. numpy."""
-    from ._nematic_sphere import sphere_nematic
 
     s = np.asarray(s, dtype=float)
     ref = sphere_nematic(float(lc))
@@ -246,7 +249,6 @@ def _steady_nodes(state, n: int) -> np.ndarray:
 def _steady_cot(state, sg: np.ndarray) -> np.ndarray:
     """cos psi / x of a SteadyState at the points `sg` (the Hermite interpolant of its
     dense output, one per side of L1: `_sampling.half_interpolants`)."""
-    from ._sampling import half_interpolants
 
     lay = state.layout
     ix, ip = lay.i("x"), lay.i("psi")
@@ -285,8 +287,6 @@ def solve_nematic(
 
     **Returns:** a `NematicField`.
     """
-    from ._scene import Scene
-    from ._steady import SteadyState
 
     if isinstance(shape, SteadyState):
         if shape.batched:

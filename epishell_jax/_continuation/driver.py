@@ -20,24 +20,21 @@ from dataclasses import dataclass
 
 import jax.numpy as jnp
 import numpy as np
+from tqdm.auto import tqdm
 
-from . import _exported
-from ._atomic import atomic_write
-from ._branch import Event
-from ._continuation import param_index, secant_point, step_kernel, weights
-from ._equations import Layout
-from ._mesh import MultipleShooting
-from ._remesh import density_function, monitor_density, transfer, uneven
-from ._results import RESULTS
-from ._segment_rule import MAX_SEGMENTS, curvature_integral_dense, segments_needed
-from ._shooting import ShootingProblem
-from ._steady import (
-    _default_density,
-    _default_steps,
-    _t_to_s_np,
-    solve_steady,
-    sphere_guess,
-)
+from .._atomic import atomic_write
+from .._continuation.branch import Event
+from .._continuation.corrector import param_index, secant_point, step_kernel, weights
+from .._discretisation.mesh import MultipleShooting
+from .._discretisation.remesh import density_function, monitor_density, transfer, uneven
+from .._discretisation.segment_rule import MAX_SEGMENTS, curvature_integral_dense, segments_needed
+from .._discretisation.shooting import ShootingProblem
+from .._model.equations import Layout
+from .._results import RESULTS
+from .._solver import exported as _exported
+from .._steady.defaults import default_density, default_steps
+from .._steady.guesses import sphere_guess, t_to_s
+from .._steady.solve import solve_steady
 
 log = logging.getLogger("epishell_jax.continuation")
 
@@ -96,7 +93,7 @@ class Driver:
         self.lanes = []
         for b in range(self.B):
             p0 = float(self.sv[b, self.pidx])
-            density = _default_density(self.kind, self.sv[b])
+            density = default_density(self.kind, self.sv[b])
             mesh0 = self._mcfg(steps).build(self.kind.split, density, fine_poles=self.kind.nematic)
             z0 = sphere_guess(prob, self.sv[b], mesh0)
             tau = np.zeros(self.N + 1)
@@ -383,7 +380,7 @@ class Driver:
         t = self._mesh_np(b, lane["steps"])["grids"].copy()
         t[-1] = t[-1, ::-1]
         L1 = float(u[lay.p("L1")]) if self.kind.split else 0.0
-        return t, _t_to_s_np(t, self.kind.split, float(u[lay.p("L")]), L1)
+        return t, t_to_s(t, self.kind.split, float(u[lay.p("L")]), L1)
 
     def _meridian(self, lane, ob, k: int = 64) -> np.ndarray:
         """(k, 3): x, z, s0 at k points uniform in s (a light copy of the shape, for
@@ -442,7 +439,7 @@ class Driver:
                 self._mcfg(lane["steps"])
                 .build(
                     self.kind.split,
-                    _default_density(self.kind, self.sv[b]),
+                    default_density(self.kind, self.sv[b]),
                     fine_poles=self.kind.nematic,
                 )
                 .nodes
@@ -493,7 +490,7 @@ class Driver:
             self._mcfg(sol.mesh.steps)
             .build(
                 self.kind.split,
-                _default_density(self.kind, self.sv[b]),
+                default_density(self.kind, self.sv[b]),
                 fine_poles=self.kind.nematic,
             )
             .nodes
@@ -708,12 +705,11 @@ def initial_steps(kind, opts: Options, sv: np.ndarray) -> int:
     benchmark scenes at rtol 1e-6, 16 for nematic ones); RK4 rows start at 32."""
     if not opts.extrapolate:
         return 32
-    return _default_steps(kind, sv, opts.segments, opts.rtol)
+    return default_steps(kind, sv, opts.segments, opts.rtol)
 
 
 def tqdm_progress(total: int, desc: str):
     """A progress callback drawing a tqdm bar of accepted steps on stderr."""
-    from tqdm.auto import tqdm
 
     bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=False, dynamic_ncols=True)
 

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import os
+import pickle
 from dataclasses import dataclass
 
 import numpy as np
+import xarray as xr
 
-from ._branch import ROW_FIELDS, Branch
-from ._continue import continuation_scene, lane_branch, make_options
-from ._driver import Driver, Options, tqdm_progress
-from ._scene import Scene
-from ._steady import lane_sharding
+from .._continuation.branch import ROW_FIELDS, Branch
+from .._continuation.continue_branch import continuation_scene, lane_branch, make_options
+from .._continuation.driver import Driver, Options, tqdm_progress
+from .._io import write_netcdf_atomic
+from .._model.scene import Scene
+from .._solver.sharding import lane_sharding
 
 EVENT_KINDS = ("fold", "neck", "self_contact")
 
@@ -48,7 +51,6 @@ class Diagram:
 
     @property
     def dataset(self):
-        import xarray as xr
 
         n = max([len(b) for b in self.branches if b is not None] or [0])
         data = {}
@@ -67,7 +69,6 @@ class Diagram:
         return ds
 
     def to_netcdf(self, path) -> None:
-        from ._io import write_netcdf_atomic
 
         write_netcdf_atomic(self.dataset, str(path))
 
@@ -150,7 +151,6 @@ def run_lanes(
     scenes, opts: Options, la, *, checkpoint=None, resume=True, progress=True, callback=None
 ) -> Diagram:
     """Run the lanes of `scenes` (same kind) to their ends and collect a `Diagram`."""
-    import pickle
 
     place, padded = lane_sharding(len(scenes))
     drv = Driver(scenes, opts)

@@ -1,0 +1,1 @@
+"""Inverse design: Levenberg-Marquardt on steady states with implicit derivatives."""

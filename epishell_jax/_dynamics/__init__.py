@@ -1,0 +1,1 @@
+"""Dynamics: explicit steps of the shape with adaptive time steps, `evolve`, `Trajectory`."""

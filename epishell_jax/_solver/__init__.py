@@ -1,0 +1,2 @@
+"""Linear algebra and Newton: the block (bordered) solve of multiple shooting, the damped
+Newton iteration, stored (exported) kernels."""

@@ -1,0 +1,332 @@
+"""The jitted multiple-shooting kernel: Newton on the shooting residual, the error estimate
+and the observables of the converged shape, in one compiled call per kind and mesh."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._discretisation.shooting import ShootingProblem
+from .._model.equations import Layout
+from .._model.observables import neck_radius_of, self_intersects_of
+from .._model.scene import Kind
+from .._results import RESULTS
+from .._solver import exported as _exported
+from .._solver.blocksolve import factor
+from .._solver.newton import last_factor, newton_solve
+from .._solver.sharding import lane_sharding
+
+
+@functools.lru_cache(maxsize=64)
+def _kernel(
+    kind: Kind,
+    M: int,
+    n: int,
+    newton_tol: float,
+    max_steps: int,
+    batched: bool,
+    estimate: bool = True,
+    full: bool = False,
+):
+    # `full` (static: it adds three integrations, h/4 the longest): return the
+    # Richardson extrapolation (unknowns, dense shape, area, volume) with its own
+    # three-level error estimate; `extrap` (an argument, so that a kernel serves both)
+    # switches it off at run time. Without `full` everything is the RK4 solution's with
+    # its step-halving estimate. `estimate=False` (solves under tracing, which refine
+    # nothing) leaves out the error estimate and the extrapolation: two integrations
+    # less to compile and to run per derivative evaluation.
+    # `op0`, `reuse0`: a factored Jacobian to start Newton's chord steps with (a warm
+    # start's own last one, same mesh), and whether there is one. Batched kernels choose
+    # chord steps or a linearisation for the whole batch (DampedNewton's `axis_name`).
+    prob = ShootingProblem(Layout(kind), M, n)
+
+    def single(z0, sv, mesh, op0, reuse0, extrap):
+        args = (sv, mesh)
+        res = lambda z, a: prob.residual(z, *a)
+
+        def lin(z, a):
+            F, bs, _ = prob.linearise_blocks(z, *a)
+            return F, factor(bs)
+
+        # op0 and the returned "jac" are the factors' leaves (no custom pytree crosses
+        # the kernel's boundary: it can be exported, see _exported)
+        op_def = jax.tree.structure(jax.eval_shape(lambda: lin(z0, args)[1]))
+        sol = newton_solve(
+            res,
+            lin,
+            z0,
+            args,
+            rtol=newton_tol,
+            atol=newton_tol,
+            max_steps=max_steps,
+            chord=True,
+            axis_name="lanes" if batched else None,
+            op0=jax.tree.unflatten(op_def, op0),
+            reuse0=reuse0,
+        )
+        z = sol.value
+        op = last_factor(sol)
+        # the extrapolation is refined once: after chord steps the last factors may be
+        # a few per cent off the Jacobian at z (a warm start's)
+        obs = observe(
+            prob,
+            z,
+            sv,
+            mesh,
+            with_error=estimate,
+            op=op,
+            refine=1,
+            extrap=extrap if estimate and full else None,
+        )
+        obs.pop("ends")
+        if estimate and full:
+            z = obs.pop("z")
+        elif estimate:
+            obs.pop("z")
+        else:
+            obs.update(error_estimate=jnp.array(jnp.nan), seg_error=jnp.full((M,), jnp.nan))
+        obs.pop("dz", None)
+        nres = RESULTS.promote(sol.result)
+        nres = RESULTS.where(
+            (nres == RESULTS.nonlinear_divergence) & (sol.stats["lam"] == 0),
+            RESULTS.line_search_failed,
+            nres,
+        )
+        result = RESULTS.where(
+            nres == RESULTS.successful,
+            RESULTS.where(obs.pop("valid"), RESULTS.successful, RESULTS.invalid_shape),
+            nres,
+        )
+        lay = prob.layout
+        zero = jnp.zeros_like(z[0])
+        named = dict(
+            L=z[lay.p("L")],
+            fc=z[lay.p("fc")],
+            P=z[lay.p("P")] if kind.fixed_volume else zero,
+            L1=z[lay.p("L1")] if kind.split else zero,
+            W0=z[lay.p("W0")] if kind.nematic else zero,
+            WL=z[lay.p("WL")] if kind.nematic else zero,
+            pole_distance=z[len(lay.params) + 5],
+        )
+        return dict(
+            z=z,
+            result=result._value,
+            steps=sol.stats["num_steps"],
+            jac=jax.tree.leaves(op),
+            **named,
+            **obs,
+        )
+
+    fn = (
+        jax.vmap(single, in_axes=(0, 0, None, None, None, None), axis_name="lanes")
+        if batched
+        else single
+    )
+    return jax.jit(fn)
+
+
+@functools.lru_cache(maxsize=64)
+def _zero_factors(kind: Kind, M: int, n: int, n_sv: int):
+    """Zeros in the structure of the factored Jacobian (the kernels' `op0` when there is
+    no Jacobian to reuse)."""
+    prob = ShootingProblem(Layout(kind), M, n)
+    mesh = {
+        "grids": jax.ShapeDtypeStruct((M, n + 1), jnp.float64),
+        "half": jax.ShapeDtypeStruct((M,), jnp.int32),
+    }
+    z = jax.ShapeDtypeStruct((prob.size,), jnp.float64)
+    sv = jax.ShapeDtypeStruct((n_sv,), jnp.float64)
+    st = jax.eval_shape(lambda z, sv, m: factor(prob.linearise_blocks(z, sv, m)[1]), z, sv, mesh)
+    return [np.zeros(a.shape, a.dtype) for a in jax.tree.leaves(st)]
+
+
+def observe(
+    prob: ShootingProblem,
+    z,
+    sv,
+    mesh,
+    with_error: bool = True,
+    op=None,
+    refine: int = 0,
+    extrap=None,
+) -> dict:
+    """Everything a converged z gives (inside jit, vmappable): the error estimate, area,
+    volume, the dense meridian, pole states, neck radius, self-intersection, max |C_k^k|
+    and whether the shape is valid (x > 0 inside, all finite). `op`: Newton's last
+    factored Jacobian, reused for the error estimates (else one is assembled at z);
+    `refine`: chord iterations on the extrapolated system (see
+    `ShootingProblem.error_estimate`).
+
+    `extrap` (None: off; else a boolean, traced or not): return everything for the
+    Richardson-extrapolated solution `z` = z + dz instead of the RK4 solution: the
+    unknowns, the dense states, area and volume extrapolated (`ShootingProblem.richardson`
+    at z + dz) and `error_estimate` the extrapolated solution's own, from a third level
+    of steps. Only in the asymptotic range: where the RK4 estimate exceeds 1e-3 (the
+    extrapolation can then be worse than the RK4 solution) everything stays RK4's.
+    Without `extrap` the estimate is the RK4 solution's."""
+    out = {}
+    if with_error:
+        if op is None:
+            op = factor(prob.linearise_blocks(z, sv, mesh)[1])
+        zs = jax.lax.stop_gradient(z)
+        if extrap is None:
+            s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
+            dz, local = jax.lax.stop_gradient(
+                prob.error_estimate(z, sv, mesh, op=op, E=E, refine=refine)
+            )
+        else:
+            # chord iterations on the extrapolated system from the RK4 root: the first
+            # correction is the RK4 solution's error estimate
+            Fx, local = jax.lax.stop_gradient(prob.residual_x(zs, sv, mesh))
+            dz = -op.solve(Fx)
+        err = rel_max(dz, zs)
+        # a failed extrapolation (non-finite) is no correction, and no estimate
+        ok = jnp.all(jnp.isfinite(dz))
+        seg = jnp.max(jnp.abs(local), axis=-1)
+        if extrap is not None:
+            use = jnp.asarray(extrap) & ok & (err <= 1e-3)
+            z = jnp.where(use, z + jnp.where(ok, dz, 0.0), z)
+            # the extrapolated system is nonlinear in z through the flows: one chord
+            # iteration from z + dz took a measured error from 1.4e-9 to 1.0e-10 (the
+            # three-level estimate's value) on the tension scene at 8 steps
+            for _ in range(refine):
+                d = -op.solve(jax.lax.stop_gradient(prob.residual_x(z, sv, mesh)[0]))
+                z = jnp.where(use & jnp.all(jnp.isfinite(d)), z + d, z)
+            R = prob.richardson(z, sv, mesh)
+            pick = lambda k: jnp.where(use, R[k], R[k + "_h"])
+            s, ys, area, volume, E = R["s"], pick("y"), pick("area"), pick("volume"), R["E"]
+            dzx = jax.lax.stop_gradient(op.solve(prob.propagate_local(z, E, sv, R["local"])))
+            err = jnp.where(use, rel_max(dzx, jax.lax.stop_gradient(z)), err)
+            seg = jnp.where(use, jnp.max(jnp.abs(R["local"]), axis=-1), seg)
+        out = dict(error_estimate=err, seg_error=seg, z=z, dz=jnp.where(ok, dz, 0.0))
+    else:
+        s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
+    return dict(out, **shape_observables(prob, z, sv, s, ys), area=area, volume=volume, ends=E)
+
+
+def rel_max(dz, z):
+    """max |dz| / (1 + |z|), inf where not finite."""
+    err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(z)))
+    return jnp.where(jnp.isfinite(err), err, jnp.inf)
+
+
+def shape_observables(prob: ShootingProblem, z, sv, s, ys) -> dict:
+    """The pole states, neck radius, self-intersection, max |C_k^k| and validity of the
+    dense meridian (s, ys) of the unknowns z."""
+    lay = prob.layout
+    y0, yL = prob.pole_values(z, sv)
+    _, _, north, _ = prob.unpack(z)
+    x = ys[..., lay.i("x")]
+    valid = jnp.all(x > 0) & jnp.all(jnp.isfinite(ys))
+    # meridian without the duplicated segment junctions
+    flat_s = jnp.concatenate([s[0], s[1:, 1:].reshape(-1)])
+    flat_y = jnp.concatenate([ys[0], ys[1:, 1:].reshape(-1, lay.n)])
+    neck = neck_radius_of(flat_s, flat_y[:, lay.i("x")], flat_y[:, lay.i("psi")])
+    inter = self_intersects_of(flat_y[:, lay.i("x")], flat_y[:, lay.i("z")], north[3])
+    max_c = jnp.max(jnp.abs(flat_y[:, lay.i("C")]))
+    return dict(
+        s=s,
+        y=ys,
+        y0=y0,
+        yL=yL,
+        neck_radius=neck,
+        self_intersects=inter,
+        max_abs_C=max_c,
+        valid=valid,
+    )
+
+
+def run_kernel(
+    kind, mcfg, newton_tol, max_steps, batch, estimate, z0, sv, mesh, guess, extrapolate=True
+):
+    """One call of the solve kernel, through its stored export when concrete.
+
+    Newton's first factors are the guess's own last Jacobian when it is a single
+    solution on the same mesh (its chord steps then need no linearisation), else zeros
+    (unused)."""
+    M, n = mcfg.total(kind.nematic, kind.split), mcfg.steps
+    # True and "full" are the same: the extrapolation with its own estimate
+    full = bool(extrapolate)
+    kern = _kernel(kind, M, n, newton_tol, max_steps, batch is not None, estimate, full)
+    traced = any(isinstance(a, jax.core.Tracer) for a in (z0, sv))
+    extrap = np.asarray(bool(extrapolate))
+    if batch is not None and not traced:
+        place, padded = lane_sharding(batch)
+        if place is not None:
+            # several devices (e.g. XLA_FLAGS=--xla_force_host_platform_device_count=2 on
+            # a 2-core CPU): the lanes are sharded over them, padded with copies of lane 0
+            # to a multiple of their number; jit, not the stored export (which is for one
+            # device)
+            z0, sv = place(z0), place(sv)
+            out = kern(
+                z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]), np.asarray(False), extrap
+            )
+            return jax.tree.map(lambda a: a[:batch], out)
+    entry = None
+    if not traced:
+        tag = (
+            f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batch is not None}|"
+            f"{estimate}|{full}"
+        )
+        entry = _exported.load(
+            tag,
+            (z0, sv, mesh),
+            lambda: (
+                kern,
+                (
+                    z0,
+                    sv,
+                    mesh,
+                    _zero_factors(kind, M, n, sv.shape[-1]),
+                    np.asarray(False),
+                    np.asarray(True),
+                ),
+            ),
+        )
+    if batch is None and guess is not None and not guess.batched and guess.mesh == mcfg:
+        # numpy (uncommitted) like the zeros: see guess_vector
+        op0, reuse0 = [np.asarray(a) for a in guess.jac], np.asarray(True)
+    else:
+        op0 = entry.zeros(3) if entry is not None else _zero_factors(kind, M, n, sv.shape[-1])
+        reuse0 = np.asarray(False)
+    return (entry.call if entry is not None else kern)(z0, sv, mesh, op0, reuse0, extrap)
+
+
+def result_item(value):
+    """A RESULTS item from the kernels' integer code."""
+    return jax.tree.unflatten(_RESULT_DEF, [value])
+
+
+_RESULT_DEF = jax.tree.structure(RESULTS.successful)
+
+
+def per_mesh(mesh, name: str, make):
+    """`make()`, kept on a cached (read-only) mesh under `name` (computed once per mesh)."""
+    got = mesh.__dict__.get(name)
+    if got is None:
+        got = make()
+        if not mesh.grids.flags.writeable:  # a cached mesh (see _mesh._built)
+            object.__setattr__(mesh, name, got)
+    return got
+
+
+def mesh_arrays(mesh) -> dict:
+    """The traced part of a built mesh, as the kernels take it (on the device once per
+    cached mesh)."""
+    return per_mesh(
+        mesh, "_device", lambda: {"grids": jnp.asarray(mesh.grids), "half": jnp.asarray(mesh.half)}
+    )
+
+
+def dense_t_grid(mesh):
+    """The normalised coordinate of the dense points, every segment in increasing s."""
+
+    def make():
+        t = np.array(mesh.grids)
+        t[-1] = t[-1, ::-1]
+        return jnp.asarray(t)
+
+    return per_mesh(mesh, "dense_t_grid", make)
