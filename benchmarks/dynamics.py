@@ -21,6 +21,7 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 
 import epishell_jax as es  # noqa: E402
+from epishell_jax._collocation import surface as SU  # noqa: E402
 from epishell_jax._collocation import velocity as V  # noqa: E402
 from epishell_jax._dynamics.evolve import delta_shape  # noqa: E402
 
@@ -70,7 +71,7 @@ def velocity_vs_scipy():
             ref, _ = solve_reference(s, Y, P, True, tol=1e-5, max_nodes=20000)
             t_ref = time.perf_counter() - t0
         yr = ref.sol(s)[:6].T
-        surf = V.Surface(jnp.asarray(s), jnp.asarray(Y))
+        surf = SU.Surface(jnp.asarray(s), jnp.asarray(Y))
         for method in ("structured", "dense"):
             f = jax.jit(lambda su, sv, m=method: V.solve_velocity(su, scene.kind, sv, 1.0, m))
             t0 = time.perf_counter()
@@ -167,7 +168,7 @@ def _scipy_velocity(surf, amp, tol):
         ref, _ = solve_reference(s, Y, p, True, tol=tol, max_nodes=20000)
     yv = ref.sol(s)[:6].T
     fine = np.linspace(0.0, s[-1], 8 * s.size)
-    css = CubicSpline(s, Y[:, V.SF["C"]] - Y[:, V.SF["Cp"]])(fine)
+    css = CubicSpline(s, Y[:, SU.SF["C"]] - Y[:, SU.SF["Cp"]])(fine)
     rs_f = cumulative_trapezoid(ref.sol(fine)[4] * css, fine, initial=0.0)
     rs = yv[:, 0] + np.interp(s, fine, rs_f)
     return _Vel(jnp.asarray(yv), jnp.asarray(rs)), ref
@@ -184,7 +185,7 @@ def _scipy_scheme(n_steps, nodes, tol_t, bvp_tol):
     sc = _fig_h_scene()
     kind, sv = sc.kind, sc.values()
     opts = S.StepOptions(tol_t=tol_t)
-    surf = V.sphere_surface(jnp.asarray(initial_nodes(kind, np.asarray(sv), nodes)))
+    surf = SU.sphere_surface(jnp.asarray(initial_nodes(kind, np.asarray(sv), nodes)))
     V0 = S.volume_area(surf)[0]
     upd = jax.jit(lambda su, y, rs, amp, dt: S.euler_update(su, _Vel(y, rs), kind, sv, amp, dt))
     post = jax.jit(lambda su: S.curvature_from_shape(S.project_volume(su, V0)))
@@ -250,7 +251,7 @@ def _relaxation_table(sc, st, nodes, tols=(1e-3, 3e-4, 1e-4)):
         print(
             f"{tol:>7.0e} {tr.stop_reason:>8} {float(tr.t_stop):>8.4f} {int(tr.steps):>6} "
             f"{int(tr.rejected):>5} {int(tr.remeshes):>5} {w:>7.1f} "
-            f"{1e3 * w / int(tr.steps):>8.2f} {delta_shape(tr.final(), st):>12.2e} "
+            f"{1e3 * w / int(tr.steps):>8.2f} {delta_shape(tr.final, st):>12.2e} "
             f"{abs(P - float(st.P)) / P:>9.1e} {fc / P:>9.1e}",
             flush=True,
         )
@@ -273,10 +274,10 @@ def fig_bending_h(n_scipy=100, full_scipy=False):
     w_ours = time.perf_counter() - t0
     for bvp_tol in (1e-4,):
         acc, rej, w_sp, t_sp, su, _ = _scipy_scheme(n_scipy, 129, 1e-3, bvp_tol)
-        f = tr.final()
+        f = tr.final
         dxz = max(
-            np.max(np.abs(f["x"] - np.asarray(su.y[:, V.SF["x"]]))),
-            np.max(np.abs(f["z"] - np.asarray(su.y[:, V.SF["z"]]))),
+            np.max(np.abs(f["x"] - np.asarray(su.y[:, SU.SF["x"]]))),
+            np.max(np.abs(f["z"] - np.asarray(su.y[:, SU.SF["z"]]))),
         )
         print(
             f"first {n_scipy} steps, tol_t 1e-3: ours {w_ours:.2f} s "
@@ -291,8 +292,8 @@ def fig_bending_h(n_scipy=100, full_scipy=False):
         acc, rej, w_sp, t_sp, su, relaxed = _scipy_scheme(10**6, 129, 1e-3, 1e-4)
         f = {
             "s": np.asarray(su.s),
-            "x": np.asarray(su.y[:, V.SF["x"]]),
-            "z": np.asarray(su.y[:, V.SF["z"]]),
+            "x": np.asarray(su.y[:, SU.SF["x"]]),
+            "z": np.asarray(su.y[:, SU.SF["z"]]),
         }
         print(
             f"full run with scipy solve_bvp, tol_t 1e-3: relaxed {relaxed} at "
@@ -331,7 +332,7 @@ def order_and_remesh():
             print(
                 f"{name:>12} {str(remesh):>6} {tol:>7.0e} {tr.stop_reason:>8} "
                 f"{float(tr.t_stop):>8.4f} {int(tr.steps):>6} {int(tr.rejected):>5} "
-                f"{int(tr.remeshes):>5} {w:>7.1f} {delta_shape(tr.final(), st):>12.2e}",
+                f"{int(tr.remeshes):>5} {w:>7.1f} {delta_shape(tr.final, st):>12.2e}",
                 flush=True,
             )
 
@@ -394,7 +395,7 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
         tr = es.evolve(sc, t_end=1.0, **kw)
         w = time.perf_counter() - t0
         n = int(tr.steps + tr.rejected)
-        d = delta_shape(tr.final(), st) if st is not None else float("nan")
+        d = delta_shape(tr.final, st) if st is not None else float("nan")
         rows.append(
             (
                 label,
@@ -441,7 +442,7 @@ def profile_step(nodes=129, reps=200):
 
     sc = _fig_h_scene()
     kind, sv = sc.kind, jnp.asarray(sc.values())
-    surf = V.sphere_surface(jnp.asarray(initial_nodes(kind, np.asarray(sv), nodes)))
+    surf = SU.sphere_surface(jnp.asarray(initial_nodes(kind, np.asarray(sv), nodes)))
     V0 = S.volume_area(surf)[0]
     print(f"\none step, Fig. Bending h scene, {nodes} nodes (ms, each part jitted alone)")
 

@@ -1,29 +1,86 @@
-"""epishell_jax: mechanics of active epithelial shells in JAX (Khoromskaia & Salbreux)."""
+"""epishell_jax: mechanics of active epithelial shells in JAX (Khoromskaia & Salbreux).
+
+The public names below are imported on first use (PEP 562), so that the command line
+(`epishell --help`, a bad flag) answers without importing JAX; `_config.configure()`
+runs first and sets what JAX reads when it is imported.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
 
 from ._config import configure as configure
 
 configure()
 
-from ._collocation.nematic import NematicField as NematicField  # noqa: E402
-from ._collocation.nematic import solve_nematic as solve_nematic  # noqa: E402
-from ._continuation.branch import Branch as Branch  # noqa: E402
-from ._continuation.branch import Event as Event  # noqa: E402
-from ._continuation.continue_branch import continue_branch as continue_branch  # noqa: E402
-from ._continuation.diagram import Diagram as Diagram  # noqa: E402
-from ._continuation.diagram import phase_diagram as phase_diagram  # noqa: E402
-from ._design.design import DesignResult as DesignResult  # noqa: E402
-from ._design.design import LevenbergMarquardt as LevenbergMarquardt  # noqa: E402
-from ._design.design import design as design  # noqa: E402
-from ._design.design import indentation_depth as indentation_depth  # noqa: E402
-from ._design.design import meridian_at as meridian_at  # noqa: E402
-from ._discretisation.mesh import MultipleShooting as MultipleShooting  # noqa: E402
-from ._dynamics.evolve import Trajectory as Trajectory  # noqa: E402
-from ._dynamics.evolve import evolve as evolve  # noqa: E402
-from ._model.scene import Scene as Scene  # noqa: E402
-from ._model.scene import stack_scenes as stack_scenes  # noqa: E402
-from ._results import RESULTS as RESULTS  # noqa: E402
-from ._results import SolverError as SolverError  # noqa: E402
-from ._steady.solve import solve_steady as solve_steady  # noqa: E402
-from ._steady.state import SteadyState as SteadyState  # noqa: E402
-
 __version__ = "0.1.0"
+
+#: public name -> the module that defines it
+_PUBLIC = {
+    "Scene": "._model.scene",
+    "stack_scenes": "._model.scene",
+    "activity_profile": "._model.equations",
+    "RESULTS": "._results",
+    "SolverError": "._results",
+    "SteadyState": "._steady.state",
+    "solve_steady": "._steady.solve",
+    "NematicField": "._collocation.nematic",
+    "solve_nematic": "._collocation.nematic",
+    "Branch": "._continuation.branch",
+    "Event": "._continuation.branch",
+    "continue_branch": "._continuation.continue_branch",
+    "Diagram": "._continuation.diagram",
+    "phase_diagram": "._continuation.diagram",
+    "Trajectory": "._dynamics.trajectory",
+    "evolve": "._dynamics.evolve",
+    "DesignResult": "._design.design",
+    "LevenbergMarquardt": "._design.design",
+    "design": "._design.design",
+    "indentation_depth": "._design.design",
+    "meridian_at": "._design.design",
+    "load": "._load",
+}
+
+__all__ = ["configure", "plot", *_PUBLIC]
+
+
+def __getattr__(name: str):
+    if name == "plot":
+        return importlib.import_module(".plot", __name__)
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'epishell_jax' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerly
+    from . import plot as plot
+    from ._collocation.nematic import NematicField as NematicField
+    from ._collocation.nematic import solve_nematic as solve_nematic
+    from ._continuation.branch import Branch as Branch
+    from ._continuation.branch import Event as Event
+    from ._continuation.continue_branch import continue_branch as continue_branch
+    from ._continuation.diagram import Diagram as Diagram
+    from ._continuation.diagram import phase_diagram as phase_diagram
+    from ._design.design import DesignResult as DesignResult
+    from ._design.design import LevenbergMarquardt as LevenbergMarquardt
+    from ._design.design import design as design
+    from ._design.design import indentation_depth as indentation_depth
+    from ._design.design import meridian_at as meridian_at
+    from ._dynamics.evolve import evolve as evolve
+    from ._dynamics.trajectory import Trajectory as Trajectory
+    from ._load import load as load
+    from ._model.equations import activity_profile as activity_profile
+    from ._model.scene import Scene as Scene
+    from ._model.scene import stack_scenes as stack_scenes
+    from ._results import RESULTS as RESULTS
+    from ._results import SolverError as SolverError
+    from ._steady.solve import solve_steady as solve_steady
+    from ._steady.state import SteadyState as SteadyState

@@ -1,12 +1,15 @@
-"""JAX configuration: float64, the persistent compilation cache, and one XLA:CPU flag."""
+"""JAX configuration: float64, the persistent compilation cache, and one XLA:CPU flag.
+
+The only module that reads or sets environment variables. `configure()` runs when the
+package is imported and does not import JAX: it sets the variables JAX reads when it is
+imported (JAX_ENABLE_X64, JAX_COMPILATION_CACHE_DIR, ...), and updates `jax.config`
+directly only when JAX is imported already. So `epishell --help` answers without JAX."""
 
 from __future__ import annotations
 
 import os
+import sys
 import warnings
-
-import jax
-from jax._src import xla_bridge
 
 # XLA:CPU (jaxlib 0.10) can deadlock when two *batched* LAPACK custom calls (LU, SVD, ...)
 # of one program are started concurrently: each runs on a worker of the intra-op pool and
@@ -25,7 +28,8 @@ def _avoid_cpu_lapack_deadlock() -> None:
     if "xla_cpu_enable_concurrency_optimized_scheduler" in flags:
         return  # the user chose
 
-    if getattr(xla_bridge, "_backends", None):
+    bridge = sys.modules.get("jax._src.xla_bridge")
+    if getattr(bridge, "_backends", None):
         warnings.warn(
             "epishell_jax was imported after JAX initialised its backends, so it could not "
             f"set XLA_FLAGS={CPU_DEADLOCK_FLAG}; batched solves on CPU may deadlock. Import "
@@ -37,20 +41,41 @@ def _avoid_cpu_lapack_deadlock() -> None:
     os.environ["XLA_FLAGS"] = (flags + " " + CPU_DEADLOCK_FLAG).strip()
 
 
-def configure(cache_dir: str | None = None) -> None:
-    """Enable float64 and JAX's persistent compilation cache (EPISHELL_JAX_CACHE or
-    ~/.cache/epishell_jax/jax); set the XLA:CPU flag above unless XLA_FLAGS names it."""
-    _avoid_cpu_lapack_deadlock()
-    jax.config.update("jax_enable_x64", True)
-    d = (
-        cache_dir
-        or os.environ.get("EPISHELL_JAX_CACHE")
-        or os.path.join(os.path.expanduser("~"), ".cache", "epishell_jax", "jax")
+def default_cache_dir() -> str:
+    """The persistent compilation cache: EPISHELL_JAX_CACHE, else
+    ~/.cache/epishell_jax/jax."""
+    return os.environ.get("EPISHELL_JAX_CACHE") or os.path.join(
+        os.path.expanduser("~"), ".cache", "epishell_jax", "jax"
     )
+
+
+def export_enabled() -> bool:
+    """Whether stored (exported) kernels are used: EPISHELL_JAX_EXPORT=0 turns them off."""
+    return os.environ.get("EPISHELL_JAX_EXPORT", "1") != "0"
+
+
+def xla_flags() -> str:
+    return os.environ.get("XLA_FLAGS", "")
+
+
+def configure(cache_dir: str | None = None) -> None:
+    """Enable float64 and JAX's persistent compilation cache (`default_cache_dir()`); set the
+    XLA:CPU flag above unless XLA_FLAGS names it."""
+    _avoid_cpu_lapack_deadlock()
+    d = cache_dir or default_cache_dir()
+    settings = {"jax_enable_x64": True}
     try:
         os.makedirs(d, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", d)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+        settings.update(
+            jax_compilation_cache_dir=d,
+            jax_persistent_cache_min_compile_time_secs=0.5,
+            jax_persistent_cache_min_entry_size_bytes=0,
+        )
     except OSError:  # read-only home: run without the persistent cache
         pass
+    jax = sys.modules.get("jax")
+    for name, value in settings.items():
+        if jax is not None:
+            jax.config.update(name, value)
+        else:  # read by JAX when it is imported
+            os.environ[name.upper()] = str(int(value) if isinstance(value, bool) else value)

@@ -101,13 +101,9 @@ def steady(
         for k, v in summary.items():
             typer.echo(f"{k:>16}: {v}")
     if out:
-        from ._io import steady_to_xarray, write_netcdf_atomic
-
-        write_netcdf_atomic(steady_to_xarray(sol), out)
+        sol.to_netcdf(out)
     if plot:
-        from ._plot import save_meridian
-
-        save_meridian(sol, plot, title=_title(sc))
+        es.plot.save_meridian(sol, plot, title=_title(sc))
     if not sol.success:
         typer.echo(f"solver failed: {sol.message}", err=True)
         raise typer.Exit(1)
@@ -206,33 +202,22 @@ def branch(
     except ValueError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from e
-    if br is None:
-        typer.echo("no point of the branch converged", err=True)
+    if len(br) == 0:
+        typer.echo(f"no point of the branch converged ({br.stop_reason})", err=True)
         raise typer.Exit(1)
-    summary = {
-        "param": param,
-        "rows": len(br),
-        "stop_reason": br.stop_reason,
-        "control_end": float(br.control[-1]),
-        "events": [e._asdict() for e in br.events],
-    }
+    summary = br.summary()
     typer.echo(
         json.dumps(summary) if as_json else "\n".join(f"{k:>12}: {v}" for k, v in summary.items())
     )
     if out:
         br.to_netcdf(out)
     if plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        from ._figures import plot_branches, save
-
         fig, axes = plt.subplots(1, 2, figsize=(9, 4))
-        plot_branches([br], "volume", ax=axes[0])
-        plot_branches([br], "P", ax=axes[1])
-        save(axes[0], plot)
+        es.plot.branches([br], "volume", ax=axes[0])
+        es.plot.branches([br], "P", ax=axes[1])
+        es.plot.save(axes[0], plot)
 
 
 def _la_values(la: str | None, la_min: float, la_max: float, n_la: int):
@@ -312,9 +297,7 @@ def diagram(
     if out:
         d.to_netcdf(out)
     if plot:
-        from ._figures import plot_diagram, save
-
-        save(plot_diagram(d), plot)
+        es.plot.save(es.plot.diagram(d), plot)
 
 
 @app.command()
@@ -389,32 +372,18 @@ def evolve(
     except ValueError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from e
-    obs = {k: float(v[-1]) for k, v in tr.observables.items()}
-    summary = {
-        "stop_reason": tr.stop_reason,
-        "t_stop": float(tr.t_stop),
-        "steps": int(tr.steps),
-        "rejected": int(tr.rejected),
-        "remeshes": int(tr.remeshes),
-        **obs,
-    }
+    summary = tr.summary()
     if as_json:
         typer.echo(json.dumps(summary))
     else:
         for k, v in summary.items():
             typer.echo(f"{k:>16}: {v}")
     if out:
-        from ._trajectory_io import write_trajectory
-
-        write_trajectory(tr, out)
+        tr.to_netcdf(out)
     if plot:
-        from ._trajectory_io import plot_snapshots
-
-        plot_snapshots(tr, plot)
+        es.plot.snapshots(tr, plot)
     if movie:
-        from ._trajectory_io import write_movie
-
-        write_movie(tr, movie)
+        es.plot.movie(tr, movie)
     if tr.stop_reason == "failed":
         raise typer.Exit(1)
 

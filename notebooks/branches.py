@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import epishell_jax as es  # noqa: E402
-from epishell_jax._figures import plot_branches, plot_diagram  # noqa: E402
+from epishell_jax import plot  # noqa: E402
 
 QUICK = os.environ.get("EPISHELL_QUICK", "0") == "1"
 OUT = os.environ.get("EPISHELL_OUT", ".")
@@ -29,8 +29,8 @@ OUT = os.environ.get("EPISHELL_OUT", ".")
 br = es.continue_branch(es.Scene(la=0.35, volume="free"), "zeta_c", 15.0, progress=True)
 print(br.stop_reason, br.events)
 fig, axes = plt.subplots(1, 2, figsize=(9, 4))
-plot_branches([br], "volume", ax=axes[0])
-plot_branches([br], "pole_distance", ax=axes[1])
+plot.branches([br], "volume", ax=axes[0])
+plot.branches([br], "pole_distance", ax=axes[1])
 fig.tight_layout()
 fig.savefig(os.path.join(OUT, "branch_la035.png"), dpi=110)
 
@@ -41,6 +41,6 @@ fig.savefig(os.path.join(OUT, "branch_la035.png"), dpi=110)
 # %%
 la = np.array([0.1, 0.85, 0.9]) if QUICK else np.round(np.linspace(0.05, 0.95, 10), 3)
 d = es.phase_diagram(es.Scene(volume="free"), "zeta_c", la, 35.0, progress=True)
-print(d.dataset[["fold_line", "neck_line", "self_contact_line"]])
-ax = plot_diagram(d)
+print(d.to_xarray()[["fold_line", "neck_line", "self_contact_line"]])
+ax = plot.diagram(d)
 ax.figure.savefig(os.path.join(OUT, "diagram_free.png"), dpi=110)

@@ -26,7 +26,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import epishell_jax as es  # noqa: E402
-from epishell_jax._model import equations as eq  # noqa: E402
 
 STEPS = int(os.environ.get("EPISHELL_DESIGN_STEPS", "30"))
 FIGURES = os.environ.get(
@@ -171,9 +170,9 @@ meridian(axes[0], res3.state, color="C2", lw=2, label="designed")
 axes[0].legend(loc="upper center", fontsize=8)
 axes[0].set_title("pole distance 1.5, depth 0.03")
 s0 = jnp.linspace(0.0, np.pi, 200)
-for c, style, lab in ((c0, "--", "start"), (res3.params, "-", "designed")):
-    chi, _ = eq.sigmoids_shape(s0, jnp.asarray(c))
-    axes[1].plot(np.asarray(s0) / np.pi, 8.0 * np.asarray(chi), style, label=lab)
+for sc, style, lab in ((scene3, "--", "start"), (res3.scene, "-", "designed")):
+    zc = es.activity_profile(sc, s0)["zeta_c"]
+    axes[1].plot(np.asarray(s0) / np.pi, zc, style, label=lab)
 axes[1].set_xlabel("s0 / L0")
 axes[1].set_ylabel("zeta_c(s0)")
 axes[1].legend()

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import epishell_jax as es  # noqa: E402
-from epishell_jax._plot import plot_meridian  # noqa: E402
+from epishell_jax import plot  # noqa: E402
 
 # %% isotropic bending in a south-pole patch, conserved volume
 scene = es.Scene(la=0.3, zeta_c=4.0, volume="fixed")
@@ -22,6 +22,6 @@ fig, axes = plt.subplots(1, 3, figsize=(9, 3.2))
 guess = None
 for ax, zc in zip(axes, (2.0, 4.0, 6.0), strict=True):
     guess = es.solve_steady(scene.replace(zeta_c=zc), guess=guess)
-    plot_meridian(guess, ax=ax, title=f"zeta_c = {zc:g}")
+    plot.meridian(guess, ax=ax, title=f"zeta_c = {zc:g}")
 fig.tight_layout()
 fig.savefig("quickstart.png", dpi=100)

@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pytest
 
@@ -50,7 +51,7 @@ def test_lane_equals_single_branch(diagram):
     assert lane.stop_reason == single.stop_reason == "max_steps"
 
 
-def test_failed_lane_leaves_others(diagram):
+def test_failed_lane_leaves_others(diagram, tmp_path):
     """A lane with an isotropic tension beyond any steady state (zeta > 2K) fails from
     the start; the others are exactly those of the diagram without it."""
     good = [es.Scene(la=v, volume="free") for v in LA]
@@ -58,16 +59,40 @@ def test_failed_lane_leaves_others(diagram):
     d = run_lanes([good[0], bad, good[1]], _opts(), [0.3, 0.32, 0.35], progress=False)
     assert list(d.failed) == [False, True, False]
     assert d.stop_reasons[1] == "newton_failed"
+    empty = d.branches[1]  # a marked empty branch, not None
+    assert len(empty) == 0 and empty.stop_reason == "newton_failed"
+    d.to_netcdf(tmp_path / "failed.nc")
+    back = es.load(tmp_path / "failed.nc")
+    assert list(back.failed) == [False, True, False] and back.summary() == d.summary()
     for i, j in ((0, 0), (2, 1)):
         np.testing.assert_allclose(
             np.asarray(d.branches[i].L), np.asarray(diagram.branches[j].L), rtol=0, atol=1e-10
         )
 
 
+def test_branch_and_diagram_round_trip(diagram, tmp_path):
+    """`to_netcdf` then `es.load` gives back every row, event and lane."""
+    br = diagram.branches[1]
+    br.to_netcdf(tmp_path / "b.nc")
+    back = es.load(tmp_path / "b.nc")
+    assert isinstance(back, es.Branch) and back.summary() == br.summary()
+    for a, b in zip(jax.tree.leaves(br), jax.tree.leaves(back), strict=True):
+        assert np.asarray(a).dtype == np.asarray(b).dtype
+        assert np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+    assert jax.tree.structure(br) == jax.tree.structure(back)
+    diagram.to_netcdf(tmp_path / "d.nc")
+    d = es.load(tmp_path / "d.nc")
+    assert isinstance(d, es.Diagram) and d.summary() == diagram.summary()
+    np.testing.assert_array_equal(d.la, diagram.la)
+    for a, b in zip(diagram.branches, d.branches, strict=True):
+        np.testing.assert_array_equal(np.asarray(a.L), np.asarray(b.L))
+        assert a.events == b.events and a.stop_reason == b.stop_reason
+
+
 def test_dataset_and_lines(diagram, tmp_path):
     import xarray as xr
 
-    ds = diagram.dataset
+    ds = diagram.to_xarray()
     assert ds.sizes["la"] == 2 and ds.sizes["step"] == 13
     np.testing.assert_allclose(ds["control"].values[1], np.asarray(diagram.branches[1].control))
     assert list(ds["stop_reason"].values) == ["max_steps", "max_steps"]
@@ -101,7 +126,7 @@ def test_resume_after_interruption(diagram, tmp_path):
             **KW,
         )
     assert ck.exists()
-    count = {"n": 0}
+    seen = []  # the driver's iteration count at each callback of the resumed run
     d = es.phase_diagram(
         es.Scene(volume="free"),
         "zeta_c",
@@ -109,13 +134,14 @@ def test_resume_after_interruption(diagram, tmp_path):
         15.0,
         progress=False,
         checkpoint=ck,
-        callback=lambda drv: count.__setitem__("n", count["n"] + 1),
+        callback=lambda drv: seen.append(drv.iterations),
         **KW,
     )
-    # the resumed run did only the remaining iterations and gives the same dataset
-    assert 0 < count["n"] < calls["n"] + count["n"]
+    # the resumed run started after the 6 saved iterations (a restart from the sphere
+    # would report 1 first), did only the remaining ones, and gives the same dataset
+    assert seen[0] == calls["n"] + 1 and seen == list(range(seen[0], seen[0] + len(seen)))
     for k in ("control", "L", "volume", "error_estimate"):
-        np.testing.assert_array_equal(d.dataset[k].values, diagram.dataset[k].values)
+        np.testing.assert_array_equal(d.to_xarray()[k].values, diagram.to_xarray()[k].values)
     # a checkpoint of another computation is refused
     with pytest.raises(ValueError, match="checkpoint"):
         es.phase_diagram(
@@ -148,7 +174,7 @@ import numpy as np, epishell_jax as es, jax
 assert jax.device_count() == 4
 d = es.phase_diagram(es.Scene(volume="free"), "zeta_c", [0.3, 0.35], 15.0,
                      progress=False, max_steps=4)
-np.save(__import__("sys").argv[1], d.dataset["L"].values)
+np.save(__import__("sys").argv[1], d.to_xarray()["L"].values)
 """
 
 
@@ -160,7 +186,7 @@ def test_sharded_over_four_host_devices(tmp_path):
     d = es.phase_diagram(
         es.Scene(volume="free"), "zeta_c", [0.3, 0.35], 15.0, progress=False, max_steps=4
     )
-    np.testing.assert_allclose(np.load(out), d.dataset["L"].values, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(np.load(out), d.to_xarray()["L"].values, rtol=0, atol=1e-10)
 
 
 @pytest.mark.slow
@@ -190,15 +216,16 @@ def test_figures(diagram, tmp_path):
     ideal-neck curve they show is the App. formula."""
     from test_continuation import ideal_neck
 
-    from epishell_jax._figures import ideal_neck_curve, plot_branches, plot_diagram, save
+    from epishell_jax import plot
+    from epishell_jax._model.analytic import ideal_neck_curve
 
     for la in (0.1, 0.3, 0.7, 0.9):
         assert abs(float(ideal_neck_curve(la)) - ideal_neck(la, la > 0.5)) < 1e-12
-    ax = plot_diagram(diagram, ideal_neck=True)
+    ax = plot.diagram(diagram, ideal_neck=True)
     colors = {line.get_color() for line in ax.get_lines()}
     assert {"#d62728", "#1f77b4", "g"} <= colors
-    save(ax, tmp_path / "d.png")
-    ax = plot_branches(diagram.branches, "volume")
+    plot.save(ax, tmp_path / "d.png")
+    ax = plot.branches(diagram.branches, "volume")
     assert len(ax.get_lines()) >= 2
-    save(ax, tmp_path / "b.png")
+    plot.save(ax, tmp_path / "b.png")
     assert (tmp_path / "d.png").stat().st_size > 5000

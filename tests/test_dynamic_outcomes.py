@@ -57,7 +57,7 @@ def test_bending_la01_fixed_volume_relaxes_to_the_budded_steady_state():
     br = es.continue_branch(es.Scene(la=0.1, profile="sigmoid", volume="fixed"), "zeta_c", 40.0)
     assert br.stop_reason == "reached"
     st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
-    assert delta_shape(tr.final(), st) < 3e-4
+    assert delta_shape(tr.final, st) < 3e-4
     P = tr.observables["P"][-1]
     assert abs(P - float(st.P)) < 1e-3 * float(st.P)
 
@@ -75,7 +75,7 @@ def test_bending_la01_free_volume_constricts_a_neck():
     sc = es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid")
     tr = es.evolve(sc, t_end=3.0, save_every=0.075, nodes=129, tol_t=1e-3)
     assert tr.stop_reason == "neck"
-    f = tr.final()
+    f = tr.final
     i = neck_node(f)
     assert f["x"][i] < 0.02
     # the neck separates the active cap (s0 < la L0) from the rest
@@ -96,7 +96,7 @@ def test_nematic_contractile_above_the_fold_constricts_at_the_equator():
     sc = es.Scene(la=1.0, zeta_n=2.0)
     tr = es.evolve(sc, t_end=10.0, save_every=0.25, nodes=65, tol_t=1e-3)
     assert tr.stop_reason == "neck"
-    f = tr.final()
+    f = tr.final
     i = neck_node(f)
     # at the equator, by the up-down symmetry of the homogeneous scene
     assert abs(f["s"][i] / f["s"][-1] - 0.5) < 0.05
@@ -116,7 +116,7 @@ def test_nematic_bending_negative_self_contact_along_a_circle():
     sc = es.Scene(la=0.3, zeta_cn=-150.0, profile="sigmoid", volume="fixed")
     tr = es.evolve(sc, t_end=1.0, save_every=0.025, nodes=65, tol_t=1e-3)
     assert tr.stop_reason == "self_contact"
-    f = tr.final()
+    f = tr.final
     assert tr.observables["pole_distance"][-1] > 1.0
     assert np.all(f["x"][1:-1] > 0.0)  # not through the axis: a circle
 
@@ -139,7 +139,7 @@ def test_convergence_case_relaxes_to_the_steady_state_on_257_nodes():
     for tol in (1e-3, 1e-4):
         tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=257, tol_t=tol)
         assert tr.stop_reason == "relaxed"
-        dshape[tol] = delta_shape(tr.final(), st)
+        dshape[tol] = delta_shape(tr.final, st)
         P = tr.observables["P"][-1]
         fcP[tol] = abs(tr.observables["fc"][-1] / P)
         assert abs(P - float(st.P)) < 1e-3 * float(st.P)

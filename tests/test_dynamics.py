@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
+from epishell_jax._collocation import surface as SU
 from epishell_jax._collocation import velocity as V
 from epishell_jax._dynamics.evolve import delta_shape
 
@@ -70,7 +71,7 @@ def _solve(surf, scene, method="structured"):
 
 @pytest.mark.parametrize("volume", ["free", "fixed"])
 def test_sphere_without_activity_has_zero_velocity(volume):
-    surf = V.sphere_surface(jnp.linspace(0.0, math.pi, 33))
+    surf = SU.sphere_surface(jnp.linspace(0.0, math.pi, 33))
     v = _solve(surf, es.Scene(volume=volume))
     # m_s^s = 2 kappa C = 4 on the unit sphere; everything else vanishes
     y = np.asarray(v.y)
@@ -85,7 +86,7 @@ def test_homogeneous_tension_gives_uniform_radial_velocity(volume):
     # P = -eta_V 4 pi v_n, so v_n = -zeta / (2 eta_b + 2 pi eta_V); fixed: v_n = 0, P = 2 zeta
     zeta = 3.0
     scene = es.Scene(zeta=zeta, volume=volume)
-    v = _solve(V.sphere_surface(jnp.linspace(0.0, math.pi, 33)), scene)
+    v = _solve(SU.sphere_surface(jnp.linspace(0.0, math.pi, 33)), scene)
     vn = np.asarray(v.y[:, V.VF["vn"]])
     if volume == "free":
         a = -zeta / (2.0 + 2.0 * math.pi * 1e-4)
@@ -106,7 +107,7 @@ def test_velocity_matches_scipy_solve_bvp(surface129, volume):
     max_nodes; its solution is accurate nonetheless, as the agreement shows)."""
     s, Y = surface129
     scene = _iso_scene(volume)
-    v = _solve(V.Surface(jnp.asarray(s), jnp.asarray(Y)), scene)
+    v = _solve(SU.Surface(jnp.asarray(s), jnp.asarray(Y)), scene)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ref, zc = solve_reference(s, Y, ISO, volume == "fixed", tol=1e-6, max_nodes=20000)
@@ -123,7 +124,7 @@ def test_velocity_matches_scipy_solve_bvp(surface129, volume):
 
 def test_structured_solve_equals_dense(surface65):
     s, Y = surface65
-    surf = V.Surface(jnp.asarray(s), jnp.asarray(Y))
+    surf = SU.Surface(jnp.asarray(s), jnp.asarray(Y))
     scene = _iso_scene("fixed")
     a, b = _solve(surf, scene, "structured"), _solve(surf, scene, "dense")
     scale = np.abs(np.asarray(b.y)).max(axis=0)
@@ -141,7 +142,7 @@ def test_velocity_converges_at_fourth_order():
         sols = {}
         for n in ns + (513,):
             s, Y = analytic_surface(n)
-            sols[n] = np.asarray(_solve(V.Surface(jnp.asarray(s), jnp.asarray(Y)), scene).y)
+            sols[n] = np.asarray(_solve(SU.Surface(jnp.asarray(s), jnp.asarray(Y)), scene).y)
     fine = sols[513]
     errs = [np.max(np.abs(sols[n] - fine[:: (512 // (n - 1))])) / np.max(np.abs(fine)) for n in ns]
     order = -np.polyfit(np.log(np.array(ns) - 1.0), np.log(errs), 1)[0]
@@ -223,9 +224,30 @@ def test_fixed_volume_and_centroid_are_held(bending_run):
     assert np.max(np.abs(tr.observables["dVdt"])) < 1e-9
 
 
-def test_batched_lane_equals_single(tension_run):
+def test_trajectory_round_trip(tension_run, tmp_path):
+    """`to_netcdf` then `es.load` gives back every array and the stop reason."""
+    tension_run.to_netcdf(tmp_path / "t.nc")
+    back = es.load(tmp_path / "t.nc")
+    assert isinstance(back, es.Trajectory) and back.summary() == tension_run.summary()
+    for name in ("t", "saved", "s", "t_stop", "steps", "rejected", "remeshes"):
+        a, b = getattr(tension_run, name), getattr(back, name)
+        assert np.array_equal(np.asarray(a), np.asarray(b)), name
+    for group in ("fields", "velocity", "observables"):
+        a, b = getattr(tension_run, group), getattr(back, group)
+        assert a.keys() == b.keys()
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
+    assert back.options == tension_run.options and back.scene == tension_run.scene
+
+
+def test_batched_lane_equals_single(tension_run, tmp_path):
     batch = es.stack_scenes([es.Scene(zeta=50.0), es.Scene(zeta=20.0)])
     tb = es.evolve(batch, t_end=0.2, save_every=0.02, nodes=33, tol_t=1e-4)
+    tb.to_netcdf(tmp_path / "batch.nc")
+    back = es.load(tmp_path / "batch.nc")
+    assert back.batched and back.stop_reason == tb.stop_reason
+    np.testing.assert_array_equal(back.fields["x"], tb.fields["x"])
+    assert back[1].summary() == tb[1].summary()
     assert tb.stop_reason == ["relaxed", "relaxed"]
     lane = tb[0]
     n = tension_run.t.shape[0]
@@ -272,7 +294,7 @@ def test_evolve_cli_netcdf_and_snapshots(tmp_path):
     assert abs(summary["equator_radius"] - math.sqrt(1 - 50 / 2000)) < 2e-6
     ds = xr.open_dataset(out)
     assert ds["x"].dims == ("time", "node") and ds["x"].shape[1] == 33
-    assert ds.attrs["stop_reason"] == "relaxed"
+    assert es.load(out).stop_reason == "relaxed"
     assert png.stat().st_size > 1000
     res = CliRunner().invoke(app, ["evolve", "--la", "0.3", "--zeta-c", "1", "--profile", "step"])
     assert res.exit_code == 2 and "profile" in res.output
@@ -291,7 +313,7 @@ def test_bending_run_relaxes_to_the_steady_state():
     tr = es.evolve(scene, t_end=2.0, save_every=0.05, nodes=129, tol_t=1e-4)
     assert tr.stop_reason == "relaxed"
     st = es.solve_steady(scene, rtol=1e-8)
-    assert delta_shape(tr.final(), st) < 1e-4
+    assert delta_shape(tr.final, st) < 1e-4
     P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
     assert abs(P - float(st.P)) < 1e-3 * float(st.P)
     assert abs(fc / P) < 1e-4
@@ -305,7 +327,7 @@ def test_trajectories_equal_the_stored_reference(bending_run, tension_run):
     e8ef3c1): the same discretisation solved differently, so equal to roundoff."""
     ref = np.load(os.path.join(os.path.dirname(__file__), "data", "dynamics_reference.npz"))
     for name, tr in (("bending", bending_run), ("tension", tension_run)):
-        f = tr.final()
+        f = tr.final
         assert int(tr.steps) == int(ref[f"{name}_steps"])
         for k in ("s", "x", "z"):
             assert np.max(np.abs(f[k] - ref[f"{name}_{k}"])) < 1e-8, (name, k)

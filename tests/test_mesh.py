@@ -56,3 +56,10 @@ def test_nematic_solve_has_the_pole_chunks_as_unknowns():
     # the isotropic kinds keep one pole segment each
     iso = es.solve_steady(es.Scene(la=0.3, zeta_c=1.0), segments=16, steps=16, rtol=1.0)
     assert iso.z.shape == (len(Layout(iso.kind).params) + 6 + 14 * 8,)
+
+
+def test_bad_mesh_raises():
+    with pytest.raises(ValueError, match="segments"):
+        MultipleShooting(segments=5)
+    with pytest.raises(ValueError, match="steps"):
+        MultipleShooting(steps=3)

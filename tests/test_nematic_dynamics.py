@@ -8,6 +8,7 @@ import pytest
 
 import epishell_jax as es
 from epishell_jax._collocation import nematic as N
+from epishell_jax._collocation import surface as SU
 from epishell_jax._collocation import velocity as V
 from epishell_jax._dynamics.evolve import delta_shape, surface_from_steady
 
@@ -76,7 +77,7 @@ def test_nematic_bending_run_approaches_the_steady_shape(nematic_bending_steady)
     q = tr.fields["q"]
     assert np.all(q[:, [0, -1]] == 0.0) and np.all(q[:, 1:-1] > 0) and q.max() < 1.0 + 1e-3
     # q on the last shape equals a fresh solve on it (the warm start changes nothing)
-    surf = V.Surface(s=tr.s[-1], y=np.stack([tr.fields[k][-1] for k in V.SURFACE_FIELDS], -1))
+    surf = SU.Surface(s=tr.s[-1], y=np.stack([tr.fields[k][-1] for k in SU.SURFACE_FIELDS], -1))
     fresh = N.solve_nematic(surf, st.scene)
     assert np.max(np.abs(np.asarray(fresh.q) - q[-1])) < 1e-9
 

@@ -117,7 +117,7 @@ def test_independent_of_pole_cutoff():
         assert abs(va - vb) / (1 + abs(va)) < tol, f
 
 
-def test_batch_equals_singles_and_failed_lane_is_isolated():
+def test_batch_equals_singles_and_failed_lane_is_isolated(tmp_path):
     zs = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5]
     scenes = [es.Scene(la=0.3, zeta_c=z, volume="fixed") for z in zs]
     # an isotropic tension beyond 2K contracts the active region past a point: no solution
@@ -137,6 +137,13 @@ def test_batch_equals_singles_and_failed_lane_is_isolated():
         assert abs(float(sols[i].P) - float(single.P)) < 1e-9 * (1 + abs(float(single.P)))
     with pytest.raises(es.SolverError):
         es.solve_steady(bad, steps=32)
+    # the batch, failed lane included, comes back from its file array for array
+    sols.to_netcdf(tmp_path / "batch.nc")
+    back = es.load(tmp_path / "batch.nc")
+    assert back.batched and list(np.asarray(back.success)) == list(ok)
+    for x, y in zip(jax.tree.leaves(sols), jax.tree.leaves(back), strict=True):
+        assert np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
+    assert back[3].message == sols[3].message
 
 
 SHARDED = """

@@ -14,6 +14,7 @@ from scipy.special import expit
 
 import epishell_jax as es
 from epishell_jax._model import equations as eq
+from epishell_jax._model.scene import NUMERIC_FIELDS
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
 import scipy_baseline  # noqa: E402
@@ -52,7 +53,7 @@ def test_kind_batch_and_replace_carry_the_coefficients():
     assert a.kind.n_coefficients == 8 and not a.kind.split
     b = a.replace(coefficients=2 * COEF)
     batch = es.stack_scenes([a, b])
-    assert batch.values().shape == (2, len(es._scene.NUMERIC_FIELDS) + 8)
+    assert batch.values().shape == (2, len(NUMERIC_FIELDS) + 8)
     np.testing.assert_array_equal(np.asarray(batch[1].coefficients), 2 * COEF)
     with pytest.raises(ValueError, match="different kinds"):
         es.stack_scenes([a, a.replace(coefficients=COEF[:4])])
@@ -117,3 +118,21 @@ def test_gradient_wrt_coefficients_matches_central_differences(base):
     ok, rel = agrees(J, fd, H, f(c0))
     print("max relative error", rel.max(axis=0))
     assert ok.all(), rel
+
+
+def test_activity_profile_is_the_profile_of_the_equations():
+    """`es.activity_profile`: a step is zeta_c in s0 <= la L0 and 0 beyond (plus the
+    background); the sigmoids profile is zeta_c0 + zeta_c sum_k c_k f(s0, mu_k, L0/2N)."""
+    step = es.Scene(la=0.3, zeta_c=4.0, zeta_c0=0.5, zeta=2.0)
+    p = es.activity_profile(step, [0.1, 0.3 * math.pi - 1e-9, 0.3 * math.pi + 1e-9, 3.0])
+    np.testing.assert_array_equal(p["zeta_c"], [4.5, 4.5, 0.5, 0.5])
+    np.testing.assert_array_equal(p["zeta"], [2.0, 2.0, 0.0, 0.0])
+    assert not np.any(p["zeta_n"]) and not np.any(p["zeta_cn"])
+    smooth = es.Scene(profile="sigmoids", coefficients=COEF, zeta_c=8.0, zeta_c0=1.0)
+    s0 = np.linspace(0.0, math.pi, 9)
+    N = len(COEF)
+    mu = (np.arange(N) + 0.5) * math.pi / N
+    chi = (np.asarray(COEF) * expit(-(s0[:, None] - mu) / (0.5 * math.pi / N))).sum(-1)
+    np.testing.assert_allclose(
+        es.activity_profile(smooth, s0)["zeta_c"], 1.0 + 8.0 * chi, rtol=1e-13
+    )

@@ -15,7 +15,7 @@ from scipy.integrate import cumulative_trapezoid
 from scipy.interpolate import CubicSpline
 
 import epishell_jax as es
-from epishell_jax._collocation.velocity import SF, SURFACE_FIELDS, Surface, sphere_surface
+from epishell_jax._collocation.surface import SF, SURFACE_FIELDS, Surface, sphere_surface
 from epishell_jax._dynamics.evolve import initial_nodes
 from epishell_jax._dynamics.stepping import (
     curvature_from_shape,
@@ -177,7 +177,7 @@ def test_bending_la085_neck_separates_two_compartments():
     assert tr.stop_reason == "neck"
     assert int(tr.remeshes) > 0
     assert 1.25 < float(tr.t_stop) < 1.45
-    f = tr.final()
+    f = tr.final
     i = neck_node(f)
     assert f["x"][i] < 0.0102
     assert abs(f["s0"][i] / L0 - 0.85) < 0.03  # at the active boundary
@@ -208,5 +208,5 @@ def test_nematic_bending_la05_poles_touch():
     assert np.nanmin(o["neck_radius"]) > 0.03
     V = o["volume"]
     assert np.max(np.abs(V - V[0])) < 1e-8 * V[0]
-    f = tr.final()
+    f = tr.final
     assert np.all(f["x"][1:-1] > 0.0)

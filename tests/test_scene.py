@@ -53,13 +53,6 @@ def test_bad_tolerance_raises_before_compilation(kwargs, name, monkeypatch):
         es.solve_steady(es.Scene(), **kwargs)
 
 
-def test_bad_mesh_raises():
-    with pytest.raises(ValueError, match="segments"):
-        es.MultipleShooting(segments=5)
-    with pytest.raises(ValueError, match="steps"):
-        es.MultipleShooting(steps=3)
-
-
 def test_stack_rejects_mixed_kinds():
     with pytest.raises(ValueError, match="kinds"):
         es.stack_scenes([es.Scene(la=0.3, zeta_c=1.0), es.Scene(la=0.3, zeta_n=1.0)])

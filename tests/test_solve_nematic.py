@@ -11,7 +11,7 @@ from scipy.interpolate import CubicSpline
 
 import epishell_jax as es
 from epishell_jax._collocation import nematic as N
-from epishell_jax._collocation import velocity as V
+from epishell_jax._collocation import surface as SU
 from epishell_jax._discretisation.sampling import _halves
 from epishell_jax._model.nematic_sphere import sphere_nematic
 
@@ -33,7 +33,7 @@ def _sphere_errors(n):
     """Max |q - q_ref| and |w - w_ref| at the nodes, on the unit sphere with n nodes,
     against scipy's solve_bvp (tol 1e-8, sampled on 4001 points: n - 1 divides 4000)."""
     ss, qq, ww, W0, _ = sphere_nematic(LC)
-    f = es.solve_nematic(V.sphere_surface(jnp.linspace(0.0, math.pi, n)), es.Scene(lc=LC))
+    f = es.solve_nematic(SU.sphere_surface(jnp.linspace(0.0, math.pi, n)), es.Scene(lc=LC))
     k = 4000 // (n - 1)
     return (
         np.max(np.abs(np.asarray(f.q) - qq[::k])),
@@ -122,7 +122,7 @@ def test_core_is_jittable_and_vmaps():
             *map(jnp.asarray, (s[b], x[b], psi[b], q0[b], w0[b]))
         )
         assert np.max(np.abs(np.asarray(out.q[b]) - np.asarray(one.q))) < 1e-12
-    scaled = es.solve_nematic(V.sphere_surface(jnp.asarray(s1)), es.Scene(lc=LC / 1.2))
+    scaled = es.solve_nematic(SU.sphere_surface(jnp.asarray(s1)), es.Scene(lc=LC / 1.2))
     assert np.max(np.abs(np.asarray(out.q[1]) - np.asarray(scaled.q))) < 1e-9
 
 
@@ -132,7 +132,7 @@ def test_bad_input_raises_before_compiling(monkeypatch):
 
     monkeypatch.setattr(N, "_jit_core", boom)
     monkeypatch.setattr(N, "_jit_nodes", boom)
-    surf = V.sphere_surface(jnp.linspace(0.0, math.pi, 33))
+    surf = SU.sphere_surface(jnp.linspace(0.0, math.pi, 33))
     with pytest.raises(ValueError, match="shape"):
         es.solve_nematic(np.zeros(5), es.Scene())
     with pytest.raises(ValueError, match="scene"):
@@ -145,6 +145,6 @@ def test_bad_input_raises_before_compiling(monkeypatch):
         es.solve_nematic(surf, es.Scene(), tol=0.0)
     with pytest.raises(ValueError, match="guess"):
         es.solve_nematic(surf, es.Scene(), guess="sphere")
-    bad = V.Surface(surf.s[::-1], surf.y)
+    bad = SU.Surface(surf.s[::-1], surf.y)
     with pytest.raises(ValueError, match="shape"):
         es.solve_nematic(bad, es.Scene())

@@ -18,7 +18,7 @@ def test_sphere_to_1e_10(sphere):
     assert np.max(np.abs(p["z"] - (1 - np.cos(p["s"])))) < 1e-10
     assert abs(float(sphere.volume) - 4 * math.pi / 3) < 1e-10
     assert abs(float(sphere.area) - 4 * math.pi) < 1e-9
-    assert sphere.neck_radius is None and not bool(sphere.self_intersects)
+    assert np.isnan(float(sphere.neck_radius)) and not bool(sphere.self_intersects)
 
 
 @pytest.mark.parametrize("la, dzeta", [(0.3, 5.0), (0.5, 80.0), (0.8, 400.0)])

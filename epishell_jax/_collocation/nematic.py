@@ -29,12 +29,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._collocation.velocity import GAUSS_A, GAUSS_B, GAUSS_C, SF, Surface
 from .._discretisation.sampling import half_interpolants
 from .._model.nematic_sphere import sphere_nematic
 from .._model.scene import Scene
 from .._results import RESULTS, SolverError
 from .._steady.state import SteadyState
+from .gauss import GAUSS_A, GAUSS_B, GAUSS_C
+from .surface import SF, Surface
 
 # Lagrange basis of the Gauss points evaluated at t = 0 and t = 1: extrapolates the
 # stage derivatives to the interval ends (the pole curvatures W0 = q''(0), WL = q''(L))

@@ -11,7 +11,7 @@ import numpy as np
 import xarray as xr
 
 from .._discretisation.mesh import MultipleShooting
-from .._io import scene_to_dict, write_netcdf_atomic
+from .._io import tag, untag, write_netcdf_atomic
 from .._model.scene import Kind, Scene
 from .._steady.solve import solve_from_unknowns
 
@@ -140,27 +140,68 @@ class Branch(eqx.Module):
     def final(self):
         return self.state(-1)
 
-    def to_xarray(self):
+    def summary(self) -> dict:
+        """The branch in a few plain numbers (JSON-ready)."""
+        c = np.asarray(self.control)
+        return {
+            "param": self.param,
+            "rows": len(self),
+            "stop_reason": self.stop_reason,
+            "control_start": float(c[0]) if len(c) else None,
+            "control_end": float(c[-1]) if len(c) else None,
+            "events": [(e.kind, e.value) for e in self.events],
+            "segments": self.segments,
+        }
 
+    def to_xarray(self) -> xr.Dataset:
         data = {f: ("step", np.asarray(getattr(self, f))) for f in ROW_FIELDS}
         ds = xr.Dataset(data, coords={"step": np.arange(len(self))})
         ds["z"] = (("step", "unknown"), np.asarray(self.z))
         ds["nodes"] = (("step", "node"), np.asarray(self.nodes))
-        ds.attrs.update(
+        ds["meridian"] = (("step", "point", "xzs0"), np.asarray(self.meridian))
+        meta = dict(
             param=self.param,
             stop_reason=self.stop_reason,
-            events=";".join(f"{e.kind}@{e.value!r}@{e.row}@{int(e.terminal)}" for e in self.events),
+            events=[list(e) for e in self.events],
             segments=self.segments,
             eps=self.eps,
             rtol=self.rtol,
-            extrapolate=int(self.extrapolate),
-            **{f"scene_{k}": v for k, v in scene_to_dict(self.scene).items()},
+            extrapolate=bool(self.extrapolate),
         )
-        return ds
+        return tag(ds, "Branch", self.scene, meta)
 
     def to_netcdf(self, path) -> None:
+        write_netcdf_atomic(self.to_xarray(), path)
 
-        write_netcdf_atomic(self.to_xarray(), str(path))
+    @classmethod
+    def from_xarray(cls, ds: xr.Dataset) -> Branch:
+        scene, meta = untag(ds, "Branch")
+        fields = {f: jnp.asarray(ds[f].values) for f in (*ROW_FIELDS, "z", "nodes", "meridian")}
+        events = tuple(Event(k, float(v), int(r), bool(t)) for k, v, r, t in meta.pop("events"))
+        return cls(**fields, scene=scene, events=events, kind=scene.kind, **meta)
+
+
+def empty_branch(scene, param, stop_reason, kind, segments, eps, rtol, extrapolate) -> Branch:
+    """A branch without rows: the lane failed before its first point converged."""
+    f = lambda f: jnp.zeros(0, jnp.int32 if f in _INT_FIELDS else jnp.float64)
+    return Branch(
+        **{k: f(k) for k in ROW_FIELDS},
+        z=jnp.zeros((0, 0)),
+        nodes=jnp.zeros((0, 0)),
+        meridian=jnp.zeros((0, 64, 3)),
+        scene=scene,
+        param=param,
+        stop_reason=stop_reason,
+        events=(),
+        kind=kind,
+        segments=segments,
+        eps=eps,
+        rtol=rtol,
+        extrapolate=extrapolate,
+    )
+
+
+_INT_FIELDS = ("newton_steps", "mesh_steps", "mesh_segments", "result")
 
 
 def rows_to_branch(
@@ -168,11 +209,7 @@ def rows_to_branch(
 ) -> Branch:
     def col(f):
         v = [r[f] for r in rows]
-        dt = (
-            np.int32
-            if f in ("newton_steps", "mesh_steps", "mesh_segments", "result")
-            else np.float64
-        )
+        dt = np.int32 if f in _INT_FIELDS else np.float64
         return jnp.asarray(np.asarray(v, dtype=dt))
 
     fields = {f: col(f) for f in ROW_FIELDS}

@@ -7,11 +7,11 @@ import warnings
 
 import numpy as np
 
-from .._continuation.branch import Branch, rows_to_branch
-from .._continuation.driver import Driver, Options, tqdm_progress
 from .._model.scene import _NEMATIC_FIELDS, ACTIVITY_FIELDS, Scene
 from .._results import SolverError
 from .._steady.defaults import default_segments
+from .branch import Branch, empty_branch, rows_to_branch
+from .driver import Driver, Options, tqdm_progress
 
 #: the parameters a branch can be continued in
 CONTROL_PARAMS = (*ACTIVITY_FIELDS, "K", "lc")
@@ -164,7 +164,8 @@ def continue_branch(
       extrapolation's own (from a third level, h/4); the branch is followed on the RK4
       discretisation, and branches start at 8 RK4 steps a segment instead of 32 (16 for
       nematic kinds). `False`: RK4 rows and estimates.
-    - `throw`: raise `SolverError` if not a single point could be computed.
+    - `throw`: raise `SolverError` if not a single point could be computed; with
+      `throw=False` such a branch comes back empty (0 rows), its `stop_reason` says why.
 
     **Returns:** a `Branch`; `stop_reason` in {"reached", "neck", "self_contact",
     "newton_failed", "max_steps"}; `events` lists folds (non-terminal) and the terminal
@@ -195,14 +196,15 @@ def continue_branch(
     return lane_branch(drv, 0, scene, throw)
 
 
-def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch | None:
-
+def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch:
     lane = drv.lanes[b]
+    o = drv.opts
     if not lane["rows"]:
         if throw:
             raise SolverError(f"continue_branch: no point of the branch converged ({lane['stop']})")
-        return None
-    o = drv.opts
+        return empty_branch(
+            scene, o.param, lane["stop"], drv.kind, drv.segments, o.eps, o.rtol, o.extrapolate
+        )
     rejected = lane.get("rejected", {}).get("corrector", 0)
     if (
         lane["stop"] in ("max_steps", "newton_failed")

@@ -9,21 +9,22 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from .._continuation.branch import ROW_FIELDS, Branch
-from .._continuation.continue_branch import continuation_scene, lane_branch, make_options
-from .._continuation.driver import Driver, Options, tqdm_progress
-from .._io import write_netcdf_atomic
+from .._io import tag, untag, write_netcdf_atomic
 from .._model.scene import Scene
 from .._solver.sharding import lane_sharding
+from .branch import ROW_FIELDS, Branch
+from .continue_branch import continuation_scene, lane_branch, make_options
+from .driver import Driver, Options, tqdm_progress
 
 EVENT_KINDS = ("fold", "neck", "self_contact")
 
 
 @dataclass
 class Diagram:
-    """A shape diagram: one branch per la (None where a lane failed from the start).
+    """A shape diagram: one branch per la (an empty `Branch` where a lane failed from the
+    start: no point converged; its `stop_reason` says why).
 
-    `dataset` is an xarray Dataset with dims (la, step) holding every `Branch` row field
+    `to_xarray()` is an xarray Dataset with dims (la, step) holding every `Branch` row field
     (NaN-padded), the per-lane `stop_reason`, `n_rows` and the diagram lines
     `fold_line`, `neck_line`, `self_contact_line` (dim la; NaN where the lane has no such
     event; the first fold of each lane). `failed` marks the lanes without a branch.
@@ -31,12 +32,12 @@ class Diagram:
 
     la: np.ndarray
     param: str
-    branches: list[Branch | None]
+    branches: list[Branch]
     stop_reasons: list[str]
 
     @property
     def failed(self) -> np.ndarray:
-        return np.array([b is None for b in self.branches])
+        return np.array([len(b) == 0 for b in self.branches])
 
     def line(self, kind: str) -> np.ndarray:
         """The control value of the first `kind` event of every lane (NaN if none)."""
@@ -44,33 +45,53 @@ class Diagram:
             raise ValueError(f"kind must be one of {EVENT_KINDS}, got {kind!r}")
         out = np.full(len(self.la), np.nan)
         for i, br in enumerate(self.branches):
-            ev = None if br is None else br.event(kind)
+            ev = br.event(kind)
             if ev is not None:
                 out[i] = ev.value
         return out
 
-    @property
-    def dataset(self):
+    def to_xarray(self) -> xr.Dataset:
 
-        n = max([len(b) for b in self.branches if b is not None] or [0])
+        n = max([len(b) for b in self.branches] or [0])
         data = {}
         for f in ROW_FIELDS:
             a = np.full((len(self.la), n), np.nan)
             for i, br in enumerate(self.branches):
-                if br is not None:
-                    a[i, : len(br)] = np.asarray(getattr(br, f), dtype=float)
+                a[i, : len(br)] = np.asarray(getattr(br, f), dtype=float)
             data[f] = (("la", "step"), a)
-        data["n_rows"] = ("la", np.array([0 if b is None else len(b) for b in self.branches]))
+        data["n_rows"] = ("la", np.array([len(b) for b in self.branches]))
         data["stop_reason"] = ("la", np.array(self.stop_reasons, dtype=object).astype(str))
         for k in EVENT_KINDS:
             data[f"{k}_line"] = ("la", self.line(k))
         ds = xr.Dataset(data, coords={"la": self.la, "step": np.arange(n)})
-        ds.attrs["param"] = self.param
-        return ds
+        return tag(ds, "Diagram", None, dict(param=self.param, stop_reasons=self.stop_reasons))
 
     def to_netcdf(self, path) -> None:
+        """The diagram's dataset, and each lane's `Branch` as the group `lane<i>`."""
+        groups = {f"lane{i}": b.to_xarray() for i, b in enumerate(self.branches)}
+        write_netcdf_atomic(self.to_xarray(), path, groups=groups)
 
-        write_netcdf_atomic(self.dataset, str(path))
+    @classmethod
+    def from_xarray(cls, ds: xr.Dataset, groups: dict) -> Diagram:
+        _, meta = untag(ds, "Diagram")
+        branches = [Branch.from_xarray(groups[f"lane{i}"]) for i in range(ds.sizes["la"])]
+        return cls(np.asarray(ds["la"].values), meta["param"], branches, meta["stop_reasons"])
+
+    def summary(self) -> dict:
+        """Per lane: la, rows, stop reason, first fold (JSON-ready)."""
+        fold = self.line("fold")
+        return {
+            "param": self.param,
+            "lanes": [
+                {
+                    "la": float(la),
+                    "rows": len(b),
+                    "stop_reason": r,
+                    "fold": None if np.isnan(f) else float(f),
+                }
+                for la, b, r, f in zip(self.la, self.branches, self.stop_reasons, fold, strict=True)
+            ],
+        }
 
 
 def phase_diagram(

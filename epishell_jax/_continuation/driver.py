@@ -23,8 +23,6 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .._atomic import atomic_write
-from .._continuation.branch import Event
-from .._continuation.corrector import param_index, secant_point, step_kernel, weights
 from .._discretisation.mesh import MultipleShooting
 from .._discretisation.remesh import density_function, monitor_density, transfer, uneven
 from .._discretisation.segment_rule import MAX_SEGMENTS, curvature_integral_dense, segments_needed
@@ -35,6 +33,8 @@ from .._solver import exported as _exported
 from .._steady.defaults import default_density, default_steps
 from .._steady.guesses import sphere_guess, t_to_s
 from .._steady.solve import solve_steady
+from .branch import Event
+from .corrector import param_index, secant_point, step_kernel, weights
 
 log = logging.getLogger("epishell_jax.continuation")
 

@@ -18,8 +18,10 @@ from typing import Any, Literal
 import jax
 import jax.numpy as jnp
 import numpy as np
+import xarray as xr
 from tqdm.auto import tqdm
 
+from .._io import tag, untag, write_netcdf_atomic
 from .._model.scene import NUMERIC_FIELDS, Scene
 from .._results import SolverError
 from .._steady.solve import solve_steady
@@ -76,6 +78,60 @@ class DesignResult:
     @property
     def loss(self) -> float:
         return float(self.history["loss"][-1])
+
+    @property
+    def final(self) -> SteadyState:
+        """The steady state at the final parameters (the same as `state`)."""
+        return self.state
+
+    def summary(self) -> dict:
+        return {
+            "loss": self.loss,
+            "params": {n: float(v) for n, v in zip(self.names, self.params, strict=True)},
+            "iterations": len(self.history["loss"]) - 1,
+            "converged": bool(self.converged),
+            "message": self.message,
+        }
+
+    def to_xarray(self) -> xr.Dataset:
+        """The history (dim iteration) and final parameters; the state is the group
+        `state` of `to_netcdf`'s file."""
+        h = self.history
+        data = {"params": ("param", np.asarray(self.params, dtype=float))}
+        for k, v in h.items():
+            v = np.asarray(v)
+            dims = ("iteration", "param")[: v.ndim]
+            data["history_" + k] = (dims, v.astype(np.int8) if v.dtype == bool else v)
+        ds = xr.Dataset(data, coords={"param": list(self.names)})
+        meta = dict(
+            converged=bool(self.converged),
+            message=self.message,
+            bools=[k for k, v in h.items() if np.asarray(v).dtype == bool],
+        )
+        return tag(ds, "DesignResult", self.scene, meta)
+
+    def to_netcdf(self, path) -> None:
+        write_netcdf_atomic(self.to_xarray(), path, groups={"state": self.state.to_xarray()})
+
+    @classmethod
+    def from_xarray(cls, ds: xr.Dataset, groups: dict) -> DesignResult:
+        scene, meta = untag(ds, "DesignResult")
+        history = {
+            k[len("history_") :]: np.asarray(v.values)
+            for k, v in ds.data_vars.items()
+            if k.startswith("history_")
+        }
+        for k in meta["bools"]:
+            history[k] = history[k].astype(bool)
+        return cls(
+            scene=scene,
+            state=SteadyState.from_xarray(groups["state"]),
+            params=np.asarray(ds["params"].values),
+            names=tuple(str(n) for n in ds["param"].values),
+            history=history,
+            converged=meta["converged"],
+            message=meta["message"],
+        )
 
 
 # ---------------------------------------------------------------------------------------

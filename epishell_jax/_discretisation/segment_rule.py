@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._discretisation.sampling import _halves
+from .sampling import _halves
 
 # the largest segment length over the smaller radius of curvature, l / R
 MAX_LENGTH_OVER_RADIUS = 3.0

@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
@@ -15,17 +14,14 @@ from scipy.interpolate import CubicSpline
 from tqdm import tqdm
 
 from .._collocation.nematic import nematic_on_nodes, sphere_guess
-from .._collocation.velocity import (
-    SF,
-    SURFACE_FIELDS,
-    VEL_FIELDS,
-    VF,
-    Surface,
-    solve_velocity,
-    sphere_surface,
-)
+from .._collocation.surface import SF, SURFACE_FIELDS, Surface, sphere_surface
+from .._collocation.velocity import VEL_FIELDS, VF, solve_velocity
 from .._discretisation.sampling import half_interpolants
-from .._dynamics.stepping import (
+from .._model.equations import IDX, L0, strain
+from .._model.observables import neck_radius_of
+from .._model.scene import Kind, Scene
+from .._solver.sharding import lane_sharding
+from .stepping import (
     STOP,
     STOP_REASONS,
     StepOptions,
@@ -36,10 +32,7 @@ from .._dynamics.stepping import (
     ramp,
     volume_area,
 )
-from .._model.equations import IDX, L0, strain
-from .._model.observables import neck_radius_of
-from .._model.scene import Kind, Scene
-from .._solver.sharding import lane_sharding
+from .trajectory import Trajectory
 
 
 def initial_nodes(kind: Kind, sv: np.ndarray, n_nodes: int) -> np.ndarray:
@@ -111,69 +104,6 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
         adv = jax.vmap(adv, in_axes=(0, None, 0, None))
         observe = jax.vmap(observe, in_axes=(0, 0, 0, 0))
     return jax.jit(adv), jax.jit(observe)
-
-
-@dataclass
-class Trajectory:
-    """Saved states of an `evolve` run (numpy arrays; a leading batch axis B for a
-    stacked batch of scenes).
-
-    - `t`: (.., T) times of the saved states (a stopped lane repeats its last state;
-      `saved` (.., T) marks the states that lane really reached).
-    - `s`: (.., T, N+1) arclength of the material nodes; `fields[name]`: (.., T, N+1) for
-      x, z, psi, C, dC, Cp, u, s0, and for nematic scenes q, w = d_s q;
-      `velocity[name]`: (.., T, N+1) for vs, dvs, tns, mss, vn, dvn.
-    - `observables[name]`: (.., T) for P, fc, dVdt, zc, volume, area, pole_distance,
-      equator_radius, neck_radius (NaN without an interior minimum of x), max_vn.
-    - `stop_reason`: one of "t_end", "relaxed", "neck", "self_contact", "max_steps",
-      "failed" (a list for a batch); `t_stop`, `steps`, `rejected`, `remeshes` (node
-      redistributions; 0 with `evolve(remesh=None)`).
-    """
-
-    scene: Scene
-    t: np.ndarray
-    saved: np.ndarray
-    s: np.ndarray
-    fields: dict
-    velocity: dict
-    observables: dict
-    stop_reason: str | list
-    t_stop: np.ndarray
-    steps: np.ndarray
-    rejected: np.ndarray
-    remeshes: np.ndarray | None = None
-    options: StepOptions = field(repr=False, default=None)
-
-    @property
-    def batched(self) -> bool:
-        return self.t.ndim == 2
-
-    def __getitem__(self, i: int) -> Trajectory:
-        if not self.batched:
-            raise TypeError("only a batched Trajectory can be indexed")
-        return Trajectory(
-            scene=self.scene[i],
-            t=self.t[i],
-            saved=self.saved[i],
-            s=self.s[i],
-            fields={k: v[i] for k, v in self.fields.items()},
-            velocity={k: v[i] for k, v in self.velocity.items()},
-            observables={k: v[i] for k, v in self.observables.items()},
-            stop_reason=self.stop_reason[i],
-            t_stop=self.t_stop[i],
-            steps=self.steps[i],
-            rejected=self.rejected[i],
-            remeshes=None if self.remeshes is None else self.remeshes[i],
-            options=self.options,
-        )
-
-    def final(self) -> dict:
-        """The last saved state: s and the fields (numpy)."""
-        if self.batched:
-            raise TypeError("index a batched Trajectory first")
-        d = {k: v[-1] for k, v in self.fields.items()}
-        d["s"] = self.s[-1]
-        return d
 
 
 def _check_positive(name, v):
@@ -417,7 +347,7 @@ def surface_from_steady(state, nodes: int = 129) -> Surface:
 def delta_shape(state: dict, steady) -> float:
     """Delta_shape of App. "Numerical convergence to steady state": the mean distance
     between a dynamic state (`state`: a dict with s, x, z at the nodes, e.g.
-    `Trajectory.final()`) and a `SteadyState`, on 1000 points uniform in s / L, both
+    `Trajectory.final`) and a `SteadyState`, on 1000 points uniform in s / L, both
     south poles at z = 0."""
 
     pr = steady.sample(4000)

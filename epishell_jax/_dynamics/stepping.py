@@ -15,20 +15,11 @@ import interpax
 import jax
 import jax.numpy as jnp
 
+from .._collocation.gauss import GAUSS_B, GAUSS_C
 from .._collocation.nematic import nematic_on_nodes
-from .._collocation.velocity import (
-    GAUSS_B,
-    GAUSS_C,
-    KAPPA,
-    SF,
-    VF,
-    Surface,
-    Velocity,
-    activity_at,
-    at_nodes,
-    solve_velocity,
-)
-from .._model.equations import IDX, L0, profile_shape
+from .._collocation.surface import SF, Surface, at_nodes
+from .._collocation.velocity import VF, Velocity, activity_at, solve_velocity
+from .._model.equations import IDX, KAPPA, L0, profile_shape
 from .._model.observables import neck_radius_of, self_intersects_of
 from .._model.scene import Kind
 from .._results import RESULTS

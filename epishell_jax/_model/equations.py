@@ -13,8 +13,9 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import jax.numpy as jnp
+import numpy as np
 
-from .._model.scene import NUMERIC_FIELDS, Kind
+from .scene import NUMERIC_FIELDS, Kind, Scene
 
 KAPPA = 1.0
 L0 = math.pi
@@ -117,6 +118,21 @@ def activities(kind: Kind, s0, region, sv):
         out.append(sv[IDX[base]] + sv[IDX[jump]] * chi)
         dout.append(sv[IDX[jump]] * dchi)
     return tuple(out), tuple(dout)
+
+
+def activity_profile(scene: Scene, s0) -> dict:
+    """The active profiles of `scene` at reference arclengths `s0` (0 south pole ... pi
+    north pole): numpy arrays `zeta`, `zeta_c`, `zeta_n`, `zeta_cn` (eq:profile_step,
+    eq:profile_smooth_zetac; for a step, the active region s0 <= la L0)."""
+    if scene.batched:
+        raise ValueError("scene: index a stacked batch first")
+    s0 = jnp.asarray(s0, dtype=jnp.float64)
+    sv = scene.values()
+    region = (s0 <= sv[IDX["la"]] * L0).astype(jnp.float64)
+    vals, _ = activities(scene.kind, s0, region, sv)
+    return {
+        k: np.asarray(v) for k, v in zip(("zeta", "zeta_c", "zeta_n", "zeta_cn"), vals, strict=True)
+    }
 
 
 def unpack(layout: Layout, y):

@@ -28,6 +28,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import pathlib
 import time
 from importlib.metadata import PackageNotFoundError, version
 
@@ -35,6 +36,7 @@ import jax
 import jaxlib
 import numpy as np
 
+from .. import _config
 from .._atomic import atomic_write
 
 _loaded: dict[str, object] = {}
@@ -55,26 +57,25 @@ def _library_versions() -> list[str]:
 @functools.lru_cache(maxsize=1)
 def _fingerprint() -> str:
     h = hashlib.sha256()
-    pkg = os.path.dirname(os.path.abspath(__file__))
-    for name in sorted(os.listdir(pkg)):
-        if name.endswith(".py"):
-            h.update(name.encode())
-            with open(os.path.join(pkg, name), "rb") as f:
-                h.update(f.read())
+    # every source file of the package (this module lives in a subpackage of it)
+    pkg = pathlib.Path(__file__).resolve().parent.parent
+    for path in sorted(pkg.rglob("*.py")):
+        h.update(str(path.relative_to(pkg)).encode())
+        h.update(path.read_bytes())
     for part in (
         jax.__version__,
         jaxlib.__version__,
         *_library_versions(),
         jax.default_backend(),
         str(jax.config.jax_enable_x64),
-        os.environ.get("XLA_FLAGS", ""),
+        _config.xla_flags(),
     ):
         h.update(part.encode())
     return h.hexdigest()
 
 
 def _folder() -> str | None:
-    if os.environ.get("EPISHELL_JAX_EXPORT", "1") == "0":
+    if not _config.export_enabled():
         return None
     d = jax.config.jax_compilation_cache_dir
     return os.path.join(d, "exported") if d else None

@@ -10,9 +10,12 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
+import xarray as xr
 
 from .._discretisation.mesh import MultipleShooting
 from .._discretisation.sampling import sample_state
+from .._io import arrays_to_dataset, dataset_arrays, tag, untag, write_netcdf_atomic
 from .._model.equations import Layout
 from .._model.scene import Kind, Scene
 from .._results import RESULTS
@@ -23,8 +26,12 @@ class SteadyState(eqx.Module):
     """A steady shape (a PyTree; batched when it comes from a stacked batch of scenes).
 
     Scalars are arrays of shape () or (batch,). `L1`, `W0`, `WL` are None when the scene
-    has no split interval / no nematic field; `neck_radius` is NaN (None for a single
-    state) when x has no interior local minimum.
+    has no split interval / no nematic field; `neck_radius` is NaN when x has no interior
+    local minimum (`summary()` gives None there, for JSON).
+
+    `to_netcdf(path)` stores it exactly (every array, Newton's last Jacobian included, so
+    a loaded state warm-starts as the original does) beside its sampled profiles;
+    `epishell_jax.load(path)` reads it back.
     """
 
     result: RESULTS
@@ -70,10 +77,7 @@ class SteadyState(eqx.Module):
 
     @property
     def neck_radius(self):
-        if self.batched:
-            return self.neck_radius_array
-        v = float(self.neck_radius_array)
-        return None if math.isnan(v) else self.neck_radius_array
+        return self.neck_radius_array
 
     def __len__(self) -> int:
         if not self.batched:
@@ -94,7 +98,7 @@ class SteadyState(eqx.Module):
         """Observables as plain Python numbers (JSON-ready)."""
         if self.batched:
             raise TypeError("index a batched SteadyState first")
-        f = lambda v: None if v is None else float(v)
+        f = lambda v: None if v is None or math.isnan(float(v)) else float(v)
         nr = self.neck_radius
         return {
             "result": self.message,
@@ -123,6 +127,62 @@ class SteadyState(eqx.Module):
         if self.batched:
             raise TypeError("index a batched SteadyState first")
         return sample_state(self, n)
+
+    @property
+    def final(self) -> SteadyState:
+        """The state itself (`final` of a `Branch`, `Trajectory` or `DesignResult` is
+        their last state)."""
+        return self
+
+    def to_xarray(self, n: int = 400) -> xr.Dataset:
+        """The sampled profiles on n points (coordinate s; a single state only), the
+        observables as attributes, and every array of the state (variables `state_*`)."""
+        arrays, _ = eqx.partition(self, eqx.is_array)
+        exact = {
+            f: getattr(arrays, f)
+            for f in _state_fields()
+            if f not in _NOT_ARRAYS and getattr(arrays, f) is not None
+        }
+        exact["result"] = np.asarray(self.result._value)
+        exact.update({f"jac{i}": a for i, a in enumerate(self.jac)})
+        ds = arrays_to_dataset(exact, prefix="state_")
+        if not self.batched:
+            prof = self.sample(n)
+            s = prof.pop("s")
+            ds = ds.assign_coords(s=s)
+            ds = ds.assign({k: ("s", np.asarray(v)) for k, v in prof.items()})
+            for k, v in self.summary().items():
+                ds.attrs[k] = "none" if v is None else (int(v) if isinstance(v, bool) else v)
+        meta = dict(
+            segments=self.mesh.segments,
+            steps=self.mesh.steps,
+            eps=self.mesh.eps,
+            batched=self.batched,
+            n_jac=len(self.jac),
+        )
+        return tag(ds, "SteadyState", self.scene, meta)
+
+    def to_netcdf(self, path, n: int = 400) -> None:
+        write_netcdf_atomic(self.to_xarray(n), path)
+
+    @classmethod
+    def from_xarray(cls, ds: xr.Dataset) -> SteadyState:
+        scene, meta = untag(ds, "SteadyState")
+        a = {k: jnp.asarray(v) for k, v in dataset_arrays(ds, "state_").items()}
+        fields = {f: a.get(f) for f in _state_fields() if f not in _NOT_ARRAYS}
+        fields.update(
+            result=result_item(a["result"].astype(jnp.int32)),
+            jac=[a[f"jac{i}"] for i in range(meta["n_jac"])],
+            scene=scene,
+            kind=scene.kind,
+            mesh=MultipleShooting(meta["segments"], meta["steps"], meta["eps"]),
+            batched=meta["batched"],
+        )
+        return new_state(**fields)
+
+
+#: fields stored otherwise than as one array each
+_NOT_ARRAYS = ("result", "jac", "scene", "kind", "mesh", "batched")
 
 
 @functools.cache

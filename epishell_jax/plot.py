@@ -1,0 +1,295 @@
+"""Figures in the paper's style: meridian sections (active region red, passive blue,
+director lines where the nematic field is nonzero), branch plots in the (control, V) and
+(control, P) planes, shape diagrams with small shapes at their (la, control) positions and
+the event lines, snapshot strips and movies of a trajectory.
+
+    import epishell_jax as es
+    from epishell_jax import plot
+    ax = plot.meridian(es.solve_steady(es.Scene()))
+    plot.save(ax, "shape.png")
+
+matplotlib is imported inside the functions, so that `import epishell_jax` and the CLI
+do not pay for it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._model.analytic import ideal_neck_curve
+
+__all__ = ["meridian", "save_meridian", "branches", "diagram", "snapshots", "movie", "save"]
+
+ACTIVE = "#d62728"
+PASSIVE = "#1f77b4"
+
+
+def active_mask(sol, prof) -> np.ndarray:
+    scene = sol.scene
+    la = float(scene.la) * np.pi
+    if scene.profile == "gaussian":
+        return np.zeros_like(prof["s0"], dtype=bool) | (prof["s0"] > np.pi * (1 - float(scene.la)))
+    return prof["s0"] <= la
+
+
+def meridian(sol, ax=None, n: int = 400, title: str | None = None):
+    """Draw the axisymmetric section (x, z) and its mirror image (-x, z)."""
+    import matplotlib.pyplot as plt
+
+    prof = sol.sample(n)
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4, 4 * max(1.0, float(np.ptp(prof["z"])) / 2.2)))
+    x, z = prof["x"], prof["z"]
+    act = active_mask(sol, prof)
+    for sign in (1, -1):
+        for mask, color in ((act, ACTIVE), (~act, PASSIVE)):
+            xs = np.where(mask, sign * x, np.nan)
+            # keep the curve continuous across the boundary
+            ax.plot(xs, np.where(mask, z, np.nan), color=color, lw=2.5)
+    if sol.kind.nematic:
+        q = prof["q"]
+        for i in np.linspace(0, n - 1, 24).astype(int)[1:-1]:
+            if abs(q[i]) < 0.2:
+                continue
+            if q[i] > 0:  # circumferential director: a chord across the section
+                ax.plot([-x[i], x[i]], [z[i], z[i]], color="k", lw=0.5, alpha=0.5)
+            else:  # meridional director: a tick along the meridian
+                t = np.array([np.cos(prof["psi"][i]), np.sin(prof["psi"][i])]) * 0.06
+                for sign in (1, -1):
+                    ax.plot(
+                        [sign * x[i] - sign * t[0], sign * x[i] + sign * t[0]],
+                        [z[i] - t[1], z[i] + t[1]],
+                        color="k",
+                        lw=1.0,
+                    )
+    ax.set_aspect("equal")
+    ax.set_xlabel("x / R0")
+    ax.set_ylabel("z / R0")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def save_meridian(sol, path: str, title: str | None = None) -> None:
+    import matplotlib.pyplot as plt
+
+    ax = meridian(sol, title=title)
+    ax.figure.tight_layout()
+    ax.figure.savefig(path, dpi=120)
+    plt.close(ax.figure)
+
+
+LINE_STYLE = {
+    "fold": ("k", "-", "fold"),
+    "neck": ("m", "--", "neck constriction"),
+    "self_contact": ("0.4", ":", "self-contact"),
+}
+
+
+def _draw_shape(ax, mer, la, cx, cy, size, profile, stretch=1.0):
+    """A meridian section of width ~size (x data units) centred at (cx, cy); `stretch`
+    converts x data units to y data units so the shape keeps its aspect ratio."""
+    x, z, s0 = mer[:, 0], mer[:, 1], mer[:, 2]
+    span = max(float(np.max(x)) * 2, float(np.ptp(z)), 1e-9)
+    k = size / span
+    zc = 0.5 * (z.max() + z.min())
+    active = s0 <= la * math.pi if profile != "gaussian" else s0 >= math.pi * (1 - la)
+    for sign in (1, -1):
+        for mask, color in ((active, ACTIVE), (~active, PASSIVE)):
+            # extend each part by one point so that the colours meet
+            m = mask | np.r_[mask[1:], False] | np.r_[False, mask[:-1]]
+            ax.plot(
+                cx + sign * k * np.where(m, x, np.nan),
+                cy + stretch * k * np.where(m, z - zc, np.nan),
+                color=color,
+                lw=1.0,
+            )
+
+
+def diagram(diagram, ax=None, shapes_per_lane: int = 5, ideal_neck: bool | None = None):
+    """The shape diagram: small shapes placed at (la, control), the fold / neck /
+    self-contact lines, and (isotropic bending, free volume) the ideal-neck curve."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 5))
+    la = np.asarray(diagram.la, dtype=float)
+    ctrl = [np.asarray(b.control) for b in diagram.branches if b is not None]
+    ymax = max([float(np.max(c)) for c in ctrl] or [1.0])
+    ymin = min([float(np.min(c)) for c in ctrl] or [0.0])
+    dla = float(np.min(np.diff(la))) if len(la) > 1 else 0.1
+    yr = max(ymax - ymin, 1e-9)
+    size_x = 0.8 * dla
+    xr = float(la.max() - la.min()) + 2 * dla
+    w, h = ax.figure.get_size_inches() * ax.get_position().size
+    stretch = (1.2 * yr / h) / (xr / w)
+    for b, br in enumerate(diagram.branches):
+        if br is None or len(br) == 0:
+            ax.plot([la[b]], [0.0], "kx")
+            continue
+        c = np.asarray(br.control)
+        picks = np.unique(np.linspace(0, len(br) - 1, shapes_per_lane).round().astype(int))
+        for i in picks:
+            mer = np.asarray(br.meridian[i])
+            # shapes are drawn in data units of x; the y scale is matched by the aspect
+            _draw_shape(ax, mer, la[b], la[b], c[i], size_x, br.scene.profile, stretch)
+    for kind, (color, ls, label) in LINE_STYLE.items():
+        v = diagram.line(kind)
+        m = np.isfinite(v)
+        if np.any(m):
+            ax.plot(la[m], v[m], color=color, ls=ls, lw=1.5, label=label)
+    scene = next((b.scene for b in diagram.branches if b is not None), None)
+    if ideal_neck is None:
+        ideal_neck = scene is not None and diagram.param == "zeta_c" and scene.volume == "free"
+    if ideal_neck:
+        ll = np.linspace(0.02, 0.98, 400)
+        ll = ll[np.abs(ll - 0.5) > 0.02]
+        curve = ideal_neck_curve(ll)
+        keep = (curve > 0) & (curve < ymax * 1.3)
+        ax.plot(ll[keep], curve[keep], color="g", lw=1.5, label="ideal neck (analytic)")
+    ax.set_xlabel("la / L0")
+    ax.set_ylabel(f"delta {diagram.param}")
+    ax.set_xlim(la.min() - dla, la.max() + dla)
+    ax.set_ylim(ymin - 0.1 * yr, ymax + 0.1 * yr)
+    ax.legend(loc="best", fontsize=7)
+    return ax
+
+
+def branches(branches, y: str = "volume", ax=None, labels=None):
+    """Branches in the (control, y) plane (e.g. y = "volume" for Fig. Bending c, "P" for
+    Fig. Bending g), with the folds and terminal events marked."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 4))
+    for k, br in enumerate(branches):
+        if br is None or len(br) == 0:
+            continue
+        label = labels[k] if labels is not None else f"la={float(br.scene.la):g}"
+        c, v = np.asarray(br.control), np.asarray(getattr(br, y))
+        (line,) = ax.plot(c, v, lw=1.5, label=label)
+        for ev in br.events:
+            i = min(ev.row + 1, len(br) - 1)
+            marker = "o" if ev.kind == "fold" else "x"
+            ax.plot([ev.value], [v[i]], marker, color=line.get_color())
+    ax.set_xlabel(f"delta {branches[0].param if branches else ''}")
+    ax.set_ylabel(y)
+    ax.legend(fontsize=7)
+    return ax
+
+
+def save(ax, path: str) -> None:
+    import matplotlib.pyplot as plt
+
+    ax.figure.tight_layout()
+    ax.figure.savefig(path, dpi=130)
+    plt.close(ax.figure)
+
+
+def snapshots(tr, path: str | None = None, n_panels: int = 5, arrows: bool = True):
+    """Meridian sections at `n_panels` saved times, side by side (active region red)."""
+    import matplotlib.pyplot as plt
+
+    if tr.batched:
+        raise TypeError("index a batched Trajectory first")
+    idx = np.unique(np.linspace(0, tr.t.shape[0] - 1, n_panels).round().astype(int))
+    fig, axes = plt.subplots(1, len(idx), figsize=(2.4 * len(idx), 3.0), squeeze=False)
+    la = float(tr.scene.la) * np.pi
+    # one arrow scale for all panels, so that arrow lengths compare across times
+    vmax = max(float(np.max(np.hypot(tr.velocity["vn"][k], tr.velocity["vs"][k]))) for k in idx)
+    scale = 8.0 * max(vmax, 1e-300)
+    for ax, k in zip(axes[0], idx, strict=True):
+        x, z, s0 = tr.fields["x"][k], tr.fields["z"][k], tr.fields["s0"][k]
+        z = z - z[0]
+        act = s0 <= la
+        for sign in (1.0, -1.0):
+            ax.plot(sign * np.where(act, x, np.nan), np.where(act, z, np.nan), color=ACTIVE)
+            ax.plot(sign * np.where(~act, x, np.nan), np.where(~act, z, np.nan), color=PASSIVE)
+        if arrows:
+            vn, vs, psi = (tr.velocity["vn"][k], tr.velocity["vs"][k], tr.fields["psi"][k])
+            ux = vn * np.sin(psi) + vs * np.cos(psi)
+            uz = vs * np.sin(psi) - vn * np.cos(psi)
+            step = max(1, len(x) // 16)
+            ax.quiver(
+                x[::step],
+                z[::step],
+                ux[::step],
+                uz[::step],
+                color="0.3",
+                width=0.006,
+                scale=scale,
+                scale_units="width",
+            )
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {tr.t[k]:.3g}", fontsize=9)
+        ax.axis("off")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
+
+
+def movie(tr, path: str, fps: int = 10, arrows: bool = True) -> None:
+    """An animated GIF of the meridian section over the saved states (matplotlib's
+    PillowWriter: no ffmpeg needed): active region red, passive blue, flow arrows on one
+    scale for all frames, fixed axes (south pole at z = 0)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    if tr.batched:
+        raise TypeError("index a batched Trajectory first")
+    if not str(path).lower().endswith(".gif"):
+        raise ValueError(f"path must end in .gif (PillowWriter), got {path!r}")
+    if isinstance(fps, bool) or not isinstance(fps, int) or fps < 1:
+        raise ValueError(f"fps must be a positive integer, got {fps!r}")
+    frames = np.flatnonzero(tr.saved)
+    la = float(tr.scene.la) * np.pi
+    z_all = tr.fields["z"][frames] - tr.fields["z"][frames, :1]
+    xmax = float(np.max(tr.fields["x"][frames])) * 1.1
+    zlo, zhi = float(np.min(z_all)), float(np.max(z_all))
+    pad = 0.05 * (zhi - zlo + 2 * xmax)
+    vmax = max(
+        float(np.max(np.hypot(tr.velocity["vn"][frames], tr.velocity["vs"][frames]))), 1e-300
+    )
+    fig, ax = plt.subplots(figsize=(4.0, 4.0 * (zhi - zlo + 2 * pad) / (2 * xmax + 2 * pad)))
+    ax.set_xlim(-xmax - pad, xmax + pad)
+    ax.set_ylim(zlo - pad, zhi + pad)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    lines = [ax.plot([], [], color=c)[0] for c in (ACTIVE, ACTIVE, PASSIVE, PASSIVE)]
+    title = ax.set_title("")
+    quiv = []
+
+    def draw(k):
+        x, z, s0 = tr.fields["x"][k], tr.fields["z"][k] - tr.fields["z"][k][0], tr.fields["s0"][k]
+        act = s0 <= la
+        for i, (sign, sel) in enumerate(((1, act), (-1, act), (1, ~act), (-1, ~act))):
+            lines[i].set_data(sign * np.where(sel, x, np.nan), np.where(sel, z, np.nan))
+        while quiv:
+            quiv.pop().remove()
+        if arrows:
+            vn, vs, psi = tr.velocity["vn"][k], tr.velocity["vs"][k], tr.fields["psi"][k]
+            ux = vn * np.sin(psi) + vs * np.cos(psi)
+            uz = vs * np.sin(psi) - vn * np.cos(psi)
+            st = max(1, len(x) // 16)
+            quiv.append(
+                ax.quiver(
+                    x[::st],
+                    z[::st],
+                    ux[::st],
+                    uz[::st],
+                    color="0.3",
+                    width=0.006,
+                    scale=8.0 * vmax,
+                    scale_units="width",
+                )
+            )
+        title.set_text(f"t = {tr.t[k]:.3g}")
+        return [*lines, title, *quiv]
+
+    anim = FuncAnimation(fig, draw, frames=list(frames), blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(fig)
