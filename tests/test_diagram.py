@@ -11,7 +11,7 @@ import pytest
 
 import epishell_jax as es
 from epishell_jax._continuation.diagram import run_lanes
-from epishell_jax._continuation.driver import Options
+from epishell_jax._continuation.options import Options
 
 LA = [0.3, 0.35]
 KW = dict(max_steps=12)

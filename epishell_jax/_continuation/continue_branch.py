@@ -11,7 +11,8 @@ from .._model.scene import _NEMATIC_FIELDS, ACTIVITY_FIELDS, Scene
 from .._results import SolverError
 from .._steady.defaults import default_segments
 from .branch import Branch, empty_branch, rows_to_branch
-from .driver import Driver, Options, tqdm_progress
+from .driver import Driver, tqdm_progress
+from .options import Options
 
 #: the parameters a branch can be continued in
 CONTROL_PARAMS = (*ACTIVITY_FIELDS, "K", "lc")
@@ -199,32 +200,32 @@ def continue_branch(
 def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch:
     lane = drv.lanes[b]
     o = drv.opts
-    if not lane["rows"]:
+    if not lane.rows:
         if throw:
-            raise SolverError(f"continue_branch: no point of the branch converged ({lane['stop']})")
+            raise SolverError(f"continue_branch: no point of the branch converged ({lane.stop})")
         return empty_branch(
-            scene, o.param, lane["stop"], drv.kind, drv.segments, o.eps, o.rtol, o.extrapolate
+            scene, o.param, lane.stop, drv.kind, drv.segments, o.eps, o.rtol, o.extrapolate
         )
-    rejected = lane.get("rejected", {}).get("corrector", 0)
+    rejected = lane.rejected.get("corrector", 0)
     if (
-        lane["stop"] in ("max_steps", "newton_failed")
-        and lane["ds"] < 0.05 * o.ds_max
-        and rejected >= max(10, len(lane["rows"]) // 4)
+        lane.stop in ("max_steps", "newton_failed")
+        and lane.ds < 0.05 * o.ds_max
+        and rejected >= max(10, len(lane.rows) // 4)
     ):
         warnings.warn(
-            f"continue_branch: {rejected} corrector failures in {len(lane['rows'])} steps, "
-            f"ds down to {lane['ds']:.1e}: the {drv.segments} shooting segments are probably "
+            f"continue_branch: {rejected} corrector failures in {len(lane.rows)} steps, "
+            f"ds down to {lane.ds:.1e}: the {drv.segments} shooting segments are probably "
             "too long for this shape (e.g. a long thin tube); retry with segments=None "
             "(adapted) or more segments",
             RuntimeWarning,
             stacklevel=3,
         )
     return rows_to_branch(
-        lane["rows"],
+        lane.rows,
         scene,
         o.param,
-        lane["stop"],
-        lane["events"],
+        lane.stop,
+        lane.events,
         drv.kind,
         drv.segments,
         o.eps,

@@ -14,7 +14,8 @@ from .._model.scene import Scene
 from .._solver.sharding import lane_sharding
 from .branch import ROW_FIELDS, Branch
 from .continue_branch import continuation_scene, lane_branch, make_options
-from .driver import Driver, Options, tqdm_progress
+from .driver import Driver, tqdm_progress
+from .options import Options
 
 EVENT_KINDS = ("fold", "neck", "self_contact")
 
@@ -174,9 +175,7 @@ def run_lanes(
     """Run the lanes of `scenes` (same kind) to their ends and collect a `Diagram`."""
 
     place, padded = lane_sharding(len(scenes))
-    drv = Driver(scenes, opts)
-    drv.place = place
-    drv.pad_to = padded
+    drv = Driver(scenes, opts, place=place, pad_to=padded)
     if checkpoint is not None and resume and os.path.exists(checkpoint):
         with open(checkpoint, "rb") as f:
             drv.restore(pickle.load(f))
@@ -193,5 +192,5 @@ def run_lanes(
         la=np.asarray(la, dtype=float),
         param=opts.param,
         branches=branches,
-        stop_reasons=[lane["stop"] for lane in drv.lanes],
+        stop_reasons=[lane.stop for lane in drv.lanes],
     )

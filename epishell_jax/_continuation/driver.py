@@ -16,7 +16,6 @@ import math
 import pickle
 import sys
 import time
-from dataclasses import dataclass
 
 import jax.numpy as jnp
 import numpy as np
@@ -24,17 +23,18 @@ from tqdm.auto import tqdm
 
 from .._atomic import atomic_write
 from .._discretisation.mesh import MultipleShooting
-from .._discretisation.remesh import density_function, monitor_density, transfer, uneven
-from .._discretisation.segment_rule import MAX_SEGMENTS, curvature_integral_dense, segments_needed
 from .._discretisation.shooting import ShootingProblem
 from .._model.equations import Layout
 from .._results import RESULTS
 from .._solver import exported as _exported
-from .._steady.defaults import default_density, default_steps
-from .._steady.guesses import sphere_guess, t_to_s
+from .._steady.defaults import default_density
+from .._steady.guesses import sphere_guess
 from .._steady.solve import solve_steady
-from .branch import Event
 from .corrector import param_index, secant_point, step_kernel, weights
+from .events import EventSearch
+from .lane import Lane
+from .meshing import LaneMeshing
+from .options import Options, initial_steps
 
 log = logging.getLogger("epishell_jax.continuation")
 
@@ -42,34 +42,12 @@ _OK = int(RESULTS.successful._value)
 _INVALID = int(RESULTS.invalid_shape._value)
 
 
-@dataclass(frozen=True)
-class Options:
-    param: str
-    to: float
-    ds: float
-    ds_min: float
-    ds_max: float
-    max_steps: int
-    neck_stop: float
-    rtol: float
-    segments: int
-    eps: float
-    max_steps_per_segment: int
-    extrapolate: bool = True
-    # double the segments mid-branch when a shape needs them (`_segment_rule`), or
-    # when the corrector keeps failing at small steps; False: `segments` stays
-    adapt_segments: bool = False
-    natural_threshold: float = 0.5  # switch to arclength once |dp/ds| falls below
-    max_iter: int = 10
-    grow: float = 1.5
-    cos_min: float = 0.9  # largest turn of the tangent in one step
-    max_search: int = 40
-
-
-class Driver:
+class Driver(LaneMeshing, EventSearch):
     """State and loop of a batch of branches (the state is plain numpy, so it pickles)."""
 
-    def __init__(self, scenes, opts: Options, steps: int | None = None):
+    def __init__(self, scenes, opts: Options, steps: int | None = None, place=None, pad_to=None):
+        """`place`: optional, puts a stacked lane array on the devices (sharding);
+        `pad_to`: lanes per kernel call (a multiple of the device count; default B)."""
         self.scenes = list(scenes)
         self.opts = opts
         kind = self.scenes[0].kind
@@ -82,8 +60,8 @@ class Driver:
         if steps is None:
             steps = initial_steps(kind, opts, self.sv)
         self.steps = steps  # initial RK4 steps per segment (each lane refines its own)
-        self.place = None  # optional: places a stacked lane array on devices (sharding)
-        self.pad_to = self.B  # lanes per kernel call (a multiple of the device count)
+        self.place = place
+        self.pad_to = self.B if pad_to is None else pad_to
         self._mesh_cache = {}  # lane -> (key, its mesh arrays)
         self.pidx = param_index(opts.param)
         self.iterations = 0
@@ -99,24 +77,12 @@ class Driver:
             tau = np.zeros(self.N + 1)
             tau[-1] = 1.0 if opts.to > p0 else -1.0
             self.lanes.append(
-                dict(
-                    phase="init",
+                Lane(
                     u=np.concatenate([z0, [p0]]),
                     tau=tau,
                     ds=opts.ds,
-                    natural=True,
-                    stop=None,
-                    rows=[],
-                    events=[],
-                    search=None,
-                    final=False,
-                    fallback=False,
                     steps=steps,
                     nodes=mesh0.nodes,
-                    dense=None,
-                    saved=None,
-                    moves=0,
-                    rejected={},
                 )
             )
 
@@ -146,13 +112,13 @@ class Driver:
     def _mesh(self, b, steps):
         """Lane b's mesh: its own (possibly moved) nodes, `steps` RK4 steps each."""
         return self._mcfg(steps).build(
-            self.kind.split, nodes=self.lanes[b]["nodes"], fine_poles=self.kind.nematic
+            self.kind.split, nodes=self.lanes[b].nodes, fine_poles=self.kind.nematic
         )
 
     def _mesh_np(self, b, steps) -> dict:
         """Lane b's mesh as the kernel takes it (numpy), kept until its nodes or steps
         change (building it on every call was ~10 % of a warm diagram)."""
-        nodes = self.lanes[b]["nodes"]
+        nodes = self.lanes[b].nodes
         key = (steps, np.asarray(nodes).tobytes())
         hit = self._mesh_cache.get(b)
         if hit is None or hit[0] != key:
@@ -183,35 +149,35 @@ class Driver:
 
     @property
     def done(self) -> bool:
-        return all(lane["stop"] is not None for lane in self.lanes)
+        return all(lane.stop is not None for lane in self.lanes)
 
     # ---- requests ---------------------------------------------------------------------
     def _request(self, lane):
         N, W, o = self.N, self.W, self.opts
-        u, tau = lane["u"], lane["tau"]
+        u, tau = lane.u, lane.tau
         ep = np.zeros(N + 1)
         ep[-1] = 1.0
-        if lane["stop"] is not None:
+        if lane.stop is not None:
             return u, u, tau, W * tau, 0.0, ("idle",)
-        if lane["phase"] == "init":
+        if lane.phase == "init":
             return u, u, tau, ep, 0.0, ("init",)
-        if lane["phase"] == "remesh":
+        if lane.phase == "remesh":
             return u, u, tau, W * tau, 0.0, ("remesh",)
-        if lane["search"] is not None:
-            sr = lane["search"]
+        if lane.search is not None:
+            sr = lane.search
             sig = secant_point(sr["lo"][:2], sr["hi"][:2])
             if sr["kind"] == "self_contact":
                 sig = 0.5 * (sr["lo"][0] + sr["hi"][0])
             u0, t0 = sr["u0"], sr["tau0"]
             return u0 + sig * t0, u0, t0, W * t0, sig, ("search", sig)
-        ds = lane["ds"]
+        ds = lane.ds
         p, tp = u[-1], tau[-1]
-        lane["final"] = False
+        lane.final = False
         if tp != 0 and (p + ds * tp - o.to) * (p - o.to) < 0:
-            lane["final"] = True
+            lane.final = True
             dp = o.to - p
             return u + tau * (dp / tp), u, tau, ep, dp, ("step", ds)
-        if lane["natural"]:
+        if lane.natural:
             return u + ds * tau, u, tau, ep, ds * tp, ("step", ds)
         return u + ds * tau, u, tau, W * tau, ds, ("step", ds)
 
@@ -226,13 +192,13 @@ class Driver:
         # costs a full (padded) batch, so two meshes would cost two calls; the unknowns
         # carry over unchanged (same nodes)
         if live:
-            top = max(self.lanes[b]["steps"] for b in live)
+            top = max(self.lanes[b].steps for b in live)
             for b in live:
-                self.lanes[b]["steps"] = top
+                self.lanes[b].steps = top
         # groups fixed before any lane is updated (an update may change a lane's mesh)
         groups = {}
         for b in live:
-            groups.setdefault(self.lanes[b]["steps"], []).append(b)
+            groups.setdefault(self.lanes[b].steps, []).append(b)
         for steps, group in sorted(groups.items()):
             fill = [group[k % len(group)] for k in range(self.pad_to - len(group))]
             rows = group + fill
@@ -269,75 +235,6 @@ class Driver:
                     self._step_done(lane, ob, meta[1])
         self.iterations += 1
 
-    def _refine_mesh(self, lane, ob, move: bool = True) -> bool:
-        """If the point misses rtol: move the nodes (equidistributing the error) when the
-        error is unevenly spread, else double the lane's RK4 steps; the caller retries."""
-        if float(ob["error_estimate"]) <= self.opts.rtol:
-            return False
-        if (
-            move
-            and lane["dense"] is not None
-            and lane["moves"] < 2
-            and uneven(ob["seg_error"], lane["nodes"], pole=self.chunks)
-        ):
-            self._move_nodes(lane, ob["seg_error"])
-            return True
-        if lane["steps"] < self.opts.max_steps_per_segment:
-            lane["steps"] = min(2 * lane["steps"], self.opts.max_steps_per_segment)
-            lane["moves"] = 0
-            return True
-        return False
-
-    def _move_nodes(self, lane, seg_error) -> None:
-        """Re-place the nodes for the error of the attempted point; the current point is
-        carried over by interpolation and re-converged (phase "remesh")."""
-        edges, rho = monitor_density(lane["nodes"], seg_error, pole=self.chunks)
-        new = (
-            self._mcfg(lane["steps"])
-            .build(self.kind.split, density_function(edges, rho), fine_poles=self.kind.nematic)
-            .nodes
-        )
-        u, tau = self._carried(lane, new, self.segments)
-        lane["saved"] = dict(u=lane["u"], tau=lane["tau"], nodes=lane["nodes"], dense=lane["dense"])
-        lane.update(u=u, tau=tau, nodes=new, phase="remesh")
-        lane["moves"] += 1
-
-    def _carried(self, lane, new, old_segments: int):
-        """The lane's point (u, tau) carried from its nodes, on `old_segments` segments,
-        onto the nodes `new` (on the current segments): the node states by cubic
-        interpolation of its dense states in t, the tangent's node part linearly (only
-        its direction matters); the global and pole unknowns unchanged."""
-        # the stored dense states may come from before the last doubling of the steps
-        n_old = lane["dense"].shape[1] - 1
-        old_mesh = MultipleShooting(segments=old_segments, steps=n_old, eps=self.opts.eps).build(
-            self.kind.split, nodes=lane["nodes"], fine_poles=self.kind.nematic
-        )
-        t_old = old_mesh.grids.copy()
-        t_old[-1] = t_old[-1, ::-1]
-        Y = transfer(t_old, lane["dense"], self.kind.split, new[1:-2])
-        prob = self._prob(8)
-        head = prob.p + prob.n_pole
-        u = np.concatenate([lane["u"][:head], Y.reshape(-1), lane["u"][-1:]])
-        tY = lane["tau"][head:-1].reshape(len(lane["nodes"]) - 3, -1)
-        tY = np.stack([np.interp(new[1:-2], lane["nodes"][1:-2], c) for c in tY.T], axis=1)
-        tau = np.concatenate([lane["tau"][:head], tY.reshape(-1), lane["tau"][-1:]])
-        return u, tau
-
-    def _remesh_done(self, lane, ob) -> None:
-        saved = lane["saved"]
-        lane["saved"] = None
-        if int(ob["result"]) == _OK and float(ob["cos"]) > self.opts.cos_min:
-            lane.update(u=ob["u"].copy(), tau=ob["tau"].copy(), dense=ob["y"].copy(), phase="step")
-            return
-        if saved is None:  # a new segment count (`_regrid`): nothing to go back to
-            lane["stop"] = "newton_failed"
-            return
-        # the moved mesh did not work out: back to the old nodes, more steps instead
-        lane.update(
-            u=saved["u"], tau=saved["tau"], nodes=saved["nodes"], dense=saved["dense"], phase="step"
-        )
-        lane["steps"] = min(2 * lane["steps"], self.opts.max_steps_per_segment)
-
     def _row(self, lane, ob, ds, result=None):
         lay, N = self.layout, self.N
         u = ob["ux"]  # the extrapolated point (= ob["u"] without extrapolation)
@@ -363,24 +260,14 @@ class Driver:
             dparam_ds=float(ob["tau"][N]),
             ds=float(ds),
             newton_steps=int(ob["iters"]),
-            mesh_steps=lane["steps"],
+            mesh_steps=lane.steps,
             mesh_segments=self.segments,
             result=res,
             z=np.asarray(ob["u"][:N]).copy(),
-            nodes=np.asarray(lane["nodes"]).copy(),
+            nodes=np.asarray(lane.nodes).copy(),
             meridian=self._meridian(lane, ob),
             self_intersects=bool(ob["self_intersects"]),
         )
-
-    def _dense_coordinates(self, lane, u):
-        """(t, s) (M, n+1) of the lane's dense states, every segment in increasing t, for
-        the point u (its L and L1)."""
-        lay = self.layout
-        b = next(i for i, la in enumerate(self.lanes) if la is lane)
-        t = self._mesh_np(b, lane["steps"])["grids"].copy()
-        t[-1] = t[-1, ::-1]
-        L1 = float(u[lay.p("L1")]) if self.kind.split else 0.0
-        return t, t_to_s(t, self.kind.split, float(u[lay.p("L")]), L1)
 
     def _meridian(self, lane, ob, k: int = 64) -> np.ndarray:
         """(k, 3): x, z, s0 at k points uniform in s (a light copy of the shape, for
@@ -401,92 +288,37 @@ class Driver:
         return res
 
     # ---- segments -----------------------------------------------------------------------
-    def _can_grow(self) -> bool:
-        return self.opts.adapt_segments and 2 * self.segments <= MAX_SEGMENTS
-
-    def _check_segments(self, lane, ob) -> None:
-        """Ask for more segments when the accepted shape needs them (l / R rule)."""
-        if not self.opts.adapt_segments:
-            return
-        t, s = self._dense_coordinates(lane, ob["ux"])
-        need = segments_needed(
-            curvature_integral_dense(self.layout, t, s, np.asarray(ob["y"])), self.segments
-        )
-        self.grow_to = max(self.grow_to, need)
-
-    def _maybe_regrid(self) -> None:
-        """Move every live lane to `grow_to` segments once all of them stand at an
-        accepted point (no event search, remesh or start in progress)."""
-        if self.grow_to <= self.segments:
-            return
-        live = [lane for lane in self.lanes if lane["stop"] is None]
-        if any(lane["phase"] != "step" or lane["search"] is not None for lane in live):
-            return
-        self._regrid(self.grow_to)
-
-    def _regrid(self, segments: int) -> None:
-        """Carry every live lane's last accepted point (its dense states, by cubic
-        interpolation in t) onto `segments` segments with the default node placement;
-        each lane re-converges it (phase "remesh") and continues from there."""
-        old_segments = self.segments
-        log.info("continuation: %d -> %d shooting segments", old_segments, segments)
-        self.segments = segments
-        self._resize()
-        for b, lane in enumerate(self.lanes):
-            if lane["stop"] is not None:
-                continue
-            new = (
-                self._mcfg(lane["steps"])
-                .build(
-                    self.kind.split,
-                    default_density(self.kind, self.sv[b]),
-                    fine_poles=self.kind.nematic,
-                )
-                .nodes
-            )
-            u, tau = self._carried(lane, new, old_segments)
-            lane.update(
-                u=u,
-                tau=tau,
-                nodes=new,
-                phase="remesh",
-                saved=None,
-                moves=0,
-                small_failures=0,
-                ds=max(lane["ds"], self.opts.ds),
-            )
-
     def _init_done(self, b, lane, ob) -> None:
         if int(ob["result"]) == _OK:
             if self._refine_mesh(lane, ob):
                 return
-            lane["u"], lane["tau"] = ob["u"].copy(), ob["tau"].copy()
-            lane["dense"] = ob["y"].copy()
-            lane["rows"].append(self._row(lane, ob, 0.0))
-            lane["phase"] = "step"
+            lane.u, lane.tau = ob["u"].copy(), ob["tau"].copy()
+            lane.dense = ob["y"].copy()
+            lane.rows.append(self._row(lane, ob, 0.0))
+            lane.phase = "step"
             return
-        if lane["fallback"]:
-            lane["stop"] = "newton_failed"
+        if lane.fallback:
+            lane.stop = "newton_failed"
             return
         # the undamped corrector did not converge from the sphere: damped solve_steady
-        lane["fallback"] = True
+        lane.fallback = True
         sol = solve_steady(
             self.scenes[b],
             rtol=self.opts.rtol,
             segments=self.segments,
-            steps=lane["steps"],
+            steps=lane.steps,
             eps=self.opts.eps,
             throw=False,
             max_steps_per_segment=self.opts.max_steps_per_segment,
         )
         if not bool(sol.success) or sol.mesh.segments != self.segments:
-            lane["stop"] = "newton_failed"
+            lane.stop = "newton_failed"
             return
-        lane["u"] = np.concatenate([np.asarray(sol.z), [lane["u"][-1]]])
-        lane["steps"] = sol.mesh.steps
+        lane.u = np.concatenate([np.asarray(sol.z), [lane.u[-1]]])
+        lane.steps = sol.mesh.steps
         # the solution's own nodes: below 16 steps the pole segments are shorter (their
         # geometric grid reaches less far), so the nodes depend on the steps
-        lane["nodes"] = (
+        lane.nodes = (
             self._mcfg(sol.mesh.steps)
             .build(
                 self.kind.split,
@@ -505,7 +337,7 @@ class Driver:
                 if int(ob["result"]) == _OK
                 else ("invalid_shape" if int(ob["result"]) == _INVALID else "corrector")
             )
-            rej = lane.setdefault("rejected", {})
+            rej = lane.rejected
             rej[why] = rej.get(why, 0) + 1
             log.debug(
                 "rejected ds=%.3g (%s): iterations %d, last correction %.2e, cos %.4f",
@@ -515,25 +347,25 @@ class Driver:
                 float(ob["last_correction"]),
                 float(ob["cos"]),
             )
-            lane["ds"] = 0.5 * ds
+            lane.ds = 0.5 * ds
             if why == "corrector" and ds < 0.05 * o.ds_max:
                 # the corrector's signature of too long segments: it keeps failing at
                 # steps already small (the tube study's collapse, the step hovering at a
                 # few 1e-2; failures while a large step is halved are ordinary)
-                lane["small_failures"] = lane.get("small_failures", 0) + 1
-                if o.adapt_segments and lane["small_failures"] >= 6:
+                lane.small_failures += 1
+                if o.adapt_segments and lane.small_failures >= 6:
                     self.grow_to = max(self.grow_to, 2 * self.segments)
-            if lane["ds"] < o.ds_min:
+            if lane.ds < o.ds_min:
                 if self._can_grow() and self.grow_to == self.segments:
                     self.grow_to = 2 * self.segments
                 elif not self._can_grow():
-                    lane["stop"] = "newton_failed"
+                    lane.stop = "newton_failed"
             return
         if self._refine_mesh(lane, ob):
             return
-        u0, t0 = lane["u"], lane["tau"]
+        u0, t0 = lane.u, lane.tau
         sig = float(np.sum(self.W * t0 * (ob["u"] - u0)))
-        prev = lane["rows"][-1]
+        prev = lane.rows[-1]
         # terminal events first: the branch ends where they happen
         if bool(ob["self_intersects"]) and not prev["self_intersects"]:
             self._start_search(
@@ -553,24 +385,24 @@ class Driver:
             )
             return
         # accept
-        lane["u"], lane["tau"] = ob["u"].copy(), ob["tau"].copy()
-        lane["dense"] = ob["y"].copy()
-        lane["moves"] = 0
+        lane.u, lane.tau = ob["u"].copy(), ob["tau"].copy()
+        lane.dense = ob["y"].copy()
+        lane.moves = 0
         self._check_segments(lane, ob)
-        lane["rows"].append(self._row(lane, ob, ds))
+        lane.rows.append(self._row(lane, ob, ds))
         tp_old, tp_new = float(t0[-1]), float(ob["tau"][-1])
-        if lane["natural"] and abs(tp_new) < o.natural_threshold:
-            lane["natural"] = False
+        if lane.natural and abs(tp_new) < o.natural_threshold:
+            lane.natural = False
         it = int(ob["iters"])
         # a corrector of <= 4 iterations (to newton_tol, from the tangent predictor)
         # is easy: grow; 5-6: keep; more: shrink
-        lane["ds"] = (
+        lane.ds = (
             min(o.ds_max, ds * o.grow) if it <= 4 else (ds if it <= 6 else max(o.ds_min, 0.7 * ds))
         )
-        if lane["final"]:
-            lane["stop"] = "reached"
-        elif len(lane["rows"]) - 1 >= o.max_steps:
-            lane["stop"] = "max_steps"
+        if lane.final:
+            lane.stop = "reached"
+        elif len(lane.rows) - 1 >= o.max_steps:
+            lane.stop = "max_steps"
         if tp_old * tp_new < 0:
             self._start_search(
                 lane,
@@ -578,77 +410,10 @@ class Driver:
                 u0,
                 t0,
                 (0.0, tp_old, prev),
-                (sig, tp_new, lane["rows"][-1]),
-                resume_stop=lane["stop"],
+                (sig, tp_new, lane.rows[-1]),
+                resume_stop=lane.stop,
             )
-            lane["stop"] = None
-
-    def _start_search(self, lane, kind, u0, t0, lo, hi, resume_stop=None):
-        """Locate an event between lo and hi = (sigma, f, row): points at arclength sigma
-        from u0 along the plane normal to t0, where f changes sign."""
-        # the row just before the event (a fold's far point is already appended)
-        row = len(lane["rows"]) - (2 if kind == "fold" else 1)
-        lane["search"] = dict(
-            kind=kind,
-            u0=u0.copy(),
-            tau0=t0.copy(),
-            lo=lo,
-            hi=hi,
-            side=None,
-            n=0,
-            row=row,
-            resume_stop=resume_stop,
-        )
-
-    def _search_done(self, lane, ob, sig) -> None:
-        sr = lane["search"]
-        sr["n"] += 1
-        o = self.opts
-        ok = int(ob["result"]) == _OK
-        if ok:
-            row = self._row(lane, ob, sig)
-            if sr["kind"] == "fold":
-                f = float(ob["tau"][-1])
-            elif sr["kind"] == "neck":
-                nk = float(ob["neck_radius"])
-                f = nk - o.neck_stop if math.isfinite(nk) else 1.0
-            else:
-                f = -1.0 if bool(ob["self_intersects"]) else 1.0
-            pt = (sig, f, row)
-            # Illinois: when the same end is replaced twice running, halve the other's f
-            side = "lo" if f * sr["lo"][1] > 0 else "hi"
-            other = "hi" if side == "lo" else "lo"
-            if sr["side"] == side:
-                o_s, o_f, o_r = sr[other]
-                sr[other] = (o_s, 0.5 * o_f, o_r)
-            sr[side] = pt
-            sr["side"] = side
-        else:
-            # no solution there: a plain bisection step towards lo
-            sr["hi"] = (sig, sr["hi"][1], sr["hi"][2])
-            sr["side"] = None
-        p_lo, p_hi = sr["lo"][2]["control"], sr["hi"][2]["control"]
-        f_lo, f_hi = sr["lo"][1], sr["hi"][1]
-        kind = sr["kind"]
-        tol_f = {"fold": 1e-10, "neck": 1e-4 * o.neck_stop, "self_contact": -1.0}[kind]
-        tol_p = 1e-6 if kind == "self_contact" else 1e-8
-        small = ok and abs(f) < tol_f
-        if not (small or abs(p_hi - p_lo) < tol_p or sr["n"] >= o.max_search):
-            return
-        if small:
-            value = pt[2]["control"]
-        elif kind == "self_contact" or f_lo == f_hi:
-            value = 0.5 * (p_lo + p_hi)
-        else:
-            value = p_lo + (p_hi - p_lo) * f_lo / (f_lo - f_hi)
-        terminal = kind != "fold"
-        lane["events"].append(Event(kind, float(value), int(sr["row"]), terminal))
-        lane["search"] = None
-        if terminal:
-            lane["rows"].append(sr["lo"][2])
-            lane["stop"] = kind
-        else:
-            lane["stop"] = sr["resume_stop"]
+            lane.stop = None
 
     # ---- loop ---------------------------------------------------------------------------
     def run(self, progress=None, checkpoint=None, callback=None, every: float = 10.0):
@@ -680,12 +445,12 @@ class Driver:
             iterations=self.iterations,
             segments=self.segments,
             grow_to=self.grow_to,
-            version=2,
+            version=3,
         )
 
     def restore(self, snap: dict) -> None:
         if (
-            snap.get("version") != 2
+            snap.get("version") != 3
             or snap["opts"] != self.opts
             or not np.array_equal(snap["sv"], self.sv)
         ):
@@ -699,25 +464,16 @@ class Driver:
         self._resize()
 
 
-def initial_steps(kind, opts: Options, sv: np.ndarray) -> int:
-    """RK4 steps per segment a branch starts with (refined where a point misses rtol):
-    `solve_steady`'s first mesh for the rows' rtol (extrapolated rows: 8 for the
-    benchmark scenes at rtol 1e-6, 16 for nematic ones); RK4 rows start at 32."""
-    if not opts.extrapolate:
-        return 32
-    return default_steps(kind, sv, opts.segments, opts.rtol)
-
-
 def tqdm_progress(total: int, desc: str):
     """A progress callback drawing a tqdm bar of accepted steps on stderr."""
 
     bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=False, dynamic_ncols=True)
 
     def update(driver: Driver):
-        n = sum(len(lane["rows"]) for lane in driver.lanes)
+        n = sum(len(lane.rows) for lane in driver.lanes)
         bar.n = min(n, total)
-        ctrl = [lane["rows"][-1]["control"] for lane in driver.lanes if lane["rows"]]
-        done = sum(lane["stop"] is not None for lane in driver.lanes)
+        ctrl = [lane.rows[-1]["control"] for lane in driver.lanes if lane.rows]
+        done = sum(lane.stop is not None for lane in driver.lanes)
         bar.set_postfix(lanes_done=f"{done}/{driver.B}", control=f"{ctrl[-1]:.4g}" if ctrl else "-")
         if driver.done:
             bar.close()

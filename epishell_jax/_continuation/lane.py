@@ -1,0 +1,64 @@
+"""`Lane`: the state of one branch inside the batched continuation driver (plain numpy,
+so that a driver pickles into a checkpoint)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+import numpy as np
+
+#: what a lane's next kernel call does: converge its first point from the sphere, step
+#: along the branch, or re-converge its point after its nodes moved
+Phase = Literal["init", "step", "remesh"]
+
+#: why a branch stopped (None while it runs)
+Stop = Literal["reached", "neck", "self_contact", "newton_failed", "max_steps"]
+
+
+@dataclasses.dataclass
+class Lane:
+    """One branch of the batch.
+
+    - `u` (N + 1,): the shooting unknowns and the control parameter of the last point;
+      `tau`: the unit tangent there; `ds`: the next step length; `natural`: stepping in
+      the control parameter (True) or in arclength.
+    - `rows`: accepted points (dicts of `Branch` row fields); `events`: located events.
+    - `search`: an event search in progress (bisection state), else None.
+    - `steps`, `nodes`: this lane's RK4 steps per segment and shooting node positions;
+      `dense`: the dense states of the last point (for moving nodes), `saved`: the point
+      to return to if a remesh fails; `moves`: node moves since the last step.
+    - `final`: the end value was reached and the last step is being taken; `fallback`:
+      a failed init retried from `solve_steady`; `small_failures`: corrector failures
+      at the smallest steps (they trigger more segments); `rejected`: rejected attempts
+      by cause.
+    """
+
+    u: np.ndarray
+    tau: np.ndarray
+    ds: float
+    steps: int
+    nodes: np.ndarray
+    phase: Phase = "init"
+    natural: bool = True
+    stop: Stop | None = None
+    rows: list = dataclasses.field(default_factory=list)
+    events: list = dataclasses.field(default_factory=list)
+    search: dict | None = None
+    final: bool = False
+    fallback: bool = False
+    dense: np.ndarray | None = None
+    saved: dict | None = None
+    moves: int = 0
+    small_failures: int = 0
+    rejected: dict = dataclasses.field(default_factory=dict)
+
+    def update(self, **fields) -> None:
+        """Set several fields at once (only existing ones: a typo is an error)."""
+        for k, v in fields.items():
+            if k not in _FIELDS:
+                raise AttributeError(f"Lane has no field {k!r}")
+            setattr(self, k, v)
+
+
+_FIELDS = frozenset(f.name for f in dataclasses.fields(Lane))

@@ -1,0 +1,160 @@
+"""Mesh adaptation of the continuation lanes (a mixin of `Driver`): a lane whose point
+misses rtol first moves its shooting nodes (equidistributing the error, when it is
+unevenly spread) and then doubles its RK4 steps per segment; the unknowns carry over
+by interpolation and the point is re-converged (phase "remesh"). Segments double for
+all lanes together between steps when a shape needs them (`segment_rule`)."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from .._discretisation.mesh import MultipleShooting
+from .._discretisation.remesh import density_function, monitor_density, transfer, uneven
+from .._discretisation.segment_rule import MAX_SEGMENTS, curvature_integral_dense, segments_needed
+from .._results import RESULTS
+from .._steady.defaults import default_density
+from .._steady.guesses import t_to_s
+
+log = logging.getLogger("epishell_jax.continuation")
+
+_OK = int(RESULTS.successful._value)
+
+
+class LaneMeshing:
+    """Methods of `Driver` that adapt the lanes' meshes (they use its state)."""
+
+    def _refine_mesh(self, lane, ob, move: bool = True) -> bool:
+        """If the point misses rtol: move the nodes (equidistributing the error) when the
+        error is unevenly spread, else double the lane's RK4 steps; the caller retries."""
+        if float(ob["error_estimate"]) <= self.opts.rtol:
+            return False
+        if (
+            move
+            and lane.dense is not None
+            and lane.moves < 2
+            and uneven(ob["seg_error"], lane.nodes, pole=self.chunks)
+        ):
+            self._move_nodes(lane, ob["seg_error"])
+            return True
+        if lane.steps < self.opts.max_steps_per_segment:
+            lane.steps = min(2 * lane.steps, self.opts.max_steps_per_segment)
+            lane.moves = 0
+            return True
+        return False
+
+    def _move_nodes(self, lane, seg_error) -> None:
+        """Re-place the nodes for the error of the attempted point; the current point is
+        carried over by interpolation and re-converged (phase "remesh")."""
+        edges, rho = monitor_density(lane.nodes, seg_error, pole=self.chunks)
+        new = (
+            self._mcfg(lane.steps)
+            .build(self.kind.split, density_function(edges, rho), fine_poles=self.kind.nematic)
+            .nodes
+        )
+        u, tau = self._carried(lane, new, self.segments)
+        lane.saved = dict(u=lane.u, tau=lane.tau, nodes=lane.nodes, dense=lane.dense)
+        lane.update(u=u, tau=tau, nodes=new, phase="remesh")
+        lane.moves += 1
+
+    def _carried(self, lane, new, old_segments: int):
+        """The lane's point (u, tau) carried from its nodes, on `old_segments` segments,
+        onto the nodes `new` (on the current segments): the node states by cubic
+        interpolation of its dense states in t, the tangent's node part linearly (only
+        its direction matters); the global and pole unknowns unchanged."""
+        # the stored dense states may come from before the last doubling of the steps
+        n_old = lane.dense.shape[1] - 1
+        old_mesh = MultipleShooting(segments=old_segments, steps=n_old, eps=self.opts.eps).build(
+            self.kind.split, nodes=lane.nodes, fine_poles=self.kind.nematic
+        )
+        t_old = old_mesh.grids.copy()
+        t_old[-1] = t_old[-1, ::-1]
+        Y = transfer(t_old, lane.dense, self.kind.split, new[1:-2])
+        prob = self._prob(8)
+        head = prob.p + prob.n_pole
+        u = np.concatenate([lane.u[:head], Y.reshape(-1), lane.u[-1:]])
+        tY = lane.tau[head:-1].reshape(len(lane.nodes) - 3, -1)
+        tY = np.stack([np.interp(new[1:-2], lane.nodes[1:-2], c) for c in tY.T], axis=1)
+        tau = np.concatenate([lane.tau[:head], tY.reshape(-1), lane.tau[-1:]])
+        return u, tau
+
+    def _remesh_done(self, lane, ob) -> None:
+        saved = lane.saved
+        lane.saved = None
+        if int(ob["result"]) == _OK and float(ob["cos"]) > self.opts.cos_min:
+            lane.update(u=ob["u"].copy(), tau=ob["tau"].copy(), dense=ob["y"].copy(), phase="step")
+            return
+        if saved is None:  # a new segment count (`_regrid`): nothing to go back to
+            lane.stop = "newton_failed"
+            return
+        # the moved mesh did not work out: back to the old nodes, more steps instead
+        lane.update(
+            u=saved["u"], tau=saved["tau"], nodes=saved["nodes"], dense=saved["dense"], phase="step"
+        )
+        lane.steps = min(2 * lane.steps, self.opts.max_steps_per_segment)
+
+    def _dense_coordinates(self, lane, u):
+        """(t, s) (M, n+1) of the lane's dense states, every segment in increasing t, for
+        the point u (its L and L1)."""
+        lay = self.layout
+        b = next(i for i, la in enumerate(self.lanes) if la is lane)
+        t = self._mesh_np(b, lane.steps)["grids"].copy()
+        t[-1] = t[-1, ::-1]
+        L1 = float(u[lay.p("L1")]) if self.kind.split else 0.0
+        return t, t_to_s(t, self.kind.split, float(u[lay.p("L")]), L1)
+
+    def _can_grow(self) -> bool:
+        return self.opts.adapt_segments and 2 * self.segments <= MAX_SEGMENTS
+
+    def _check_segments(self, lane, ob) -> None:
+        """Ask for more segments when the accepted shape needs them (l / R rule)."""
+        if not self.opts.adapt_segments:
+            return
+        t, s = self._dense_coordinates(lane, ob["ux"])
+        need = segments_needed(
+            curvature_integral_dense(self.layout, t, s, np.asarray(ob["y"])), self.segments
+        )
+        self.grow_to = max(self.grow_to, need)
+
+    def _maybe_regrid(self) -> None:
+        """Move every live lane to `grow_to` segments once all of them stand at an
+        accepted point (no event search, remesh or start in progress)."""
+        if self.grow_to <= self.segments:
+            return
+        live = [lane for lane in self.lanes if lane.stop is None]
+        if any(lane.phase != "step" or lane.search is not None for lane in live):
+            return
+        self._regrid(self.grow_to)
+
+    def _regrid(self, segments: int) -> None:
+        """Carry every live lane's last accepted point (its dense states, by cubic
+        interpolation in t) onto `segments` segments with the default node placement;
+        each lane re-converges it (phase "remesh") and continues from there."""
+        old_segments = self.segments
+        log.info("continuation: %d -> %d shooting segments", old_segments, segments)
+        self.segments = segments
+        self._resize()
+        for b, lane in enumerate(self.lanes):
+            if lane.stop is not None:
+                continue
+            new = (
+                self._mcfg(lane.steps)
+                .build(
+                    self.kind.split,
+                    default_density(self.kind, self.sv[b]),
+                    fine_poles=self.kind.nematic,
+                )
+                .nodes
+            )
+            u, tau = self._carried(lane, new, old_segments)
+            lane.update(
+                u=u,
+                tau=tau,
+                nodes=new,
+                phase="remesh",
+                saved=None,
+                moves=0,
+                small_failures=0,
+                ds=max(lane.ds, self.opts.ds),
+            )
