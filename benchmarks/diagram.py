@@ -95,7 +95,7 @@ def main():
     n_pts, t_sp, n_fail, dev = 0, 0.0, 0, []
     n_ours_same = 0
     for lv, br in zip(la, d.branches, strict=True):
-        if br is None:
+        if br is None or len(br) == 0:
             continue
         c = np.asarray(br.control)
         stop = len(c)
@@ -126,7 +126,7 @@ def main():
     # of every lane: relative errors of L and P, max(|dv| / (1 + |v|))
     e_ours, e_sp = [], []
     for lv, br in zip(la, d.branches, strict=True):
-        if br is None:
+        if br is None or len(br) == 0:
             continue
         c = float(br.control[-1])
         r6 = solve_scipy(la=float(lv), zeta_c=c, volume=a.volume, tol=1e-6)

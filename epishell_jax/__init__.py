@@ -23,6 +23,7 @@ _PUBLIC = {
     "activity_profile": "._model.equations",
     "RESULTS": "._results",
     "SolverError": "._results",
+    "STOP_REASONS": "._results",
     "SteadyState": "._steady.state",
     "solve_steady": "._steady.solve",
     "NematicField": "._collocation.nematic",
@@ -30,10 +31,12 @@ _PUBLIC = {
     "Branch": "._continuation.branch",
     "Event": "._continuation.branch",
     "continue_branch": "._continuation.continue_branch",
+    "ContinuationOptions": "._continuation.options",
     "Diagram": "._continuation.diagram",
     "phase_diagram": "._continuation.diagram",
     "Trajectory": "._dynamics.trajectory",
     "evolve": "._dynamics.evolve",
+    "EvolveOptions": "._dynamics.options",
     "DesignResult": "._design.design",
     "LevenbergMarquardt": "._design.design",
     "design": "._design.design",
@@ -69,18 +72,21 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from ._continuation.continue_branch import continue_branch as continue_branch
     from ._continuation.diagram import Diagram as Diagram
     from ._continuation.diagram import phase_diagram as phase_diagram
+    from ._continuation.options import ContinuationOptions as ContinuationOptions
     from ._design.design import DesignResult as DesignResult
     from ._design.design import LevenbergMarquardt as LevenbergMarquardt
     from ._design.design import design as design
     from ._design.design import indentation_depth as indentation_depth
     from ._design.design import meridian_at as meridian_at
     from ._dynamics.evolve import evolve as evolve
+    from ._dynamics.options import EvolveOptions as EvolveOptions
     from ._dynamics.trajectory import Trajectory as Trajectory
     from ._load import load as load
     from ._model.equations import activity_profile as activity_profile
     from ._model.scene import Scene as Scene
     from ._model.scene import stack_scenes as stack_scenes
     from ._results import RESULTS as RESULTS
+    from ._results import STOP_REASONS as STOP_REASONS
     from ._results import SolverError as SolverError
     from ._steady.solve import solve_steady as solve_steady
     from ._steady.state import SteadyState as SteadyState

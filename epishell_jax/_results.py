@@ -1,4 +1,5 @@
-"""Result codes: an extension of `optimistix.RESULTS` (one source for the messages)."""
+"""Result codes (an extension of `optimistix.RESULTS`, one source for the messages) and
+the one vocabulary of stop reasons of branches and trajectories."""
 
 from __future__ import annotations
 
@@ -22,3 +23,21 @@ class RESULTS(optx.RESULTS):  # pyright: ignore
 
 class SolverError(RuntimeError):
     """Raised by single solves with throw=True when the result is not successful."""
+
+
+#: why a branch (`Branch.stop_reason`, `Diagram.stop_reasons`) or a trajectory
+#: (`Trajectory.stop_reason`) stopped: one vocabulary for both
+STOP_REASONS = {
+    "reached": "the control parameter reached `to` (branch)",
+    "t_end": "the time reached `t_end` (trajectory)",
+    "relaxed": "the shape stopped moving: max |v_n| below `relax_tol` (trajectory)",
+    "neck": "a neck closed: its radius fell below `neck_stop` / `neck_threshold`",
+    "self_contact": "the meridian touched itself",
+    "max_steps": "the step budget ran out",
+    "newton_failed": "the corrector did not converge even at the smallest step (branch)",
+    "failed": "a time step failed: the velocity problem has no solution (trajectory)",
+}
+#: the stop reasons a branch can have
+BRANCH_STOPS = ("reached", "neck", "self_contact", "newton_failed", "max_steps")
+#: the stop reasons a trajectory can have
+TRAJECTORY_STOPS = ("t_end", "relaxed", "neck", "self_contact", "max_steps", "failed")

@@ -23,7 +23,34 @@ def _main() -> None:
     """epishell_jax command line."""
 
 
+#: every Scene field as a flag (name -> help); kept here rather than read from `Scene` so
+#: that `epishell --help` does not import JAX (tests/test_cli.py checks it against Scene)
+SCENE_FIELDS = {
+    "la": "active fraction la/L0 in (0, 1]",
+    "zeta": "isotropic tension jump",
+    "zeta_c": "isotropic bending jump",
+    "zeta_n": "nematic tension jump",
+    "zeta_cn": "nematic bending jump",
+    "zeta0": "background isotropic tension",
+    "zeta_c0": "background isotropic bending",
+    "zeta_n0": "background nematic tension",
+    "zeta_cn0": "background nematic bending",
+    "width": "sigmoid width / L0",
+    "K": "area modulus",
+    "lc": "nematic length",
+    "eta_b": "bulk viscosity (dynamics)",
+    "eta_cb": "bending viscosity (dynamics)",
+    "eta_V": "volume viscosity (dynamics)",
+    "profile": "step | sigmoid | gaussian | sigmoids",
+    "volume": "free | fixed",
+    "coefficients": "comma-separated coefficients of a sigmoids profile",
+    "nematic": "force (--nematic) or forbid (--no-nematic) the nematic field",
+}
+_TEXT_FIELDS = ("profile", "volume", "coefficients")
+
+
 def _scene_from(args: dict, scene_file: str | None, default: dict | None = None):
+    """The Scene of a command's flags over its TOML file (ValueError naming what is wrong)."""
     import epishell_jax as es
 
     fields: dict = {}
@@ -35,65 +62,97 @@ def _scene_from(args: dict, scene_file: str | None, default: dict | None = None)
             raise ValueError(f"--scene: cannot read {scene_file!r} ({e.strerror})") from e
         except tomllib.TOMLDecodeError as e:
             raise ValueError(f"--scene: {scene_file!r} is not valid TOML ({e})") from e
-        fields.update(data.get("scene", data))
+        data = data.get("scene", data)
+        unknown = sorted(set(data) - set(SCENE_FIELDS))
+        if unknown:
+            raise ValueError(
+                f"--scene: {scene_file!r} has unknown fields {unknown} (Scene fields: "
+                f"{', '.join(SCENE_FIELDS)})"
+            )
+        fields.update(data)
     given = {k: v for k, v in args.items() if v is not None}
+    if isinstance(given.get("coefficients"), str):
+        try:
+            given["coefficients"] = [float(v) for v in given["coefficients"].split(",")]
+        except ValueError as e:
+            raise ValueError(f"--coefficients must be comma-separated numbers: {e}") from e
     if not fields and not given:
         fields = dict(DEFAULT_SCENE if default is None else default)
     fields.update(given)
-    try:
-        return es.Scene(**fields)
-    except TypeError as e:
-        raise typer.BadParameter(str(e)) from e
+    return es.Scene(**fields)
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def scene_options(fn):
+    """Give a command every Scene field as a flag (the same names everywhere: `--zeta-c`,
+    `--K`, `--eta-V`, ...) and `--scene FILE.toml`; they arrive as `scene_args` (a dict,
+    None where not given) and `scene_file`."""
+    import functools
+    import inspect
+    import typing
+
+    params = []
+    for name, help in SCENE_FIELDS.items():
+        if name == "nematic":
+            ann = Annotated[bool | None, typer.Option("--nematic/--no-nematic", help=help)]
+        else:
+            typ = str if name in _TEXT_FIELDS else float
+            ann = Annotated[typ | None, typer.Option(_flag(name), help=help)]
+        params.append(
+            inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=None, annotation=ann)
+        )
+    params.append(
+        inspect.Parameter(
+            "scene",
+            inspect.Parameter.KEYWORD_ONLY,
+            default=None,
+            annotation=Annotated[str | None, typer.Option("--scene", help="TOML scene file")],
+        )
+    )
+    hints = typing.get_type_hints(fn, include_extras=True)
+    own = [
+        p.replace(annotation=hints.get(k, p.annotation), kind=inspect.Parameter.KEYWORD_ONLY)
+        for k, p in inspect.signature(fn).parameters.items()
+        if k not in ("scene_args", "scene_file")
+    ]
+
+    @functools.wraps(fn)
+    def wrapper(**kw):
+        scene_args = {k: kw.pop(k) for k in SCENE_FIELDS}
+        return fn(scene_args=scene_args, scene_file=kw.pop("scene"), **kw)
+
+    wrapper.__signature__ = inspect.Signature(own + params)
+    return wrapper
+
+
+def _fail(e: Exception) -> typer.Exit:
+    """A usage error: one line on stderr, exit status 2."""
+    typer.echo(f"error: {e}", err=True)
+    return typer.Exit(2)
 
 
 @app.command()
+@scene_options
 def steady(
-    la: Annotated[float | None, typer.Option(help="active fraction la/L0 in (0, 1]")] = None,
-    zeta: Annotated[float | None, typer.Option(help="isotropic tension jump")] = None,
-    zeta_c: Annotated[float | None, typer.Option(help="isotropic bending jump")] = None,
-    zeta_n: Annotated[float | None, typer.Option(help="nematic tension jump")] = None,
-    zeta_cn: Annotated[float | None, typer.Option(help="nematic bending jump")] = None,
-    zeta0: Annotated[float | None, typer.Option()] = None,
-    zeta_c0: Annotated[float | None, typer.Option()] = None,
-    zeta_n0: Annotated[float | None, typer.Option()] = None,
-    zeta_cn0: Annotated[float | None, typer.Option()] = None,
-    profile: Annotated[str | None, typer.Option(help="step | sigmoid | gaussian")] = None,
-    width: Annotated[float | None, typer.Option(help="sigmoid width / L0")] = None,
-    volume: Annotated[str | None, typer.Option(help="free | fixed")] = None,
-    K: Annotated[float | None, typer.Option("--K", help="area modulus")] = None,
-    lc: Annotated[float | None, typer.Option(help="nematic length")] = None,
-    scene: Annotated[str | None, typer.Option("--scene", help="TOML scene file")] = None,
+    scene_args: dict,
+    scene_file: str | None,
     rtol: Annotated[float, typer.Option(help="target error estimate")] = 1e-6,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
-    out: Annotated[str | None, typer.Option(help="NetCDF file of the profiles")] = None,
+    out: Annotated[str | None, typer.Option(help="NetCDF file of the state")] = None,
     plot: Annotated[str | None, typer.Option(help="PNG of the meridian")] = None,
 ) -> None:
     """Solve one steady shape (default scene: isotropic bending, la = 0.3, zeta_c = 4,
     fixed volume)."""
     import epishell_jax as es
 
-    args = dict(
-        la=la,
-        zeta=zeta,
-        zeta_c=zeta_c,
-        zeta_n=zeta_n,
-        zeta_cn=zeta_cn,
-        zeta0=zeta0,
-        zeta_c0=zeta_c0,
-        zeta_n0=zeta_n0,
-        zeta_cn0=zeta_cn0,
-        profile=profile,
-        width=width,
-        volume=volume,
-        K=K,
-        lc=lc,
-    )
     try:
-        sc = _scene_from(args, scene)
+        sc = _scene_from(scene_args, scene_file)
         sol = es.solve_steady(sc, rtol=rtol, throw=False)
     except ValueError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from e
+        raise _fail(e) from e
     summary = sol.summary()
     if as_json:
         typer.echo(json.dumps(summary))
@@ -109,53 +168,6 @@ def steady(
         raise typer.Exit(1)
 
 
-SCENE_FLAGS = (
-    "la",
-    "zeta",
-    "zeta_c",
-    "zeta_n",
-    "zeta_cn",
-    "zeta0",
-    "zeta_c0",
-    "zeta_n0",
-    "zeta_cn0",
-    "profile",
-    "width",
-    "volume",
-    "K",
-    "lc",
-)
-
-
-def _scene_options(fn):
-    """Add the Scene flags of `steady` (same names and help) to a command; they arrive
-    as one dict `scene_args`."""
-    import functools
-    import inspect
-    import typing
-
-    def resolved(f):
-        # evaluated annotations (this module uses `from __future__ import annotations`)
-        hints = typing.get_type_hints(f, include_extras=True)
-        return {
-            k: p.replace(annotation=hints.get(k, p.annotation))
-            for k, p in inspect.signature(f).parameters.items()
-        }
-
-    base = resolved(steady)
-    extra = [base[k] for k in SCENE_FLAGS] + [base["scene"]]
-    own = [p for p in resolved(fn).values() if p.name != "scene_args"]
-
-    @functools.wraps(fn)
-    def wrapper(**kw):
-        scene_args = {k: kw.pop(k) for k in SCENE_FLAGS}
-        return fn(scene_args=scene_args, scene_file=kw.pop("scene"), **kw)
-
-    params = [p for p in own if p.name != "scene_file"] + extra
-    wrapper.__signature__ = inspect.Signature(params)
-    return wrapper
-
-
 def _continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol):
     return dict(
         ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps, neck_stop=neck_stop, rtol=rtol
@@ -163,7 +175,7 @@ def _continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol):
 
 
 @app.command()
-@_scene_options
+@scene_options
 def branch(
     scene_args: dict,
     scene_file: str | None,
@@ -200,8 +212,7 @@ def branch(
             **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol),
         )
     except ValueError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from e
+        raise _fail(e) from e
     if len(br) == 0:
         typer.echo(f"no point of the branch converged ({br.stop_reason})", err=True)
         raise typer.Exit(1)
@@ -232,7 +243,7 @@ def _la_values(la: str | None, la_min: float, la_max: float, n_la: int):
 
 
 @app.command()
-@_scene_options
+@scene_options
 def diagram(
     scene_args: dict,
     scene_file: str | None,
@@ -280,8 +291,7 @@ def diagram(
             **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol),
         )
     except ValueError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from e
+        raise _fail(e) from e
     summary = {
         "param": param,
         "la": [float(v) for v in d.la],
@@ -301,22 +311,10 @@ def diagram(
 
 
 @app.command()
+@scene_options
 def evolve(
-    la: Annotated[float | None, typer.Option(help="active fraction la/L0 in (0, 1]")] = None,
-    zeta: Annotated[float | None, typer.Option(help="isotropic tension jump")] = None,
-    zeta_c: Annotated[float | None, typer.Option(help="isotropic bending jump")] = None,
-    zeta_n: Annotated[float | None, typer.Option(help="nematic tension jump")] = None,
-    zeta_cn: Annotated[float | None, typer.Option(help="nematic bending jump")] = None,
-    zeta0: Annotated[float | None, typer.Option()] = None,
-    zeta_c0: Annotated[float | None, typer.Option()] = None,
-    zeta_n0: Annotated[float | None, typer.Option()] = None,
-    zeta_cn0: Annotated[float | None, typer.Option()] = None,
-    profile: Annotated[str | None, typer.Option(help="sigmoid | gaussian | step (la=1)")] = None,
-    width: Annotated[float | None, typer.Option(help="sigmoid width / L0")] = None,
-    volume: Annotated[str | None, typer.Option(help="free | fixed")] = None,
-    K: Annotated[float | None, typer.Option("--K", help="area modulus")] = None,
-    lc: Annotated[float | None, typer.Option(help="nematic length")] = None,
-    scene: Annotated[str | None, typer.Option("--scene", help="TOML scene file")] = None,
+    scene_args: dict,
+    scene_file: str | None,
     t_end: Annotated[float, typer.Option(help="final time (tau_a)")] = 1.0,
     tol_t: Annotated[float, typer.Option(help="step-doubling tolerance")] = 1e-4,
     save_every: Annotated[float | None, typer.Option(help="interval of saved states")] = None,
@@ -340,26 +338,11 @@ def evolve(
     if movie is not None and not movie.lower().endswith(".gif"):
         typer.echo(f"error: --movie must end in .gif, got {movie!r}", err=True)
         raise typer.Exit(2)
-    args = dict(
-        la=la,
-        zeta=zeta,
-        zeta_c=zeta_c,
-        zeta_n=zeta_n,
-        zeta_cn=zeta_cn,
-        zeta0=zeta0,
-        zeta_c0=zeta_c0,
-        zeta_n0=zeta_n0,
-        zeta_cn0=zeta_cn0,
-        profile=profile,
-        width=width,
-        volume=volume,
-        K=K,
-        lc=lc,
-    )
-    if profile is None and scene is None:
-        args["profile"] = "sigmoid" if (la is None or la < 1) else "step"
+    la = scene_args["la"]
+    if scene_args["profile"] is None and scene_file is None:
+        scene_args["profile"] = "sigmoid" if (la is None or la < 1) else "step"
     try:
-        sc = _scene_from(args, scene)
+        sc = _scene_from(scene_args, scene_file)
         tr = es.evolve(
             sc,
             t_end=t_end,
@@ -370,8 +353,7 @@ def evolve(
             progress=progress and not as_json,
         )
     except ValueError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from e
+        raise _fail(e) from e
     summary = tr.summary()
     if as_json:
         typer.echo(json.dumps(summary))

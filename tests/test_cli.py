@@ -133,3 +133,49 @@ def test_diagram_cli_resume(tmp_path):
     assert png.stat().st_size > 1000
     res = runner.invoke(app, ["diagram", "--la-values", "0.3,0.2"])
     assert res.exit_code == 2 and "increasing" in res.output
+
+
+def test_every_command_takes_every_scene_field_as_the_same_flag():
+    import dataclasses
+    import inspect
+
+    import epishell_jax as es
+    from epishell_jax.cli import SCENE_FIELDS, branch, diagram, evolve, steady
+
+    fields = {f.name for f in dataclasses.fields(es.Scene)} - {"batched"}
+    assert set(SCENE_FIELDS) == fields
+    for cmd in (steady, branch, diagram, evolve):
+        assert fields | {"scene"} <= set(inspect.signature(cmd).parameters), cmd.__name__
+    for name in ("eta_V", "coefficients", "zeta_cn0"):
+        res = runner.invoke(app, ["evolve", "--help"])
+        assert "--" + name.replace("_", "-") in res.output
+
+
+def test_unknown_scene_file_field_is_a_one_line_usage_error(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text("la = 0.3\nzeta_cc = 1.0\n")
+    for cmd in (["steady"], ["evolve"], ["diagram"]):
+        res = runner.invoke(app, [*cmd, "--scene", str(f)])
+        assert res.exit_code == 2 and "unknown fields ['zeta_cc']" in res.output, res.output
+        assert "Traceback" not in res.output
+
+
+def test_help_and_bad_flags_answer_without_importing_jax():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from epishell_jax.cli import app\n"
+        "try:\n"
+        "    app(['steady', '--bogus'])\n"
+        "except SystemExit as e:\n"
+        "    assert e.code == 2, e.code\n"
+        "try:\n"
+        "    app(['--help'])\n"
+        "except SystemExit as e:\n"
+        "    assert e.code == 0, e.code\n"
+        "assert 'jax' not in sys.modules, 'jax was imported'\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr

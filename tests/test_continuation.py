@@ -85,8 +85,8 @@ def test_branch_to_xarray(fold_branches, tmp_path):
     ds = xr.open_dataset(path, engine="h5netcdf")
     assert ds.sizes["step"] == len(br)
     np.testing.assert_allclose(ds["control"].values, np.asarray(br.control))
-    assert ds.attrs["stop_reason"] == "self_contact"
     ds.close()
+    assert es.load(path).stop_reason == "self_contact"
 
 
 @pytest.mark.slow

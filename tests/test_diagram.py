@@ -41,7 +41,9 @@ def diagram():
 
 
 def test_lane_equals_single_branch(diagram):
-    single = es.continue_branch(es.Scene(la=LA[1], volume="free"), "zeta_c", 15.0, **KW)
+    # the options object instead of the keywords of the diagram: the same branch
+    opts = es.ContinuationOptions(**KW)
+    single = es.continue_branch(es.Scene(la=LA[1], volume="free"), "zeta_c", 15.0, options=opts)
     lane = diagram.branches[1]
     assert len(lane) == len(single)
     np.testing.assert_allclose(

@@ -103,22 +103,24 @@ def test_homogeneous_tension_gives_uniform_radial_velocity(volume):
 @pytest.mark.parametrize("volume", ["fixed", "free"])
 def test_velocity_matches_scipy_solve_bvp(surface129, volume):
     """The same linear BVP (same spline surface) by scipy solve_bvp with the paper's pole
-    limits, to tol 1e-6 (scipy's residual control stalls near the north pole and stops at
-    max_nodes; its solution is accurate nonetheless, as the agreement shows)."""
+    limits, converged to its residual tolerance 1e-5 (at 1e-6 scipy's residual control
+    does not converge near the north pole: it exceeds max_nodes, status 1)."""
     s, Y = surface129
     scene = _iso_scene(volume)
     v = _solve(SU.Surface(jnp.asarray(s), jnp.asarray(Y)), scene)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ref, zc = solve_reference(s, Y, ISO, volume == "fixed", tol=1e-6, max_nodes=20000)
+        ref, zc = solve_reference(s, Y, ISO, volume == "fixed", tol=1e-5, max_nodes=20000)
+    assert ref.status == 0, ref.message
     yr = ref.sol(s)[:6].T
     y = np.asarray(v.y)
     err = np.abs(y - yr) / np.abs(yr).max(axis=0)
-    assert err.max() < 1e-6, err.max(axis=0)  # measured 1.6e-7 (d_s v^s), others < 4e-9
-    assert abs(float(v.P) - ref.p[0]) < 1e-6 * abs(ref.p[0])
+    assert err.max() < 1e-6, err.max(axis=0)  # measured 8.0e-8 (fixed), 5.7e-8 (free)
+    assert abs(float(v.P) - ref.p[0]) < 1e-6 * abs(ref.p[0])  # measured 5e-12
     # f^c ~ -4e-5 here measures the force imbalance of the spline surface itself (zero on
-    # an exact surface); both solvers agree on it (measured 7e-10)
-    assert abs(float(v.fc) - ref.p[1]) < 1e-8
+    # an exact surface); the two agree on it to the reference's own accuracy at its
+    # residual tolerance 1e-5 (measured 9.8e-9 fixed, 1.3e-8 free)
+    assert abs(float(v.fc) - ref.p[1]) < 3e-8
     assert abs(float(v.zc) - zc) < 1e-12
 
 
@@ -184,7 +186,13 @@ def test_sphere_without_activity_stays_a_sphere():
     assert np.max(np.abs(tr.observables["max_vn"])) < 1e-12
 
 
-def test_bad_input_raises_before_compiling():
+def test_bad_input_raises_before_compiling(monkeypatch):
+    import epishell_jax._dynamics.evolve as ev
+
+    def boom(*a, **k):  # every compilation of evolve goes through _kernels
+        raise AssertionError("compiled before validating")
+
+    monkeypatch.setattr(ev, "_kernels", boom)
     with pytest.raises(ValueError, match="t_end"):
         es.evolve(es.Scene(), t_end=-1.0)
     with pytest.raises(ValueError, match="tol_t"):
@@ -199,12 +207,24 @@ def test_bad_input_raises_before_compiling():
         es.evolve(es.Scene(), t_end=1.0, nodes=3)
     with pytest.raises(ValueError, match="eta_cb"):
         es.evolve(es.Scene(eta_cb=0.0), t_end=1.0)
+    for bad, match in (
+        (dict(nodes=3), "nodes"),
+        (dict(remesh=0.5), "remesh"),
+        (dict(stop="x"), "stop"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            es.EvolveOptions(**bad)
+    with pytest.raises(ValueError, match="options"):
+        es.evolve(es.Scene(), t_end=1.0, options={"nodes": 33})
 
 
 @pytest.fixture(scope="module")
 def bending_run():
     scene = es.Scene(la=0.3, zeta_c=10.0, profile="sigmoid", volume="fixed")
-    return es.evolve(scene, t_end=0.05, save_every=0.025, nodes=33, tol_t=1e-4)
+    # given as EvolveOptions (the other runs use the keywords): the stored-reference test
+    # below checks that both paths give the same trajectory
+    opts = es.EvolveOptions(save_every=0.025, nodes=33)
+    return es.evolve(scene, t_end=0.05, options=opts, tol_t=1e-4)
 
 
 def test_fixed_volume_and_centroid_are_held(bending_run):

@@ -152,7 +152,13 @@ def test_redistribution_is_vmappable_and_differentiable():
 
 
 @pytest.mark.parametrize("bad", [1.0, 0.5, -2.0, float("nan"), float("inf"), True, "yes"])
-def test_bad_remesh_raises_before_compiling(bad):
+def test_bad_remesh_raises_before_compiling(bad, monkeypatch):
+    import epishell_jax._dynamics.evolve as ev
+
+    def boom(*a, **k):  # every compilation of evolve goes through _kernels
+        raise AssertionError("compiled before validating")
+
+    monkeypatch.setattr(ev, "_kernels", boom)
     with pytest.raises(ValueError, match="remesh"):
         es.evolve(es.Scene(la=0.3, zeta_c=5.0, profile="sigmoid"), t_end=1.0, remesh=bad)
 

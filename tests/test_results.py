@@ -82,3 +82,18 @@ def test_load_rejects_missing_and_foreign_files(tmp_path):
     xr.Dataset({"a": ("x", np.arange(3.0))}).to_netcdf(tmp_path / "f.nc", engine="h5netcdf")
     with pytest.raises(ValueError, match="no epishell_jax result"):
         es.load(tmp_path / "f.nc")
+
+
+def test_one_stop_reason_vocabulary():
+    """Branches, diagram lanes and trajectories draw their stop reasons from
+    `es.STOP_REASONS` (the kernels' codes and the lane's type included)."""
+    import typing
+
+    from epishell_jax._continuation.lane import Stop
+    from epishell_jax._dynamics.stepping import STOP_CODES
+    from epishell_jax._results import BRANCH_STOPS, TRAJECTORY_STOPS
+
+    assert set(typing.get_args(Stop)) == set(BRANCH_STOPS)
+    assert STOP_CODES[1:] == TRAJECTORY_STOPS and STOP_CODES[0] == "running"
+    assert set(BRANCH_STOPS) | set(TRAJECTORY_STOPS) == set(es.STOP_REASONS)
+    assert all(isinstance(v, str) and v for v in es.STOP_REASONS.values())

@@ -1,19 +1,20 @@
 """`solve_nematic`: the nematic field on a given shape (eq:ode_nematic_1/2) by Gauss
-collocation, against the scipy sphere profile and the coupled steady solutions."""
+collocation, against an independent scipy sphere profile and the coupled steady solutions."""
 
+import functools
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.integrate import solve_bvp
 from scipy.interpolate import CubicSpline
 
 import epishell_jax as es
 from epishell_jax._collocation import nematic as N
 from epishell_jax._collocation import surface as SU
 from epishell_jax._discretisation.sampling import _halves
-from epishell_jax._model.nematic_sphere import sphere_nematic
 
 LC = 0.1
 
@@ -29,15 +30,50 @@ def _steady_q(state, s):
     return out
 
 
+@functools.lru_cache(maxsize=2)
+def _independent_sphere(lc: float, eps: float = 1e-4):
+    """q on the unit sphere by scipy solve_bvp, written here apart from the package (whose
+    own sphere profile is also Newton's starting guess): q'' = q (q^2 - 1) / (2 lc^2) +
+    cot s (4 cot s q - q') on [eps, pi - eps] with the pole series q = a s^2 at both ends
+    (a, b free parameters; the next term, O(s^4), is ~1e-12 at eps = 1e-4)."""
+
+    def fun(r, y, p):
+        q, w = y
+        cot = np.cos(r) / np.sin(r)
+        return np.vstack([w, q * (q * q - 1.0) / (2 * lc * lc) + cot * (4 * cot * q - w)])
+
+    def bc(ya, yb, p):
+        a, b = p
+        return np.array(
+            [ya[0] - a * eps**2, ya[1] - 2 * a * eps, yb[0] - b * eps**2, yb[1] + 2 * b * eps]
+        )
+
+    r = np.linspace(eps, math.pi - eps, 2001)
+    q0 = np.tanh(np.sin(r) ** 2 / lc**2)
+    sol = solve_bvp(fun, bc, r, np.vstack([q0, np.gradient(q0, r)]), p=[50.0, 50.0], tol=1e-10)
+    assert sol.status == 0, sol.message
+
+    def at(s):
+        s = np.asarray(s, dtype=float)
+        q, w = sol.sol(np.clip(s, eps, math.pi - eps))
+        a, b = sol.p
+        south, north = s < eps, s > math.pi - eps
+        q = np.where(south, a * s**2, np.where(north, b * (math.pi - s) ** 2, q))
+        w = np.where(south, 2 * a * s, np.where(north, -2 * b * (math.pi - s), w))
+        return q, w
+
+    return at, 2.0 * sol.p[0]  # W0 = q''(0) = 2 a
+
+
 def _sphere_errors(n):
-    """Max |q - q_ref| and |w - w_ref| at the nodes, on the unit sphere with n nodes,
-    against scipy's solve_bvp (tol 1e-8, sampled on 4001 points: n - 1 divides 4000)."""
-    ss, qq, ww, W0, _ = sphere_nematic(LC)
+    """Max |q - q_ref| and |w - w_ref| at the nodes and |W0 - W0_ref|, on the unit sphere
+    with n nodes, against the independent solve above (tol 1e-10)."""
+    ref, W0 = _independent_sphere(LC)
     f = es.solve_nematic(SU.sphere_surface(jnp.linspace(0.0, math.pi, n)), es.Scene(lc=LC))
-    k = 4000 // (n - 1)
+    qq, ww = ref(np.linspace(0.0, math.pi, n))
     return (
-        np.max(np.abs(np.asarray(f.q) - qq[::k])),
-        np.max(np.abs(np.asarray(f.w) - ww[::k])),
+        np.max(np.abs(np.asarray(f.q) - qq)),
+        np.max(np.abs(np.asarray(f.w) - ww)),
         abs(float(f.W0) - W0),
         f,
     )

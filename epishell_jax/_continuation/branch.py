@@ -38,9 +38,6 @@ ROW_FIELDS = (
     "result",
 )
 
-#: why a branch stopped
-STOP_REASONS = ("reached", "neck", "self_contact", "newton_failed", "max_steps")
-
 
 class Event(NamedTuple):
     """A located event: `kind` in {"fold", "neck", "self_contact"}, the control value
@@ -67,7 +64,8 @@ class Branch(eqx.Module):
     unknowns the row values come from and `nodes` (n_rows, segments + 1) the node
     positions (they move to follow necks and tubes), from which `state(i)` rebuilds the
     full `SteadyState`; `meridian` (n_rows, 64, 3) is a light copy of each shape (x, z,
-    s0 uniform in s). `stop_reason` is one of `STOP_REASONS`; `events` lists the located events.
+    s0 uniform in s). `stop_reason` is one of `_results.BRANCH_STOPS` (0 rows: the first
+    point failed); `events` lists the located events.
     """
 
     control: jax.Array

@@ -2,37 +2,28 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
 import numpy as np
 
 from .._model.scene import _NEMATIC_FIELDS, ACTIVITY_FIELDS, Scene
+from .._options import UNSET, merge
 from .._results import SolverError
 from .._steady.defaults import default_segments
 from .branch import Branch, empty_branch, rows_to_branch
 from .driver import Driver, tqdm_progress
-from .options import Options
+from .options import ContinuationOptions, Options
 
 #: the parameters a branch can be continued in
 CONTROL_PARAMS = (*ACTIVITY_FIELDS, "K", "lc")
 
 
-def _positive(name, v):
-    if (
-        isinstance(v, bool)
-        or not isinstance(v, int | float | np.floating)
-        or not math.isfinite(v)
-        or v <= 0
-    ):
-        raise ValueError(f"{name} must be a positive finite number, got {v!r}")
-
-
-def check_options(
-    scene: Scene, param: str, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments
-) -> float:
-    """Validate the continuation options (before anything compiles); returns the start
-    value of the control parameter (a single one, or the common one of a batch)."""
+def check_options(scene: Scene, param: str, to) -> float:
+    """Validate what the options cannot check alone (before anything compiles); returns
+    the start value of the control parameter (a single one, or the common one of a
+    batch)."""
     if param not in CONTROL_PARAMS:
         raise ValueError(f"param must be one of {CONTROL_PARAMS}, got {param!r}")
     if (
@@ -41,22 +32,6 @@ def check_options(
         or not math.isfinite(to)
     ):
         raise ValueError(f"to must be a finite number, got {to!r}")
-    for name, v in (
-        ("ds", ds),
-        ("ds_min", ds_min),
-        ("ds_max", ds_max),
-        ("neck_stop", neck_stop),
-        ("rtol", rtol),
-    ):
-        _positive(name, v)
-    if not ds_min <= ds <= ds_max:
-        raise ValueError(f"need ds_min <= ds <= ds_max, got {ds_min}, {ds}, {ds_max}")
-    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if segments is not None and (
-        isinstance(segments, bool) or not isinstance(segments, int) or segments < 4 or segments % 2
-    ):
-        raise ValueError(f"segments must be None or an even integer >= 4, got {segments!r}")
     start = np.asarray(getattr(scene, param), dtype=float)
     if start.size > 1 and not np.all(start == start.flat[0]):
         raise ValueError(f"the lanes of a diagram must start from one value of {param}")
@@ -68,44 +43,17 @@ def check_options(
     return start
 
 
-def make_options(
-    scene: Scene,
-    param: str,
-    to,
-    ds,
-    ds_min,
-    ds_max,
-    max_steps,
-    neck_stop,
-    rtol,
-    segments,
-    eps,
-    max_steps_per_segment,
-    extrapolate=True,
-) -> Options:
-    """Validated continuation `Options` (one place for `continue_branch` and
-    `phase_diagram`)."""
-    check_options(scene, param, to, ds, ds_min, ds_max, max_steps, neck_stop, rtol, segments)
-    if not isinstance(extrapolate, bool | np.bool_):
-        raise ValueError(f"extrapolate must be a bool, got {extrapolate!r}")
-    adapt = segments is None
+def make_options(scene: Scene, param: str, to, copts: ContinuationOptions) -> Options:
+    """The driver's `Options` (one place for `continue_branch` and `phase_diagram`)."""
+    check_options(scene, param, to)
+    fields = {f.name: getattr(copts, f.name) for f in dataclasses.fields(copts)}
+    adapt = copts.segments is None
     if adapt:
-        segments = default_segments(scene.kind, np.asarray(scene.values()))
-    return Options(
-        extrapolate=bool(extrapolate),
-        param=param,
-        to=float(to),
-        ds=float(ds),
-        ds_min=float(ds_min),
-        ds_max=float(ds_max),
-        max_steps=max_steps,
-        neck_stop=float(neck_stop),
-        rtol=float(rtol),
-        segments=segments,
-        eps=float(eps),
-        max_steps_per_segment=max_steps_per_segment,
-        adapt_segments=adapt,
-    )
+        fields["segments"] = default_segments(scene.kind, np.asarray(scene.values()))
+    for k in ("ds", "ds_min", "ds_max", "neck_stop", "rtol", "eps"):
+        fields[k] = float(fields[k])
+    fields["extrapolate"] = bool(fields["extrapolate"])
+    return Options(param=param, to=float(to), adapt_segments=adapt, **fields)
 
 
 def continuation_scene(scene: Scene, param: str) -> Scene:
@@ -121,16 +69,17 @@ def continue_branch(
     param: str,
     to: float,
     *,
-    ds: float = 0.2,
-    ds_min: float = 1e-5,
-    ds_max: float = 1.0,
-    max_steps: int = 400,
-    neck_stop: float = 1e-3,
-    rtol: float = 1e-6,
-    segments: int | None = None,
-    eps: float = 1e-5,
-    max_steps_per_segment: int = 256,
-    extrapolate: bool = True,
+    options: ContinuationOptions | None = None,
+    ds: float = UNSET,
+    ds_min: float = UNSET,
+    ds_max: float = UNSET,
+    max_steps: int = UNSET,
+    neck_stop: float = UNSET,
+    rtol: float = UNSET,
+    segments: int | None = UNSET,
+    eps: float = UNSET,
+    max_steps_per_segment: int = UNSET,
+    extrapolate: bool = UNSET,
     progress: bool = False,
     throw: bool = True,
 ) -> Branch:
@@ -147,6 +96,9 @@ def continue_branch(
     - `param`: an activity field (`zeta`, `zeta_c`, `zeta_n`, `zeta_cn` or a background),
       or `K`, `lc`.
     - `to`: the end value of `param`.
+    - `options`: a `ContinuationOptions` (every field below, and the corrector's
+      `natural_threshold`, `max_iter`, `grow`, `cos_min`, `max_search`); the keywords
+      below override its fields (defaults: those of `ContinuationOptions()`).
     - `ds`, `ds_min`, `ds_max`: initial, smallest and largest step, in the arclength
       |du|^2 = dparam^2 + mean(dz^2) over the N shooting unknowns z (so ~ the parameter
       step while the branch is a graph over it).
@@ -176,24 +128,24 @@ def continue_branch(
         raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")
     if scene.batched:
         raise ValueError("scene: continue_branch takes one scene; use phase_diagram for batches")
-    opts = make_options(
-        scene,
-        param,
-        to,
-        ds,
-        ds_min,
-        ds_max,
-        max_steps,
-        neck_stop,
-        rtol,
-        segments,
-        eps,
-        max_steps_per_segment,
-        extrapolate,
+    copts = merge(
+        ContinuationOptions,
+        options,
+        ds=ds,
+        ds_min=ds_min,
+        ds_max=ds_max,
+        max_steps=max_steps,
+        neck_stop=neck_stop,
+        rtol=rtol,
+        segments=segments,
+        eps=eps,
+        max_steps_per_segment=max_steps_per_segment,
+        extrapolate=extrapolate,
     )
+    opts = make_options(scene, param, to, copts)
     scene = continuation_scene(scene, param)
     drv = Driver([scene], opts)
-    drv.run(progress=tqdm_progress(max_steps, f"branch {param}") if progress else None)
+    drv.run(progress=tqdm_progress(opts.max_steps, f"branch {param}") if progress else None)
     return lane_branch(drv, 0, scene, throw)
 
 

@@ -11,11 +11,12 @@ import xarray as xr
 
 from .._io import tag, untag, write_netcdf_atomic
 from .._model.scene import Scene
+from .._options import UNSET, merge
 from .._solver.sharding import lane_sharding
 from .branch import ROW_FIELDS, Branch
 from .continue_branch import continuation_scene, lane_branch, make_options
 from .driver import Driver, tqdm_progress
-from .options import Options
+from .options import ContinuationOptions, Options
 
 EVENT_KINDS = ("fold", "neck", "self_contact")
 
@@ -101,16 +102,17 @@ def phase_diagram(
     la,
     to: float,
     *,
-    ds: float = 0.2,
-    ds_min: float = 1e-5,
-    ds_max: float = 1.0,
-    max_steps: int = 200,
-    neck_stop: float = 1e-3,
-    rtol: float = 1e-6,
-    segments: int | None = None,
-    eps: float = 1e-5,
-    max_steps_per_segment: int = 256,
-    extrapolate: bool = True,
+    options: ContinuationOptions | None = None,
+    ds: float = UNSET,
+    ds_min: float = UNSET,
+    ds_max: float = UNSET,
+    max_steps: int = UNSET,
+    neck_stop: float = UNSET,
+    rtol: float = UNSET,
+    segments: int | None = UNSET,
+    eps: float = UNSET,
+    max_steps_per_segment: int = UNSET,
+    extrapolate: bool = UNSET,
     checkpoint: str | os.PathLike | None = None,
     resume: bool = True,
     progress: bool = True,
@@ -122,7 +124,8 @@ def phase_diagram(
     is its own branch (its own steps, events, mesh); a lane that fails is marked and the
     others are unaffected (`throw=False` semantics).
 
-    **Arguments:** as `continue_branch`, plus
+    **Arguments:** as `continue_branch` (`options` and its keywords; without `options`
+    the default `max_steps` is 200 per lane), plus
 
     - `la`: strictly increasing values in (0, 1] (all < 1, or all = 1, for step profiles:
       the active/passive split is a different kind of scene).
@@ -132,7 +135,7 @@ def phase_diagram(
     - `progress`: a progress bar (accepted steps, finished lanes) on stderr.
     - `callback(driver)`: called after every iteration (e.g. to stop early).
 
-    **Returns:** a `Diagram` (`branches`, `dataset`, `line(kind)`, `to_netcdf`).
+    **Returns:** a `Diagram` (`branches`, `line(kind)`, `to_xarray`, `to_netcdf`).
     """
     if not isinstance(scene, Scene) or scene.batched:
         raise ValueError("scene must be a single epishell_jax.Scene (la is set per lane)")
@@ -143,21 +146,22 @@ def phase_diagram(
         raise ValueError(f"la values must be in (0, 1], got {la}")
     if np.any(np.diff(la) <= 0):
         raise ValueError("la must be strictly increasing")
-    opts = make_options(
-        scene,
-        param,
-        to,
-        ds,
-        ds_min,
-        ds_max,
-        max_steps,
-        neck_stop,
-        rtol,
-        segments,
-        eps,
-        max_steps_per_segment,
-        extrapolate,
+    copts = merge(
+        ContinuationOptions,
+        options,
+        base=ContinuationOptions(max_steps=200),
+        ds=ds,
+        ds_min=ds_min,
+        ds_max=ds_max,
+        max_steps=max_steps,
+        neck_stop=neck_stop,
+        rtol=rtol,
+        segments=segments,
+        eps=eps,
+        max_steps_per_segment=max_steps_per_segment,
+        extrapolate=extrapolate,
     )
+    opts = make_options(scene, param, to, copts)
     scenes = [continuation_scene(scene.replace(la=float(v)), param) for v in la]
     if len({s.kind for s in scenes}) != 1:
         raise ValueError(

@@ -12,7 +12,7 @@ import numpy as np
 #: along the branch, or re-converge its point after its nodes moved
 Phase = Literal["init", "step", "remesh"]
 
-#: why a branch stopped (None while it runs)
+#: why a branch stopped (None while it runs): `_results.BRANCH_STOPS`
 Stop = Literal["reached", "neck", "self_contact", "newton_failed", "max_steps"]
 
 

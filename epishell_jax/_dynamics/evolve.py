@@ -20,10 +20,12 @@ from .._discretisation.sampling import half_interpolants
 from .._model.equations import IDX, L0, strain
 from .._model.observables import neck_radius_of
 from .._model.scene import Kind, Scene
+from .._options import UNSET, merge
 from .._solver.sharding import lane_sharding
+from .options import EvolveOptions
 from .stepping import (
     STOP,
-    STOP_REASONS,
+    STOP_CODES,
     StepOptions,
     StepState,
     advance,
@@ -115,21 +117,22 @@ def evolve(
     scene: Scene,
     *,
     t_end: float,
-    tol_t: float = 1e-4,
-    save_every: float | None = None,
-    stop: tuple[str, ...] = ("relaxed", "neck", "self_contact"),
-    nodes: int = 129,
-    dt0: float = 1e-4,
-    dt_max: float = 0.05,
-    relax_tol: float = 1e-4,
-    neck_threshold: float = 1e-2,
-    mu_t: float = 0.01,
-    sigma_t: float = 0.002,
-    max_steps: int = 200000,
-    project_volume: bool = True,
-    curvature: str = "geometric",
-    extrapolate: bool = False,
-    remesh: float | None = 1.5,
+    options: EvolveOptions | None = None,
+    tol_t: float = UNSET,
+    save_every: float | None = UNSET,
+    stop: tuple[str, ...] = UNSET,
+    nodes: int = UNSET,
+    dt0: float = UNSET,
+    dt_max: float = UNSET,
+    relax_tol: float = UNSET,
+    neck_threshold: float = UNSET,
+    mu_t: float = UNSET,
+    sigma_t: float = UNSET,
+    max_steps: int = UNSET,
+    project_volume: bool = UNSET,
+    curvature: str = UNSET,
+    extrapolate: bool = UNSET,
+    remesh: float | None = UNSET,
     progress: bool = False,
 ) -> Trajectory:
     """Evolve `scene` from the undeformed sphere until `t_end` or a stop event.
@@ -141,7 +144,10 @@ def evolve(
       (`solve_nematic`'s collocation on the material nodes, warm-started from the last
       q; from the sphere profile at t = 0); or a stacked batch (`stack_scenes`), run as one vmapped
       computation with a stop per lane.
-    - `t_end`: final time (units tau_a). `tol_t`: step-doubling tolerance on eps_t.
+    - `t_end`: final time (units tau_a).
+    - `options`: an `EvolveOptions` (its fields are the keywords below, which override
+      them; defaults: those of `EvolveOptions()`).
+    - `tol_t`: step-doubling tolerance on eps_t.
     - `save_every`: interval between saved states (default t_end / 50).
     - `stop`: which events end a lane: "relaxed" (max |v_n| < relax_tol after the
       activity ramp), "neck" (neck radius < neck_threshold), "self_contact" (poles
@@ -167,32 +173,27 @@ def evolve(
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")
     _check_positive("t_end", t_end)
-    _check_positive("tol_t", tol_t)
-    if save_every is None:
-        save_every = t_end / 50
-    _check_positive("save_every", save_every)
-    _check_positive("dt0", dt0)
-    _check_positive("dt_max", dt_max)
-    _check_positive("relax_tol", relax_tol)
-    _check_positive("neck_threshold", neck_threshold)
-    _check_positive("mu_t", mu_t)
-    _check_positive("sigma_t", sigma_t)
-    if not isinstance(nodes, int) or nodes < 9:
-        raise ValueError(f"nodes must be an integer >= 9, got {nodes!r}")
-    if remesh is not None and (
-        isinstance(remesh, bool)
-        or not isinstance(remesh, int | float)
-        or not math.isfinite(remesh)
-        or remesh <= 1.0
-    ):
-        raise ValueError(f"remesh must be None or a finite factor > 1, got {remesh!r}")
-    if curvature not in ("geometric", "carried"):
-        raise ValueError(f"curvature must be 'geometric' or 'carried', got {curvature!r}")
-    if isinstance(stop, str):
-        stop = (stop,)
-    bad = [s for s in stop if s not in ("relaxed", "neck", "self_contact")]
-    if bad:
-        raise ValueError(f"stop: unknown events {bad}; allowed: relaxed, neck, self_contact")
+    o = merge(
+        EvolveOptions,
+        options,
+        tol_t=tol_t,
+        save_every=save_every,
+        stop=stop,
+        nodes=nodes,
+        dt0=dt0,
+        dt_max=dt_max,
+        relax_tol=relax_tol,
+        neck_threshold=neck_threshold,
+        mu_t=mu_t,
+        sigma_t=sigma_t,
+        max_steps=max_steps,
+        project_volume=project_volume,
+        curvature=curvature,
+        extrapolate=extrapolate,
+        remesh=remesh,
+    )
+    save_every = t_end / 50 if o.save_every is None else o.save_every
+    nodes, dt0, remesh = o.nodes, o.dt0, o.remesh
     kind = scene.kind
     if kind.split:
         raise ValueError(
@@ -206,17 +207,17 @@ def evolve(
         raise ValueError("scene.eta_b must be > 0 for the dynamics (explicit stepping)")
     batch = scene.batch_size
     opts = StepOptions(
-        tol_t=float(tol_t),
-        mu_t=float(mu_t),
-        sigma_t=float(sigma_t),
-        relax_tol=float(relax_tol),
-        neck_threshold=float(neck_threshold),
-        stops=tuple(stop),
-        dt_max=float(dt_max),
-        max_steps=int(max_steps),
-        project_volume=bool(project_volume),
-        curvature=curvature,
-        extrapolate=bool(extrapolate),
+        tol_t=float(o.tol_t),
+        mu_t=float(o.mu_t),
+        sigma_t=float(o.sigma_t),
+        relax_tol=float(o.relax_tol),
+        neck_threshold=float(o.neck_threshold),
+        stops=o.stop,
+        dt_max=float(o.dt_max),
+        max_steps=int(o.max_steps),
+        project_volume=bool(o.project_volume),
+        curvature=o.curvature,
+        extrapolate=bool(o.extrapolate),
         remesh=0.0 if remesh is None else math.log(float(remesh)),
     )
     # tol_t enters the kernel traced: one compilation serves every tolerance
@@ -262,7 +263,7 @@ def evolve(
     if progress:
         bar = tqdm(total=len(targets), desc="evolve", unit="save")
     for tt in targets:
-        state = adv(state, jnp.asarray(tt), svj, jnp.asarray(float(tol_t)))
+        state = adv(state, jnp.asarray(tt), svj, jnp.asarray(float(o.tol_t)))
         records.append((state, observe(state.surf, state.t, svj, state.nem)))
         if bar is not None:
             bar.update(1)
@@ -280,9 +281,7 @@ def evolve(
     stop_code = np.asarray(state.stop)
     stop_code = np.where(stop_code == STOP["running"], STOP["t_end"], stop_code)
     reason = (
-        [STOP_REASONS[int(c)] for c in stop_code]
-        if batch is not None
-        else STOP_REASONS[int(stop_code)]
+        [STOP_CODES[int(c)] for c in stop_code] if batch is not None else STOP_CODES[int(stop_code)]
     )
     ax = 1 if batch is not None else 0
     stackr = lambda f: np.stack([np.asarray(f(r)) for r in records], axis=ax)

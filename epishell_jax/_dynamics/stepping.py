@@ -22,11 +22,12 @@ from .._collocation.velocity import VF, Velocity, activity_at, solve_velocity
 from .._model.equations import IDX, KAPPA, L0, profile_shape
 from .._model.observables import neck_radius_of, self_intersects_of
 from .._model.scene import Kind
-from .._results import RESULTS
+from .._results import RESULTS, TRAJECTORY_STOPS
 
-#: stop codes of a lane (index into STOP_REASONS)
-STOP_REASONS = ("running", "t_end", "relaxed", "neck", "self_contact", "max_steps", "failed")
-STOP = {k: i for i, k in enumerate(STOP_REASONS)}
+#: stop codes of a lane inside the kernels (index into STOP_CODES; `_results.STOP_REASONS`
+#: says what each means)
+STOP_CODES = ("running", *TRAJECTORY_STOPS)
+STOP = {k: i for i, k in enumerate(STOP_CODES)}
 
 
 def ramp(t, mu_t, sigma_t):

@@ -27,10 +27,10 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.metadata
 import os
 import pathlib
 import time
-from importlib.metadata import PackageNotFoundError, version
 
 import jax
 import jaxlib
@@ -48,8 +48,8 @@ def _library_versions() -> list[str]:
     out = []
     for name in ("equinox", "optimistix", "lineax"):
         try:
-            out.append(f"{name}={version(name)}")
-        except PackageNotFoundError:
+            out.append(f"{name}={importlib.metadata.version(name)}")
+        except importlib.metadata.PackageNotFoundError:
             out.append(f"{name}=?")
     return out
 
