@@ -50,7 +50,8 @@ def _independent_sphere(lc: float, eps: float = 1e-4):
 
     r = np.linspace(eps, math.pi - eps, 2001)
     q0 = np.tanh(np.sin(r) ** 2 / lc**2)
-    sol = solve_bvp(fun, bc, r, np.vstack([q0, np.gradient(q0, r)]), p=[50.0, 50.0], tol=1e-10)
+    q0 = np.vstack([q0, np.gradient(q0, r)])
+    sol = solve_bvp(fun, bc, r, q0, p=[50.0, 50.0], tol=1e-10, max_nodes=400000)
     assert sol.status == 0, sol.message
 
     def at(s):
