@@ -89,6 +89,21 @@ def test_branch_to_xarray(fold_branches, tmp_path):
     assert es.load(path).stop_reason == "self_contact"
 
 
+def test_ideal_neck_law_cheap():
+    """The ideal-neck law at one la in the default run: la = 0.85, free volume, the neck
+    value of zeta_c extrapolated to zero neck radius from neck radii down to 1e-2
+    (neck_stop) with long steps, within 1 % of the analytic curve (measured 1.2e-4; the
+    full-resolution version below reaches 5e-6 and is slow)."""
+    br = es.continue_branch(
+        es.Scene(la=0.85, volume="free"), "zeta_c", 25.0, ds_max=2.0, neck_stop=1e-2
+    )
+    assert br.stop_reason == "neck"
+    nr, c = np.asarray(br.neck_radius), np.asarray(br.control)
+    m = np.isfinite(nr)
+    zc = float(np.polyval(np.polyfit(nr[m][-4:], c[m][-4:], 1), 0.0))
+    assert abs(zc - ideal_neck(0.85, True)) < 1e-2 * ideal_neck(0.85, True)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("la", [0.85])
 def test_ideal_neck_law_single(la):

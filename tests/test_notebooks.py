@@ -1,4 +1,5 @@
-"""The inverse-design notebook runs (with a budget of 4 iterations a problem)."""
+"""The notebooks run: the quickstart in the default run, the branches and inverse-design
+notebooks (with a budget of 4 iterations a problem) in the slow set."""
 
 import os
 import runpy
@@ -6,7 +7,25 @@ import runpy
 import numpy as np
 import pytest
 
-NOTEBOOK = os.path.join(os.path.dirname(__file__), "..", "notebooks", "inverse_design.py")
+FOLDER = os.path.join(os.path.dirname(__file__), "..", "notebooks")
+NOTEBOOK = os.path.join(FOLDER, "inverse_design.py")
+
+
+def test_quickstart_notebook_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    ns = runpy.run_path(os.path.join(FOLDER, "quickstart.py"), run_name="__main__")
+    assert bool(ns["sol"].success) and bool(ns["guess"].success)
+    assert (tmp_path / "quickstart.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_branches_notebook_runs(tmp_path, monkeypatch):
+    monkeypatch.setenv("EPISHELL_QUICK", "1")
+    monkeypatch.setenv("EPISHELL_OUT", str(tmp_path))
+    ns = runpy.run_path(os.path.join(FOLDER, "branches.py"), run_name="__main__")
+    assert ns["br"].stop_reason == "self_contact" and ns["br"].folds
+    for name in ("branch_la035.png", "diagram_free.png"):
+        assert (tmp_path / name).stat().st_size > 10_000, name
 
 
 # slow: 139 s of the default run (mostly compiling three design problems), which went

@@ -185,3 +185,19 @@ def test_bad_input_raises_before_compiling(monkeypatch):
     bad = SU.Surface(surf.s[::-1], surf.y)
     with pytest.raises(ValueError, match="shape"):
         es.solve_nematic(bad, es.Scene())
+
+
+def test_tube_radius_law_at_moderate_activity(nematic_bending_steady):
+    """eq:cylinder_radius: la = 1, free volume, nematic bending: the middle of the shape
+    becomes a tube of C_phi^phi = -zeta_cn / 2 (R_c = 2 kappa / |zeta_cn|). A warm walk
+    from the fixture's zeta_cn = -2 to -6 on its mesh (measured: 7e-5 at -6, 5e-8 at -8;
+    the paper-scale -15 ... -60 tubes are in test_paper_shapes.py, slow)."""
+    st = nematic_bending_steady
+    for v in (-3.0, -4.0, -5.0, -6.0):
+        st = es.solve_steady(st.scene.replace(zeta_cn=v), guess=st, rtol=1e-9)
+    assert bool(st.success) and float(st.error_estimate) < 1e-9
+    p = st.sample(20001)
+    cpp = float(np.interp(float(st.L) / 2, p["s"], p["Cpp"]))
+    assert abs(cpp / 3.0 - 1) < 1e-3
+    # the tube is fully ordered at its middle (q -> 1 as l_c / R_c -> 0)
+    assert float(np.interp(float(st.L) / 2, p["s"], p["q"])) > 0.99

@@ -205,6 +205,8 @@ def evolve(
         raise ValueError("scene.eta_cb must be > 0 for the dynamics")
     if np.any(sv[..., IDX["eta_b"]] <= 0):
         raise ValueError("scene.eta_b must be > 0 for the dynamics (explicit stepping)")
+    if kind.nematic and np.any(np.asarray(sv[..., IDX["lc"]]) >= 0.5):
+        raise ValueError("scene.lc must be < 1/2 for a nematic run (no ordered state)")
     batch = scene.batch_size
     opts = StepOptions(
         tol_t=float(o.tol_t),
@@ -222,9 +224,6 @@ def evolve(
     )
     # tol_t enters the kernel traced: one compilation serves every tolerance
     adv, observe = _kernels(kind, dataclasses.replace(opts, tol_t=0.0), batch is not None)
-
-    if kind.nematic and np.any(np.asarray(sv[..., IDX["lc"]]) >= 0.5):
-        raise ValueError("scene.lc must be < 1/2 for a nematic run (no ordered state)")
 
     def init(svb):
         s0 = initial_nodes(kind, svb, nodes)

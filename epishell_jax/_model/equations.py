@@ -122,7 +122,7 @@ def activities(kind: Kind, s0, region, sv):
 
 def activity_profile(scene: Scene, s0) -> dict:
     """The active profiles of `scene` at reference arclengths `s0` (0 south pole ... pi
-    north pole): numpy arrays `zeta`, `zeta_c`, `zeta_n`, `zeta_cn` (eq:profile_step,
+    north pole): numpy arrays `zeta`, `zeta_c`, `zeta_n`, `zeta_cn` (eq:profile,
     eq:profile_smooth_zetac; for a step, the active region s0 <= la L0)."""
     if scene.batched:
         raise ValueError("scene: index a stacked batch first")
