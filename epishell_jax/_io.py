@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 
+import h5py
 import numpy as np
 import xarray as xr
 
@@ -105,7 +106,5 @@ def read_netcdf(path, group: str | None = None) -> xr.Dataset:
 
 
 def group_names(path) -> list[str]:
-    import h5py
-
     with h5py.File(str(path), "r") as f:
         return sorted(k for k, v in f.items() if isinstance(v, h5py.Group))
