@@ -37,11 +37,11 @@ _PUBLIC = {
     "Trajectory": "._dynamics.trajectory",
     "evolve": "._dynamics.evolve",
     "EvolveOptions": "._dynamics.options",
-    "DesignResult": "._design.design",
+    "DesignResult": "._design.result",
     "LevenbergMarquardt": "._design.design",
     "design": "._design.design",
-    "indentation_depth": "._design.design",
-    "meridian_at": "._design.design",
+    "indentation_depth": "._design.targets",
+    "meridian_at": "._design.targets",
     "load": "._load",
 }
 
@@ -73,11 +73,11 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from ._continuation.diagram import Diagram as Diagram
     from ._continuation.diagram import phase_diagram as phase_diagram
     from ._continuation.options import ContinuationOptions as ContinuationOptions
-    from ._design.design import DesignResult as DesignResult
     from ._design.design import LevenbergMarquardt as LevenbergMarquardt
     from ._design.design import design as design
-    from ._design.design import indentation_depth as indentation_depth
-    from ._design.design import meridian_at as meridian_at
+    from ._design.result import DesignResult as DesignResult
+    from ._design.targets import indentation_depth as indentation_depth
+    from ._design.targets import meridian_at as meridian_at
     from ._dynamics.evolve import evolve as evolve
     from ._dynamics.options import EvolveOptions as EvolveOptions
     from ._dynamics.trajectory import Trajectory as Trajectory

@@ -6,7 +6,7 @@ import os
 
 from ._continuation.branch import Branch
 from ._continuation.diagram import Diagram
-from ._design.design import DesignResult
+from ._design.result import DesignResult
 from ._dynamics.trajectory import Trajectory
 from ._io import TYPE_ATTR, group_names, read_netcdf
 from ._steady.state import SteadyState
