@@ -27,20 +27,7 @@ from epishell_jax._dynamics.evolve import delta_shape  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 sys.path.insert(0, os.path.dirname(__file__))
-from _velocity_reference import analytic_surface, solve_reference  # noqa: E402
-
-P = dict(
-    la=0.3,
-    zeta0=0.5,
-    dzeta=2.0,
-    zeta_c0=0.0,
-    dzeta_c=5.0,
-    width=0.02,
-    K=1000.0,
-    eta_b=1.0,
-    eta_cb=1e-2,
-    eta_V=1e-4,
-)
+from _velocity_reference import ISO, analytic_surface, solve_reference  # noqa: E402
 
 
 def _timeit(f, reps=20):
@@ -53,11 +40,11 @@ def _timeit(f, reps=20):
 
 def velocity_vs_scipy():
     scene = es.Scene(
-        la=P["la"],
-        zeta0=P["zeta0"],
-        zeta=P["dzeta"],
-        zeta_c=P["dzeta_c"],
-        width=P["width"],
+        la=ISO["la"],
+        zeta0=ISO["zeta0"],
+        zeta=ISO["dzeta"],
+        zeta_c=ISO["dzeta_c"],
+        width=ISO["width"],
         profile="sigmoid",
         volume="fixed",
     )
@@ -68,7 +55,7 @@ def velocity_vs_scipy():
             warnings.simplefilter("ignore")
             s, Y = analytic_surface(n)
             t0 = time.perf_counter()
-            ref, _ = solve_reference(s, Y, P, True, tol=1e-5, max_nodes=20000)
+            ref, _ = solve_reference(s, Y, ISO, True, tol=1e-5, max_nodes=20000)
             t_ref = time.perf_counter() - t0
         yr = ref.sol(s)[:6].T
         surf = SU.Surface(jnp.asarray(s), jnp.asarray(Y))

@@ -11,6 +11,21 @@ from scipy.interpolate import CubicSpline
 
 FIELDS = ("x", "z", "psi", "C", "dC", "Cp", "u", "s0")
 
+#: the sigmoid scene of the velocity checks (tests/test_dynamics.py, benchmarks/dynamics.py),
+#: in the parameter names of `solve_reference`
+ISO = dict(
+    la=0.3,
+    zeta0=0.5,
+    dzeta=2.0,
+    zeta_c0=0.0,
+    dzeta_c=5.0,
+    width=0.02,
+    K=1000.0,
+    eta_b=1.0,
+    eta_cb=1e-2,
+    eta_V=1e-4,
+)
+
 
 def analytic_surface(n_nodes: int = 129, a: float = 0.12, du: float = 1e-4, dens=None):
     """An up-down symmetric non-spherical closed surface, psi(s) = s + a sin(2 s) on

@@ -146,8 +146,8 @@ def test_every_command_takes_every_scene_field_as_the_same_flag():
     assert set(SCENE_FIELDS) == fields
     for cmd in (steady, branch, diagram, evolve):
         assert fields | {"scene"} <= set(inspect.signature(cmd).parameters), cmd.__name__
+    res = runner.invoke(app, ["evolve", "--help"])
     for name in ("eta_V", "coefficients", "zeta_cn0"):
-        res = runner.invoke(app, ["evolve", "--help"])
         assert "--" + name.replace("_", "-") in res.output
 
 

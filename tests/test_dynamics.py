@@ -17,20 +17,7 @@ from epishell_jax._collocation import velocity as V
 from epishell_jax._dynamics.evolve import delta_shape
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _velocity_reference import analytic_surface, solve_reference  # noqa: E402
-
-ISO = dict(
-    la=0.3,
-    zeta0=0.5,
-    dzeta=2.0,
-    zeta_c0=0.0,
-    dzeta_c=5.0,
-    width=0.02,
-    K=1000.0,
-    eta_b=1.0,
-    eta_cb=1e-2,
-    eta_V=1e-4,
-)
+from _velocity_reference import ISO, analytic_surface, solve_reference  # noqa: E402
 
 
 def _iso_scene(volume):

@@ -32,14 +32,11 @@ from .._steady.guesses import sphere_guess
 from .._steady.solve import solve_steady
 from .corrector import param_index, secant_point, step_kernel, weights
 from .events import EventSearch
-from .lane import Lane
+from .lane import INVALID, OK, Lane
 from .meshing import LaneMeshing
 from .options import Options, initial_steps
 
 log = logging.getLogger("epishell_jax.continuation")
-
-_OK = int(RESULTS.successful._value)
-_INVALID = int(RESULTS.invalid_shape._value)
 
 
 class Driver(LaneMeshing, EventSearch):
@@ -240,7 +237,7 @@ class Driver(LaneMeshing, EventSearch):
         u = ob["ux"]  # the extrapolated point (= ob["u"] without extrapolation)
         th = lambda k: float(u[lay.p(k)]) if k in lay.params else math.nan
         res = int(ob["result"]) if result is None else result
-        if res == _OK and float(ob["error_estimate"]) > self.opts.rtol:
+        if res == OK and float(ob["error_estimate"]) > self.opts.rtol:
             res = int(RESULTS.tolerance_not_met._value)
         n_free = len(lay.params) + 2
         return dict(
@@ -289,7 +286,7 @@ class Driver(LaneMeshing, EventSearch):
 
     # ---- segments -----------------------------------------------------------------------
     def _init_done(self, b, lane, ob) -> None:
-        if int(ob["result"]) == _OK:
+        if int(ob["result"]) == OK:
             if self._refine_mesh(lane, ob):
                 return
             lane.u, lane.tau = ob["u"].copy(), ob["tau"].copy()
@@ -330,12 +327,12 @@ class Driver(LaneMeshing, EventSearch):
 
     def _step_done(self, lane, ob, ds) -> None:
         o = self.opts
-        ok = int(ob["result"]) == _OK and float(ob["cos"]) > o.cos_min
+        ok = int(ob["result"]) == OK and float(ob["cos"]) > o.cos_min
         if not ok:
             why = (
                 "tangent_turn"
-                if int(ob["result"]) == _OK
-                else ("invalid_shape" if int(ob["result"]) == _INVALID else "corrector")
+                if int(ob["result"]) == OK
+                else ("invalid_shape" if int(ob["result"]) == INVALID else "corrector")
             )
             rej = lane.rejected
             rej[why] = rej.get(why, 0) + 1

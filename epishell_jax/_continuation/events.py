@@ -7,10 +7,8 @@ from __future__ import annotations
 
 import math
 
-from .._results import RESULTS
 from .branch import Event
-
-_OK = int(RESULTS.successful._value)
+from .lane import OK
 
 
 class EventSearch:
@@ -37,7 +35,7 @@ class EventSearch:
         sr = lane.search
         sr["n"] += 1
         o = self.opts
-        ok = int(ob["result"]) == _OK
+        ok = int(ob["result"]) == OK
         if ok:
             row = self._row(lane, ob, sig)
             if sr["kind"] == "fold":

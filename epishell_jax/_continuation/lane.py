@@ -8,6 +8,12 @@ from typing import Literal
 
 import numpy as np
 
+from .._results import RESULTS
+
+#: the kernels' integer result codes the driver compares against
+OK = int(RESULTS.successful._value)
+INVALID = int(RESULTS.invalid_shape._value)
+
 #: what a lane's next kernel call does: converge its first point from the sphere, step
 #: along the branch, or re-converge its point after its nodes moved
 Phase = Literal["init", "step", "remesh"]

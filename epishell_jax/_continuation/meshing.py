@@ -13,13 +13,11 @@ import numpy as np
 from .._discretisation.mesh import MultipleShooting
 from .._discretisation.remesh import density_function, monitor_density, transfer, uneven
 from .._discretisation.segment_rule import MAX_SEGMENTS, curvature_integral_dense, segments_needed
-from .._results import RESULTS
 from .._steady.defaults import default_density
 from .._steady.guesses import t_to_s
+from .lane import OK
 
 log = logging.getLogger("epishell_jax.continuation")
-
-_OK = int(RESULTS.successful._value)
 
 
 class LaneMeshing:
@@ -82,7 +80,7 @@ class LaneMeshing:
     def _remesh_done(self, lane, ob) -> None:
         saved = lane.saved
         lane.saved = None
-        if int(ob["result"]) == _OK and float(ob["cos"]) > self.opts.cos_min:
+        if int(ob["result"]) == OK and float(ob["cos"]) > self.opts.cos_min:
             lane.update(u=ob["u"].copy(), tau=ob["tau"].copy(), dense=ob["y"].copy(), phase="step")
             return
         if saved is None:  # a new segment count (`_regrid`): nothing to go back to

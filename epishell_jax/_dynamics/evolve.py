@@ -20,7 +20,7 @@ from .._discretisation.sampling import half_interpolants
 from .._model.equations import IDX, L0, strain
 from .._model.observables import neck_radius_of
 from .._model.scene import Kind, Scene
-from .._options import UNSET, merge
+from .._options import UNSET, merge, positive
 from .._solver.sharding import lane_sharding
 from .options import EvolveOptions
 from .stepping import (
@@ -108,11 +108,6 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
     return jax.jit(adv), jax.jit(observe)
 
 
-def _check_positive(name, v):
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {v!r}")
-
-
 def evolve(
     scene: Scene,
     *,
@@ -172,7 +167,7 @@ def evolve(
     """
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")
-    _check_positive("t_end", t_end)
+    positive("t_end", t_end)
     o = merge(
         EvolveOptions,
         options,

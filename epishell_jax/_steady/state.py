@@ -137,11 +137,10 @@ class SteadyState(eqx.Module):
     def to_xarray(self, n: int = 400) -> xr.Dataset:
         """The sampled profiles on n points (coordinate s; a single state only), the
         observables as attributes, and every array of the state (variables `state_*`)."""
-        arrays, _ = eqx.partition(self, eqx.is_array)
         exact = {
-            f: getattr(arrays, f)
+            f: getattr(self, f)
             for f in _state_fields()
-            if f not in _NOT_ARRAYS and getattr(arrays, f) is not None
+            if f not in _NOT_ARRAYS and getattr(self, f) is not None
         }
         exact["result"] = np.asarray(self.result._value)
         exact.update({f"jac{i}": a for i, a in enumerate(self.jac)})
