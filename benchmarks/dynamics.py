@@ -338,7 +338,7 @@ def batch_bending(n=16, t_end=0.05):
     zs = np.linspace(25.0, 40.0, n)
     scenes = [es.Scene(la=0.1, zeta_c=float(z), profile="sigmoid", volume="fixed") for z in zs]
     batch = es.stack_scenes(scenes)
-    kw = dict(t_end=t_end, save_every=t_end, nodes=65, tol_t=1e-3)
+    kw = dict(t_end=t_end, save_every=t_end)  # defaults: 129 nodes, tol_t 1e-3, extrapolated
     es.evolve(batch, **kw)
     es.evolve(scenes[0], **kw)
     t0 = time.perf_counter()
@@ -350,7 +350,7 @@ def batch_bending(n=16, t_end=0.05):
         steps.append(int(es.evolve(sc, **kw).steps))
     t_s = time.perf_counter() - t0
     print(
-        f"\n{n} scenes la = 0.1, zeta_c = 25..40, fixed volume, 65 nodes, t_end {t_end}: "
+        f"\n{n} scenes la = 0.1, zeta_c = 25..40, fixed volume, defaults, t_end {t_end}: "
         f"batch {t_b:.1f} s, sequential {t_s:.1f} s (ratio {t_s / t_b:.2f}); steps per "
         f"lane {int(np.min(tb.steps))}..{int(np.max(tb.steps))} (sequential "
         f"{min(steps)}..{max(steps)})"
@@ -358,26 +358,34 @@ def batch_bending(n=16, t_end=0.05):
 
 
 def against_scipy_scheme(with_steady=True, scipy_nodes=400):
-    """Fig. Bending h to relaxation: `evolve` at its defaults (headline), at the baseline's
-    tol_t = 1e-3, and with extrapolate=True, against the numpy/scipy scheme of
-    benchmarks/scipy_dynamics.py (trapezoidal collocation, one sparse LU a solve, 400
-    nodes, the same step doubling) in the same run. Delta_shape against the continued
-    steady state (skipped with with_steady=False)."""
+    """Fig. Bending h to relaxation: `evolve` at its defaults (the headline row), and as
+    extra rows the defaults on 65 nodes, the previous defaults (the paper's Euler at tol_t
+    1e-4) and Euler at the baseline's tol_t 1e-3, against the numpy/scipy
+    scheme of benchmarks/scipy_dynamics.py (trapezoidal collocation, one sparse LU a
+    solve, 400 nodes, the same step doubling) in the same run. Delta_shape against the
+    continued steady state (skipped with with_steady=False); compile times from the
+    persistent cache's state at the time (empty cache: set EPISHELL_JAX_CACHE to a new
+    folder)."""
     import scipy_dynamics
 
     sc = _fig_h_scene()
     print("\nFig. Bending h to relaxation: evolve against the numpy/scipy scheme")
     st = _steady_reference(sc) if with_steady else None
+    runs = (
+        ("evolve, defaults (129 nodes, tol_t 1e-3, extrapolated)", {}),
+        ("extra: defaults on 65 nodes", dict(nodes=65)),
+        (
+            "extra: previous defaults (129, Euler, tol_t 1e-4)",
+            dict(nodes=129, tol_t=1e-4, extrapolate=False),
+        ),
+        ("extra: Euler at tol_t 1e-3", dict(extrapolate=False)),
+    )
+    for label, kw in runs:
+        t0 = time.perf_counter()
+        es.evolve(sc, t_end=0.002, **kw)
+        print(f"compile ({label}): {time.perf_counter() - t0:.1f} s", flush=True)
     rows = []
-    t0 = time.perf_counter()
-    es.evolve(sc, t_end=0.002)
-    es.evolve(sc, t_end=0.002, extrapolate=True)
-    print(f"compile (two kernels, defaults and extrapolate=True): {time.perf_counter() - t0:.1f} s")
-    for label, kw in (
-        ("evolve, defaults (tol_t 1e-4, 129 nodes)", {}),
-        ("evolve, tol_t 1e-3", dict(tol_t=1e-3)),
-        ("evolve, tol_t 1e-3, extrapolate=True", dict(tol_t=1e-3, extrapolate=True)),
-    ):
+    for label, kw in runs:
         t0 = time.perf_counter()
         tr = es.evolve(sc, t_end=1.0, **kw)
         w = time.perf_counter() - t0
@@ -408,12 +416,12 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
         d,
     )
     print(
-        f"{'run':>44} {'stop':>8} {'t':>7} {'steps':>6} {'rej':>5} {'wall s':>7} "
+        f"{'run':>56} {'stop':>8} {'t':>7} {'steps':>6} {'rej':>5} {'wall s':>7} "
         f"{'ms/step':>8} {'Delta_shape':>12} {'vs scipy':>9}"
     )
     for r in rows + [base]:
         print(
-            f"{r[0]:>44} {r[1]:>8} {r[2]:>7.4f} {r[3]:>6} {r[4]:>5} {r[5]:>7.2f} "
+            f"{r[0]:>56} {r[1]:>8} {r[2]:>7.4f} {r[3]:>6} {r[4]:>5} {r[5]:>7.2f} "
             f"{r[6]:>8.2f} {r[7]:>12.2e} {base[5] / r[5]:>8.1f}x",
             flush=True,
         )

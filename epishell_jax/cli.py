@@ -9,6 +9,11 @@ from typing import Annotated
 import tomllib
 import typer
 
+# the defaults of `evolve` (a dataclass of plain numbers: importing it loads no JAX)
+from ._dynamics.options import EvolveOptions
+
+_EVOLVE = EvolveOptions()
+
 app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -316,16 +321,16 @@ def evolve(
     scene_args: dict,
     scene_file: str | None,
     t_end: Annotated[float, typer.Option(help="final time (tau_a)")] = 1.0,
-    tol_t: Annotated[float, typer.Option(help="step-doubling tolerance")] = 1e-4,
+    tol_t: Annotated[float, typer.Option(help="step-doubling tolerance")] = _EVOLVE.tol_t,
     save_every: Annotated[float | None, typer.Option(help="interval of saved states")] = None,
-    nodes: Annotated[int, typer.Option(help="number of nodes")] = 129,
+    nodes: Annotated[int, typer.Option(help="number of nodes")] = _EVOLVE.nodes,
     remesh: Annotated[
         float,
         typer.Option(
             help="redistribute the nodes when an interval's share exceeds this factor "
             "(0: material nodes only)"
         ),
-    ] = 1.5,
+    ] = _EVOLVE.remesh,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the trajectory")] = None,
     plot: Annotated[str | None, typer.Option(help="PNG of snapshot panels")] = None,

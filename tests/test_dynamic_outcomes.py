@@ -1,10 +1,12 @@
 """The paper's dynamic outcomes (Figs. Bending d, h; Nematic c; NematicBending f), each
 classified by `Trajectory.stop_reason` from the undeformed sphere (slow: paper-scale runs).
 
-All runs use the default node redistribution (`evolve(remesh=1.5)`). Wall times are on
-the shared 2-core CPU (2026-12-13, session 6), including compilation from a warm
-persistent cache. Each case runs at the smallest node count that gave the classification;
-the same run on other node counts gave the same stop at the times in each docstring.
+Every run uses `evolve`'s defaults (129 nodes with redistribution, step doubling at
+tol_t = 1e-3 with the pair extrapolated), except the convergence study, which sets its
+node count and tolerances. The times in the docstrings were measured with the paper's
+Euler pair (extrapolate=False) at the node counts given (session 6, 2026-12-13, shared
+2-core CPU, compilation from a warm persistent cache); at the defaults every case gives
+the same classification (session 15).
 
 The two outcomes that needed the redistribution (la = 0.85, zeta_c = 15, two
 compartments; la = 0.5, zeta_cn = 50, the poles touch) are in test_remesh_dynamics.py.
@@ -35,7 +37,7 @@ def test_bending_la035_poles_touch():
     forms (neck_radius NaN throughout). With material nodes only: 0.1862, 0.1926,
     0.1940."""
     sc = es.Scene(la=0.35, zeta_c=12.5, profile="sigmoid")
-    tr = es.evolve(sc, t_end=3.0, save_every=0.075, nodes=65, tol_t=1e-3)
+    tr = es.evolve(sc, t_end=3.0, save_every=0.075)
     assert tr.stop_reason == "self_contact"
     o = tr.observables
     assert o["pole_distance"][-1] <= 0.0  # the poles, not a crossing elsewhere
@@ -52,7 +54,7 @@ def test_bending_la01_fixed_volume_relaxes_to_the_budded_steady_state():
     relaxed at t = 0.2500 (43 s). With material nodes only: 0.2705 (129) and 0.2509
     (257), and on 65 nodes no relaxation (max |v_n| creeping at 2-4e-3 up to t = 3)."""
     sc = es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid", volume="fixed")
-    tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=129, tol_t=1e-3)
+    tr = es.evolve(sc, t_end=1.0, save_every=0.05)
     assert tr.stop_reason == "relaxed"
     br = es.continue_branch(es.Scene(la=0.1, profile="sigmoid", volume="fixed"), "zeta_c", 40.0)
     assert br.stop_reason == "reached"
@@ -73,7 +75,7 @@ def test_bending_la01_free_volume_constricts_a_neck():
     (257 nodes, 47 s). With material nodes only: 0.2205 (129), 0.2484 (257), and 65
     nodes failed at t = 0.186 (neck 0.014, under-resolved)."""
     sc = es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid")
-    tr = es.evolve(sc, t_end=3.0, save_every=0.075, nodes=129, tol_t=1e-3)
+    tr = es.evolve(sc, t_end=3.0, save_every=0.075)
     assert tr.stop_reason == "neck"
     f = tr.final
     i = neck_node(f)
@@ -94,7 +96,7 @@ def test_nematic_contractile_above_the_fold_constricts_at_the_equator():
     the 129-node run did not finish in 600 s (the nodes drained out of the neck and the
     per-step nematic Newton struggled there)."""
     sc = es.Scene(la=1.0, zeta_n=2.0)
-    tr = es.evolve(sc, t_end=10.0, save_every=0.25, nodes=65, tol_t=1e-3)
+    tr = es.evolve(sc, t_end=10.0, save_every=0.25)
     assert tr.stop_reason == "neck"
     f = tr.final
     i = neck_node(f)
@@ -114,7 +116,7 @@ def test_nematic_bending_negative_self_contact_along_a_circle():
     738 steps, 29 s). With material nodes only: 0.0415 on 65 nodes, and on 129 nodes
     ~0.6 s a step (t = 0.01 after 185 s, stopped)."""
     sc = es.Scene(la=0.3, zeta_cn=-150.0, profile="sigmoid", volume="fixed")
-    tr = es.evolve(sc, t_end=1.0, save_every=0.025, nodes=65, tol_t=1e-3)
+    tr = es.evolve(sc, t_end=1.0, save_every=0.025)
     assert tr.stop_reason == "self_contact"
     f = tr.final
     assert tr.observables["pole_distance"][-1] > 1.0

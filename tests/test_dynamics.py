@@ -145,7 +145,11 @@ def test_velocity_converges_at_fourth_order():
 
 @pytest.fixture(scope="module")
 def tension_run():
-    return es.evolve(es.Scene(zeta=50.0), t_end=0.2, save_every=0.02, nodes=33, tol_t=1e-4)
+    # the paper's Euler scheme (not the default extrapolated one): the stored reference
+    # below is of that scheme
+    return es.evolve(
+        es.Scene(zeta=50.0), t_end=0.2, save_every=0.02, nodes=33, tol_t=1e-4, extrapolate=False
+    )
 
 
 def test_homogeneous_tension_relaxes_to_the_predicted_radius(tension_run):
@@ -210,7 +214,7 @@ def bending_run():
     scene = es.Scene(la=0.3, zeta_c=10.0, profile="sigmoid", volume="fixed")
     # given as EvolveOptions (the other runs use the keywords): the stored-reference test
     # below checks that both paths give the same trajectory
-    opts = es.EvolveOptions(save_every=0.025, nodes=33)
+    opts = es.EvolveOptions(save_every=0.025, nodes=33, extrapolate=False)
     return es.evolve(scene, t_end=0.05, options=opts, tol_t=1e-4)
 
 
@@ -249,7 +253,7 @@ def test_trajectory_round_trip(tension_run, tmp_path):
 
 def test_batched_lane_equals_single(tension_run, tmp_path):
     batch = es.stack_scenes([es.Scene(zeta=50.0), es.Scene(zeta=20.0)])
-    tb = es.evolve(batch, t_end=0.2, save_every=0.02, nodes=33, tol_t=1e-4)
+    tb = es.evolve(batch, t_end=0.2, save_every=0.02, nodes=33, tol_t=1e-4, extrapolate=False)
     tb.to_netcdf(tmp_path / "batch.nc")
     back = es.load(tmp_path / "batch.nc")
     assert back.batched and back.stop_reason == tb.stop_reason
@@ -309,15 +313,15 @@ def test_evolve_cli_netcdf_and_snapshots(tmp_path):
 
 @pytest.mark.slow
 def test_bending_run_relaxes_to_the_steady_state():
-    """la = 0.3, zeta_c = 10 (sigmoid), fixed volume, 129 nodes, tol_t = 1e-4 (~2 min).
+    """la = 0.3, zeta_c = 10 (sigmoid), fixed volume, at the defaults (~1 min).
 
-    Measured: relaxed (max |v_n| < 1e-4) at t = 0.137, Delta_shape = 5.9e-6 against
+    Measured (129 nodes, Euler at tol_t = 1e-4): relaxed (max |v_n| < 1e-4) at t = 0.137, Delta_shape = 5.9e-6 against
     `solve_steady`, |P - P_steady| / P = 9e-5, f^c / P = -1.8e-6. (On 65 nodes the
     sigmoid transition is under-resolved and the run stalls at max |v_n| ~ 7e-4 with
     Delta_shape ~ 4e-3.) The paper's case zeta_c = 80.73 is not run here: solve_steady
     does not reach that folded shape from the sphere without continuation."""
     scene = es.Scene(la=0.3, zeta_c=10.0, profile="sigmoid", volume="fixed")
-    tr = es.evolve(scene, t_end=2.0, save_every=0.05, nodes=129, tol_t=1e-4)
+    tr = es.evolve(scene, t_end=2.0, save_every=0.05)
     assert tr.stop_reason == "relaxed"
     st = es.solve_steady(scene, rtol=1e-8)
     assert delta_shape(tr.final, st) < 1e-4

@@ -179,7 +179,7 @@ def test_bending_la085_neck_separates_two_compartments():
     nodes only (remesh=None) the nodes drain out of the neck (spacing 0.14 across a
     radius 0.026) and the meridian crosses itself at the grid scale first."""
     sc = es.Scene(la=0.85, zeta_c=15.0, profile="sigmoid")
-    tr = es.evolve(sc, t_end=3.0, save_every=0.05, nodes=65, tol_t=1e-3)
+    tr = es.evolve(sc, t_end=3.0, save_every=0.05)
     assert tr.stop_reason == "neck"
     assert int(tr.remeshes) > 0
     assert 1.25 < float(tr.t_stop) < 1.45
@@ -206,7 +206,7 @@ def test_nematic_bending_la05_poles_touch():
     wall) stays at 0.044, above the neck threshold. With material nodes only the tube
     held 3 nodes and the step failed at t = 0.2304 (pole distance 0.106)."""
     sc = es.Scene(la=0.5, zeta_cn=50.0, profile="sigmoid", volume="fixed")
-    tr = es.evolve(sc, t_end=2.0, save_every=0.02, nodes=65, tol_t=1e-3)
+    tr = es.evolve(sc, t_end=2.0, save_every=0.02)
     assert tr.stop_reason == "self_contact"
     o = tr.observables
     assert o["pole_distance"][-1] <= 0.0  # the poles, not a crossing elsewhere

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
 
 import jax
 import jax.numpy as jnp
@@ -15,7 +16,7 @@ from tqdm import tqdm
 
 from .._collocation.nematic import nematic_on_nodes, sphere_guess
 from .._collocation.surface import SF, SURFACE_FIELDS, Surface, sphere_surface
-from .._collocation.velocity import VEL_FIELDS, VF, solve_velocity
+from .._collocation.velocity import VEL_FIELDS, VF, Velocity, solve_velocity
 from .._discretisation.sampling import half_interpolants
 from .._model.equations import IDX, L0, strain
 from .._model.observables import neck_radius_of
@@ -105,7 +106,16 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
     if batched:
         adv = jax.vmap(adv, in_axes=(0, None, 0, None))
         observe = jax.vmap(observe, in_axes=(0, 0, 0, 0))
-    return jax.jit(adv), jax.jit(observe)
+    return jax.jit(adv, compiler_options=_compiler_options()), jax.jit(observe)
+
+
+def _compiler_options():
+    """XLA options of the stepping kernel. On a CPU its matrix products are tiny (6 x 6
+    blocks), and a multi-threaded Eigen product costs more in waking the other threads
+    than it computes: single-threaded products make a step ~20 % cheaper."""
+    if os.environ.get("EXP_MT") == "1":
+        return None
+    return {"xla_cpu_multi_thread_eigen": False} if jax.default_backend() == "cpu" else None
 
 
 def evolve(
@@ -223,9 +233,23 @@ def evolve(
     def init(svb):
         s0 = initial_nodes(kind, svb, nodes)
         surf = sphere_surface(jnp.asarray(s0))
-        nem = None
+        nem = vel = vel_ok = None
         if kind.nematic:
             nem = jnp.asarray(np.stack(sphere_guess(s0, float(svb[IDX["lc"]])), axis=-1))
+        else:
+            # a placeholder (vel_ok False): the first step solves for the velocity
+            n, zero = len(s0), jnp.zeros(())
+            vel = Velocity(
+                y=jnp.zeros((n, 6)),
+                stages=jnp.zeros((n - 1, 3, 6)),
+                s_stages=jnp.zeros((n - 1, 3)),
+                P=zero,
+                fc=zero,
+                dVdt=zero,
+                rs=jnp.zeros(n),
+                zc=zero,
+            )
+            vel_ok = jnp.asarray(False)
         return StepState(
             surf=surf,
             t=jnp.zeros(()),
@@ -237,6 +261,8 @@ def evolve(
             max_vn=jnp.asarray(jnp.inf),
             remeshes=jnp.zeros((), jnp.int64),
             V0=volume_area(surf)[0],
+            vel=vel,
+            vel_ok=vel_ok,
         )
 
     svj = jnp.asarray(sv)

@@ -16,23 +16,31 @@ STOP_EVENTS = ("relaxed", "neck", "self_contact")
 class EvolveOptions:
     """Options of `evolve` (`evolve(scene, t_end=..., options=...)`).
 
-    - `tol_t`: step-doubling tolerance on eps_t. `save_every`: interval between saved
-      states (None: t_end / 50).
+    - `tol_t`: step-doubling tolerance on eps_t (the paper's error of the Euler pair; with
+      `extrapolate` the returned state is second order and more accurate than that:
+      Fig. Bending h relaxes to Delta_shape 4e-6 at the default 1e-3, against 4.5e-5 for
+      Euler at the paper's 1e-4, in half the steps). `save_every`: interval between
+      saved states (None: t_end / 50).
     - `stop`: the events that end a lane: "relaxed" (max |v_n| < `relax_tol` after the
       activity ramp), "neck" (neck radius < `neck_threshold`), "self_contact".
-    - `nodes`: material nodes (collocation intervals + 1). `dt0`, `dt_max`: first and
+    - `nodes`: material nodes (collocation intervals + 1). The default 129, redistributed
+      (`remesh`), resolves every dynamic outcome of the paper
+      (tests/test_dynamic_outcomes.py); 65 is ~2x cheaper a step but under-resolves the
+      sigmoid transition of some scenes (la = 0.3, zeta_c = 10 then stalls at
+      max |v_n| ~ 3e-4 instead of relaxing). `dt0`, `dt_max`: first and
       largest time step. `max_steps`: most time steps.
     - `mu_t`, `sigma_t`: the time ramp of the activities (eq:profile_smooth_zetac).
     - `project_volume`: for fixed volume, restore V = V0 after each step.
     - `curvature`: "geometric" (C_k^k, d_s C_k^k, C_phi^phi re-derived from psi after
       each step) or "carried" (the paper's separate updates).
-    - `extrapolate`: Richardson-extrapolate the two half steps.
+    - `extrapolate`: Richardson-extrapolate the two half steps (second order, at no
+      extra cost; the same stability interval as Euler).
     - `remesh`: a factor > 1 (redistribute the nodes when an interval holds more than
       `remesh` times, or less than 1 / `remesh` of, its share of the monitor), or None
       for material nodes throughout.
     """
 
-    tol_t: float = 1e-4
+    tol_t: float = 1e-3
     save_every: float | None = None
     stop: tuple[str, ...] = STOP_EVENTS
     nodes: int = 129
@@ -45,7 +53,7 @@ class EvolveOptions:
     max_steps: int = 200000
     project_volume: bool = True
     curvature: str = "geometric"
-    extrapolate: bool = False
+    extrapolate: bool = True
     remesh: float | None = 1.5
 
     def __post_init__(self):

@@ -282,7 +282,7 @@ def step_error(a: Surface, b: Surface):
 class StepOptions(eqx.Module):
     """Run options of the time stepping (static under jit)."""
 
-    tol_t: float = eqx.field(static=True, default=1e-4)
+    tol_t: float = eqx.field(static=True, default=1e-3)
     mu_t: float = eqx.field(static=True, default=0.01)
     sigma_t: float = eqx.field(static=True, default=0.002)
     relax_tol: float = eqx.field(static=True, default=1e-4)
@@ -293,7 +293,7 @@ class StepOptions(eqx.Module):
     max_steps: int = eqx.field(static=True, default=200000)
     project_volume: bool = eqx.field(static=True, default=True)
     curvature: str = eqx.field(static=True, default="geometric")
-    extrapolate: bool = eqx.field(static=True, default=False)
+    extrapolate: bool = eqx.field(static=True, default=True)
     #: redistribute the nodes when `mesh_imbalance` exceeds this (0: material nodes only)
     remesh: float = eqx.field(static=True, default=0.0)
 
@@ -309,6 +309,10 @@ class StepState(eqx.Module):
     V0: jax.Array
     nem: jax.Array | None = None  # (N+1, 2) nodal (q, w): the next nematic solve's start
     remeshes: jax.Array | None = None  # number of node redistributions so far
+    #: the velocity on `surf` at `t`, reused while `vel_ok` (after a rejected step the
+    #: state is unchanged, so its velocity solve need not be repeated); isotropic scenes
+    vel: Velocity | None = None
+    vel_ok: jax.Array | None = None
 
 
 def advance(
@@ -360,7 +364,10 @@ def advance(
         surf, t = st.surf, st.t
         dt = jnp.minimum(jnp.minimum(st.dt, dt_cap), t_target - t)
         nem0 = nematic(surf, st.nem)
-        v0 = vel(surf, t, nem0)
+        if st.vel is None or kind.nematic:
+            v0 = vel(surf, t, nem0)
+        else:
+            v0 = jax.lax.cond(st.vel_ok, lambda: st.vel, lambda: vel(surf, t, None))
         amp0 = ramp(t, opts.mu_t, opts.sigma_t)
         full = euler_update(surf, v0, kind, sv, amp0, dt, nem0)
         half = euler_update(surf, v0, kind, sv, amp0, 0.5 * dt, nem0)
@@ -436,6 +443,8 @@ def advance(
             V0=st.V0,
             nem=nem_n,
             remeshes=remeshes,
+            vel=None if st.vel is None else v0,
+            vel_ok=None if st.vel is None else ~ok,
         )
 
     return jax.lax.while_loop(cond, body, state)
