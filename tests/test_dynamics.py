@@ -315,10 +315,12 @@ def test_evolve_cli_netcdf_and_snapshots(tmp_path):
 def test_bending_run_relaxes_to_the_steady_state():
     """la = 0.3, zeta_c = 10 (sigmoid), fixed volume, at the defaults (~1 min).
 
-    Measured (129 nodes, Euler at tol_t = 1e-4): relaxed (max |v_n| < 1e-4) at t = 0.137, Delta_shape = 5.9e-6 against
-    `solve_steady`, |P - P_steady| / P = 9e-5, f^c / P = -1.8e-6. (On 65 nodes the
-    sigmoid transition is under-resolved and the run stalls at max |v_n| ~ 7e-4 with
-    Delta_shape ~ 4e-3.) The paper's case zeta_c = 80.73 is not run here: solve_steady
+    Measured (129 nodes, Euler at tol_t = 1e-4): relaxed (max |v_n| < 1e-4) at t = 0.137,
+    Delta_shape = 5.9e-6 against `solve_steady`, |P - P_steady| / P = 9e-5, f^c / P =
+    -1.8e-6. On 65 nodes (extrapolated, tol_t 1e-3) the sigmoid transition is
+    under-resolved and the run stalls at max |v_n| ~ 3e-4 with Delta_shape 6.5e-4; on 97
+    nodes it relaxes at t = 0.136 (Delta_shape 6.0e-6), on 129 at t = 0.138 (1.6e-6).
+    The paper's case zeta_c = 80.73 is not run here: solve_steady
     does not reach that folded shape from the sphere without continuation."""
     scene = es.Scene(la=0.3, zeta_c=10.0, profile="sigmoid", volume="fixed")
     tr = es.evolve(scene, t_end=2.0, save_every=0.05)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import os
 
 import jax
 import jax.numpy as jnp
@@ -113,8 +112,6 @@ def _compiler_options():
     """XLA options of the stepping kernel. On a CPU its matrix products are tiny (6 x 6
     blocks), and a multi-threaded Eigen product costs more in waking the other threads
     than it computes: single-threaded products make a step ~20 % cheaper."""
-    if os.environ.get("EXP_MT") == "1":
-        return None
     return {"xla_cpu_multi_thread_eigen": False} if jax.default_backend() == "cpu" else None
 
 
