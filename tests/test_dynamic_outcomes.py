@@ -59,7 +59,8 @@ def test_bending_la01_fixed_volume_relaxes_to_the_budded_steady_state():
     br = es.continue_branch(es.Scene(la=0.1, profile="sigmoid", volume="fixed"), "zeta_c", 40.0)
     assert br.stop_reason == "reached"
     st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
-    assert delta_shape(tr.final, st) < 3e-4
+    # 4.1e-6 at the defaults (benchmarks/README.md, session 15; Euler at tol_t 1e-4: 4.5e-5)
+    assert delta_shape(tr.final, st) < 2e-5
     P = tr.observables["P"][-1]
     assert abs(P - float(st.P)) < 1e-3 * float(st.P)
 
