@@ -162,7 +162,7 @@ def _scipy_velocity(surf, amp, tol):
 
 
 def _scipy_scheme(n_steps, nodes, tol_t, bvp_tol):
-    """The same explicit Euler + step doubling as `_stepping.advance` (same error, step
+    """The same explicit Euler + step doubling as `_dynamics.stepping.advance` (same error, step
     control, stability cap, volume projection and curvature reset), with the velocity
     from scipy at each of the two solves per step.
     Returns (accepted, rejected, wall, t, surface)."""
@@ -430,7 +430,8 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
 def profile_step(nodes=129, reps=200):
     """The parts of one explicit step on the sphere of Fig. Bending h (129 nodes), each
     jitted alone (so each includes one dispatch, ~20 us), against 200 steps of
-    `_stepping.advance` with and without the remesh check (no stop events)."""
+    `_dynamics.stepping.advance` with and without the remesh check (no stop events)."""
+    from epishell_jax._dynamics import nodes as N
     from epishell_jax._dynamics import stepping as S
     from epishell_jax._dynamics.evolve import initial_nodes
     from epishell_jax._model.observables import neck_radius_of, self_intersects_of
@@ -465,7 +466,7 @@ def profile_step(nodes=129, reps=200):
     part("step-doubling error", S.step_error, surf, surf)
     part(
         "remesh check (monitor + imbalance)",
-        lambda su, v: S.mesh_imbalance(S.mesh_weights(kind, v, su)[1], nodes - 1),
+        lambda su, v: N.mesh_imbalance(N.mesh_weights(kind, v, su)[1], nodes - 1),
         surf,
         sv,
     )

@@ -23,7 +23,7 @@ It is written apart from epishell_jax's solver code (no epishell_jax import outs
   r_s(0) = 0) is the same trapezoid rule applied after the solve (it is decoupled from
   the rest).
 * **Surface update** (App. "Time update of the surface"), on material nodes, the same
-  scheme as epishell_jax/_stepping.py `advance` (curvature="geometric", material nodes,
+  scheme as epishell_jax/_dynamics/stepping.py `advance` (curvature="geometric", material nodes,
   no remeshing): explicit Euler of x, z, psi, C_k^k, d_s C_k^k, C_phi^phi, u at the nodes,
   s' = s + dt r_s and d_s' C = (ds/ds') d_s C; step doubling (one full step against two
   half steps, the second half step on a new velocity solve), eps_t = max relative change

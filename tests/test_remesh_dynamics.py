@@ -17,14 +17,13 @@ from scipy.interpolate import CubicSpline
 import epishell_jax as es
 from epishell_jax._collocation.surface import SF, SURFACE_FIELDS, Surface, sphere_surface
 from epishell_jax._dynamics.evolve import initial_nodes
-from epishell_jax._dynamics.stepping import (
-    curvature_from_shape,
+from epishell_jax._dynamics.nodes import (
     equidistributed,
     mesh_imbalance,
     mesh_weights,
     redistribute,
-    volume_area,
 )
+from epishell_jax._dynamics.stepping import curvature_from_shape, volume_area
 from epishell_jax._model.equations import L0
 
 sys.path.insert(0, os.path.dirname(__file__))

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import logging
 import math
-import pickle
 import sys
 import time
 
@@ -21,25 +20,25 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from .._atomic import atomic_write
 from .._discretisation.mesh import MultipleShooting
 from .._discretisation.shooting import ShootingProblem
 from .._model.equations import Layout
-from .._results import RESULTS
 from .._solver import exported as _exported
 from .._steady.defaults import default_density
 from .._steady.guesses import sphere_guess
 from .._steady.solve import solve_steady
+from .checkpoint import Checkpointing
 from .corrector import param_index, secant_point, step_kernel, weights
 from .events import EventSearch
 from .lane import INVALID, OK, Lane
 from .meshing import LaneMeshing
 from .options import Options, initial_steps
+from .rows import RowAssembly
 
 log = logging.getLogger("epishell_jax.continuation")
 
 
-class Driver(LaneMeshing, EventSearch):
+class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
     """State and loop of a batch of branches (the state is plain numpy, so it pickles)."""
 
     def __init__(self, scenes, opts: Options, steps: int | None = None, place=None, pad_to=None):
@@ -232,58 +231,6 @@ class Driver(LaneMeshing, EventSearch):
                     self._step_done(lane, ob, meta[1])
         self.iterations += 1
 
-    def _row(self, lane, ob, ds, result=None):
-        lay, N = self.layout, self.N
-        u = ob["ux"]  # the extrapolated point (= ob["u"] without extrapolation)
-        th = lambda k: float(u[lay.p(k)]) if k in lay.params else math.nan
-        res = int(ob["result"]) if result is None else result
-        if res == OK and float(ob["error_estimate"]) > self.opts.rtol:
-            res = int(RESULTS.tolerance_not_met._value)
-        n_free = len(lay.params) + 2
-        return dict(
-            control=float(u[N]),
-            L=th("L"),
-            L1=th("L1"),
-            P=th("P") if "P" in lay.params else 0.0,
-            fc=th("fc"),
-            W0=th("W0"),
-            WL=th("WL"),
-            volume=float(ob["volume"]),
-            area=float(ob["area"]),
-            pole_distance=float(u[n_free + 3]),
-            neck_radius=float(ob["neck_radius"]),
-            max_abs_C=float(ob["max_abs_C"]),
-            error_estimate=float(ob["error_estimate"]),
-            dparam_ds=float(ob["tau"][N]),
-            ds=float(ds),
-            newton_steps=int(ob["iters"]),
-            mesh_steps=lane.steps,
-            mesh_segments=self.segments,
-            result=res,
-            z=np.asarray(ob["u"][:N]).copy(),
-            nodes=np.asarray(lane.nodes).copy(),
-            meridian=self._meridian(lane, ob),
-            self_intersects=bool(ob["self_intersects"]),
-        )
-
-    def _meridian(self, lane, ob, k: int = 64) -> np.ndarray:
-        """(k, 3): x, z, s0 at k points uniform in s (a light copy of the shape, for
-        diagrams and plots without re-solving)."""
-        lay = self.layout
-        u = ob["ux"]
-        L = float(u[lay.p("L")])
-        _, s = self._dense_coordinates(lane, u)
-        y = np.asarray(ob["y"])
-        s, y = s.reshape(-1), y.reshape(-1, y.shape[-1])
-        order = np.argsort(s, kind="stable")
-        s, y = s[order], y[order]
-        out = np.linspace(0.0, L, k)
-        cols = [lay.i("x"), lay.i("z"), lay.i("s0")]
-        res = np.stack([np.interp(out, s, y[:, c]) for c in cols], axis=1)
-        res[0, 0] = res[-1, 0] = 0.0
-        res[0, 1], res[-1, 1] = 0.0, float(u[len(lay.params) + 5])
-        return res
-
     # ---- segments -----------------------------------------------------------------------
     def _init_done(self, b, lane, ob) -> None:
         if int(ob["result"]) == OK:
@@ -424,41 +371,6 @@ class Driver(LaneMeshing, EventSearch):
                 last = time.monotonic()
             if callback is not None:
                 callback(self)
-
-    def save(self, path) -> None:
-        snap = self.snapshot()
-
-        def write(tmp):
-            with open(tmp, "wb") as f:
-                pickle.dump(snap, f)
-
-        atomic_write(path, write)
-
-    def snapshot(self) -> dict:
-        return dict(
-            opts=self.opts,
-            sv=self.sv,
-            lanes=self.lanes,
-            iterations=self.iterations,
-            segments=self.segments,
-            grow_to=self.grow_to,
-            version=3,
-        )
-
-    def restore(self, snap: dict) -> None:
-        if (
-            snap.get("version") != 3
-            or snap["opts"] != self.opts
-            or not np.array_equal(snap["sv"], self.sv)
-        ):
-            raise ValueError(
-                "checkpoint belongs to another computation (different scenes "
-                "or options); delete it or pass resume=False"
-            )
-        self.lanes = snap["lanes"]
-        self.iterations = snap["iterations"]
-        self.segments, self.grow_to = snap["segments"], snap["grow_to"]
-        self._resize()
 
 
 def tqdm_progress(total: int, desc: str):

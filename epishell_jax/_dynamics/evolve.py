@@ -22,6 +22,7 @@ from .._model.observables import neck_radius_of
 from .._model.scene import Kind, Scene
 from .._options import UNSET, merge, positive
 from .._solver.sharding import lane_sharding
+from .nodes import equidistributed, mesh_weights
 from .options import EvolveOptions
 from .stepping import (
     STOP,
@@ -29,8 +30,6 @@ from .stepping import (
     StepOptions,
     StepState,
     advance,
-    equidistributed,
-    mesh_weights,
     ramp,
     volume_area,
 )
@@ -39,7 +38,7 @@ from .trajectory import Trajectory
 
 def initial_nodes(kind: Kind, sv: np.ndarray, n_nodes: int) -> np.ndarray:
     """Reference arclengths s0 of the nodes on the sphere: the equidistribution of the
-    redistribution monitor (`_stepping.mesh_weights`) on the undeformed sphere, i.e.
+    redistribution monitor (`nodes.mesh_weights`) on the undeformed sphere, i.e.
     uniform for a step profile, and for a sigmoid ~8x denser at the transition (so that
     the source terms in d_s zeta are resolved) with graded spacing around it. The nodes
     then move with the material (and are redistributed when `evolve(remesh=...)` sees
@@ -159,13 +158,13 @@ def evolve(
     - `project_volume`: for fixed volume, restore V = V0 after each step (the Euler
       secant step changes V at O(dt^2)).
     - `curvature`: "geometric" (default: C_k^k, d_s C_k^k, C_phi^phi re-derived from
-      psi after each step, see `_stepping.curvature_from_shape`) or "carried" (the
+      psi after each step, see `stepping.curvature_from_shape`) or "carried" (the
       paper's separate updates of C_k^k and d_s C_k^k).
     - `extrapolate`: Richardson-extrapolate the two half steps (second order).
     - `remesh`: a factor > 1 (default 1.5), or None for material nodes throughout.
       After an accepted step, when some interval holds more than `remesh` times (or
       less than 1 / `remesh` of) its share of int rho ds, the nodes are redistributed
-      to equidistribute it (`_stepping.mesh_weights`: curvature plus the sigmoid
+      to equidistribute it (`nodes.mesh_weights`: curvature plus the sigmoid
       transition) and the fields carried over by their splines. Needed where material
       nodes drain out of a constricting neck or a thin tube.
     - `progress`: show a tqdm progress bar over the saved states.
