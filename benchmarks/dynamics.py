@@ -223,16 +223,17 @@ def _steady_reference(sc):
 
 
 def _relaxation_table(sc, st, nodes, tols=(1e-3, 3e-4, 1e-4)):
-    """Runs to relaxation for each tol_t: steps, moves, wall, Delta_shape against `st`,
-    |P - P_steady| / P and f^c / P (one compilation first: tol_t is traced)."""
-    es.evolve(sc, t_end=0.002, nodes=nodes)  # compile
+    """Runs to relaxation for each tol_t, with the paper's Euler pair (extrapolate=False):
+    steps, moves, wall, Delta_shape against `st`, |P - P_steady| / P and f^c / P (one
+    compilation first: tol_t is traced)."""
+    es.evolve(sc, t_end=0.002, nodes=nodes, extrapolate=False)  # compile
     print(
         f"{'tol_t':>7} {'stop':>8} {'t_relax':>8} {'steps':>6} {'rej':>5} {'moves':>5} "
         f"{'wall s':>7} {'ms/step':>8} {'Delta_shape':>12} {'|dP|/P':>9} {'fc/P':>9}"
     )
     for tol in tols:
         t0 = time.perf_counter()
-        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=nodes, tol_t=tol)
+        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=nodes, tol_t=tol, extrapolate=False)
         w = time.perf_counter() - t0
         P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
         print(
@@ -255,9 +256,10 @@ def fig_bending_h(n_scipy=100, full_scipy=False):
     _relaxation_table(sc, st, 129)
     # the same scheme, first n_scipy accepted steps: ours (max_steps) against scipy
     # (material nodes, as in the scipy scheme; no move is due in these steps anyway)
-    es.evolve(sc, t_end=1.0, nodes=129, tol_t=1e-3, max_steps=n_scipy, remesh=None)
+    kw = dict(nodes=129, tol_t=1e-3, max_steps=n_scipy, remesh=None, extrapolate=False)
+    es.evolve(sc, t_end=1.0, **kw)
     t0 = time.perf_counter()
-    tr = es.evolve(sc, t_end=1.0, nodes=129, tol_t=1e-3, max_steps=n_scipy, remesh=None)
+    tr = es.evolve(sc, t_end=1.0, **kw)
     w_ours = time.perf_counter() - t0
     for bvp_tol in (1e-4,):
         acc, rej, w_sp, t_sp, su, _ = _scipy_scheme(n_scipy, 129, 1e-3, bvp_tol)
@@ -486,6 +488,8 @@ def profile_step(nodes=129, reps=200):
         max_vn=jnp.asarray(jnp.inf),
         V0=V0,
         remeshes=jnp.zeros((), jnp.int64),
+        vel=vel,  # reused after a rejected step, as in evolve
+        vel_ok=jnp.asarray(False),
     )
     for remesh in (0.0, math.log(1.5)):
         opts = S.StepOptions(tol_t=1e-3, max_steps=200, remesh=remesh, stops=())

@@ -140,7 +140,8 @@ def test_convergence_case_relaxes_to_the_steady_state_on_257_nodes():
     st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
     dshape, fcP = {}, {}
     for tol in (1e-3, 1e-4):
-        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=257, tol_t=tol)
+        # the paper's Euler pair: the study is of its convergence in tol_t
+        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=257, tol_t=tol, extrapolate=False)
         assert tr.stop_reason == "relaxed"
         dshape[tol] = delta_shape(tr.final, st)
         P = tr.observables["P"][-1]

@@ -249,6 +249,10 @@ def test_trajectory_round_trip(tension_run, tmp_path):
         for k in a:
             np.testing.assert_array_equal(a[k], b[k])
     assert back.options == tension_run.options and back.scene == tension_run.scene
+    # the run's public options, save_every resolved
+    o = tension_run.options
+    assert isinstance(o, es.EvolveOptions)
+    assert (o.nodes, o.tol_t, o.extrapolate, o.save_every) == (33, 1e-4, False, 0.02)
 
 
 def test_batched_lane_equals_single(tension_run, tmp_path):

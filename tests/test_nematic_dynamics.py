@@ -84,22 +84,28 @@ def test_nematic_bending_run_approaches_the_steady_shape(nematic_bending_steady)
 
 @pytest.mark.slow
 def test_nematic_bending_run_relaxes_to_the_steady_shape(nematic_bending_steady):
-    """la = 1, zeta_cn = -2, free volume, 65 nodes, to relaxation (max |v_n| < 1e-4):
-    measured relaxed at t = 3.89 with Delta_shape 1.57e-4 (tol_t = 1e-3, 8721 steps,
-    33 s) and 9.2e-5 (tol_t = 1e-4, 9435 steps, 48 s); Delta_shape falls at every saved
-    state. What remains at relax_tol = 1e-4 is partly the unfinished relaxation
-    (|v_n| tau ~ 1e-4 x 0.5), partly the O(h^4) error of the 65-node surface."""
+    """la = 1, zeta_cn = -2, free volume, 65 nodes, to relaxation (max |v_n| < 1e-4),
+    with the default extrapolated pair at tol_t = 1e-3 and with the paper's Euler at
+    tol_t = 1e-4; Delta_shape falls at every saved state in both.
+
+    Measured (Euler, session 6): relaxed at t = 3.89 with Delta_shape 1.57e-4 (tol_t =
+    1e-3, 8721 steps, 33 s) and 9.2e-5 (tol_t = 1e-4, 9435 steps, 48 s). Extrapolated
+    (session 15): 2.36e-5 at tol_t = 1e-3 and 2.41e-5 at 1e-4, so what remains is the
+    O(h^4) error of the 65-node surface, not the time error."""
     st = nematic_bending_steady
     final = {}
-    for tol in (1e-3, 1e-4):
-        tr = es.evolve(st.scene, t_end=6.0, save_every=0.25, nodes=65, tol_t=tol)
+    for extrapolate, tol in ((True, 1e-3), (False, 1e-4)):
+        tr = es.evolve(
+            st.scene, t_end=6.0, save_every=0.25, nodes=65, tol_t=tol, extrapolate=extrapolate
+        )
         assert tr.stop_reason == "relaxed"
         d = _deltas(tr, st)
         assert np.all(np.diff(d) < 0), d
-        final[tol] = d[-1]
-    assert final[1e-3] < 2.5e-4
-    assert final[1e-4] < 1.2e-4
-    assert final[1e-4] < 0.8 * final[1e-3]
+        final[extrapolate] = d[-1]
+    assert final[False] < 1.2e-4
+    assert final[True] < 5e-5
+    # the default scheme at a 10x looser tolerance is closer than the paper's
+    assert final[True] < 0.5 * final[False]
 
 
 def test_evolve_cli_movie_gif(tmp_path):

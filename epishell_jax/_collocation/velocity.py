@@ -287,6 +287,8 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     Returns the nodal values (N+1, 6), theta (2,) and the stage values (N, 3, 6).
     """
     n = h.shape[0]
+    if n < 3:
+        raise ValueError(f"surf: the structured velocity solve needs >= 4 nodes, got {n + 1}")
     a_fwd = jnp.asarray(GAUSS_A)
     a_bwd = jnp.asarray(GAUSS_B)[None, :] - a_fwd
     # one vmapped call for all intervals: the north one runs backwards from the pole

@@ -328,7 +328,7 @@ def evolve(
         steps=np.asarray(state.steps),
         rejected=np.asarray(state.rejected),
         remeshes=np.asarray(state.remeshes),
-        options=opts,
+        options=o.replace(save_every=save_every),
     )
 
 

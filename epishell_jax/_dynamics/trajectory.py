@@ -11,7 +11,7 @@ import xarray as xr
 
 from .._io import tag, untag, write_netcdf_atomic
 from .._model.scene import Scene
-from .stepping import StepOptions
+from .options import EvolveOptions
 
 
 @dataclass
@@ -29,6 +29,7 @@ class Trajectory:
     - `stop_reason`: one of "t_end", "relaxed", "neck", "self_contact", "max_steps",
       "failed" (a list for a batch); `t_stop`, `steps`, `rejected`, `remeshes` (node
       redistributions; 0 with `evolve(remesh=None)`).
+    - `options`: the run's `EvolveOptions` (`save_every` resolved).
     """
 
     scene: Scene
@@ -43,7 +44,7 @@ class Trajectory:
     steps: np.ndarray
     rejected: np.ndarray
     remeshes: np.ndarray | None = None
-    options: StepOptions = field(repr=False, default=None)
+    options: EvolveOptions = field(repr=False, default=None)
 
     @property
     def batched(self) -> bool:
@@ -131,10 +132,15 @@ class Trajectory:
         scene, meta = untag(ds, "Trajectory")
         v = lambda k: np.asarray(ds[k].values)
         opts = meta["options"]
-        if opts is not None:
-            opts = StepOptions(
+        names = {f.name for f in dataclasses.fields(EvolveOptions)}
+        if opts is not None and set(opts) == names:
+            opts = EvolveOptions(
                 **{k: tuple(x) if isinstance(x, list) else x for k, x in opts.items()}
             )
+        else:
+            # files written before Trajectory held EvolveOptions stored the kernel's
+            # internal options: their arrays load, their options do not
+            opts = None
         return cls(
             scene=scene,
             t=v("t"),
