@@ -28,6 +28,7 @@ from epishell_jax._dynamics.evolve import delta_shape  # noqa: E402
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 sys.path.insert(0, os.path.dirname(__file__))
 from _velocity_reference import ISO, analytic_surface, solve_reference  # noqa: E402
+from scipy_dynamics import FIGH  # noqa: E402  (one definition of the Fig. Bending h scene)
 
 
 def _timeit(f, reps=20):
@@ -115,20 +116,6 @@ def volume_drift():
             f"{np.max(np.abs(vol - vol[0])) / vol[0]:.2e}, max |z_c - z_c(0)| = "
             f"{np.max(np.abs(zc - zc[0])):.2e}, steps {int(tr.steps)}"
         )
-
-
-FIGH = dict(
-    la=0.1,
-    zeta0=0.0,
-    dzeta=0.0,
-    zeta_c0=0.0,
-    dzeta_c=40.0,
-    width=0.005,
-    K=1000.0,
-    eta_b=1.0,
-    eta_cb=1e-2,
-    eta_V=1e-4,
-)
 
 
 def _fig_h_scene():

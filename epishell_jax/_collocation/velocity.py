@@ -126,6 +126,22 @@ class Velocity(eqx.Module):
     rs: jax.Array
     zc: jax.Array
 
+    @classmethod
+    def zeros(cls, n_nodes: int) -> Velocity:
+        """A zero velocity of the shapes a solve on `n_nodes` nodes returns (a placeholder
+        in a loop's carried state)."""
+        zero = jnp.zeros(())
+        return cls(
+            y=jnp.zeros((n_nodes, 6)),
+            stages=jnp.zeros((n_nodes - 1, 3, 6)),
+            s_stages=jnp.zeros((n_nodes - 1, 3)),
+            P=zero,
+            fc=zero,
+            dVdt=zero,
+            rs=jnp.zeros(n_nodes),
+            zc=zero,
+        )
+
 
 #: rows of y' = A y + B theta + g that only copy another component (v^s' = d_s v^s,
 #: mbar_s^s' = t_n^s + g_3, v_n' = d_s v_n; no B term), and the component each copies

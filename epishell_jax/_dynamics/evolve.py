@@ -234,17 +234,7 @@ def evolve(
             nem = jnp.asarray(np.stack(sphere_guess(s0, float(svb[IDX["lc"]])), axis=-1))
         else:
             # a placeholder (vel_ok False): the first step solves for the velocity
-            n, zero = len(s0), jnp.zeros(())
-            vel = Velocity(
-                y=jnp.zeros((n, 6)),
-                stages=jnp.zeros((n - 1, 3, 6)),
-                s_stages=jnp.zeros((n - 1, 3)),
-                P=zero,
-                fc=zero,
-                dVdt=zero,
-                rs=jnp.zeros(n),
-                zc=zero,
-            )
+            vel = Velocity.zeros(len(s0))
             vel_ok = jnp.asarray(False)
         return StepState(
             surf=surf,
