@@ -170,6 +170,16 @@ def test_homogeneous_tension_relaxes_to_the_predicted_radius(tension_run):
     assert abs(tr.observables["P"][-1]) < 1e-7
 
 
+def test_the_stepping_kernel_compiles_once_per_run(tension_run):
+    # the state the kernel returns has exactly the types of the state it was given (no
+    # weakly typed scalars), so the run's 10 save intervals reuse one compilation; a
+    # mismatch recompiled it on the second interval (~11 s of a kind's first run)
+    from epishell_jax._dynamics import evolve as ev
+
+    adv, _ = ev._kernels(tension_run.scene.kind, ev.kernel_options(tension_run.options), False)
+    assert adv._cache_size() == 1
+
+
 def test_sphere_without_activity_stays_a_sphere():
     tr = es.evolve(es.Scene(), t_end=0.1, save_every=0.05, nodes=33)
     assert tr.stop_reason == "relaxed"

@@ -3,7 +3,6 @@ dynamics of active shells"), one scene or a stacked batch in one vmapped run."""
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 
@@ -31,6 +30,7 @@ from .stepping import (
     StepState,
     advance,
     ramp,
+    strongly_typed,
     volume_area,
 )
 from .trajectory import Trajectory
@@ -105,6 +105,25 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
         adv = jax.vmap(adv, in_axes=(0, None, 0, None))
         observe = jax.vmap(observe, in_axes=(0, 0, 0, 0))
     return jax.jit(adv, compiler_options=_compiler_options()), jax.jit(observe)
+
+
+def kernel_options(o: EvolveOptions) -> StepOptions:
+    """The static options of the stepping kernels for the run options `o`. tol_t enters
+    the kernels traced (0 here): one compilation serves every tolerance."""
+    return StepOptions(
+        tol_t=0.0,
+        mu_t=float(o.mu_t),
+        sigma_t=float(o.sigma_t),
+        relax_tol=float(o.relax_tol),
+        neck_threshold=float(o.neck_threshold),
+        stops=o.stop,
+        dt_max=float(o.dt_max),
+        max_steps=int(o.max_steps),
+        project_volume=bool(o.project_volume),
+        curvature=o.curvature,
+        extrapolate=bool(o.extrapolate),
+        remesh=0.0 if o.remesh is None else math.log(float(o.remesh)),
+    )
 
 
 def _compiler_options():
@@ -194,7 +213,7 @@ def evolve(
         remesh=remesh,
     )
     save_every = t_end / 50 if o.save_every is None else o.save_every
-    nodes, dt0, remesh = o.nodes, o.dt0, o.remesh
+    nodes, dt0 = o.nodes, o.dt0
     kind = scene.kind
     if kind.split:
         raise ValueError(
@@ -209,22 +228,7 @@ def evolve(
     if kind.nematic and np.any(np.asarray(sv[..., IDX["lc"]]) >= 0.5):
         raise ValueError("scene.lc must be < 1/2 for a nematic run (no ordered state)")
     batch = scene.batch_size
-    opts = StepOptions(
-        tol_t=float(o.tol_t),
-        mu_t=float(o.mu_t),
-        sigma_t=float(o.sigma_t),
-        relax_tol=float(o.relax_tol),
-        neck_threshold=float(o.neck_threshold),
-        stops=o.stop,
-        dt_max=float(o.dt_max),
-        max_steps=int(o.max_steps),
-        project_volume=bool(o.project_volume),
-        curvature=o.curvature,
-        extrapolate=bool(o.extrapolate),
-        remesh=0.0 if remesh is None else math.log(float(remesh)),
-    )
-    # tol_t enters the kernel traced: one compilation serves every tolerance
-    adv, observe = _kernels(kind, dataclasses.replace(opts, tol_t=0.0), batch is not None)
+    adv, observe = _kernels(kind, kernel_options(o), batch is not None)
 
     def init(svb):
         s0 = initial_nodes(kind, svb, nodes)
@@ -253,9 +257,9 @@ def evolve(
 
     svj = jnp.asarray(sv)
     if batch is None:
-        state = init(sv)
+        state = strongly_typed(init(sv))
     else:
-        states = [init(sv[b]) for b in range(batch)]
+        states = [strongly_typed(init(sv[b])) for b in range(batch)]
         state = jax.tree.map(lambda *a: jnp.stack(a), *states)
         place, _ = lane_sharding(batch)
         if place is not None:

@@ -340,7 +340,7 @@ def advance(
             stop = jnp.where((stop == 0) & inter, STOP["self_contact"], stop)
         steps = st.steps + ok.astype(st.steps.dtype)
         stop = jnp.where((stop == 0) & (steps >= opts.max_steps), STOP["max_steps"], stop)
-        return StepState(
+        out = StepState(
             surf=surf_n,
             t=t_n,
             dt=dt_new,
@@ -354,5 +354,14 @@ def advance(
             vel=None if st.vel is None else v0,
             vel_ok=None if st.vel is None else ~ok,
         )
+        # the carry keeps its dtypes and is never weakly typed: a weak scalar (a Python
+        # int in jnp.where) would make the returned state's types differ from the
+        # initial one's, and the next call of the kernel compile it a second time
+        return jax.tree.map(lambda new, old: new.astype(old.dtype), out, st)
 
-    return jax.lax.while_loop(cond, body, state)
+    return jax.lax.while_loop(cond, body, strongly_typed(state))
+
+
+def strongly_typed(tree):
+    """`tree` with no weakly typed leaves (same dtypes)."""
+    return jax.tree.map(lambda a: jnp.asarray(a).astype(jnp.asarray(a).dtype), tree)
