@@ -65,6 +65,26 @@ class NematicField(eqx.Module):
     steps: jax.Array
     correction: jax.Array
 
+    @classmethod
+    def zeros(cls, n_nodes: int) -> NematicField:
+        """A zero field of the shapes a solve on `n_nodes` nodes returns (a placeholder in
+        a loop's carried state)."""
+        zero = jnp.zeros(())
+        nodal, stages = jnp.zeros(n_nodes), jnp.zeros((n_nodes - 1, 3))
+        return cls(
+            s=nodal,
+            q=nodal,
+            w=nodal,
+            s_stages=stages,
+            q_stages=stages,
+            w_stages=stages,
+            W0=zero,
+            WL=zero,
+            result=RESULTS.successful,
+            steps=jnp.zeros((), jnp.int64),
+            correction=zero,
+        )
+
 
 def stage_points(s):
     """(N, 3) Gauss points of the intervals of the nodes `s` (N+1,)."""

@@ -12,9 +12,9 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from tqdm import tqdm
 
-from .._collocation.nematic import nematic_on_nodes, sphere_guess
+from .._collocation.nematic import NematicField, sphere_guess
 from .._collocation.surface import SF, SURFACE_FIELDS, Surface, sphere_surface
-from .._collocation.velocity import VEL_FIELDS, VF, Velocity, solve_velocity
+from .._collocation.velocity import VEL_FIELDS, VF, Velocity
 from .._discretisation.sampling import half_interpolants
 from .._model.equations import IDX, L0, strain
 from .._model.observables import neck_radius_of
@@ -29,7 +29,6 @@ from .stepping import (
     StepOptions,
     StepState,
     advance,
-    ramp,
     strongly_typed,
     volume_area,
 )
@@ -69,20 +68,10 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
         # the conserved volume is the discrete volume of the initial sphere
         return advance(state, t_target, kind, sv, state.V0, opts, tol_t=tol_t)
 
-    def observe(surf, t, sv, nem_guess):
-        nem = None
-        extra = {}
-        if kind.nematic:
-            nem = nematic_on_nodes(
-                surf.s,
-                surf.y[:, SF["x"]],
-                surf.y[:, SF["psi"]],
-                sv[IDX["lc"]],
-                nem_guess[:, 0],
-                nem_guess[:, 1],
-            )
-            extra = dict(q=nem.q, w=nem.w)
-        v = solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t), nematic=nem)
+    def observe(st):
+        # the state carries its velocity (and q): `advance` solved them on it
+        surf, v = st.surf, st.vel
+        extra = {} if st.nem_field is None else dict(q=st.nem_field.q, w=st.nem_field.w)
         vol, area = volume_area(surf)
         x = surf.y[:, SF["x"]]
         neck = neck_radius_of(surf.s, x, surf.y[:, SF["psi"]])
@@ -103,7 +92,7 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
 
     if batched:
         adv = jax.vmap(adv, in_axes=(0, None, 0, None))
-        observe = jax.vmap(observe, in_axes=(0, 0, 0, 0))
+        observe = jax.vmap(observe)
     return jax.jit(adv, compiler_options=_compiler_options()), jax.jit(observe)
 
 
@@ -233,13 +222,10 @@ def evolve(
     def init(svb):
         s0 = initial_nodes(kind, svb, nodes)
         surf = sphere_surface(jnp.asarray(s0))
-        nem = vel = vel_ok = None
+        nem = nem_field = None
         if kind.nematic:
             nem = jnp.asarray(np.stack(sphere_guess(s0, float(svb[IDX["lc"]])), axis=-1))
-        else:
-            # a placeholder (vel_ok False): the first step solves for the velocity
-            vel = Velocity.zeros(len(s0))
-            vel_ok = jnp.asarray(False)
+            nem_field = NematicField.zeros(len(s0))
         return StepState(
             surf=surf,
             t=jnp.zeros(()),
@@ -251,8 +237,10 @@ def evolve(
             max_vn=jnp.asarray(jnp.inf),
             remeshes=jnp.zeros((), jnp.int64),
             V0=volume_area(surf)[0],
-            vel=vel,
-            vel_ok=vel_ok,
+            # placeholders (vel_ok False): the kernel's first solve is on this state
+            vel=Velocity.zeros(len(s0)),
+            vel_ok=jnp.asarray(False),
+            nem_field=nem_field,
         )
 
     svj = jnp.asarray(sv)
@@ -268,13 +256,15 @@ def evolve(
             state, svj = jax.tree.map(place, state), place(sv)
     n_save = int(math.ceil(t_end / save_every - 1e-9))
     targets = [min(t_end, (k + 1) * save_every) for k in range(n_save)]
-    records = [(state, observe(state.surf, state.t, svj, state.nem))]
+    tol = jnp.asarray(float(o.tol_t))
+    state = adv(state, jnp.asarray(0.0), svj, tol)  # only the solves on the sphere
+    records = [(state, observe(state))]
     bar = None
     if progress:
         bar = tqdm(total=len(targets), desc="evolve", unit="save")
     for tt in targets:
-        state = adv(state, jnp.asarray(tt), svj, jnp.asarray(float(o.tol_t)))
-        records.append((state, observe(state.surf, state.t, svj, state.nem)))
+        state = adv(state, jnp.asarray(tt), svj, tol)
+        records.append((state, observe(state)))
         if bar is not None:
             bar.update(1)
             bar.set_postfix(

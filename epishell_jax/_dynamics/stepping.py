@@ -10,13 +10,15 @@ which are exactly such a projected grid.
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import interpax
 import jax
 import jax.numpy as jnp
 
 from .._collocation.gauss import GAUSS_B, GAUSS_C
-from .._collocation.nematic import nematic_on_nodes
+from .._collocation.nematic import NematicField, nematic_on_nodes
 from .._collocation.surface import SF, Surface, at_nodes
 from .._collocation.velocity import VF, Velocity, activity_at, solve_velocity
 from .._model.equations import IDX, KAPPA
@@ -215,40 +217,38 @@ class StepState(eqx.Module):
     stop: jax.Array
     max_vn: jax.Array
     V0: jax.Array
+    #: the velocity on `surf` at `t`, valid while `vel_ok` (a state `advance` returns
+    #: always has it; after a rejected step the state is unchanged, and so is its velocity)
+    vel: Velocity
+    vel_ok: jax.Array
     nem: jax.Array | None = None  # (N+1, 2) nodal (q, w): the next nematic solve's start
+    #: q on `surf` (nematic scenes), valid while `vel_ok`
+    nem_field: NematicField | None = None
     remeshes: jax.Array | None = None  # number of node redistributions so far
-    #: the velocity on `surf` at `t`, reused while `vel_ok` (after a rejected step the
-    #: state is unchanged, so its velocity solve need not be repeated); isotropic scenes
-    vel: Velocity | None = None
-    vel_ok: jax.Array | None = None
+
+
+def _where(c, a, b):
+    return jax.tree.map(lambda x, y: jnp.where(c, x, y), a, b)
 
 
 def advance(
     state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions, tol_t=None
 ) -> StepState:
-    """Step until t reaches `t_target` or a stop event; freeze the lane once stopped.
+    """Step until t reaches `t_target` or a stop event (then freeze the lane), and return
+    the state with its velocity (and q) solved (`vel_ok`).
+
+    Each iteration of the loop makes exactly one velocity solve (and, for nematic
+    scenes, one nematic solve): on the state itself when its velocity is not known yet
+    (the first solve of a step, or the velocity of the state a step produced), else on
+    the half step, which completes the step (full step against two half steps). The
+    solves are thus written once in the kernel (each costs seconds of compilation), the
+    velocity of a rejected step's unchanged state is never solved again, and the final
+    state's velocity is what `evolve` records. Under vmap every lane makes its own next
+    solve in every iteration, whichever of the two it is.
 
     `tol_t` (a traced scalar, so that one compiled kernel serves every tolerance)
     overrides `opts.tol_t`."""
     tol = opts.tol_t if tol_t is None else tol_t
-
-    def nematic(surf, guess):
-        # q is re-solved on every shape (quasi-static, App. "Force and torque balance
-        # equations"), warm-started from the last one: the nodes are material, so the
-        # previous nodal q is within O(dt) of the new one and Newton takes 2-3 steps
-        if not kind.nematic:
-            return None
-        return nematic_on_nodes(
-            surf.s,
-            surf.y[:, SF["x"]],
-            surf.y[:, SF["psi"]],
-            sv[IDX["lc"]],
-            guess[:, 0],
-            guess[:, 1],
-        )
-
-    def vel(surf, t, nem):
-        return solve_velocity(surf, kind, sv, ramp(t, opts.mu_t, opts.sigma_t), nematic=nem)
 
     def post(surf):
         if kind.fixed_volume and opts.project_volume:
@@ -258,7 +258,7 @@ def advance(
         return surf
 
     def cond(st):
-        return (st.stop == STOP["running"]) & (st.t < t_target)
+        return ((st.stop == STOP["running"]) & (st.t < t_target)) | ~st.vel_ok
 
     # Explicit Euler is stable only for dt * lambda < 2, lambda the fastest relaxation
     # rate: the area mode (2K / eta_b, from t_s^s = 2K u + 2 eta_b v_n and Du/Dt = 2 v_n
@@ -268,19 +268,24 @@ def advance(
     lam = 2 * sv[IDX["K"]] / sv[IDX["eta_b"]] + 2 * KAPPA / sv[IDX["eta_cb"]]
     dt_cap = jnp.minimum(opts.dt_max, 1.0 / lam)
 
-    def body(st):
-        surf, t = st.surf, st.t
-        dt = jnp.minimum(jnp.minimum(st.dt, dt_cap), t_target - t)
-        nem0 = nematic(surf, st.nem)
-        if st.vel is None or kind.nematic:
-            v0 = vel(surf, t, nem0)
-        else:
-            v0 = jax.lax.cond(st.vel_ok, lambda: st.vel, lambda: vel(surf, t, None))
+    def settle(st, dt, half, vel, nem):
+        # the solve was on the state: keep its velocity (and q) for the step
+        stop = st.stop
+        nem_guess = st.nem
+        if nem is not None:
+            # a nematic Newton that did not converge (lost the q ~ 1 branch) ends the lane
+            bad = nem.result != RESULTS.successful
+            stop = jnp.where((stop == STOP["running"]) & bad, STOP["failed"], stop)
+            nem_guess = jnp.stack([nem.q, nem.w], -1)
+        return dataclasses.replace(
+            st, vel=vel, vel_ok=jnp.asarray(True), nem=nem_guess, nem_field=nem, stop=stop
+        )
+
+    def complete(st, dt, half, vh, nemh):
+        # the solve was on the half step: compare the full step with the two half steps
+        surf, t, v0, nem0 = st.surf, st.t, st.vel, st.nem_field
         amp0 = ramp(t, opts.mu_t, opts.sigma_t)
         full = euler_update(surf, v0, kind, sv, amp0, dt, nem0)
-        half = euler_update(surf, v0, kind, sv, amp0, 0.5 * dt, nem0)
-        nemh = None if nem0 is None else nematic(half, jnp.stack([nem0.q, nem0.w], -1))
-        vh = vel(half, t + 0.5 * dt, nemh)
         two = euler_update(
             half, vh, kind, sv, ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t), 0.5 * dt, nemh
         )
@@ -299,16 +304,13 @@ def advance(
         else:
             nxt = two
         nxt = post(nxt)
-        surf_n = jax.tree.map(lambda a, b: jnp.where(ok, a, b), nxt, surf)
+        surf_n = _where(ok, nxt, surf)
         t_n = jnp.where(ok, t + dt, t)
         max_vn = jnp.max(jnp.abs(v0.y[:, VF["vn"]]))
         finite = jnp.all(jnp.isfinite(surf_n.y)) & jnp.all(jnp.isfinite(surf_n.s))
-        if nem0 is not None:
-            # a nematic Newton that did not converge (lost the q ~ 1 branch) ends the lane
-            finite = finite & (nem0.result == RESULTS.successful)
-            nem_n = jnp.where(ok, jnp.stack([nemh.q, nemh.w], -1), jnp.stack([nem0.q, nem0.w], -1))
-        else:
-            nem_n = None
+        nem_n = None
+        if nemh is not None:
+            nem_n = jnp.where(ok, jnp.stack([nemh.q, nemh.w], -1), st.nem)
         remeshes = st.remeshes
         if opts.remesh > 0:
             # the nodes stop being material where the shape concentrates curvature (a
@@ -340,7 +342,8 @@ def advance(
             stop = jnp.where((stop == 0) & inter, STOP["self_contact"], stop)
         steps = st.steps + ok.astype(st.steps.dtype)
         stop = jnp.where((stop == 0) & (steps >= opts.max_steps), STOP["max_steps"], stop)
-        out = StepState(
+        return dataclasses.replace(
+            st,
             surf=surf_n,
             t=t_n,
             dt=dt_new,
@@ -348,18 +351,46 @@ def advance(
             rejected=st.rejected + (~ok).astype(st.rejected.dtype),
             stop=stop,
             max_vn=max_vn,
-            V0=st.V0,
             nem=nem_n,
             remeshes=remeshes,
-            vel=None if st.vel is None else v0,
-            vel_ok=None if st.vel is None else ~ok,
+            vel_ok=~ok,
         )
-        # the carry keeps its dtypes and is never weakly typed: a weak scalar (a Python
-        # int in jnp.where) would make the returned state's types differ from the
-        # initial one's, and the next call of the kernel compile it a second time
-        return jax.tree.map(lambda new, old: new.astype(old.dtype), out, st)
+
+    def body(st):
+        surf, t = st.surf, st.t
+        dt = jnp.minimum(jnp.minimum(st.dt, dt_cap), t_target - t)
+        on_half = st.vel_ok
+        # the half step (meaningless, and not used, while the state's velocity is unknown)
+        amp0 = ramp(t, opts.mu_t, opts.sigma_t)
+        half = euler_update(surf, st.vel, kind, sv, amp0, 0.5 * dt, st.nem_field)
+        at = _where(on_half, half, surf)
+        t_at = jnp.where(on_half, t + 0.5 * dt, t)
+        nem = None
+        if kind.nematic:
+            # q is re-solved on every shape (quasi-static, App. "Force and torque balance
+            # equations"), warm-started from the last one: the nodes are material, so the
+            # previous nodal q is within O(dt) of the new one and Newton takes 2-3 steps
+            q_last = jnp.stack([st.nem_field.q, st.nem_field.w], -1)
+            guess = jnp.where(on_half, q_last, st.nem)
+            nem = nematic_on_nodes(
+                at.s, at.y[:, SF["x"]], at.y[:, SF["psi"]], sv[IDX["lc"]], guess[:, 0], guess[:, 1]
+            )
+        vel = solve_velocity(at, kind, sv, ramp(t_at, opts.mu_t, opts.sigma_t), nematic=nem)
+        return jax.lax.cond(on_half, like(complete, st), like(settle, st), st, dt, half, vel, nem)
 
     return jax.lax.while_loop(cond, body, strongly_typed(state))
+
+
+def like(branch, st):
+    """`branch` with its returned state cast to the dtypes of `st`: the carry keeps its
+    dtypes and is never weakly typed. (A weak scalar, a Python int in jnp.where, would
+    make the returned state's types differ from the initial one's, and the next call of
+    the kernel compile it a second time.)"""
+
+    def f(*args):
+        return jax.tree.map(lambda new, old: new.astype(old.dtype), branch(*args), st)
+
+    return f
 
 
 def strongly_typed(tree):
