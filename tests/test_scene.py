@@ -38,7 +38,10 @@ def test_bad_scene_raises_naming_the_field(kwargs, name):
         ({"rtol": -1e-6}, "rtol"),
         ({"rtol": 0.0}, "rtol"),
         ({"rtol": math.nan}, "rtol"),
+        ({"rtol": True}, "rtol"),
         ({"eps": -1.0}, "eps"),
+        ({"max_newton_steps": True}, "max_newton_steps"),
+        ({"max_newton_steps": 0}, "max_newton_steps"),
         ({"extrapolate": "yes"}, "extrapolate"),
     ],
 )

@@ -14,16 +14,12 @@ from .._discretisation.segment_rule import MAX_SEGMENTS, segments_for_shape
 from .._discretisation.shooting import ShootingProblem
 from .._model.equations import Layout
 from .._model.scene import ACTIVITY_FIELDS, Scene
+from .._options import positive, positive_int
 from .._results import RESULTS, SolverError
 from .defaults import EXTRAP_ORDER, default_density, default_segments, default_steps
 from .guesses import guess_vector
 from .kernel import mesh_arrays, result_item, run_kernel
 from .state import SteadyState, assemble
-
-
-def _check_tolerance(name, v):
-    if not isinstance(v, int | float | np.floating) or not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {v!r}")
 
 
 def solve_steady(
@@ -83,10 +79,9 @@ def solve_steady(
     """
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")
-    _check_tolerance("rtol", rtol)
-    _check_tolerance("eps", eps)
-    if not isinstance(max_newton_steps, int) or max_newton_steps < 1:
-        raise ValueError(f"max_newton_steps must be a positive integer, got {max_newton_steps}")
+    positive("rtol", rtol)
+    positive("eps", eps)
+    positive_int("max_newton_steps", max_newton_steps)
     if not (isinstance(extrapolate, bool | np.bool_) or extrapolate == "full"):
         raise ValueError(f'extrapolate must be True, False or "full", got {extrapolate!r}')
     kind = scene.kind
