@@ -41,6 +41,40 @@ def _avoid_cpu_lapack_deadlock() -> None:
     os.environ["XLA_FLAGS"] = (flags + " " + CPU_DEADLOCK_FLAG).strip()
 
 
+# jaxlib's CPU LAPACK kernels (the QR, LU and triangular solves of every kernel here) call
+# the OpenBLAS that scipy bundles. Our matrices are tiny (6 x 6 to ~60 x 60 blocks), and
+# OpenBLAS's worker threads busy-wait between calls: alone they made a step ~25 % slower,
+# and two processes on a 2-core machine (two pytest workers, two runs side by side)
+# starved each other's spinning threads, a nematic run 7.9 s -> 245 s each. That library
+# runs single-threaded unless OPENBLAS_NUM_THREADS says otherwise. numpy's own OpenBLAS
+# (another library) is left as it is.
+#: where scipy's wheels put that library, relative to the scipy package folder
+_SCIPY_OPENBLAS = (
+    os.path.join("..", "scipy.libs", "libscipy_openblas*.so*"),  # Linux
+    os.path.join(".dylibs", "libscipy_openblas*.dylib"),  # macOS
+)
+
+
+def _single_threaded_scipy_blas() -> None:
+    if "OPENBLAS_NUM_THREADS" in os.environ:
+        return  # the user chose
+    import ctypes
+    import glob
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec("scipy")
+    except (ImportError, ValueError):
+        return
+    for pkg in (spec.submodule_search_locations or []) if spec else []:
+        for pattern in _SCIPY_OPENBLAS:
+            for path in glob.glob(os.path.join(pkg, pattern)):
+                try:  # the handle of the library scipy (and so jaxlib) uses: loaded once
+                    ctypes.CDLL(path).scipy_openblas_set_num_threads(1)
+                except (OSError, AttributeError):  # another build: leave it
+                    pass
+
+
 def default_cache_dir() -> str:
     """The persistent compilation cache: EPISHELL_JAX_CACHE, else
     ~/.cache/epishell_jax/jax."""
@@ -60,8 +94,10 @@ def xla_flags() -> str:
 
 def configure(cache_dir: str | None = None) -> None:
     """Enable float64 and JAX's persistent compilation cache (`default_cache_dir()`); set the
-    XLA:CPU flag above unless XLA_FLAGS names it."""
+    XLA:CPU flag above unless XLA_FLAGS names it; run scipy's OpenBLAS single-threaded
+    unless OPENBLAS_NUM_THREADS is set."""
     _avoid_cpu_lapack_deadlock()
+    _single_threaded_scipy_blas()
     d = cache_dir or default_cache_dir()
     settings = {"jax_enable_x64": True}
     try:
