@@ -480,7 +480,7 @@ def profile_step(nodes=129, reps=200):
     )
     for remesh in (0.0, math.log(1.5)):
         opts = S.StepOptions(tol_t=1e-3, max_steps=200, remesh=remesh, stops=())
-        f = jax.jit(lambda s_, v, o=opts: S.advance(s_, 1.0, kind, v, V0, o))
+        f = jax.jit(lambda s_, v, o=opts: S.advance(s_, 1.0, kind, v, o))
         jax.block_until_ready(f(st, sv).t)
         t = time.perf_counter()
         r = f(st, sv)

@@ -65,8 +65,8 @@ def _sphere_equidistribution(kind: Kind, n_nodes: int):
 @functools.lru_cache(maxsize=16)
 def _kernels(kind: Kind, opts: StepOptions, batched: bool):
     def adv(state, t_target, sv, tol_t):
-        # the conserved volume is the discrete volume of the initial sphere
-        return advance(state, t_target, kind, sv, state.V0, opts, tol_t=tol_t)
+        # the conserved volume (state.V0) is the discrete volume of the initial sphere
+        return advance(state, t_target, kind, sv, opts, tol_t=tol_t, batched=batched)
 
     def observe(st):
         # the state carries its velocity (and q): `advance` solved them on it
@@ -91,7 +91,6 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
         )
 
     if batched:
-        adv = jax.vmap(adv, in_axes=(0, None, 0, None))
         observe = jax.vmap(observe)
     return jax.jit(adv, compiler_options=_compiler_options()), jax.jit(observe)
 

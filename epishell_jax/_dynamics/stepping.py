@@ -232,7 +232,14 @@ def _where(c, a, b):
 
 
 def advance(
-    state: StepState, t_target, kind: Kind, sv, V0, opts: StepOptions, tol_t=None
+    state: StepState,
+    t_target,
+    kind: Kind,
+    sv,
+    opts: StepOptions,
+    tol_t=None,
+    *,
+    batched: bool = False,
 ) -> StepState:
     """Step until t reaches `t_target` or a stop event (then freeze the lane), and return
     the state with its velocity (and q) solved (`vel_ok`).
@@ -246,18 +253,24 @@ def advance(
     state's velocity is what `evolve` records. Under vmap every lane makes its own next
     solve in every iteration, whichever of the two it is.
 
+    `batched`: `state` and `sv` are stacked lanes (a leading axis). Each iteration then
+    makes the solves of one kind for the lanes that need that kind (the kind most lanes
+    need), so the choice between completing a step and keeping a velocity stays a real
+    branch instead of both being computed for every lane (what `vmap` of the single-lane
+    loop does).
+
     `tol_t` (a traced scalar, so that one compiled kernel serves every tolerance)
     overrides `opts.tol_t`."""
     tol = opts.tol_t if tol_t is None else tol_t
 
-    def post(surf):
+    def post(surf, V0):
         if kind.fixed_volume and opts.project_volume:
             surf = project_volume(surf, V0)
         if opts.curvature == "geometric":
             surf = curvature_from_shape(surf)
         return surf
 
-    def cond(st):
+    def lane_cond(st):
         return ((st.stop == STOP["running"]) & (st.t < t_target)) | ~st.vel_ok
 
     # Explicit Euler is stable only for dt * lambda < 2, lambda the fastest relaxation
@@ -265,10 +278,11 @@ def advance(
     # on a sphere) plus bending (2 kappa / eta_cb). The step-doubling error does not see
     # an instability until it has grown (roundoff grows x|1 - dt lambda| per step), so dt
     # is capped at 1 / lambda.
-    lam = 2 * sv[IDX["K"]] / sv[IDX["eta_b"]] + 2 * KAPPA / sv[IDX["eta_cb"]]
-    dt_cap = jnp.minimum(opts.dt_max, 1.0 / lam)
+    def cap(sv):
+        lam = 2 * sv[IDX["K"]] / sv[IDX["eta_b"]] + 2 * KAPPA / sv[IDX["eta_cb"]]
+        return jnp.minimum(opts.dt_max, 1.0 / lam)
 
-    def settle(st, dt, half, vel, nem):
+    def settle(st, sv, dt, half, vel, nem):
         # the solve was on the state: keep its velocity (and q) for the step
         stop = st.stop
         nem_guess = st.nem
@@ -281,7 +295,7 @@ def advance(
             st, vel=vel, vel_ok=jnp.asarray(True), nem=nem_guess, nem_field=nem, stop=stop
         )
 
-    def complete(st, dt, half, vh, nemh):
+    def complete(st, sv, dt, half, vh, nemh):
         # the solve was on the half step: compare the full step with the two half steps
         surf, t, v0, nem0 = st.surf, st.t, st.vel, st.nem_field
         amp0 = ramp(t, opts.mu_t, opts.sigma_t)
@@ -298,12 +312,12 @@ def advance(
         dt_new = jnp.where(ok, dt * jnp.clip(fac, 0.3, 2.0), dt * jnp.clip(fac, 0.1, 0.7))
         # a step shortened to land on t_target does not shrink the next one
         dt_new = jnp.where(ok & (dt < st.dt), jnp.maximum(dt_new, st.dt), dt_new)
-        dt_new = jnp.minimum(dt_new, dt_cap)
+        dt_new = jnp.minimum(dt_new, cap(sv))
         if opts.extrapolate:
             nxt = Surface(s=2 * two.s - full.s, y=2 * two.y - full.y)
         else:
             nxt = two
-        nxt = post(nxt)
+        nxt = post(nxt, st.V0)
         surf_n = _where(ok, nxt, surf)
         t_n = jnp.where(ok, t + dt, t)
         max_vn = jnp.max(jnp.abs(v0.y[:, VF["vn"]]))
@@ -321,7 +335,7 @@ def advance(
             def move(args):
                 sn, nm = args
                 sn, nm = redistribute(sn, equidistributed(sf, W, sn.s.shape[0]), nm)
-                return post(sn), nm
+                return post(sn, st.V0), nm
 
             surf_n, nem_n = jax.lax.cond(need, move, lambda a: a, (surf_n, nem_n))
             remeshes = remeshes + need.astype(remeshes.dtype)
@@ -356,10 +370,9 @@ def advance(
             vel_ok=~ok,
         )
 
-    def body(st):
+    def lane_body(st, sv, on_half):
         surf, t = st.surf, st.t
-        dt = jnp.minimum(jnp.minimum(st.dt, dt_cap), t_target - t)
-        on_half = st.vel_ok
+        dt = jnp.minimum(jnp.minimum(st.dt, cap(sv)), t_target - t)
         # the half step (meaningless, and not used, while the state's velocity is unknown)
         amp0 = ramp(t, opts.mu_t, opts.sigma_t)
         half = euler_update(surf, st.vel, kind, sv, amp0, 0.5 * dt, st.nem_field)
@@ -376,9 +389,28 @@ def advance(
                 at.s, at.y[:, SF["x"]], at.y[:, SF["psi"]], sv[IDX["lc"]], guess[:, 0], guess[:, 1]
             )
         vel = solve_velocity(at, kind, sv, ramp(t_at, opts.mu_t, opts.sigma_t), nematic=nem)
-        return jax.lax.cond(on_half, like(complete, st), like(settle, st), st, dt, half, vel, nem)
+        args = (st, sv, dt, half, vel, nem)
+        return jax.lax.cond(on_half, like(complete, st), like(settle, st), *args)
 
-    return jax.lax.while_loop(cond, body, strongly_typed(state))
+    state = strongly_typed(state)
+    if not batched:
+        return jax.lax.while_loop(lane_cond, lambda st: lane_body(st, sv, st.vel_ok), state)
+
+    lanes_cond = jax.vmap(lane_cond)
+    # on_half not mapped: one branch for all lanes (those needing the other kind wait)
+    lanes_body = jax.vmap(lane_body, in_axes=(0, 0, None))
+
+    def body(st):
+        active = lanes_cond(st)
+        n_half = jnp.sum(active & st.vel_ok)
+        on_half = n_half >= jnp.sum(active & ~st.vel_ok)
+        new = lanes_body(st, sv, on_half)
+        take = active & (st.vel_ok == on_half)
+        return jax.tree.map(
+            lambda a, b: jnp.where(take.reshape(take.shape + (1,) * (a.ndim - 1)), a, b), new, st
+        )
+
+    return jax.lax.while_loop(lambda st: jnp.any(lanes_cond(st)), body, state)
 
 
 def like(branch, st):
