@@ -154,28 +154,29 @@ def _scipy_scheme(n_steps, nodes, tol_t, bvp_tol):
     from scipy at each of the two solves per step.
     Returns (accepted, rejected, wall, t, surface)."""
     from epishell_jax._dynamics import stepping as S
+    from epishell_jax._dynamics import update as U
     from epishell_jax._dynamics.evolve import initial_nodes
 
     sc = _fig_h_scene()
     kind, sv = sc.kind, sc.values()
     opts = S.StepOptions(tol_t=tol_t)
     surf = SU.sphere_surface(jnp.asarray(initial_nodes(kind, np.asarray(sv), nodes)))
-    V0 = S.volume_area(surf)[0]
-    upd = jax.jit(lambda su, y, rs, amp, dt: S.euler_update(su, _Vel(y, rs), kind, sv, amp, dt))
-    post = jax.jit(lambda su: S.curvature_from_shape(S.project_volume(su, V0)))
-    err_f = jax.jit(S.step_error)
+    V0 = U.volume_area(surf)[0]
+    upd = jax.jit(lambda su, y, rs, amp, dt: U.euler_update(su, _Vel(y, rs), kind, sv, amp, dt))
+    post = jax.jit(lambda su: U.curvature_from_shape(U.project_volume(su, V0)))
+    err_f = jax.jit(U.step_error)
     lam = 2 * 1000.0 / 1.0 + 2 * 1.0 / 1e-2
     dt_cap = min(opts.dt_max, 1.0 / lam)
     t, dt, acc, rej = 0.0, 1e-4, 0, 0
     t0 = time.perf_counter()
     relaxed = False
     while acc < n_steps and not relaxed:
-        amp0 = float(S.ramp(t, opts.mu_t, opts.sigma_t))
+        amp0 = float(U.ramp(t, opts.mu_t, opts.sigma_t))
         dt = min(dt, dt_cap)
         v0, _ = _scipy_velocity(surf, amp0, bvp_tol)
         full = upd(surf, v0.y, v0.rs, amp0, dt)
         half = upd(surf, v0.y, v0.rs, amp0, 0.5 * dt)
-        amph = float(S.ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t))
+        amph = float(U.ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t))
         vh, _ = _scipy_velocity(half, amph, bvp_tol)
         two = upd(half, vh.y, vh.rs, amph, 0.5 * dt)
         err = float(err_f(full, two))
@@ -422,13 +423,14 @@ def profile_step(nodes=129, reps=200):
     `_dynamics.stepping.advance` with and without the remesh check (no stop events)."""
     from epishell_jax._dynamics import nodes as N
     from epishell_jax._dynamics import stepping as S
+    from epishell_jax._dynamics import update as U
     from epishell_jax._dynamics.evolve import initial_nodes
     from epishell_jax._model.observables import neck_radius_of, self_intersects_of
 
     sc = _fig_h_scene()
     kind, sv = sc.kind, jnp.asarray(sc.values())
     surf = SU.sphere_surface(jnp.asarray(initial_nodes(kind, np.asarray(sv), nodes)))
-    V0 = S.volume_area(surf)[0]
+    V0 = U.volume_area(surf)[0]
     print(f"\none step, Fig. Bending h scene, {nodes} nodes (ms, each part jitted alone)")
 
     def part(name, f, *args):
@@ -442,17 +444,17 @@ def profile_step(nodes=129, reps=200):
     )
     part(
         "Euler update (three a step)",
-        lambda su, v, w: S.euler_update(su, v, kind, w, 1.0, 1e-4),
+        lambda su, v, w: U.euler_update(su, v, kind, w, 1.0, 1e-4),
         surf,
         vel,
         sv,
     )
     part(
         "volume projection + curvature reset",
-        lambda su: S.curvature_from_shape(S.project_volume(su, V0)),
+        lambda su: U.curvature_from_shape(U.project_volume(su, V0)),
         surf,
     )
-    part("step-doubling error", S.step_error, surf, surf)
+    part("step-doubling error", U.step_error, surf, surf)
     part(
         "remesh check (monitor + imbalance)",
         lambda su, v: N.mesh_imbalance(N.mesh_weights(kind, v, su)[1], nodes - 1),

@@ -23,7 +23,7 @@ from epishell_jax._dynamics.nodes import (
     mesh_weights,
     redistribute,
 )
-from epishell_jax._dynamics.stepping import curvature_from_shape, volume_area
+from epishell_jax._dynamics.update import curvature_from_shape, volume_area
 from epishell_jax._model.equations import L0
 
 sys.path.insert(0, os.path.dirname(__file__))

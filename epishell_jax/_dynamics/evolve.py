@@ -30,9 +30,9 @@ from .stepping import (
     StepState,
     advance,
     strongly_typed,
-    volume_area,
 )
 from .trajectory import Trajectory
+from .update import volume_area
 
 
 def initial_nodes(kind: Kind, sv: np.ndarray, n_nodes: int) -> np.ndarray:
@@ -165,7 +165,7 @@ def evolve(
     - `project_volume`: for fixed volume, restore V = V0 after each step (the Euler
       secant step changes V at O(dt^2)).
     - `curvature`: "geometric" (default: C_k^k, d_s C_k^k, C_phi^phi re-derived from
-      psi after each step, see `stepping.curvature_from_shape`) or "carried" (the
+      psi after each step, see `update.curvature_from_shape`) or "carried" (the
       paper's separate updates of C_k^k and d_s C_k^k).
     - `extrapolate`: Richardson-extrapolate the two half steps (second order).
     - `remesh`: a factor > 1 (default 1.5), or None for material nodes throughout.
