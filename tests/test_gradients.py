@@ -120,8 +120,12 @@ def test_jacobian_matches_central_differences(case):
         assert abs(J[OBS.index("L"), names.index("zeta")]) < 1e-10
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("case", list(NEMATIC_CASES))
+# the fixed-volume nematic tension case by default (~1 min: a nematic kernel and its
+# derivative), the others with -m slow
+@pytest.mark.parametrize(
+    "case",
+    [c if c == "zeta_n-fixed" else pytest.param(c, marks=pytest.mark.slow) for c in NEMATIC_CASES],
+)
 def test_nematic_jacobian_matches_central_differences(case):
     spec, names = NEMATIC_CASES[case]
     _, J = _run_case(spec, names)

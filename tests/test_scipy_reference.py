@@ -31,7 +31,7 @@ CASES = [
         marks=pytest.mark.slow,
     ),
     dict(la=1.0, zeta_n=1.0, volume="free"),  # below the fold of this branch
-    pytest.param(dict(la=0.5, zeta_n=2.0, volume="fixed"), marks=pytest.mark.slow),
+    dict(la=0.5, zeta_n=2.0, volume="fixed"),  # a fixed-volume nematic scene (~25 s)
     dict(la=1.0, zeta_cn=-2.0, volume="free"),
     # nematic bending with fixed volume: a minute of the default run, so slow (the free
     # volume nematic bending case above stays in the default run)
