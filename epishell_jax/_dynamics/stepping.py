@@ -87,8 +87,7 @@ def advance(
     the half step, which completes the step (full step against two half steps). The
     solves are thus written once in the kernel (each costs seconds of compilation), the
     velocity of a rejected step's unchanged state is never solved again, and the final
-    state's velocity is what `evolve` records. Under vmap every lane makes its own next
-    solve in every iteration, whichever of the two it is.
+    state's velocity is what `evolve` records.
 
     `batched`: `state` and `sv` are stacked lanes (a leading axis). Each iteration then
     makes the solves of one kind for the lanes that need that kind (the kind most lanes
