@@ -327,8 +327,8 @@ def test_evolve_cli_netcdf_and_snapshots(tmp_path):
 
 def test_bending_run_relaxes_to_the_steady_state():
     """la = 0.3, zeta_c = 10 (sigmoid), fixed volume, at the defaults: the default run's
-    guard of a relaxation to the steady state (Delta_shape, P, volume; ~40 s alone, most
-    of it compiling the kernel).
+    guard of a relaxation to the steady state (Delta_shape, P, volume; ~65 s in the
+    default run, a third of it compiling the kernel).
 
     Measured (129 nodes, Euler at tol_t = 1e-4): relaxed (max |v_n| < 1e-4) at t = 0.137,
     Delta_shape = 5.9e-6 against `solve_steady`, |P - P_steady| / P = 9e-5, f^c / P =
