@@ -165,8 +165,7 @@ def _scipy_scheme(n_steps, nodes, tol_t, bvp_tol):
     upd = jax.jit(lambda su, y, rs, amp, dt: U.euler_update(su, _Vel(y, rs), kind, sv, amp, dt))
     post = jax.jit(lambda su: U.curvature_from_shape(U.project_volume(su, V0)))
     err_f = jax.jit(U.step_error)
-    lam = 2 * 1000.0 / 1.0 + 2 * 1.0 / 1e-2
-    dt_cap = min(opts.dt_max, 1.0 / lam)
+    dt_cap = float(S.dt_cap(jnp.asarray(sv), opts.dt_max))
     t, dt, acc, rej = 0.0, 1e-4, 0, 0
     t0 = time.perf_counter()
     relaxed = False

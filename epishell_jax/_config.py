@@ -66,7 +66,9 @@ def _single_threaded_scipy_blas() -> None:
         spec = importlib.util.find_spec("scipy")
     except (ImportError, ValueError):
         return
-    for pkg in (spec.submodule_search_locations or []) if spec else []:
+    if spec is None:
+        return
+    for pkg in spec.submodule_search_locations or []:
         for pattern in _SCIPY_OPENBLAS:
             for path in glob.glob(os.path.join(pkg, pattern)):
                 try:  # the handle of the library scipy (and so jaxlib) uses: loaded once

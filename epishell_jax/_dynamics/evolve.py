@@ -246,8 +246,8 @@ def evolve(
     if batch is None:
         state = strongly_typed(init(sv))
     else:
-        states = [strongly_typed(init(sv[b])) for b in range(batch)]
-        state = jax.tree.map(lambda *a: jnp.stack(a), *states)
+        states = [init(sv[b]) for b in range(batch)]
+        state = strongly_typed(jax.tree.map(lambda *a: jnp.stack(a), *states))
         place, _ = lane_sharding(batch)
         if place is not None:
             # several devices: the lanes are sharded over them (padded to a multiple of

@@ -64,6 +64,18 @@ class StepState(eqx.Module):
     remeshes: jax.Array | None = None  # number of node redistributions so far
 
 
+def dt_cap(sv, dt_max):
+    """The largest step of a scene's values `sv`.
+
+    Explicit Euler is stable only for dt * lambda < 2, lambda the fastest relaxation
+    rate: the area mode (2K / eta_b, from t_s^s = 2K u + 2 eta_b v_n and Du/Dt = 2 v_n on
+    a sphere) plus bending (2 kappa / eta_cb). The step-doubling error does not see an
+    instability until it has grown (roundoff grows x|1 - dt lambda| per step), so dt is
+    capped at 1 / lambda (and at `dt_max`)."""
+    lam = 2 * sv[IDX["K"]] / sv[IDX["eta_b"]] + 2 * KAPPA / sv[IDX["eta_cb"]]
+    return jnp.minimum(dt_max, 1.0 / lam)
+
+
 def _where(c, a, b):
     return jax.tree.map(lambda x, y: jnp.where(c, x, y), a, b)
 
@@ -109,15 +121,6 @@ def advance(
     def lane_cond(st):
         return ((st.stop == STOP["running"]) & (st.t < t_target)) | ~st.vel_ok
 
-    # Explicit Euler is stable only for dt * lambda < 2, lambda the fastest relaxation
-    # rate: the area mode (2K / eta_b, from t_s^s = 2K u + 2 eta_b v_n and Du/Dt = 2 v_n
-    # on a sphere) plus bending (2 kappa / eta_cb). The step-doubling error does not see
-    # an instability until it has grown (roundoff grows x|1 - dt lambda| per step), so dt
-    # is capped at 1 / lambda.
-    def cap(sv):
-        lam = 2 * sv[IDX["K"]] / sv[IDX["eta_b"]] + 2 * KAPPA / sv[IDX["eta_cb"]]
-        return jnp.minimum(opts.dt_max, 1.0 / lam)
-
     def settle(st, sv, dt, half, vel, nem):
         # the solve was on the state: keep its velocity (and q) for the step
         stop = st.stop
@@ -148,7 +151,7 @@ def advance(
         dt_new = jnp.where(ok, dt * jnp.clip(fac, 0.3, 2.0), dt * jnp.clip(fac, 0.1, 0.7))
         # a step shortened to land on t_target does not shrink the next one
         dt_new = jnp.where(ok & (dt < st.dt), jnp.maximum(dt_new, st.dt), dt_new)
-        dt_new = jnp.minimum(dt_new, cap(sv))
+        dt_new = jnp.minimum(dt_new, dt_cap(sv, opts.dt_max))
         if opts.extrapolate:
             nxt = Surface(s=2 * two.s - full.s, y=2 * two.y - full.y)
         else:
@@ -208,7 +211,7 @@ def advance(
 
     def lane_body(st, sv, on_half):
         surf, t = st.surf, st.t
-        dt = jnp.minimum(jnp.minimum(st.dt, cap(sv)), t_target - t)
+        dt = jnp.minimum(jnp.minimum(st.dt, dt_cap(sv, opts.dt_max)), t_target - t)
         # the half step (meaningless, and not used, while the state's velocity is unknown)
         amp0 = ramp(t, opts.mu_t, opts.sigma_t)
         half = euler_update(surf, st.vel, kind, sv, amp0, 0.5 * dt, st.nem_field)
@@ -263,4 +266,9 @@ def like(branch, st):
 
 def strongly_typed(tree):
     """`tree` with no weakly typed leaves (same dtypes)."""
-    return jax.tree.map(lambda a: jnp.asarray(a).astype(jnp.asarray(a).dtype), tree)
+
+    def strong(a):
+        a = jnp.asarray(a)
+        return a.astype(a.dtype)
+
+    return jax.tree.map(strong, tree)
