@@ -133,6 +133,16 @@ def scene_options(fn):
     return wrapper
 
 
+def _echo_summary(summary: dict, as_json: bool) -> None:
+    """A result's summary: one JSON line, or one aligned `key: value` line a field."""
+    if as_json:
+        typer.echo(json.dumps(summary))
+        return
+    width = max(len(k) for k in summary)
+    for k, v in summary.items():
+        typer.echo(f"{k:>{width}}: {v}")
+
+
 def _fail(e: Exception) -> typer.Exit:
     """A usage error: one line on stderr, exit status 2."""
     typer.echo(f"error: {e}", err=True)
@@ -158,12 +168,7 @@ def steady(
         sol = es.solve_steady(sc, rtol=rtol, throw=False)
     except ValueError as e:
         raise _fail(e) from e
-    summary = sol.summary()
-    if as_json:
-        typer.echo(json.dumps(summary))
-    else:
-        for k, v in summary.items():
-            typer.echo(f"{k:>16}: {v}")
+    _echo_summary(sol.summary(), as_json)
     if out:
         sol.to_netcdf(out)
     if plot:
@@ -221,10 +226,7 @@ def branch(
     if len(br) == 0:
         typer.echo(f"no point of the branch converged ({br.stop_reason})", err=True)
         raise typer.Exit(1)
-    summary = br.summary()
-    typer.echo(
-        json.dumps(summary) if as_json else "\n".join(f"{k:>12}: {v}" for k, v in summary.items())
-    )
+    _echo_summary(br.summary(), as_json)
     if out:
         br.to_netcdf(out)
     if plot:
@@ -306,9 +308,7 @@ def diagram(
             for k in ("fold", "neck", "self_contact")
         },
     }
-    typer.echo(
-        json.dumps(summary) if as_json else "\n".join(f"{k:>18}: {v}" for k, v in summary.items())
-    )
+    _echo_summary(summary, as_json)
     if out:
         d.to_netcdf(out)
     if plot:
@@ -359,12 +359,7 @@ def evolve(
         )
     except ValueError as e:
         raise _fail(e) from e
-    summary = tr.summary()
-    if as_json:
-        typer.echo(json.dumps(summary))
-    else:
-        for k, v in summary.items():
-            typer.echo(f"{k:>16}: {v}")
+    _echo_summary(tr.summary(), as_json)
     if out:
         tr.to_netcdf(out)
     if plot:

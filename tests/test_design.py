@@ -53,6 +53,22 @@ def test_bad_optimizer_settings_raise():
         es.LevenbergMarquardt(increase=1.0)
 
 
+def test_zeta_c_is_recovered_from_the_shape_at_the_defaults():
+    """The default run's design problem: the bending moment zeta_c = 6.1 of a fixed-volume
+    la = 0.37 shape, from its meridian (the target solved independently at rtol 1e-9),
+    starting at zeta_c = 4, every solve at the defaults (~35 s from an empty cache)."""
+    known = es.Scene(la=0.37, zeta_c=6.1, volume="fixed")
+    target = es.solve_steady(known, rtol=1e-9)
+    res = es.design(known.replace(zeta_c=4.0), target, ("zeta_c",), steps=30, progress=False)
+    assert res.converged, res.message
+    assert abs(res.params[0] - 6.1) < 1e-5, res.params
+    loss = res.history["loss"]
+    # the floor: the target (rtol 1e-9) and the iterates (default rtol) differ by their
+    # discretisation error, ~1e-9 in the meridian, so ~1e-17 in the loss
+    assert loss[0] > 1e-6 and loss[-1] < 1e-10 * loss[0], loss
+    assert np.all(np.diff(loss) <= 0), loss  # accepted steps only lower the loss
+
+
 @pytest.mark.slow  # the notebook test runs problem 2 too (with 4 iterations)
 def test_problem2_recovers_la_and_zeta_c_from_the_shape():
     """From the meridian of la = 0.37, zeta_c = 6.1 (fixed volume, step), starting at

@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from epishell_jax._solver.newton import STALL, newton_solve
+from epishell_jax._solver.newton import DampedNewton, newton_solve
 
 
 class _Dense:
@@ -39,7 +39,7 @@ def test_a_tolerance_below_the_rounding_floor_ends_converged():
     sol = _solve(_noisy, jnp.array([1.0, 1.0]), 1e-15)
     assert sol.result == optx.RESULTS.successful
     err = jnp.max(jnp.abs(sol.value - jnp.array([jnp.sqrt(2.0), 3.0])))
-    assert err < 10 * STALL
+    assert err < 10 * DampedNewton.stall
     assert int(sol.stats["num_steps"]) < 30
 
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from .._model.equations import IDX, KAPPA, activities
 from .._model.scene import Kind
+from .chain import back_substitute, cyclic_reduction
 from .gauss import GAUSS_A, GAUSS_B, GAUSS_C
 from .surface import (
     Surface,
@@ -290,7 +291,7 @@ def _finish(Y, theta, stages, sg, g, wq, w_vol, zc) -> Velocity:
 
 def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     """The collocation system solved in O(N) work and O(log N) sequential depth: the chain
-    of interval maps is reduced by orthogonal cyclic reduction (`_cyclic_reduction`).
+    of interval maps is reduced by orthogonal cyclic reduction (`chain.cyclic_reduction`).
 
     The pole conditions are applied inside the two pole intervals, whose maps run from
     the pole inwards (their 1/x coefficients only act on components that the conditions
@@ -327,7 +328,7 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     U0, W0, r0 = (Q0.T @ left0)[:2], Q0.T[:2], (Q0.T @ b0)
     # the chain y_{i+1} = Phi_i y_i + rhs_i, i = 1 .. N-2, reduced to one relation
     # between y_1 and y_{N-1}
-    (E, F, g), levels = _cyclic_reduction(-Phi[1:], jnp.broadcast_to(eye, Phi[1:].shape), rhs[1:])
+    (E, F, g), levels = cyclic_reduction(-Phi[1:], jnp.broadcast_to(eye, Phi[1:].shape), rhs[1:])
     # last interval, backwards from the pole: y_{N-1} - PhiL[:, freeL] xiL = rhsL; with
     # the reduced relation and the 4 rows on y_1 one 15 x 15 system for (y_1, y_{N-1}, xiL)
     keep = jnp.array([k for k in range(6) if k != VF["tns"]])
@@ -342,7 +343,7 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     )
     sol = jnp.linalg.solve(Mend, jnp.concatenate([g, r0[2:], rhsL[keep]], axis=0))  # (15,4)
     y1, y_last, xiL = sol[:6], sol[6:12], sol[12:]
-    ys = _back_substitute(levels, y1, y_last)  # y_1 .. y_{N-1}
+    ys = back_substitute(levels, y1, y_last)  # y_1 .. y_{N-1}
     xi0 = jax.scipy.linalg.solve_triangular(U0, r0[:2] - W0 @ y1, lower=False)  # (2,4)
     ys = ys[:-1]  # y_1 .. y_{N-2}
     y0 = jnp.zeros((6, 4)).at[free0].set(xi0).at[VF["vn"], 3].set(1.0)
@@ -369,57 +370,3 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     Y = jnp.einsum("npk,k->np", Yk, full)
     stages = jnp.einsum("ijpk,k->ijp", stages_k, full)
     return Y, phi[:2], stages
-
-
-def _cyclic_reduction(E, F, g):
-    """Reduce the chain of relations E_k y_k + F_k y_{k+1} = g_k (k = 0 .. m-1; E, F
-    (m, 6, 6), g (m, 6, c)) to one relation between y_0 and y_m, by orthogonal cyclic
-    reduction (S. J. Wright, "Stable parallel algorithms for two-point boundary value
-    problems", SIAM J. Sci. Stat. Comput. 13, 1992): each level pairs neighbouring
-    relations and eliminates their shared node with a QR factorisation of its two
-    column blocks, all pairs of a level in one batched call. log2 m levels instead of m
-    sequential small eliminations: on a CPU, where every small operation costs a few
-    microseconds of dispatch, this is what makes the solve cheap.
-
-    Returns the reduced relation (E, F, g) (6 rows) and the levels' data for
-    `_back_substitute`."""
-    m = E.shape[0]
-    nodes = np.arange(m + 1)  # the node index of each relation's left end, and the last
-    levels = []
-    while m > 1:
-        p = m // 2
-        Ea, Fa, ga = E[0 : 2 * p : 2], F[0 : 2 * p : 2], g[0 : 2 * p : 2]
-        Eb, Fb, gb = E[1 : 2 * p : 2], F[1 : 2 * p : 2], g[1 : 2 * p : 2]
-        Cm = jnp.concatenate([Fa, Eb], axis=1)  # (p, 12, 6): the shared node's columns
-        Q, _ = jnp.linalg.qr(Cm, mode="complete")
-        QT = jnp.swapaxes(Q, 1, 2)
-        zero = jnp.zeros_like(Ea)
-        L = QT @ jnp.concatenate([Ea, zero], axis=1)
-        R = QT @ jnp.concatenate([zero, Fb], axis=1)
-        U = QT @ Cm
-        t = QT @ jnp.concatenate([ga, gb], axis=1)
-        # rows 0..5: U y_mid + L y_left + R y_right = t (kept for the back substitution);
-        # rows 6..11 are free of y_mid: the new relation between y_left and y_right
-        left, mid, right = nodes[0 : 2 * p : 2], nodes[1 : 2 * p : 2], nodes[2 : 2 * p + 1 : 2]
-        levels.append((left, mid, right, U[:, :6], L[:, :6], R[:, :6], t[:, :6]))
-        E2, F2, g2 = L[:, 6:], R[:, 6:], t[:, 6:]
-        if m % 2:  # the unpaired last relation passes to the next level unchanged
-            E2 = jnp.concatenate([E2, E[-1:]], axis=0)
-            F2 = jnp.concatenate([F2, F[-1:]], axis=0)
-            g2 = jnp.concatenate([g2, g[-1:]], axis=0)
-            nodes = np.concatenate([nodes[0 : 2 * p + 1 : 2], nodes[-1:]])
-        else:
-            nodes = nodes[0 : 2 * p + 1 : 2]
-        E, F, g, m = E2, F2, g2, E2.shape[0]
-    return (E[0], F[0], g[0]), (levels, int(nodes[-1]))
-
-
-def _back_substitute(levels_data, y_first, y_last):
-    """The node values y_0 .. y_m of the chain reduced by `_cyclic_reduction`, from the
-    two end values (each (6, c)): the eliminated nodes level by level, finest last."""
-    levels, m = levels_data
-    Y = jnp.zeros((m + 1, *y_first.shape)).at[0].set(y_first).at[m].set(y_last)
-    for left, mid, right, U, L, R, t in reversed(levels):
-        rhs = t - L @ Y[left] - R @ Y[right]
-        Y = Y.at[mid].set(jax.scipy.linalg.solve_triangular(U, rhs, lower=False))
-    return Y

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._discretisation.shooting import ShootingProblem
+from .._discretisation.shooting import ASYMPTOTIC_ESTIMATE, ShootingProblem
 from .._model import equations as eq
 from .._model.equations import Layout
 from .._model.scene import Kind
@@ -128,7 +128,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         # dense shape, area, volume and its own error estimate (a third level of steps);
         # the branch itself (u, tau) stays on the RK4 discretisation, where the corrector
         # and the tangent live. Only in the asymptotic range (RK4 estimate <= 1e-3).
-        use = extrap & jnp.all(jnp.isfinite(du)) & (err <= 1e-3)
+        use = extrap & jnp.all(jnp.isfinite(du)) & (err <= ASYMPTOTIC_ESTIMATE)
         ux = jnp.where(use, u + jnp.where(jnp.isfinite(du), du, 0.0), u)
         # one chord iteration more on the (nonlinear) extrapolated system
         d = -fac.solve_bordered(prob.residual_x(ux[:N], with_param(sv, ux[N]), mesh)[0], c, 0.0)

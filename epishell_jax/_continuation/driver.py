@@ -24,6 +24,7 @@ from .._discretisation.mesh import MultipleShooting
 from .._discretisation.shooting import ShootingProblem
 from .._model.equations import Layout
 from .._solver import exported as _exported
+from .._solver.newton import newton_tolerance
 from .._steady.defaults import default_density
 from .._steady.guesses import sphere_guess
 from .._steady.solve import solve_steady
@@ -125,7 +126,7 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
 
     @property
     def _newton_tol(self) -> float:
-        return float(np.clip(1e-3 * self.opts.rtol, 1e-12, 1e-9))
+        return newton_tolerance(self.opts.rtol)
 
     def _kernel(self, steps):
         return step_kernel(

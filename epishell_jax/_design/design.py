@@ -138,7 +138,7 @@ def design(
     - `steps`: the most iterations; `xtol`: stop when |dp| <= xtol (1 + |p|) (each
       component); `ftol`: stop when the loss <= ftol.
     - `rtol`: `solve_steady` tolerance of every iterate (its Newton tolerance is
-      clip(1e-3 rtol, 1e-12, 1e-9)).
+      `newton_tolerance(rtol)`: clip(1e-3 rtol, 1e-12, 1e-9)).
     - `guess`: a solution of `scene` to start from (else solved from the sphere).
     - `solve_options`: more keyword arguments of the concrete solves (`segments`,
       `steps`, `max_steps_per_segment`, `eps`, `max_newton_steps`), e.g. a starting mesh

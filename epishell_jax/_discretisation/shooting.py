@@ -23,8 +23,10 @@ from .._model import equations as eq
 from .._model.equations import IDX, L0, Layout
 from .._solver.blocksolve import BlockSystem, factor
 
-UNROLL = 1
 ESTIMATE_SAFETY = 2.0  # factor on the three-level error estimate (see `richardson`)
+#: the RK4 error estimate below which Richardson extrapolation is used (its asymptotic
+#: range): above it the h and h/2 solutions are too far apart for the h^4 model
+ASYMPTOTIC_ESTIMATE = 1e-3
 
 
 def rk4_path(rhs, y0, grid):
@@ -40,7 +42,7 @@ def rk4_path(rhs, y0, grid):
         return y1, y1
 
     pairs = jnp.stack([grid[:-1], grid[1:]], axis=-1)
-    _, ys = jax.lax.scan(step, y0, pairs, unroll=UNROLL)
+    _, ys = jax.lax.scan(step, y0, pairs)
     return jnp.concatenate([y0[None], ys], axis=0)
 
 

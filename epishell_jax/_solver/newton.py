@@ -25,12 +25,18 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 from jaxtyping import Array, PyTree
 
-#: relative size of a full Newton correction at which the iteration counts as stalled at
-#: the rounding floor (about 1e6 machine epsilons)
-STALL = 1e-10
+
+def newton_tolerance(rtol: float) -> float:
+    """Newton's termination tolerance for a solve at error tolerance `rtol`: three digits
+    below it, so that the iteration error is negligible against the discretisation
+    error, clipped to [1e-12, 1e-9] (below 1e-12 the correction reaches the rounding
+    floor of the shooting residual; above 1e-9 a loose rtol would leave a visible
+    iteration error in continued branches)."""
+    return float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
 
 
 class _DampedNewtonState(eqx.Module):
@@ -59,6 +65,9 @@ class DampedNewton(optx.AbstractRootFinder):
     - `chord`: reuse factored Jacobians while they contract by `reuse_theta` or better.
       `options={"op0": op, "reuse0": flag}` (through `optimistix.root_find`) starts with
       chord steps on the given factors.
+    - `stall`: relative size of a full Newton correction at which the iteration counts
+      as stalled at the rounding floor and ends as converged (about 1e6 machine
+      epsilons; see `step`).
     - `axis_name`: under `vmap(..., axis_name=...)`, the name of the batch axis: the
       choice between a chord step and a linearisation is then made for the whole batch
       (linearise if any lane still iterating needs it), since a per-lane `lax.switch`
@@ -73,6 +82,7 @@ class DampedNewton(optx.AbstractRootFinder):
     chord: bool = eqx.field(static=True, default=False)
     reuse_theta: float = 0.25
     axis_name: str | None = eqx.field(static=True, default=None)
+    stall: float = 1e-10
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
         del fn, aux_struct, tags
@@ -139,10 +149,10 @@ class DampedNewton(optx.AbstractRootFinder):
 
         # a chord step must contract by reuse_theta and is never damped: otherwise the
         # Jacobian is refreshed (the step is not taken). A full correction at the
-        # rounding floor (below STALL, see `stalled`) is not damped either: whatever the
+        # rounding floor (below `stall`, see `stalled`) is not damped either: whatever the
         # test says, the iteration ends there, so halving it only cost residuals (up to
         # max_halvings + 1 of them, for a whole batch when one lane stalls)
-        floor = self.norm(dy / (STALL * (1.0 + jnp.abs(y)))) <= 1.0
+        floor = self.norm(dy / (self.stall * (1.0 + jnp.abs(y)))) <= 1.0
         max_h = jnp.where(chord | floor, 0, self.max_halvings)
 
         def trial(lam):
@@ -178,7 +188,7 @@ class DampedNewton(optx.AbstractRootFinder):
         )
         ok = ok & finite0
         refresh = chord & ~ok  # a chord step that failed: linearise at y next
-        # rounding floor: a full Newton correction below STALL relative is noise (the
+        # rounding floor: a full Newton correction below `stall` relative is noise (the
         # residual's rounding error through J^-1), where the monotonicity test compares
         # noise with noise and may fail or accept only tiny steps; the iterate is then
         # as accurate as the arithmetic allows and the iteration ends as converged (a

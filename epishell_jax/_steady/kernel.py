@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._discretisation.shooting import ShootingProblem
+from .._discretisation.shooting import ASYMPTOTIC_ESTIMATE, ShootingProblem
 from .._model.equations import Layout
 from .._model.observables import neck_radius_of, self_intersects_of
 from .._model.scene import Kind
@@ -187,7 +187,7 @@ def observe(
         ok = jnp.all(jnp.isfinite(dz))
         seg = jnp.max(jnp.abs(local), axis=-1)
         if extrap is not None:
-            use = jnp.asarray(extrap) & ok & (err <= 1e-3)
+            use = jnp.asarray(extrap) & ok & (err <= ASYMPTOTIC_ESTIMATE)
             z = jnp.where(use, z + jnp.where(ok, dz, 0.0), z)
             # the extrapolated system is nonlinear in z through the flows: one chord
             # iteration from z + dz took a measured error from 1.4e-9 to 1.0e-10 (the

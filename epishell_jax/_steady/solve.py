@@ -16,6 +16,7 @@ from .._model.equations import Layout
 from .._model.scene import ACTIVITY_FIELDS, Scene
 from .._options import positive, positive_int
 from .._results import RESULTS, SolverError
+from .._solver.newton import newton_tolerance
 from .defaults import EXTRAP_ORDER, default_density, default_segments, default_steps
 from .guesses import guess_vector
 from .kernel import mesh_arrays, result_item, run_kernel
@@ -115,7 +116,7 @@ def solve_steady(
             else 16
         )
     mcfg = MultipleShooting(segments=segments, steps=steps, eps=eps)
-    newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
+    newton_tol = newton_tolerance(rtol)
     if traced and guess is None:
         raise ValueError("solve_steady under tracing needs guess= (a concrete solution)")
     # under tracing the node density is the guess's (its mesh is reused, so z matches)
@@ -260,7 +261,7 @@ def solve_from_unknowns(
     unknowns (e.g. a stored branch row); no refinement. The result code says whether it
     converged and met `rtol`."""
     kind = scene.kind
-    newton_tol = float(np.clip(1e-3 * rtol, 1e-12, 1e-9))
+    newton_tol = newton_tolerance(rtol)
     sv = scene.values()
     mesh = mcfg.build(
         kind.split, default_density(kind, np.asarray(sv)), fine_poles=kind.nematic, nodes=nodes
