@@ -13,6 +13,7 @@ nav:
   - Branches and shape diagrams: branches.md
   - Dynamics: dynamics.md
   - Gradients and inverse design: design.md
+  - Reproducing the paper: reproduce.md
   - Results and files: results.md
   - The paper's equations in the code: equations.md
   - API reference: api.md
@@ -24,6 +25,7 @@ plugins:
           paths: ["."]
           options:
             show_root_heading: true
+            show_root_full_path: false
             show_source: false
             docstring_style: google
             show_signature_annotations: true

@@ -36,6 +36,7 @@ _PUBLIC = {
     "phase_diagram": "._continuation.diagram",
     "Trajectory": "._dynamics.trajectory",
     "evolve": "._dynamics.evolve",
+    "delta_shape": "._dynamics.evolve",
     "EvolveOptions": "._dynamics.options",
     "DesignResult": "._design.result",
     "LevenbergMarquardt": "._design.design",
@@ -43,6 +44,8 @@ _PUBLIC = {
     "indentation_depth": "._design.targets",
     "meridian_at": "._design.targets",
     "load": "._load",
+    "reproduce": "._reproduce.run",
+    "panels": "._reproduce.registry",
 }
 
 __all__ = ["configure", "plot", *_PUBLIC]
@@ -78,6 +81,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from ._design.result import DesignResult as DesignResult
     from ._design.targets import indentation_depth as indentation_depth
     from ._design.targets import meridian_at as meridian_at
+    from ._dynamics.evolve import delta_shape as delta_shape
     from ._dynamics.evolve import evolve as evolve
     from ._dynamics.options import EvolveOptions as EvolveOptions
     from ._dynamics.trajectory import Trajectory as Trajectory
@@ -85,6 +89,8 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from ._model.equations import activity_profile as activity_profile
     from ._model.scene import Scene as Scene
     from ._model.scene import stack_scenes as stack_scenes
+    from ._reproduce.registry import panels as panels
+    from ._reproduce.run import reproduce as reproduce
     from ._results import RESULTS as RESULTS
     from ._results import STOP_REASONS as STOP_REASONS
     from ._results import SolverError as SolverError

@@ -25,6 +25,19 @@ __all__ = ["meridian", "save_meridian", "branches", "diagram", "snapshots", "mov
 ACTIVE = "#d62728"
 PASSIVE = "#1f77b4"
 
+#: mathtext axis labels in the paper's notation (the activities as differences)
+LABELS = {
+    "zeta": r"$\delta\zeta$",
+    "zeta_c": r"$\delta\zeta_c$",
+    "zeta_n": r"$\delta\zeta_{\rm n}$",
+    "zeta_cn": r"$\delta\zeta_{c{\rm n}}$",
+    "la": r"$l_a/L_0$",
+    "volume": r"$V$",
+    "P": r"$P$",
+    "area": r"$A$",
+    "neck_radius": r"$r_{\rm neck}$",
+}
+
 
 def active_mask(sol, prof) -> np.ndarray:
     scene = sol.scene
@@ -130,27 +143,44 @@ def diagram(diagram, ax=None, shapes_per_lane: int = 5, ideal_neck: bool | None 
             ax.plot([la[b]], [0.0], "kx")
             continue
         c = np.asarray(br.control)
-        picks = np.unique(np.linspace(0, len(br) - 1, shapes_per_lane).round().astype(int))
+        # rows spread evenly in the control (a branch that folds back has several rows
+        # at one control value: the first is drawn)
+        targets = np.linspace(float(np.min(c)), float(np.max(c)), shapes_per_lane)
+        picks = np.unique([int(np.argmin(np.abs(c - t))) for t in targets])
+        # each shape fits its cell: the lane's width, and the gap to its neighbours in
+        # the control (in x units through `stretch`), so that shapes near a neck do not
+        # overlap
+        gaps = np.diff(np.sort(c[picks]))
+        gap = float(np.min(np.abs(gaps))) if gaps.size else yr
+        size = min(size_x, 0.9 * gap / stretch) if gap > 0 else size_x
         for i in picks:
             mer = np.asarray(br.meridian[i])
             # shapes are drawn in data units of x; the y scale is matched by the aspect
-            _draw_shape(ax, mer, la[b], la[b], c[i], size_x, br.scene.profile, stretch)
+            _draw_shape(ax, mer, la[b], la[b], c[i], size, br.scene.profile, stretch)
     for kind, (color, ls, label) in LINE_STYLE.items():
         v = diagram.line(kind)
-        m = np.isfinite(v)
-        if np.any(m):
-            ax.plot(la[m], v[m], color=color, ls=ls, lw=1.5, label=label)
+        if np.any(np.isfinite(v)):
+            # NaN where a lane has no such event: the line breaks there instead of
+            # joining the lanes on either side
+            ax.plot(la, v, color=color, ls=ls, lw=1.5, marker=".", ms=4, label=label)
     scene = next((b.scene for b in diagram.branches if b is not None), None)
     if ideal_neck is None:
         ideal_neck = scene is not None and diagram.param == "zeta_c" and scene.volume == "free"
     if ideal_neck:
-        ll = np.linspace(0.02, 0.98, 400)
-        ll = ll[np.abs(ll - 0.5) > 0.02]
-        curve = ideal_neck_curve(ll)
-        keep = (curve > 0) & (curve < ymax * 1.3)
-        ax.plot(ll[keep], curve[keep], color="g", lw=1.5, label="ideal neck (analytic)")
-    ax.set_xlabel("la / L0")
-    ax.set_ylabel(f"delta {diagram.param}")
+        # two formulas, one on each side of la = 1/2 (the bud is the active or the
+        # passive region): drawn apart, not joined through the jump
+        for k, side in enumerate((np.linspace(0.02, 0.48, 200), np.linspace(0.52, 0.98, 200))):
+            curve = ideal_neck_curve(side)
+            keep = (curve > 0) & (curve < ymax * 1.3)
+            ax.plot(
+                np.where(keep, side, np.nan),
+                np.where(keep, curve, np.nan),
+                color="g",
+                lw=1.5,
+                label="ideal neck (analytic)" if k == 0 else None,
+            )
+    ax.set_xlabel(LABELS["la"])
+    ax.set_ylabel(LABELS.get(diagram.param, diagram.param))
     ax.set_xlim(la.min() - dla, la.max() + dla)
     ax.set_ylim(ymin - 0.1 * yr, ymax + 0.1 * yr)
     ax.legend(loc="best", fontsize=7)
@@ -167,15 +197,16 @@ def branches(branches, y: str = "volume", ax=None, labels=None):
     for k, br in enumerate(branches):
         if br is None or len(br) == 0:
             continue
-        label = labels[k] if labels is not None else f"la={float(br.scene.la):g}"
+        label = labels[k] if labels is not None else f"$l_a/L_0$ = {float(br.scene.la):g}"
         c, v = np.asarray(br.control), np.asarray(getattr(br, y))
         (line,) = ax.plot(c, v, lw=1.5, label=label)
         for ev in br.events:
             i = min(ev.row + 1, len(br) - 1)
             marker = "o" if ev.kind == "fold" else "x"
             ax.plot([ev.value], [v[i]], marker, color=line.get_color())
-    ax.set_xlabel(f"delta {branches[0].param if branches else ''}")
-    ax.set_ylabel(y)
+    param = branches[0].param if branches else ""
+    ax.set_xlabel(LABELS.get(param, param))
+    ax.set_ylabel(LABELS.get(y, y))
     ax.legend(fontsize=7)
     return ax
 

@@ -12,6 +12,7 @@ The two outcomes that needed the redistribution (la = 0.85, zeta_c = 15, two
 compartments; la = 0.5, zeta_cn = 50, the poles touch) are in test_remesh_dynamics.py.
 """
 
+import math
 import os
 import sys
 
@@ -19,13 +20,18 @@ import numpy as np
 import pytest
 
 import epishell_jax as es
-from epishell_jax._dynamics.evolve import delta_shape
-from epishell_jax._model.equations import L0
 
 sys.path.insert(0, os.path.dirname(__file__))
 from _shapes import neck_node  # noqa: E402
 
 pytestmark = pytest.mark.slow
+
+
+def _assert_volume_conserved(tr):
+    """Conserved volume (eq:volume_constraint_axial, projected every step): the saved
+    volumes stay at the sphere's 4 pi / 3 to 1e-8."""
+    vol = np.asarray(tr.observables["volume"])
+    assert np.max(np.abs(vol - 4 * math.pi / 3)) / (4 * math.pi / 3) < 1e-8, vol
 
 
 def test_bending_la035_poles_touch():
@@ -56,11 +62,12 @@ def test_bending_la01_fixed_volume_relaxes_to_the_budded_steady_state():
     sc = es.Scene(la=0.1, zeta_c=40.0, profile="sigmoid", volume="fixed")
     tr = es.evolve(sc, t_end=1.0, save_every=0.05)
     assert tr.stop_reason == "relaxed"
+    _assert_volume_conserved(tr)
     br = es.continue_branch(es.Scene(la=0.1, profile="sigmoid", volume="fixed"), "zeta_c", 40.0)
     assert br.stop_reason == "reached"
     st = es.solve_steady(sc, guess=br.final, rtol=1e-8)
     # 4.1e-6 at the defaults (benchmarks/README.md, session 15; Euler at tol_t 1e-4: 4.5e-5)
-    assert delta_shape(tr.final, st) < 2e-5
+    assert es.delta_shape(tr.final, st) < 2e-5
     P = tr.observables["P"][-1]
     assert abs(P - float(st.P)) < 1e-3 * float(st.P)
 
@@ -82,7 +89,7 @@ def test_bending_la01_free_volume_constricts_a_neck():
     i = neck_node(f)
     assert f["x"][i] < 0.02
     # the neck separates the active cap (s0 < la L0) from the rest
-    assert abs(f["s0"][i] / L0 - 0.1) < 0.05
+    assert abs(f["s0"][i] / math.pi - 0.1) < 0.05  # L0 = pi R0
     assert 0.25 < float(tr.t_stop) < 0.28
 
 
@@ -119,6 +126,7 @@ def test_nematic_bending_negative_self_contact_along_a_circle():
     sc = es.Scene(la=0.3, zeta_cn=-150.0, profile="sigmoid", volume="fixed")
     tr = es.evolve(sc, t_end=1.0, save_every=0.025)
     assert tr.stop_reason == "self_contact"
+    _assert_volume_conserved(tr)
     f = tr.final
     assert tr.observables["pole_distance"][-1] > 1.0
     assert np.all(f["x"][1:-1] > 0.0)  # not through the axis: a circle
@@ -128,11 +136,11 @@ def test_convergence_case_relaxes_to_the_steady_state_on_257_nodes():
     """App. "Numerical convergence to steady state": zeta_c = 80.73 f(s0, la, sigma_s),
     la = 0.3, conserved volume (the folded shape), relaxed at tol_t = 1e-3 and 1e-4:
     Delta_shape against solve_steady (reached by continue_branch, zeta_c 0 -> 80.73,
-    no fold) falls with tol_t and is below 1e-3 at 1e-4, and f^c / P falls likewise
+    no fold) falls with tol_t and is below 2e-4 at 1e-4, and f^c / P falls likewise
     (the paper's Fig. convergence a, b).
 
-    Measured: see the numbers in the assertions' comments (re-measured with the node
-    redistribution). On 129 nodes with material nodes only the run stalled at
+    Measured (benchmarks/README.md): Delta_shape 5.2e-5 at tol_t = 1e-4, below the
+    paper's 2e-4. On 129 nodes with material nodes only the run stalled at
     max |v_n| = 2.1e-4: the sigmoid transition was under-resolved."""
     sc = es.Scene(la=0.3, zeta_c=80.73, profile="sigmoid", volume="fixed")
     br = es.continue_branch(es.Scene(la=0.3, profile="sigmoid", volume="fixed"), "zeta_c", 80.73)
@@ -143,10 +151,11 @@ def test_convergence_case_relaxes_to_the_steady_state_on_257_nodes():
         # the paper's Euler pair: the study is of its convergence in tol_t
         tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=257, tol_t=tol, extrapolate=False)
         assert tr.stop_reason == "relaxed"
-        dshape[tol] = delta_shape(tr.final, st)
+        dshape[tol] = es.delta_shape(tr.final, st)
         P = tr.observables["P"][-1]
         fcP[tol] = abs(tr.observables["fc"][-1] / P)
         assert abs(P - float(st.P)) < 1e-3 * float(st.P)
-    assert dshape[1e-4] < 1e-3
+        _assert_volume_conserved(tr)
+    assert dshape[1e-4] < 2e-4  # the paper's Fig. convergence a
     assert dshape[1e-4] < 0.7 * dshape[1e-3]
     assert fcP[1e-4] < 0.7 * fcP[1e-3]

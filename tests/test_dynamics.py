@@ -14,7 +14,6 @@ import pytest
 import epishell_jax as es
 from epishell_jax._collocation import surface as SU
 from epishell_jax._collocation import velocity as V
-from epishell_jax._dynamics.evolve import delta_shape
 
 sys.path.insert(0, os.path.dirname(__file__))
 from _velocity_reference import ISO, analytic_surface, solve_reference  # noqa: E402
@@ -341,7 +340,7 @@ def test_bending_run_relaxes_to_the_steady_state():
     tr = es.evolve(scene, t_end=2.0, save_every=0.05)
     assert tr.stop_reason == "relaxed"
     st = es.solve_steady(scene, rtol=1e-8)
-    assert delta_shape(tr.final, st) < 1e-5  # 1.6e-6 measured at the defaults
+    assert es.delta_shape(tr.final, st) < 1e-5  # 1.6e-6 measured at the defaults
     P, fc = tr.observables["P"][-1], tr.observables["fc"][-1]
     assert abs(P - float(st.P)) < 1e-3 * float(st.P)
     assert abs(fc / P) < 1e-4

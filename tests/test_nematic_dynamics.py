@@ -10,7 +10,7 @@ import epishell_jax as es
 from epishell_jax._collocation import nematic as N
 from epishell_jax._collocation import surface as SU
 from epishell_jax._collocation import velocity as V
-from epishell_jax._dynamics.evolve import delta_shape, surface_from_steady
+from epishell_jax._dynamics.evolve import surface_from_steady
 
 
 def _velocity_on_steady(st, n, zero_q=False):
@@ -57,7 +57,7 @@ def test_steady_nematic_tension_shape_has_zero_velocity():
 def _deltas(tr, st):
     return np.array(
         [
-            delta_shape({"s": tr.s[k], "x": tr.fields["x"][k], "z": tr.fields["z"][k]}, st)
+            es.delta_shape({"s": tr.s[k], "x": tr.fields["x"][k], "z": tr.fields["z"][k]}, st)
             for k in range(len(tr.t))
         ]
     )

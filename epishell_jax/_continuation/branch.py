@@ -136,6 +136,10 @@ class Branch(eqx.Module):
 
     @property
     def final(self):
+        """The last row as a `SteadyState` (as `final` of the other results). A branch
+        stores its rows' unknowns, not their states: each access rebuilds the state by
+        one warm Newton solve on the row's mesh (milliseconds); keep it if it is used
+        often."""
         return self.state(-1)
 
     def summary(self) -> dict:

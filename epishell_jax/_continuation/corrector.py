@@ -54,7 +54,12 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
     """The compiled attempt, vmapped over lanes (every argument, the mesh included, has
     a leading lane axis, but `extrap`, a boolean for all lanes):
     (u_pred, u0, tau0, c, g, sv, mesh, extrap) -> dict. With `extrap` the returned row
-    values (`ux`, the observables, `error_estimate`) are the Richardson extrapolation's."""
+    values (`ux`, the observables, `error_estimate`) are the Richardson extrapolation's.
+
+    Long by design: its body is the one compiled attempt (Newton, tangent, error
+    estimate, extrapolated row), whose parts share the factored Jacobian; one closure
+    keeps them in one trace.
+    """
     prob = ShootingProblem(Layout(kind), M, n)
     N = prob.size
     W = jnp.asarray(weights(prob))

@@ -274,6 +274,10 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
         )
 
     def _step_done(self, lane, ob, ds) -> None:
+        """The host-side outcome of one lane's attempt: accept (and look for events,
+        remesh, grow the step) or reject (halve the step, or stop the lane).
+
+        Long by design: a decision table whose branches read the same few numbers."""
         o = self.opts
         ok = int(ob["result"]) == OK and float(ob["cos"]) > o.cos_min
         if not ok:

@@ -146,6 +146,10 @@ def design(
     - `progress`: show a tqdm progress bar.
 
     **Returns:** a `DesignResult` (final scene, state, parameters and the history).
+
+    Long by design: every argument is validated before anything is compiled (a bad input
+    fails in milliseconds), then one Levenberg-Marquardt loop; each part is a few lines
+    in order.
     """
     if not isinstance(scene, Scene) or scene.batched:
         raise ValueError("scene must be a single (not batched) epishell_jax.Scene")

@@ -177,6 +177,10 @@ def evolve(
     - `progress`: show a tqdm progress bar over the saved states.
 
     **Returns:** a `Trajectory`.
+
+    Long by design: every argument is validated before anything is compiled, then the
+    single-lane or batched kernels run in one loop over the save intervals; each part is
+    a few lines in order.
     """
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")

@@ -108,7 +108,12 @@ def advance(
     loop does).
 
     `tol_t` (a traced scalar, so that one compiled kernel serves every tolerance)
-    overrides `opts.tol_t`."""
+    overrides `opts.tol_t`.
+
+    One function (long by design): the nested functions are the traced body of one
+    `lax.while_loop` and share its loop invariants (the scene values, options, volume);
+    split apart they would pass a dozen of them explicitly.
+    """
     tol = opts.tol_t if tol_t is None else tol_t
 
     def post(surf, V0):

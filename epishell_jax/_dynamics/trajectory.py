@@ -71,7 +71,9 @@ class Trajectory:
 
     @property
     def final(self) -> dict:
-        """The last saved state: s and the fields (numpy)."""
+        """The last saved state: s and the fields (numpy), as a dict: a dynamic state
+        is not a steady one, so unlike the `final` of the other results it is no
+        `SteadyState` (`delta_shape(tr.final, steady)` compares the two)."""
         if self.batched:
             raise TypeError("index a batched Trajectory first")
         d = {k: v[-1] for k, v in self.fields.items()}

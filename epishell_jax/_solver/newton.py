@@ -110,6 +110,10 @@ class DampedNewton(optx.AbstractRootFinder):
         )
 
     def step(self, fn, y, args, options, state, tags):
+        """One damped Newton step (optimistix's root-finder protocol).
+
+        Long by design: one traced step in which the chord test, the damped line search
+        and the stall test share their intermediate values."""
         del options, tags
         if self.chord:
             # a chord step needs the residual only, and the last trial often has it

@@ -31,16 +31,24 @@ def _kernel(
     estimate: bool = True,
     full: bool = False,
 ):
-    # `full` (static: it adds three integrations, h/4 the longest): return the
-    # Richardson extrapolation (unknowns, dense shape, area, volume) with its own
-    # three-level error estimate; `extrap` (an argument, so that a kernel serves both)
-    # switches it off at run time. Without `full` everything is the RK4 solution's with
-    # its step-halving estimate. `estimate=False` (solves under tracing, which refine
-    # nothing) leaves out the error estimate and the extrapolation: two integrations
-    # less to compile and to run per derivative evaluation.
-    # `op0`, `reuse0`: a factored Jacobian to start Newton's chord steps with (a warm
-    # start's own last one, same mesh), and whether there is one. Batched kernels choose
-    # chord steps or a linearisation for the whole batch (DampedNewton's `axis_name`).
+    """The compiled steady solve of one kind on one mesh (`single`, vmapped over lanes when
+    `batched`): the unknowns, result code, Newton steps, factored Jacobian and observables.
+
+    `full` (static: it adds three integrations, h/4 the longest): return the Richardson
+    extrapolation (unknowns, dense shape, area, volume) with its own three-level error
+    estimate; `extrap` (an argument, so that a kernel serves both) switches it off at run
+    time. Without `full` everything is the RK4 solution's with its step-halving estimate.
+    `estimate=False` (solves under tracing, which refine nothing) leaves out the error
+    estimate and the extrapolation: two integrations less to compile and to run per
+    derivative evaluation. `op0`, `reuse0`: a factored Jacobian to start Newton's chord
+    steps with (a warm start's own last one, same mesh), and whether there is one.
+    Batched kernels choose chord steps or a linearisation for the whole batch
+    (DampedNewton's `axis_name`).
+
+    Long by design: its body is the one compiled solve (Newton, error estimate,
+    extrapolated observables), whose parts share the factored Jacobian; one closure
+    keeps them in one trace.
+    """
     prob = ShootingProblem(Layout(kind), M, n)
 
     def single(z0, sv, mesh, op0, reuse0, extrap):

@@ -77,6 +77,9 @@ def solve_steady(
     extrapolation: they differ from a concrete solve's by about its error estimate).
 
     **Returns:** a `SteadyState`.
+
+    Long by design: every argument is validated before anything is compiled, then the
+    mesh is chosen and refined in one loop; each part is a few lines in order.
     """
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")

@@ -1,0 +1,1 @@
+"""Reproduction of the paper's figure panels (`reproduce`, `epishell reproduce`)."""

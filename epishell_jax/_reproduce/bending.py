@@ -1,0 +1,179 @@
+"""Fig. Bending: active bending moments in a spherical cap, free (a-d) and conserved (e-i)
+volume. Parameters from the caption: K = 1e3, eta_cb = 1e-2, eta_V = 1e-4 (the Scene's
+defaults); step profiles for the steady shapes, the sigmoid profile (sigma_s = 0.005 L0)
+for the dynamics, as in App. "Numerical methods".
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .._atomic import atomic_write
+from .common import diagram_data, diagram_from, save_png, with_provenance
+from .registry import Panel
+
+#: the paper does not give the diagrams' la grid or the top of the activity axis; these
+#: resolve the lines of Fig. Bending a, e (at least 20 la, as the issue asks) and reach
+#: the events the figure shows (self-contact and necks near delta zeta_c ~ 10-40)
+DIAGRAM_LA = np.round(np.linspace(0.04, 0.96, 24), 4)
+DIAGRAM_TO = 40.0
+#: quick versions: three lanes, short branches
+QUICK_LA = (0.2, 0.5, 0.8)
+QUICK_TO = 8.0
+QUICK_STEPS = 20
+
+
+def _diagram(volume: str, la, to: float, max_steps, work: str, quick: bool):
+    from .._continuation.diagram import phase_diagram
+    from .._model.scene import Scene
+
+    scene = Scene(volume=volume)
+    kw = {} if max_steps is None else {"max_steps": max_steps}
+    d = phase_diagram(
+        scene,
+        "zeta_c",
+        la=la,
+        to=to,
+        checkpoint=f"{work}/diagram.ckpt",
+        resume=True,
+        progress=not quick,
+        **kw,
+    )
+    settings = {"param": "zeta_c", "la": list(map(float, la)), "to": to, **kw}
+    settings["range_note"] = "la grid and activity range chosen (not given in the paper)"
+    return diagram_data(d, [scene], settings)
+
+
+def _shape_diagram(volume):
+    def compute(quick: bool, work: str):
+        if quick:
+            return _diagram(volume, QUICK_LA, QUICK_TO, QUICK_STEPS, work, quick)
+        return _diagram(volume, DIAGRAM_LA, DIAGRAM_TO, None, work, quick)
+
+    return compute
+
+
+def _draw_diagram(ds, groups, path):
+    from .. import plot
+
+    ax = plot.diagram(diagram_from(ds, groups))
+    save_png(ax.figure, path)
+
+
+#: Fig. Bending c: four la from the four regions of (b) (the caption gives no values:
+#: chosen in the neck, self-contact, looping and neck regions); g: three from (e)
+BRANCHES_C = (0.1, 0.3, 0.5, 0.8)
+BRANCHES_G = (0.04, 0.3, 0.6)
+
+
+def _branches(volume: str, la_full):
+    def compute(quick: bool, work: str):
+        la = la_full[:1] + la_full[-1:] if quick else la_full
+        if quick:
+            return _diagram(volume, la, QUICK_TO, QUICK_STEPS, work, quick)
+        return _diagram(volume, la, DIAGRAM_TO, None, work, quick)
+
+    return compute
+
+
+def _draw_branches(y: str):
+    def draw(ds, groups, path):
+        from .. import plot
+
+        d = diagram_from(ds, groups)
+        ax = plot.branches(d.branches, y=y)
+        save_png(ax.figure, path)
+
+    return draw
+
+
+#: the dynamics of (d) and (h): la = 0.35, zeta_c = 12.5, free volume (the active cap
+#: indents until the poles touch) and la = 0.1, zeta_c = 40, conserved volume (relaxes to
+#: a budded steady state); sigmoid profiles, the activity ramped in as the paper's mu_t,
+#: sigma_t
+DYNAMICS = {
+    "d": dict(la=0.35, zeta_c=12.5, profile="sigmoid", volume="free"),
+    "h": dict(la=0.1, zeta_c=40.0, profile="sigmoid", volume="fixed"),
+}
+
+
+def _dynamics(letter: str):
+    def compute(quick: bool, work: str):
+        from .._dynamics.evolve import evolve
+        from .._model.scene import Scene
+
+        scene = Scene(**DYNAMICS[letter])
+        kw = dict(t_end=0.02, save_every=0.005, nodes=65) if quick else dict(t_end=1.0)
+        if not quick:
+            kw["save_every"] = 0.01
+        tr = evolve(scene, progress=not quick, **kw)
+        ds = with_provenance(tr.to_xarray(), [scene], kw)
+        return ds, {}
+
+    return compute
+
+
+def _draw_dynamics(ds, groups, path):
+    from .. import plot
+    from .._dynamics.trajectory import Trajectory
+
+    tr = Trajectory.from_xarray(ds)
+    fig = plot.snapshots(tr, n_panels=6)
+    save_png(fig, path)
+    # the movie next to the PNG (`path` is a temporary name in the panel's folder)
+    gif = os.path.join(os.path.dirname(path), f"{ds.attrs['panel']}.gif")
+    atomic_write(gif, lambda tmp: plot.movie(tr, tmp), suffix=".tmp.gif")
+
+
+PANELS = (
+    Panel(
+        "bending-a",
+        "Bending",
+        "shape diagram, isotropic bending, free volume",
+        "bending-diagram-free",
+        _shape_diagram("free"),
+        _draw_diagram,
+    ),
+    Panel(
+        "bending-e",
+        "Bending",
+        "shape diagram, isotropic bending, conserved volume",
+        "bending-diagram-fixed",
+        _shape_diagram("fixed"),
+        _draw_diagram,
+    ),
+    Panel(
+        "bending-c",
+        "Bending",
+        "branches in the (delta zeta_c, V) plane, free volume",
+        "bending-branches-c",
+        _branches("free", BRANCHES_C),
+        _draw_branches("volume"),
+    ),
+    Panel(
+        "bending-g",
+        "Bending",
+        "branches in the (delta zeta_c, P) plane, conserved volume",
+        "bending-branches-g",
+        _branches("fixed", BRANCHES_G),
+        _draw_branches("P"),
+    ),
+    Panel(
+        "bending-d",
+        "Bending",
+        "dynamics: la = 0.35, zeta_c = 12.5, free volume (poles touch)",
+        "bending-dynamics-d",
+        _dynamics("d"),
+        _draw_dynamics,
+    ),
+    Panel(
+        "bending-h",
+        "Bending",
+        "dynamics: la = 0.1, zeta_c = 40, conserved volume (relaxes to a bud)",
+        "bending-dynamics-h",
+        _dynamics("h"),
+        _draw_dynamics,
+    ),
+)

@@ -1,0 +1,41 @@
+"""What the panels share: results as (Dataset, groups), provenance attributes, and
+saving a figure as PNG."""
+
+from __future__ import annotations
+
+import json
+
+import xarray as xr
+
+
+def with_provenance(ds: xr.Dataset, scenes, settings: dict, checks: dict | None = None):
+    """Attach the panel's scenes, settings and (where the paper gives a number) the
+    checks against it, as JSON attributes."""
+    from .._io import scene_to_dict  # imports JAX (through Scene): not for `--list`
+
+    ds.attrs["scenes"] = json.dumps([scene_to_dict(s) for s in scenes])
+    ds.attrs["settings"] = json.dumps(settings)
+    if checks is not None:
+        ds.attrs["checks"] = json.dumps(checks)
+    return ds
+
+
+def diagram_data(d, scenes, settings: dict, checks: dict | None = None):
+    """A `Diagram` as a panel's data: its dataset and its lanes as groups (so that
+    `epishell_jax.load` reads the panel's NetCDF back as the Diagram)."""
+    groups = {f"lane{i}": b.to_xarray() for i, b in enumerate(d.branches)}
+    return with_provenance(d.to_xarray(), scenes, settings, checks), groups
+
+
+def diagram_from(ds: xr.Dataset, groups: dict):
+    from .._continuation.diagram import Diagram
+
+    return Diagram.from_xarray(ds, groups)
+
+
+def save_png(fig, path: str) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, format="png", dpi=130)
+    plt.close(fig)

@@ -1,0 +1,128 @@
+"""`es.reproduce` and `epishell reproduce`: the panel list, bad names, and the quick
+versions of one branch plot, one shape diagram and one dynamics panel (files, provenance,
+resume), and the exact tension rescaling (Fig. rescalingtension a) against the paper."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import epishell_jax as es
+
+#: every panel name of the issue "Reproduce the paper end to end"
+ISSUE_PANELS = (
+    [f"bending-{c}" for c in "abcdefghi"]
+    + ["orderparameter-a", "orderparameter-b"]
+    + [f"nematic-{c}" for c in "abcdefghi"]
+    + [f"nematicbending-{c}" for c in "abcdefg"]
+    + ["figoverview", "convergence-a", "convergence-b", "rescalingtension-a"]
+    + ["rescalingtension-b", "supplementaryfigarea", "supplefig_bending-a"]
+    + ["supplefig_bending-b", "supplefig_nematic-a", "supplefig_nematic-b"]
+    + ["supplefig_nematic-c", "supplefig_nematictorque-a", "supplefig_nematictorque-b"]
+    + ["supplementaryfigdisk-a", "supplementaryfigdisk-b", "supplementaryfigdisk-c"]
+)
+
+
+def test_every_panel_of_the_paper_is_listed_and_sketches_are_not_computed():
+    table = es.panels()
+    assert set(ISSUE_PANELS) <= set(table)
+    sketches = {n for n, p in table.items() if p.status == "drawing"}
+    assert sketches == {"geometry", "integralnfb", "plate"}
+    assert all(table[n].status in ("ready", "not implemented") for n in ISSUE_PANELS)
+
+
+def test_list_answers_without_importing_jax():
+    code = (
+        "import sys; from epishell_jax.cli import app; "
+        "sys.argv = ['epishell', 'reproduce', '--list']\n"
+        "try:\n    app()\nexcept SystemExit:\n    pass\n"
+        "print('JAX' if 'jax' in sys.modules else 'NOJAX')"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    lines = out.stdout.splitlines()
+    assert lines[-1] == "NOJAX"
+    listed = {ln.split()[0] for ln in lines[:-1]}
+    assert set(ISSUE_PANELS) <= listed
+    assert any(ln.startswith("geometry") and "drawing" in ln for ln in lines)
+
+
+@pytest.mark.parametrize("name", ["bending-z", "", 3])
+def test_unknown_panel_raises_value_error_naming_it(name, tmp_path):
+    with pytest.raises(ValueError, match="name"):
+        es.reproduce(name, out=tmp_path)
+
+
+def test_unknown_panel_on_the_command_line_is_one_line_and_exit_2(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "epishell_jax.cli", "reproduce", "nosuch", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0 and "nosuch" in out.stderr
+
+
+def _provenance(ds: xr.Dataset, name: str):
+    assert ds.attrs["panel"] == name and int(ds.attrs["quick"]) == 1
+    assert ds.attrs["epishell_jax_version"] == es.__version__
+    assert ds.attrs["git_commit"]
+    assert float(ds.attrs["wall_time_s"]) > 0
+    scenes = json.loads(ds.attrs["scenes"])
+    assert scenes and all("la" in s for s in scenes)
+    json.loads(ds.attrs["settings"])
+
+
+def test_quick_branch_plot_writes_a_loadable_diagram_and_png_and_resumes(tmp_path, monkeypatch):
+    (run,) = es.reproduce("bending-c", quick=True, out=tmp_path)
+    assert run.status == "done"
+    d = es.load(run.netcdf)  # the panel's NetCDF is the Diagram of its branches
+    assert isinstance(d, es.Diagram) and len(d.branches) == 2
+    for br in d.branches:
+        assert len(br) > 5 and float(np.max(br.control)) == pytest.approx(8.0)
+        # free volume: V falls as the cap bends (Fig. Bending c)
+        assert float(br.volume[-1]) < float(br.volume[0])
+    with xr.open_dataset(run.netcdf, engine="h5netcdf") as ds:
+        _provenance(ds, "bending-c")
+    assert (tmp_path / "bending-c.png").stat().st_size > 10_000
+    # resume: the files are there, nothing is computed again
+    from epishell_jax._reproduce import registry
+
+    panel = registry.panels()["bending-c"]
+
+    def boom(*a, **k):
+        raise AssertionError("recomputed a finished panel")
+
+    monkeypatch.setitem(
+        registry.panels(), "bending-c", registry.Panel(**{**panel.__dict__, "compute": boom})
+    )
+    (again,) = es.reproduce("bending-c", quick=True, out=tmp_path, resume=True)
+    assert again.status == "resumed"
+
+
+def test_quick_shape_diagram_and_dynamics_panels(tmp_path):
+    (run,) = es.reproduce("bending-a", quick=True, out=tmp_path)
+    d = es.load(run.netcdf)
+    assert list(map(float, d.la)) == [0.2, 0.5, 0.8]
+    assert all(len(b) > 5 for b in d.branches)
+    assert (tmp_path / "bending-a.png").stat().st_size > 10_000
+    (run,) = es.reproduce("bending-h", quick=True, out=tmp_path)
+    tr = es.load(run.netcdf)
+    assert isinstance(tr, es.Trajectory) and tr.t.shape[0] >= 4
+    assert (tmp_path / "bending-h.png").stat().st_size > 10_000
+    assert (tmp_path / "bending-h.gif").stat().st_size > 10_000
+
+
+def test_tension_rescaling_panel_matches_the_exact_solution(tmp_path):
+    """App. "Patterned isotropic tension": the steady state of a tension jump is a sphere
+    whose active region is rescaled exactly as eq:tension_R, eq:tension_la say."""
+    (run,) = es.reproduce("rescalingtension-a", quick=True, out=tmp_path)
+    ds = xr.open_dataset(run.netcdf, engine="h5netcdf")
+    err = np.abs(ds["measured"].values - ds["analytic_at_measured"].values)
+    assert np.all(np.isfinite(err)) and err.max() < 1e-8, err  # measured 2.6e-11
+    # the rescaling itself: the active region shrinks with the tension jump
+    assert np.all(np.diff(ds["analytic"].values[0]) < 0)
