@@ -48,12 +48,12 @@ _PUBLIC = {
     "panels": "._reproduce.registry",
 }
 
-__all__ = ["configure", "plot", *_PUBLIC]
+__all__ = ["configure", "plot", "analytic", *_PUBLIC]
 
 
 def __getattr__(name: str):
-    if name == "plot":
-        return importlib.import_module(".plot", __name__)
+    if name in ("plot", "analytic"):
+        return importlib.import_module("." + name, __name__)
     module = _PUBLIC.get(name)
     if module is None:
         raise AttributeError(f"module 'epishell_jax' has no attribute {name!r}")
@@ -67,6 +67,7 @@ def __dir__():
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerly
+    from . import analytic as analytic
     from . import plot as plot
     from ._collocation.nematic import NematicField as NematicField
     from ._collocation.nematic import solve_nematic as solve_nematic

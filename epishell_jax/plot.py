@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ._model.analytic import ideal_neck_curve
+from .analytic import ideal_neck_curve
 
 __all__ = ["meridian", "save_meridian", "branches", "diagram", "snapshots", "movie", "save"]
 

@@ -219,7 +219,7 @@ def test_figures(diagram, tmp_path):
     from test_continuation import ideal_neck
 
     from epishell_jax import plot
-    from epishell_jax._model.analytic import ideal_neck_curve
+    from epishell_jax.analytic import ideal_neck_curve
 
     for la in (0.1, 0.3, 0.7, 0.9):
         assert abs(float(ideal_neck_curve(la)) - ideal_neck(la, la > 0.5)) < 1e-12

@@ -8,23 +8,10 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from ..analytic import rescaled_active_fraction
 from ..plot import LABELS
 from .common import save_png, with_provenance
 from .registry import Panel
-
-K = 1000.0  # the Scene's default stretch modulus (units kappa / R0^2)
-
-
-def rescaled_active_fraction(la, dzeta, K=K, zeta0=0.0):
-    """l_a' / L of the spherical steady state of a tension jump `dzeta` on the cap
-    s0 < la L0 (free volume), eq:tension_R and eq:tension_la, R0 = 1: the strain is
-    u(0) = -(zeta0 + dzeta) / 2K in the cap and u(L) = -zeta0 / 2K outside."""
-    la0 = np.pi * np.asarray(la, dtype=float)
-    u0, uL = -(zeta0 + np.asarray(dzeta)) / (2 * K), -zeta0 / (2 * K)
-    R = np.sqrt(0.5 * np.cos(la0) * (uL - u0) + 1 + 0.5 * (u0 + uL))
-    la_p = R * np.arccos(1 + (1 + u0) / R**2 * (np.cos(la0) - 1))
-    return la_p / (np.pi * R)
-
 
 RESCALE_LA = (0.1, 0.3, 0.5, 0.7, 0.9)  # the caption's curves
 RESCALE_DZETA = (200.0, 600.0, 1000.0, 1400.0)  # computed points (dzeta < 2K)
@@ -71,7 +58,7 @@ def _rescaling(quick: bool, work: str):
         coords={"la": list(las), "dzeta_curve": grid, "dzeta": list(dz)},
     )
     checks = {"max |measured - eq:tension_la| in l_a'/L": err}
-    return with_provenance(ds, scenes, {"volume": "free", "K": K}, checks), {}
+    return with_provenance(ds, scenes, {"volume": "free", "K": float(scenes[0].K)}, checks), {}
 
 
 def _draw_rescaling(ds, groups, path):
