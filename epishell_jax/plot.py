@@ -20,7 +20,16 @@ import numpy as np
 
 from .analytic import ideal_neck_curve
 
-__all__ = ["meridian", "save_meridian", "branches", "diagram", "snapshots", "movie", "save"]
+__all__ = [
+    "meridian",
+    "save_meridian",
+    "branches",
+    "diagram",
+    "diagram_lines",
+    "snapshots",
+    "movie",
+    "save",
+]
 
 ACTIVE = "#d62728"
 PASSIVE = "#1f77b4"
@@ -157,6 +166,25 @@ def diagram(diagram, ax=None, shapes_per_lane: int = 5, ideal_neck: bool | None 
             mer = np.asarray(br.meridian[i])
             # shapes are drawn in data units of x; the y scale is matched by the aspect
             _draw_shape(ax, mer, la[b], la[b], c[i], size, br.scene.profile, stretch)
+    diagram_lines(diagram, ax, ideal_neck, ymax)
+    ax.set_xlim(la.min() - dla, la.max() + dla)
+    ax.set_ylim(ymin - 0.1 * yr, ymax + 0.1 * yr)
+    ax.legend(loc="best", fontsize=7)
+    return ax
+
+
+def diagram_lines(diagram, ax=None, ideal_neck: bool | None = None, ymax: float | None = None):
+    """The lines of a shape diagram: fold, neck and self-contact (broken where a lane has
+    no such event), and (isotropic bending, free volume, or `ideal_neck=True`) the
+    analytic ideal-neck curve up to 1.3 `ymax` (default: the diagram's largest control),
+    with the paper's axis labels."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 5))
+    la = np.asarray(diagram.la, dtype=float)
+    if ymax is None:
+        ymax = max([float(np.max(b.control)) for b in diagram.branches if len(b)] or [1.0])
     for kind, (color, ls, label) in LINE_STYLE.items():
         v = diagram.line(kind)
         if np.any(np.isfinite(v)):
@@ -181,9 +209,6 @@ def diagram(diagram, ax=None, shapes_per_lane: int = 5, ideal_neck: bool | None 
             )
     ax.set_xlabel(LABELS["la"])
     ax.set_ylabel(LABELS.get(diagram.param, diagram.param))
-    ax.set_xlim(la.min() - dla, la.max() + dla)
-    ax.set_ylim(ymin - 0.1 * yr, ymax + 0.1 * yr)
-    ax.legend(loc="best", fontsize=7)
     return ax
 
 

@@ -11,6 +11,7 @@ import os
 import numpy as np
 
 from .._atomic import atomic_write
+from ..plot import PASSIVE
 from .common import diagram_data, diagram_from, save_png, with_provenance
 from .registry import Panel
 
@@ -60,6 +61,51 @@ def _draw_diagram(ds, groups, path):
 
     ax = plot.diagram(diagram_from(ds, groups))
     save_png(ax.figure, path)
+
+
+def _draw_details(ds, groups, path):
+    """Fig. Bending b, f: the diagram's lines without the shapes, each lane's end marked
+    by how it ended (the behaviours of the branches), and the ideal-neck curve (free
+    volume)."""
+    import matplotlib.pyplot as plt
+
+    from .. import plot
+
+    d = diagram_from(ds, groups)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    marker = {"neck": "v", "self_contact": "x", "reached": "^", "max_steps": "s"}
+    for la, br, stop in zip(d.la, d.branches, d.stop_reasons, strict=True):
+        if len(br):
+            c = np.asarray(br.control)
+            ax.plot([la, la], [0, c.max()], color="0.8", lw=0.8)
+            ax.plot([la], [c[-1]], marker.get(stop, "o"), color="k", ms=5)
+    for s, m in marker.items():
+        ax.plot([], [], m, color="k", ms=5, label=f"lane ends: {s}")
+    plot.diagram_lines(d, ax)
+    ax.legend(fontsize=7)
+    save_png(fig, path)
+
+
+def _draw_area(ds, groups, path):
+    """Fig. supplementaryfigarea: the largest relative area change along each lane of the
+    conserved-volume diagram (the text: up to ~20 %)."""
+    import matplotlib.pyplot as plt
+
+    d = diagram_from(ds, groups)
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.plot(d.la, _max_area_change(d), "o-", color=PASSIVE)
+    ax.set_xlabel(r"$l_a/L_0$")
+    ax.set_ylabel(r"max $|A/A_0 - 1|$ along the branch")
+    save_png(fig, path)
+
+
+def _max_area_change(d) -> np.ndarray:
+    """Per lane, max |A / A_0 - 1| over its rows (A_0: the first row's, the sphere)."""
+    out = []
+    for b in d.branches:
+        a = np.asarray(b.area)
+        out.append(np.max(np.abs(a / a[0] - 1)) if len(b) else np.nan)
+    return np.asarray(out)
 
 
 #: Fig. Bending c: four la from the four regions of (b) (the caption gives no values:
@@ -128,6 +174,30 @@ def _draw_dynamics(ds, groups, path):
 
 
 PANELS = (
+    Panel(
+        "bending-b",
+        "Bending",
+        "details of the free-volume diagram: its lines and how each lane ends",
+        "bending-diagram-free",
+        _shape_diagram("free"),
+        _draw_details,
+    ),
+    Panel(
+        "bending-f",
+        "Bending",
+        "details of the conserved-volume diagram: its lines and how each lane ends",
+        "bending-diagram-fixed",
+        _shape_diagram("fixed"),
+        _draw_details,
+    ),
+    Panel(
+        "supplementaryfigarea",
+        "supplementaryfigarea",
+        "largest relative area change along the conserved-volume bending branches",
+        "bending-diagram-fixed",
+        _shape_diagram("fixed"),
+        _draw_area,
+    ),
     Panel(
         "bending-a",
         "Bending",

@@ -45,9 +45,10 @@ def _letters(prefix: str, figure: str, letters: str, titles: dict) -> list[Panel
 
 def _all_panels() -> dict[str, Panel]:
     """Every panel the issue names, with the implemented ones filled in."""
-    from . import appendix, bending
+    from . import appendix, bending, nematic_bending
 
-    implemented = {p.name: p for p in (*bending.PANELS, *appendix.PANELS)}
+    modules = (bending, nematic_bending, appendix)
+    implemented = {p.name: p for m in modules for p in m.PANELS}
     names = [
         *_letters("bending", "Bending", "abcdefghi", {}),
         *_letters("orderparameter", "orderparameter", "ab", {}),
