@@ -14,13 +14,10 @@ from scipy_baseline import solve_scipy  # noqa: E402
 CASES = [
     dict(la=0.3, zeta=20.0, volume="free"),
     dict(la=0.3, zeta_c=3.0, volume="fixed"),
-    # (cases marked slow below keep the default run under 15 min: the sigmoid's d_s zeta
-    # terms are also checked against scipy in test_profiles, nematic tension in the
-    # free-volume case)
-    pytest.param(
-        dict(la=0.3, zeta_c=4.0, volume="fixed", profile="sigmoid", width=0.02),
-        marks=pytest.mark.slow,
-    ),
+    # the paper's sigmoid profile (eq:sigmoidal), its d_s zeta terms included (~20 s from
+    # an empty cache); the cases marked slow below keep the default run short (nematic
+    # tension is checked in the free-volume case)
+    dict(la=0.3, zeta_c=4.0, volume="fixed", profile="sigmoid", width=0.02),
     dict(la=0.5, zeta_c=3.0, volume="free"),
     # the authors' antisymmetric Gaussians (width la), with a tension and a bending part
     pytest.param(
