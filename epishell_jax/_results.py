@@ -34,10 +34,11 @@ STOP_REASONS = {
     "neck": "a neck closed: its radius fell below `neck_stop` / `neck_threshold`",
     "self_contact": "the meridian touched itself",
     "max_steps": "the step budget ran out",
+    "max_folds": "the branch made `max_folds` folds (branch)",
     "newton_failed": "the corrector did not converge even at the smallest step (branch)",
     "failed": "a time step failed: the velocity problem has no solution (trajectory)",
 }
 #: the stop reasons a branch can have
-BRANCH_STOPS = ("reached", "neck", "self_contact", "newton_failed", "max_steps")
+BRANCH_STOPS = ("reached", "neck", "self_contact", "newton_failed", "max_steps", "max_folds")
 #: the stop reasons a trajectory can have
 TRAJECTORY_STOPS = ("t_end", "relaxed", "neck", "self_contact", "max_steps", "failed")

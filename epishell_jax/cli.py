@@ -178,9 +178,15 @@ def steady(
         raise typer.Exit(1)
 
 
-def _continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol):
+def _continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds=None):
     return dict(
-        ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps, neck_stop=neck_stop, rtol=rtol
+        ds=ds,
+        ds_min=ds_min,
+        ds_max=ds_max,
+        max_steps=max_steps,
+        neck_stop=neck_stop,
+        rtol=rtol,
+        max_folds=max_folds,
     )
 
 
@@ -202,6 +208,9 @@ def branch(
     max_steps: Annotated[int, typer.Option(help="most accepted steps")] = 400,
     neck_stop: Annotated[float, typer.Option(help="neck radius that ends the branch")] = 1e-3,
     rtol: Annotated[float, typer.Option(help="target error estimate")] = 1e-6,
+    max_folds: Annotated[
+        int | None, typer.Option(help="end a branch at its n-th fold (default: no limit)")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the branch")] = None,
     plot: Annotated[
@@ -219,7 +228,7 @@ def branch(
             to,
             progress=True,
             throw=False,
-            **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol),
+            **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds),
         )
     except ValueError as e:
         raise _fail(e) from e
@@ -271,6 +280,9 @@ def diagram(
     max_steps: Annotated[int, typer.Option(help="most accepted steps per lane")] = 200,
     neck_stop: Annotated[float, typer.Option(help="neck radius that ends a branch")] = 1e-3,
     rtol: Annotated[float, typer.Option(help="target error estimate")] = 1e-6,
+    max_folds: Annotated[
+        int | None, typer.Option(help="end a branch at its n-th fold (default: no limit)")
+    ] = None,
     checkpoint: Annotated[str | None, typer.Option(help="checkpoint file")] = None,
     resume: Annotated[bool, typer.Option(help="continue an existing checkpoint")] = True,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
@@ -295,7 +307,7 @@ def diagram(
             checkpoint=checkpoint,
             resume=resume,
             progress=True,
-            **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol),
+            **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds),
         )
     except ValueError as e:
         raise _fail(e) from e

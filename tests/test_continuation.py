@@ -47,6 +47,21 @@ def test_branch_passes_fold(fold_branches):
     assert np.all(np.asarray(br.error_estimate) <= 1e-6)
 
 
+def test_max_folds_ends_the_branch_at_its_fold(fold_branches):
+    """`max_folds=1`: the same branch, ended just beyond its first fold (stop reason
+    "max_folds") instead of running on to the self-contact."""
+    br, _ = fold_branches
+    one = es.continue_branch(es.Scene(la=0.35, volume="free"), "zeta_c", 15.0, max_folds=1)
+    assert one.stop_reason == "max_folds" and len(one.folds) == 1
+    assert abs(one.folds[0] - br.folds[0]) < 1e-9
+    n = len(one)
+    assert n < len(br)
+    np.testing.assert_allclose(np.asarray(one.control), np.asarray(br.control)[:n], atol=1e-12)
+    np.testing.assert_allclose(np.asarray(one.volume), np.asarray(br.volume)[:n], atol=1e-12)
+    with pytest.raises(ValueError, match="max_folds"):
+        es.ContinuationOptions(max_folds=0)
+
+
 def test_branch_rows_are_steady_states(fold_branches):
     """A row, re-solved from its unknowns by `solve_steady`'s kernel, is unchanged, and
     the free-volume branch keeps P = 0, fc = 0."""

@@ -80,6 +80,7 @@ def continue_branch(
     eps: float = UNSET,
     max_steps_per_segment: int = UNSET,
     extrapolate: bool = UNSET,
+    max_folds: int | None = UNSET,
     progress: bool = False,
     throw: bool = True,
 ) -> Branch:
@@ -112,6 +113,8 @@ def continue_branch(
       last accepted point. An integer: that many, fixed along the branch (an expert
       override; a branch whose steps are mostly rejected by the corrector at small ds
       warns).
+    - `max_folds`: None (the default) or the number of folds after which the branch
+      ends (stop reason "max_folds").
     - `extrapolate`: every row is the Richardson extrapolation of its point (from the
       RK4 flows at steps h and h/2; order ~5-6 instead of 4), its error estimate the
       extrapolation's own (from a third level, h/4); the branch is followed on the RK4
@@ -141,6 +144,7 @@ def continue_branch(
         eps=eps,
         max_steps_per_segment=max_steps_per_segment,
         extrapolate=extrapolate,
+        max_folds=max_folds,
     )
     opts = make_options(scene, param, to, copts)
     scene = continuation_scene(scene, param)

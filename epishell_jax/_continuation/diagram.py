@@ -113,6 +113,7 @@ def phase_diagram(
     eps: float = UNSET,
     max_steps_per_segment: int = UNSET,
     extrapolate: bool = UNSET,
+    max_folds: int | None = UNSET,
     checkpoint: str | os.PathLike | None = None,
     resume: bool = True,
     progress: bool = True,
@@ -160,6 +161,7 @@ def phase_diagram(
         eps=eps,
         max_steps_per_segment=max_steps_per_segment,
         extrapolate=extrapolate,
+        max_folds=max_folds,
     )
     opts = make_options(scene, param, to, copts)
     scenes = [continuation_scene(scene.replace(la=float(v)), param) for v in la]

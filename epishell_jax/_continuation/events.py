@@ -75,8 +75,11 @@ class EventSearch:
         terminal = kind != "fold"
         lane.events.append(Event(kind, float(value), int(sr["row"]), terminal))
         lane.search = None
+        folds = sum(e.kind == "fold" for e in lane.events)
         if terminal:
             lane.rows.append(sr["lo"][2])
             lane.stop = kind
+        elif kind == "fold" and o.max_folds is not None and folds >= o.max_folds:
+            lane.stop = "max_folds"  # after the fold's far point (the branch's last row)
         else:
             lane.stop = sr["resume_stop"]

@@ -19,7 +19,7 @@ INVALID = int(RESULTS.invalid_shape._value)
 Phase = Literal["init", "step", "remesh"]
 
 #: why a branch stopped (None while it runs): `_results.BRANCH_STOPS`
-Stop = Literal["reached", "neck", "self_contact", "newton_failed", "max_steps"]
+Stop = Literal["reached", "neck", "self_contact", "newton_failed", "max_steps", "max_folds"]
 
 
 @dataclasses.dataclass

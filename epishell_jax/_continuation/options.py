@@ -30,6 +30,10 @@ class ContinuationOptions:
       then pseudo-arclength. `max_iter`: corrector iterations. `grow`: step growth after
       an easy corrector. `cos_min`: the tangent turns by at most arccos(cos_min) a step.
       `max_search`: bisection steps to locate an event.
+    - `max_folds`: None (no limit) or the number of folds after which a branch ends
+      (stop reason "max_folds"): a branch that folds again and again (near la = 1/2 a
+      chain of bubbles forms, fold after fold) then stops there instead of spending the
+      whole step budget, and in a diagram no longer sets the pace of the other lanes.
     """
 
     ds: float = 0.2
@@ -47,6 +51,7 @@ class ContinuationOptions:
     grow: float = 1.5
     cos_min: float = 0.9
     max_search: int = 40
+    max_folds: int | None = None
 
     def __post_init__(self):
         for name in ("ds", "ds_min", "ds_max", "neck_stop", "rtol", "eps", "natural_threshold"):
@@ -58,6 +63,8 @@ class ContinuationOptions:
         positive_int("max_steps", self.max_steps)
         positive_int("max_iter", self.max_iter)
         positive_int("max_search", self.max_search)
+        if self.max_folds is not None:
+            positive_int("max_folds", self.max_folds)
         positive_int("max_steps_per_segment", self.max_steps_per_segment, least=4)
         seg = self.segments
         if seg is not None and (
@@ -97,6 +104,7 @@ class Options:
     grow: float = 1.5
     cos_min: float = 0.9  # largest turn of the tangent in one step
     max_search: int = 40
+    max_folds: int | None = None  # end the branch at its max_folds-th fold
 
 
 def initial_steps(kind, opts: Options, sv: np.ndarray) -> int:

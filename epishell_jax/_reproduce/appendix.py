@@ -76,6 +76,56 @@ def _draw_rescaling(ds, groups, path):
     save_png(fig, path)
 
 
+#: Fig. rescalingtension b: two points of the la = 0.5 curve
+SHAPES_DZETA = (500.0, 1500.0)
+
+
+def _rescaled_shapes(quick: bool, work: str):
+    from .._model.scene import Scene
+    from .._steady.solve import solve_steady
+
+    scenes, mers, fractions = [], [], []
+    guess = None
+    for z in SHAPES_DZETA:
+        scene = Scene(la=0.5, zeta=z, volume="free")
+        st = solve_steady(scene, guess=guess)
+        guess = st
+        p = st.sample(801)
+        scenes.append(scene)
+        mers.append(np.stack([p["x"], p["z"], p["s0"]], axis=-1))
+        fractions.append(_measured_fraction(st))
+    ds = xr.Dataset(
+        {
+            "meridian": (("dzeta", "point", "xzs0"), np.stack(mers)),
+            "active_fraction": ("dzeta", fractions),
+            "analytic_fraction": ("dzeta", rescaled_active_fraction(0.5, np.asarray(SHAPES_DZETA))),
+        },
+        coords={"dzeta": list(SHAPES_DZETA), "xzs0": ["x", "z", "s0"]},
+    )
+    return with_provenance(ds, scenes, {"la": 0.5, "volume": "free"}), {}
+
+
+def _draw_rescaled_shapes(ds, groups, path):
+    import matplotlib.pyplot as plt
+
+    from ..plot import ACTIVE, PASSIVE
+
+    fig, axes = plt.subplots(1, ds.sizes["dzeta"], figsize=(3 * ds.sizes["dzeta"], 3.2))
+    for ax, k in zip(axes, range(ds.sizes["dzeta"]), strict=True):
+        x, z, s0 = (ds["meridian"][k, :, i].values for i in range(3))
+        act = s0 <= 0.5 * np.pi
+        for sign in (1, -1):
+            ax.plot(sign * np.where(act, x, np.nan), z, color=ACTIVE)
+            ax.plot(sign * np.where(~act, x, np.nan), z, color=PASSIVE)
+        ax.set_aspect("equal")
+        ax.axis("off")
+        frac = float(ds["active_fraction"][k])
+        ax.set_title(
+            rf"$\delta\zeta$ = {float(ds['dzeta'][k]):g}, $l_a'/L$ = {frac:.3f}", fontsize=9
+        )
+    save_png(fig, path)
+
+
 #: App. "Numerical convergence to steady state": zeta_c = 80.73 (sigmoid), la = 0.3,
 #: conserved volume, against the steady state continued to the same zeta_c
 CONVERGENCE = dict(la=0.3, zeta_c=80.73, profile="sigmoid", volume="fixed")
@@ -139,6 +189,14 @@ def _draw_convergence(var: str, label: str):
 
 
 PANELS = (
+    Panel(
+        "rescalingtension-b",
+        "rescalingtension",
+        "shapes at two points of the la = 0.5 curve (active red)",
+        "rescaling-shapes",
+        _rescaled_shapes,
+        _draw_rescaled_shapes,
+    ),
     Panel(
         "rescalingtension-a",
         "rescalingtension",

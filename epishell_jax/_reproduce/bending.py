@@ -24,6 +24,9 @@ DIAGRAM_TO = 40.0
 QUICK_LA = (0.2, 0.5, 0.8)
 QUICK_TO = 8.0
 QUICK_STEPS = 20
+#: a lane that folds again and again (near la = 1/2 a chain of bubbles forms) ends at its
+#: third fold: the figure shows the first fold and the turn after it
+MAX_FOLDS = 3
 
 
 def _diagram(volume: str, la, to: float, max_steps, work: str, quick: bool):
@@ -31,7 +34,9 @@ def _diagram(volume: str, la, to: float, max_steps, work: str, quick: bool):
     from .._model.scene import Scene
 
     scene = Scene(volume=volume)
-    kw = {} if max_steps is None else {"max_steps": max_steps}
+    kw = {"max_folds": MAX_FOLDS}
+    if max_steps is not None:
+        kw["max_steps"] = max_steps
     d = phase_diagram(
         scene,
         "zeta_c",
