@@ -130,9 +130,22 @@ def _draw_shape(ax, mer, la, cx, cy, size, profile, stretch=1.0):
             )
 
 
-def diagram(diagram, ax=None, shapes_per_lane: int = 5, ideal_neck: bool | None = None):
+def diagram(
+    diagram,
+    ax=None,
+    shapes_per_lane: int = 5,
+    ideal_neck: bool | None = None,
+    ylim: tuple[float, float] | None = None,
+    xlim: tuple[float, float] | None = None,
+    start_shape: bool = True,
+):
     """The shape diagram: small shapes placed at (la, control), the fold / neck /
-    self-contact lines, and (isotropic bending, free volume) the ideal-neck curve."""
+    self-contact lines, and (isotropic bending, free volume) the ideal-neck curve.
+
+    `ylim`, `xlim`: the axis ranges (default: the diagram's), which also set the shapes'
+    aspect, so that several diagrams drawn on one axis (both signs of an activity) share
+    it. `start_shape=False` leaves out each lane's first shape (the sphere, when another
+    diagram on the axis draws it already)."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -142,9 +155,14 @@ def diagram(diagram, ax=None, shapes_per_lane: int = 5, ideal_neck: bool | None 
     ymax = max([float(np.max(c)) for c in ctrl] or [1.0])
     ymin = min([float(np.min(c)) for c in ctrl] or [0.0])
     dla = float(np.min(np.diff(la))) if len(la) > 1 else 0.1
-    yr = max(ymax - ymin, 1e-9)
+    if ylim is None:
+        yr = max(ymax - ymin, 1e-9)
+        ylim = (ymin - 0.1 * yr, ymax + 0.1 * yr)
+    if xlim is None:
+        xlim = (la.min() - dla, la.max() + dla)
+    yr = (ylim[1] - ylim[0]) / 1.2
     size_x = 0.8 * dla
-    xr = float(la.max() - la.min()) + 2 * dla
+    xr = xlim[1] - xlim[0]
     w, h = ax.figure.get_size_inches() * ax.get_position().size
     stretch = (1.2 * yr / h) / (xr / w)
     for b, br in enumerate(diagram.branches):
@@ -156,6 +174,8 @@ def diagram(diagram, ax=None, shapes_per_lane: int = 5, ideal_neck: bool | None 
         # at one control value: the first is drawn)
         targets = np.linspace(float(np.min(c)), float(np.max(c)), shapes_per_lane)
         picks = np.unique([int(np.argmin(np.abs(c - t))) for t in targets])
+        if not start_shape:
+            picks = picks[picks > 0]
         # each shape fits its cell: the lane's width, and the gap to its neighbours in
         # the control (in x units through `stretch`), so that shapes near a neck do not
         # overlap
@@ -167,9 +187,10 @@ def diagram(diagram, ax=None, shapes_per_lane: int = 5, ideal_neck: bool | None 
             # shapes are drawn in data units of x; the y scale is matched by the aspect
             _draw_shape(ax, mer, la[b], la[b], c[i], size, br.scene.profile, stretch)
     diagram_lines(diagram, ax, ideal_neck, ymax)
-    ax.set_xlim(la.min() - dla, la.max() + dla)
-    ax.set_ylim(ymin - 0.1 * yr, ymax + 0.1 * yr)
-    ax.legend(loc="best", fontsize=7)
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize=7)
     return ax
 
 

@@ -77,18 +77,20 @@ def _draw_signed(ds, groups, path):
     from .. import plot
 
     fig, ax = plt.subplots(figsize=(7, 7))
-    lo, hi = 0.0, 0.0
-    for _, d in _parts(groups):
-        plot.diagram(d, ax=ax, shapes_per_lane=4)
-        for b in d.branches:
-            if len(b):
-                lo, hi = min(lo, float(np.min(b.control))), max(hi, float(np.max(b.control)))
+    parts = list(_parts(groups))
+    ctrl = [np.asarray(b.control) for _, d in parts for b in d.branches if len(b)]
+    lo, hi = min([0.0, *map(np.min, ctrl)]), max([0.0, *map(np.max, ctrl)])
     pad = 0.08 * (hi - lo)
-    ax.set_ylim(lo - pad, hi + pad)
-    ax.set_xlim(0.0, 1.06)
+    ylim, xlim = (lo - pad, hi + pad), (0.0, 1.06)
+    for name, d in parts:
+        # the sphere once: the negative parts leave out their first shape
+        plot.diagram(
+            d, ax=ax, shapes_per_lane=4, ylim=ylim, xlim=xlim, start_shape=name.startswith("pos")
+        )
     handles, labels = ax.get_legend_handles_labels()
-    keep = dict(zip(labels, handles, strict=True))  # one legend entry a line kind
-    ax.legend(keep.values(), keep.keys(), fontsize=7)
+    if handles:
+        keep = dict(zip(labels, handles, strict=True))  # one legend entry a line kind
+        ax.legend(keep.values(), keep.keys(), fontsize=7)
     save_png(fig, path)
 
 
