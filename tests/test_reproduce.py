@@ -126,3 +126,13 @@ def test_tension_rescaling_panel_matches_the_exact_solution(tmp_path):
     assert np.all(np.isfinite(err)) and err.max() < 1e-8, err  # measured 2.6e-11
     # the rescaling itself: the active region shrinks with the tension jump
     assert np.all(np.diff(ds["analytic"].values[0]) < 0)
+
+
+def test_order_parameter_panel_has_the_bessel_core_at_the_defects(tmp_path):
+    """Near a +1 defect eq:nematicMinimiser linearises to Bessel's equation of order 2:
+    q / J_2(s / (sqrt 2 lc)) is constant for s << lc; and q -> 1 away from the poles."""
+    (run,) = es.reproduce("orderparameter-b", quick=True, out=tmp_path)
+    with xr.open_dataset(run.netcdf, engine="h5netcdf") as ds:
+        checks = json.loads(ds.attrs["checks"])["lc=0.1"]
+    assert checks["max |ratio / ratio(s->0) - 1| on s <= 0.3 lc"] < 1e-3  # measured 1.5e-4
+    assert 0.99 < checks["q at the equator"] <= 1.0
