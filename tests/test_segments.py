@@ -87,3 +87,18 @@ def test_default_branch_reaches_the_thin_tube(la):
     mid = tube[len(tube) // 4 : 3 * len(tube) // 4]
     cpp = np.sin(psi[mid]) / x[mid]
     assert np.max(np.abs(cpp - 30.0)) / 30.0 < 1e-3
+
+
+def test_a_finished_lane_is_idle_whatever_its_segment_count():
+    """A diagram lane that stopped before the live lanes doubled their segments keeps its
+    old-size unknowns; the driver must not combine them with the new weights (this
+    crashed a 4-lane Bending c diagram: shapes (250,) and (122,))."""
+    from epishell_jax._continuation.continue_branch import make_options
+    from epishell_jax._continuation.driver import Driver
+
+    scenes = [es.Scene(la=0.2, volume="free"), es.Scene(la=0.3, volume="free")]
+    drv = Driver(scenes, make_options(scenes[0], "zeta_c", 5.0, es.ContinuationOptions()))
+    lane = drv.lanes[0]
+    lane.stop = "neck"
+    lane.u, lane.tau = np.zeros(drv.N - 7), np.zeros(drv.N - 7)  # the old, smaller mesh
+    assert drv._request(lane)[5] == ("idle",)

@@ -62,3 +62,28 @@ def test_tension_fixed_volume(la, dzeta):
     p = sol.sample(301)
     assert np.max(np.abs(p["x"] - np.sin(p["s"]))) < 1e-8
     assert np.max(np.abs(p["tss"] - t)) < 1e-8
+
+
+def test_a_state_whose_reference_arclength_turns_back_is_not_a_solution():
+    """la = 0.9, zeta = 1000 (u = -0.5 in the cap), from the sphere guess: Newton converges
+    to a state whose s0 overshoots pi inside and turns back (x0 = sin s0 < 0 there). It
+    solves the equations but is no deformation of the sphere: the solve reports
+    `invalid_shape` instead of success. A warm walk in steps of 100 reaches the exact
+    solution of eq:tension_R (L = pi R)."""
+    sc = es.Scene(la=0.9, zeta=1000.0, volume="free")
+    bad = es.solve_steady(sc, throw=False)
+    if bad.success:  # a solver that finds the true solution from the sphere is fine too
+        assert abs(float(bad.L) - 2.2484584510480015) < 1e-8
+    else:
+        assert bad.result == es.RESULTS.invalid_shape
+    guess = None
+    for z in np.arange(100.0, 1001.0, 100.0):
+        guess = es.solve_steady(sc.replace(zeta=float(z)), guess=guess)
+    c = math.cos(0.9 * math.pi)
+    L = math.pi * math.sqrt(0.5 * c * 0.5 + 1 - 0.25)  # eq:tension_R, u(0) = -0.5, u(L) = 0
+    assert abs(float(guess.L) - L) < 1e-8
+    p = guess.sample(4001)
+    assert np.all(np.diff(p["s0"]) > 0)
+    frac = np.interp(0.9 * math.pi, p["s0"], p["s"]) / float(guess.L)
+    # l_a' / L against eq:tension_la (1e-4: linear interpolation across the strain's kink)
+    assert abs(frac - es.analytic.rescaled_active_fraction(0.9, 1000.0)) < 1e-4

@@ -155,7 +155,10 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
         ep = np.zeros(N + 1)
         ep[-1] = 1.0
         if lane.stop is not None:
-            return u, u, tau, W * tau, 0.0, ("idle",)
+            # a finished lane is never stacked into a call: no arrays (its u and tau may
+            # have another size than W, when the live lanes doubled their segments after
+            # it stopped)
+            return None, None, None, None, 0.0, ("idle",)
         if lane.phase == "init":
             return u, u, tau, ep, 0.0, ("init",)
         if lane.phase == "remesh":

@@ -37,14 +37,20 @@ def _rescaling(quick: bool, work: str):
     measured = np.full((len(las), len(dz)), np.nan)
     scenes = []
     for i, la in enumerate(las):
-        guess = None
+        # a warm walk in steps of <= 100 (a jump of several hundred in zeta can land on
+        # a state whose s0 turns back, which the solver rejects as invalid)
+        guess, z_now = None, 0.0
         for j, z in enumerate(dz):
             scene = Scene(la=la, zeta=z, volume="free")
-            st = solve_steady(scene, guess=guess, throw=False)
             scenes.append(scene)
+            for zz in np.linspace(z_now, z, int(np.ceil((z - z_now) / 100.0)) + 1)[1:]:
+                st = solve_steady(scene.replace(zeta=float(zz)), guess=guess, throw=False)
+                if not bool(st.success):
+                    break
+                guess = st
+            z_now = z
             if bool(st.success):
                 measured[i, j] = _measured_fraction(st)
-                guess = st
     grid = np.linspace(0.0, 1990.0, 200)
     curves = np.stack([rescaled_active_fraction(la, grid) for la in las])
     analytic = np.stack([rescaled_active_fraction(la, np.asarray(dz)) for la in las])

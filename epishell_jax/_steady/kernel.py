@@ -163,7 +163,7 @@ def observe(
 ) -> dict:
     """Everything a converged z gives (inside jit, vmappable): the error estimate, area,
     volume, the dense meridian, pole states, neck radius, self-intersection, max |C_k^k|
-    and whether the shape is valid (x > 0 inside, all finite). `op`: Newton's last
+    and whether the shape is valid (x > 0 inside, 0 <= s0 <= pi, all finite). `op`: Newton's last
     factored Jacobian, reused for the error estimates (else one is assembled at z);
     `refine`: chord iterations on the extrapolated system (see
     `ShootingProblem.error_estimate`).
@@ -228,7 +228,13 @@ def shape_observables(prob: ShootingProblem, z, sv, s, ys) -> dict:
     y0, yL = prob.pole_values(z, sv)
     _, _, north, _ = prob.unpack(z)
     x = ys[..., lay.i("x")]
-    valid = jnp.all(x > 0) & jnp.all(jnp.isfinite(ys))
+    # the reference arclength s0 runs from 0 to pi (L0) through the interior: a converged
+    # state whose s0 overshoots pi inside (x0 = sin s0 < 0 there, so s0 turns back) solves
+    # the equations but is no shape of the undeformed sphere (found at la = 0.9, zeta =
+    # 1000 from the sphere guess); the tolerance only admits rounding at the poles
+    s0 = ys[..., lay.i("s0")]
+    in_range = jnp.all((s0 > -1e-6) & (s0 < jnp.pi + 1e-6))
+    valid = jnp.all(x > 0) & jnp.all(jnp.isfinite(ys)) & in_range
     # meridian without the duplicated segment junctions
     flat_s = jnp.concatenate([s[0], s[1:, 1:].reshape(-1)])
     flat_y = jnp.concatenate([ys[0], ys[1:, 1:].reshape(-1, lay.n)])
