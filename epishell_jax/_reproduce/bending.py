@@ -17,9 +17,11 @@ from .registry import Panel
 
 #: the paper does not give the diagrams' la grid or the top of the activity axis; these
 #: resolve the lines of Fig. Bending a, e (at least 20 la, as the issue asks) and reach
-#: the events the figure shows (self-contact and necks near delta zeta_c ~ 10-40)
+#: the events the figure shows: with free volume the ideal neck lies below ~30 for la in
+#: [0.1, 0.9]; with conserved volume the events come later (measured: la = 0.04 a neck
+#: at delta zeta_c = 68.2, la = 0.3 a fold at 97.1, then self-contact at 67.3)
 DIAGRAM_LA = np.round(np.linspace(0.04, 0.96, 24), 4)
-DIAGRAM_TO = 40.0
+DIAGRAM_TO = {"free": 40.0, "fixed": 120.0}
 #: quick versions: three lanes, short branches
 QUICK_LA = (0.2, 0.5, 0.8)
 QUICK_TO = 8.0
@@ -56,7 +58,7 @@ def _shape_diagram(volume):
     def compute(quick: bool, work: str):
         if quick:
             return _diagram(volume, QUICK_LA, QUICK_TO, QUICK_STEPS, work, quick)
-        return _diagram(volume, DIAGRAM_LA, DIAGRAM_TO, None, work, quick)
+        return _diagram(volume, DIAGRAM_LA, DIAGRAM_TO[volume], None, work, quick)
 
     return compute
 
@@ -124,7 +126,7 @@ def _branches(volume: str, la_full):
         la = la_full[:1] + la_full[-1:] if quick else la_full
         if quick:
             return _diagram(volume, la, QUICK_TO, QUICK_STEPS, work, quick)
-        return _diagram(volume, la, DIAGRAM_TO, None, work, quick)
+        return _diagram(volume, la, DIAGRAM_TO[volume], None, work, quick)
 
     return compute
 
@@ -138,6 +140,73 @@ def _draw_branches(y: str):
         save_png(ax.figure, path)
 
     return draw
+
+
+#: Fig. Bending i: the la = 0.04 conserved-volume branch of (g) to its neck (measured:
+#: the neck closes to neck_stop = 1e-3 at delta zeta_c = 68.2)
+NECK_LA = 0.04
+
+
+def _neck(quick: bool, work: str):
+    import xarray as xr
+
+    from .._continuation.continue_branch import continue_branch
+    from .._model.scene import Scene
+
+    scene = Scene(la=NECK_LA, volume="fixed")
+    to = 60.0 if quick else DIAGRAM_TO["fixed"]  # the neck appears at ~53
+    br = continue_branch(scene, "zeta_c", to, max_steps=400, throw=False)
+    rows = []
+    for i in range(len(br)):
+        r = float(br.neck_radius[i])
+        if not np.isfinite(r):
+            continue
+        p = br.state(i).sample(20001)
+        x = p["x"]
+        # the neck: the interior local minimum of x nearest the branch's neck radius
+        mins = 1 + np.flatnonzero((x[1:-1] < x[:-2]) & (x[1:-1] <= x[2:]))
+        if not mins.size:
+            continue
+        j = int(mins[np.argmin(np.abs(x[mins] - r))])
+        rows.append((float(br.control[i]), r, p["Css"][j], p["Cpp"][j], p["C"][j]))
+    a = np.asarray(rows, dtype=float).reshape(-1, 5)
+    ds = xr.Dataset(
+        {
+            "neck_radius": ("row", a[:, 1]),
+            "Css": ("row", a[:, 2]),
+            "Cpp": ("row", a[:, 3]),
+            "C": ("row", a[:, 4]),
+        },
+        coords={"zeta_c": ("row", a[:, 0])},
+    )
+    ds.attrs["stop_reason"] = br.stop_reason
+    checks = {}
+    if len(a):
+        checks = {
+            "last neck radius": float(a[-1, 1]),
+            "C_s^s, C_phi^phi, C_k^k at the last neck": [float(v) for v in a[-1, 2:]],
+            "stop": br.stop_reason,
+        }
+    settings = {"la": NECK_LA, "to": to, "max_steps": 400}
+    return with_provenance(ds, [scene], settings, checks), {}
+
+
+def _draw_neck(ds, groups, path):
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.5))
+    z = ds["zeta_c"]
+    a1.plot(z, ds["neck_radius"], "o-", ms=3, color=PASSIVE)
+    a1.set_yscale("log")
+    a1.set_xlabel(r"$\delta\zeta_c$")
+    a1.set_ylabel(r"neck radius")
+    for key, label in (("Css", r"$C_s^s$"), ("Cpp", r"$C_\phi^\phi$"), ("C", r"$C_k^k$")):
+        a2.plot(z, ds[key], label=label)
+    a2.set_yscale("symlog", linthresh=10.0)
+    a2.set_xlabel(r"$\delta\zeta_c$")
+    a2.set_ylabel("curvatures at the neck")
+    a2.legend(fontsize=8)
+    save_png(fig, path)
 
 
 #: the dynamics of (d) and (h): la = 0.35, zeta_c = 12.5, free volume (the active cap
@@ -234,6 +303,14 @@ PANELS = (
         "bending-branches-g",
         _branches("fixed", BRANCHES_G),
         _draw_branches("P"),
+    ),
+    Panel(
+        "bending-i",
+        "Bending",
+        "neck radius and curvatures at the neck, la = 0.04, conserved volume",
+        "bending-neck",
+        _neck,
+        _draw_neck,
     ),
     Panel(
         "bending-d",
