@@ -12,7 +12,7 @@ import numpy as np
 
 from .._atomic import atomic_write
 from ..plot import PASSIVE
-from .common import diagram_data, diagram_from, save_png, with_provenance
+from .common import checkpoint_path, diagram_data, diagram_from, save_png, with_provenance
 from .registry import Panel
 
 #: the paper does not give the diagrams' la grid or the top of the activity axis; these
@@ -44,7 +44,7 @@ def _diagram(volume: str, la, to: float, max_steps, work: str, quick: bool):
         "zeta_c",
         la=la,
         to=to,
-        checkpoint=f"{work}/diagram.ckpt",
+        checkpoint=checkpoint_path(work, "diagram", {"la": list(map(float, la)), "to": to, **kw}),
         resume=True,
         progress=not quick,
         **kw,

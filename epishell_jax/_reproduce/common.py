@@ -8,6 +8,16 @@ import json
 import xarray as xr
 
 
+def checkpoint_path(work: str, name: str, settings: dict) -> str:
+    """A checkpoint file in `work` for one computation: named by a hash of its settings,
+    so that a panel whose settings changed starts afresh instead of meeting another
+    computation's checkpoint."""
+    import hashlib
+
+    key = hashlib.sha1(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()
+    return f"{work}/{name}-{key[:12]}.ckpt"
+
+
 def with_provenance(ds: xr.Dataset, scenes, settings: dict, checks: dict | None = None):
     """Attach the panel's scenes, settings and (where the paper gives a number) the
     checks against it, as JSON attributes."""

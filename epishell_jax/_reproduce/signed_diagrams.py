@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .bending import DIAGRAM_LA, MAX_FOLDS
-from .common import diagram_from, save_png, with_provenance
+from .common import checkpoint_path, diagram_from, save_png, with_provenance
 from .registry import Panel
 
 #: the paper gives neither the la grid nor the ends of the activity axes: these reach the
@@ -50,7 +50,9 @@ def _signed(param: str, volume: str):
                 param,
                 la=lanes,
                 to=to,
-                checkpoint=f"{work}/{name}.ckpt",
+                checkpoint=checkpoint_path(
+                    work, name, {"la": list(map(float, lanes)), "to": to, **kw}
+                ),
                 resume=True,
                 progress=not quick,
                 **kw,
