@@ -136,3 +136,22 @@ def test_order_parameter_panel_has_the_bessel_core_at_the_defects(tmp_path):
         checks = json.loads(ds.attrs["checks"])["lc=0.1"]
     assert checks["max |ratio / ratio(s->0) - 1| on s <= 0.3 lc"] < 1e-3  # measured 1.5e-4
     assert 0.99 < checks["q at the equator"] <= 1.0
+
+
+def test_a_computation_runs_in_its_own_process_and_a_dead_one_is_reported(
+    tmp_path, monkeypatch
+):
+    """`reproduce("all")` runs each data group in a child process: its table comes back
+    (both panels of the shared sphere computation), and a child that dies leaves its
+    panels marked failed instead of stopping the run."""
+    from epishell_jax._reproduce import run as R
+
+    runs = R._isolated(["orderparameter-a", "orderparameter-b"], True, str(tmp_path), False)
+    assert [(r.name, r.status) for r in runs] == [
+        ("orderparameter-a", "done"),
+        ("orderparameter-b", "done"),
+    ]
+    assert (tmp_path / "orderparameter-b.png").stat().st_size > 10_000
+    monkeypatch.setattr(R.sys, "executable", "false")  # a worker that exits at once
+    dead = R._isolated(["rescalingtension-a"], True, str(tmp_path), False)
+    assert dead[0].status == "failed: the worker process exited with code 1"

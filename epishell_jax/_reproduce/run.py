@@ -11,10 +11,13 @@ atomically, the NetCDF last; `work/` holds checkpoints of long computations. Wit
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
+import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 
@@ -109,8 +112,10 @@ def reproduce(
     - `resume`: skip panels whose files exist (for the same `quick`); long computations
       (shape diagrams) also resume from their checkpoints in `out/work`.
 
-    **Returns:** one `PanelRun` a panel (name, status, wall time, paths). A panel that
-    fails is reported with status "failed: ..." and the others still run.
+    **Returns:** one `PanelRun` a panel (name, status, wall time, paths). With `all`,
+    each computation (the panels sharing its data) runs in a process of its own, and a
+    panel that fails, or whose process dies, is reported with status "failed: ..." while
+    the others still run; a single panel's failure raises.
     """
     table = panels()
     if not isinstance(name, str) or (name != "all" and name not in table):
@@ -122,19 +127,59 @@ def reproduce(
         raise ValueError(f"quick must be True or False, got {quick!r}")
     out = os.fspath(out)
     os.makedirs(out, exist_ok=True)
-    todo = list(table.values()) if name == "all" else [table[name]]
-    memo: dict = {}
+    if name != "all":
+        return [_one(table[name], quick, out, resume, {})]
+    # `all`: each computation (the panels that share its data) in a fresh process, so
+    # that one process does not accumulate the compiled kernels of every panel (a
+    # single process ran out of memory mappings for LLVM's code after ~10 paper-scale
+    # panels) and a crash costs only its panels
     runs = []
-    for panel in todo:
-        if name == "all":
-            print(f"[reproduce] {panel.name} ...", file=sys.stderr, flush=True)
-        try:
-            runs.append(_one(panel, quick, out, resume, memo))
-        except Exception as e:  # noqa: BLE001 (one failed panel must not stop `all`)
-            if name != "all":
-                raise
-            runs.append(PanelRun(panel.name, f"failed: {type(e).__name__}: {e}", 0.0))
+    for group in _groups(table):
+        names = [p.name for p in group]
+        print(f"[reproduce] {', '.join(names)} ...", file=sys.stderr, flush=True)
+        if all(p.status != "ready" for p in group):
+            runs += [_one(p, quick, out, resume, {}) for p in group]
+            continue
+        runs += _isolated(names, quick, out, resume)
     return runs
+
+
+def _groups(table: dict) -> list[list[Panel]]:
+    """The panels in the paper's order, those sharing a computation together."""
+    groups: dict = {}
+    for p in table.values():
+        groups.setdefault(p.data or p.name, []).append(p)
+    return list(groups.values())
+
+
+def _isolated(names: list[str], quick: bool, out: str, resume: bool) -> list[PanelRun]:
+    """Run `names` (one data group) in a child process; its table comes back as JSON."""
+    fd, result = tempfile.mkstemp(suffix=".json", dir=out)
+    os.close(fd)
+    cmd = [sys.executable, "-m", "epishell_jax._reproduce.run", result, out, str(int(quick))]
+    cmd += [str(int(resume)), *names]
+    try:
+        code = subprocess.run(cmd).returncode
+        with open(result) as f:
+            got = json.load(f) if os.path.getsize(result) else []
+    finally:
+        os.remove(result)
+    runs = [PanelRun(**r) for r in got]
+    done = {r.name for r in runs}
+    why = f"failed: the worker process exited with code {code}"
+    return runs + [PanelRun(n, why, 0.0) for n in names if n not in done]
+
+
+def _child(result: str, out: str, quick: bool, resume: bool, names: list[str]) -> None:
+    """The child process of `_isolated`: the group's panels with one shared memo."""
+    table, memo, runs = panels(), {}, []
+    for n in names:
+        try:
+            runs.append(_one(table[n], quick, out, resume, memo))
+        except Exception as e:  # noqa: BLE001 (reported in the table, the others go on)
+            runs.append(PanelRun(n, f"failed: {type(e).__name__}: {e}", 0.0))
+        with open(result, "w") as f:  # after every panel: a crash keeps what was done
+            json.dump([dataclasses.asdict(r) for r in runs], f)
 
 
 def format_table(runs: list[PanelRun]) -> str:
@@ -145,3 +190,7 @@ def format_table(runs: list[PanelRun]) -> str:
         wall = f"{r.wall_s:.1f}" if r.status == "done" else "-"
         lines.append(f"{r.name:<{width}}  {r.status:<16}  {wall}")
     return "\n".join(lines)
+
+
+if __name__ == "__main__":  # the child process of `_isolated`
+    _child(sys.argv[1], sys.argv[2], bool(int(sys.argv[3])), bool(int(sys.argv[4])), sys.argv[5:])
