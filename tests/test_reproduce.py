@@ -138,9 +138,7 @@ def test_order_parameter_panel_has_the_bessel_core_at_the_defects(tmp_path):
     assert 0.99 < checks["q at the equator"] <= 1.0
 
 
-def test_a_computation_runs_in_its_own_process_and_a_dead_one_is_reported(
-    tmp_path, monkeypatch
-):
+def test_a_computation_runs_in_its_own_process_and_a_dead_one_is_reported(tmp_path, monkeypatch):
     """`reproduce("all")` runs each data group in a child process: its table comes back
     (both panels of the shared sphere computation), and a child that dies leaves its
     panels marked failed instead of stopping the run."""
