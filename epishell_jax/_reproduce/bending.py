@@ -6,11 +6,8 @@ for the dynamics, as in App. "Numerical methods".
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
-from .._atomic import atomic_write
 from ..plot import PASSIVE
 from .common import checkpoint_path, diagram_data, diagram_from, save_png, with_provenance
 from .registry import Panel
@@ -209,44 +206,6 @@ def _draw_neck(ds, groups, path):
     save_png(fig, path)
 
 
-#: the dynamics of (d) and (h): la = 0.35, zeta_c = 12.5, free volume (the active cap
-#: indents until the poles touch) and la = 0.1, zeta_c = 40, conserved volume (relaxes to
-#: a budded steady state); sigmoid profiles, the activity ramped in as the paper's mu_t,
-#: sigma_t
-DYNAMICS = {
-    "d": dict(la=0.35, zeta_c=12.5, profile="sigmoid", volume="free"),
-    "h": dict(la=0.1, zeta_c=40.0, profile="sigmoid", volume="fixed"),
-}
-
-
-def _dynamics(letter: str):
-    def compute(quick: bool, work: str):
-        from .._dynamics.evolve import evolve
-        from .._model.scene import Scene
-
-        scene = Scene(**DYNAMICS[letter])
-        kw = dict(t_end=0.02, save_every=0.005, nodes=65) if quick else dict(t_end=1.0)
-        if not quick:
-            kw["save_every"] = 0.01
-        tr = evolve(scene, progress=not quick, **kw)
-        ds = with_provenance(tr.to_xarray(), [scene], kw)
-        return ds, {}
-
-    return compute
-
-
-def _draw_dynamics(ds, groups, path):
-    from .. import plot
-    from .._dynamics.trajectory import Trajectory
-
-    tr = Trajectory.from_xarray(ds)
-    fig = plot.snapshots(tr, n_panels=6)
-    save_png(fig, path)
-    # the movie next to the PNG (`path` is a temporary name in the panel's folder)
-    gif = os.path.join(os.path.dirname(path), f"{ds.attrs['panel']}.gif")
-    atomic_write(gif, lambda tmp: plot.movie(tr, tmp), suffix=".tmp.gif")
-
-
 PANELS = (
     Panel(
         "bending-b",
@@ -311,21 +270,5 @@ PANELS = (
         "bending-neck",
         _neck,
         _draw_neck,
-    ),
-    Panel(
-        "bending-d",
-        "Bending",
-        "dynamics: la = 0.35, zeta_c = 12.5, free volume (poles touch)",
-        "bending-dynamics-d",
-        _dynamics("d"),
-        _draw_dynamics,
-    ),
-    Panel(
-        "bending-h",
-        "Bending",
-        "dynamics: la = 0.1, zeta_c = 40, conserved volume (relaxes to a bud)",
-        "bending-dynamics-h",
-        _dynamics("h"),
-        _draw_dynamics,
     ),
 )
