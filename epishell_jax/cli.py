@@ -11,6 +11,7 @@ import typer
 
 # the defaults of `evolve` (a dataclass of plain numbers: importing it loads no JAX)
 from ._dynamics.options import EvolveOptions
+from ._reproduce.command import reproduce_command
 
 _EVOLVE = EvolveOptions()
 
@@ -382,41 +383,6 @@ def evolve(
         raise typer.Exit(1)
 
 
-@app.command()
-def reproduce(
-    name: Annotated[
-        str | None, typer.Argument(help="panel (e.g. bending-c), or 'all'; see --list")
-    ] = None,
-    list_panels: Annotated[bool, typer.Option("--list", help="list the panels and exit")] = False,
-    quick: Annotated[bool, typer.Option(help="a coarse version of each panel")] = False,
-    out: Annotated[str, typer.Option(help="folder of the NetCDF and PNG files")] = "reproduce",
-    resume: Annotated[bool, typer.Option(help="skip panels whose files exist")] = False,
-) -> None:
-    """Regenerate a figure panel of the paper (NetCDF + PNG in --out), or all of them."""
-    from ._reproduce.registry import panels
-
-    table = panels()
-    if list_panels:
-        width = max(len(k) for k in table)
-        for p in table.values():
-            typer.echo(f"{p.name:<{width}}  {p.status:<15}  {p.title}")
-        return
-    if name is None:
-        typer.echo("error: name a panel (see `epishell reproduce --list`) or 'all'", err=True)
-        raise typer.Exit(2)
-    import epishell_jax as es
-
-    from ._reproduce.run import format_table
-
-    try:
-        runs = es.reproduce(name, quick=quick, out=out, resume=resume)
-    except ValueError as e:
-        raise _fail(e) from e
-    typer.echo(format_table(runs))
-    if any(r.status.startswith("failed") for r in runs):
-        raise typer.Exit(1)
-
-
 def _title(sc) -> str:
     parts = [f"la={float(sc.la):g}"]
     for f in ("zeta", "zeta_c", "zeta_n", "zeta_cn"):
@@ -425,6 +391,9 @@ def _title(sc) -> str:
             parts.append(f"{f}={v:g}")
     parts.append(f"{sc.volume} volume")
     return ", ".join(parts)
+
+
+app.command(name="reproduce")(reproduce_command)
 
 
 def main() -> None:  # pragma: no cover
