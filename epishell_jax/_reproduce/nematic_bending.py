@@ -44,9 +44,11 @@ def _tubes(quick: bool, work: str):
         stops.append(br.stop_reason)
         ctrl = np.asarray(br.control)
         keep = [i for i in range(len(br)) if ctrl[i] <= -2.0]
-        m = [(float(ctrl[i]), *_tube_measures(br.state(i), la)) for i in keep]
+        states = {i: br.state(i) for i in keep}  # each a warm solve: the last is reused below
+        m = [(float(ctrl[i]), *_tube_measures(states[i], la)) for i in keep]
         rows.append(np.asarray(m, dtype=float).reshape(-1, 3))
-        p = br.final.sample(PROFILE_POINTS)
+        last = len(br) - 1
+        p = (states[last] if last in states else br.final).sample(PROFILE_POINTS)
         profiles.append({k: p[k] for k in ("s", "x", "z", "s0", "tss", "tns", "u", "q", "Cpp")})
     n = max(len(r) for r in rows)
     pad = np.full((len(las), n, 3), np.nan)
