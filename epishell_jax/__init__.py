@@ -44,6 +44,8 @@ _PUBLIC = {
     "indentation_depth": "._design.targets",
     "meridian_at": "._design.targets",
     "load": "._load",
+    "Spectrum": "._stability.spectrum",
+    "stability": "._stability.spectrum",
     "reproduce": "._reproduce.run",
     "panels": "._reproduce.registry",
 }
@@ -95,5 +97,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from ._results import RESULTS as RESULTS
     from ._results import STOP_REASONS as STOP_REASONS
     from ._results import SolverError as SolverError
+    from ._stability.spectrum import Spectrum as Spectrum
+    from ._stability.spectrum import stability as stability
     from ._steady.solve import solve_steady as solve_steady
     from ._steady.state import SteadyState as SteadyState

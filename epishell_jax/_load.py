@@ -9,14 +9,20 @@ from ._continuation.diagram import Diagram
 from ._design.result import DesignResult
 from ._dynamics.trajectory import Trajectory
 from ._io import TYPE_ATTR, group_names, read_netcdf
+from ._stability.spectrum import Spectrum
 from ._steady.state import SteadyState
 
-_PLAIN = {"SteadyState": SteadyState, "Branch": Branch, "Trajectory": Trajectory}
+_PLAIN = {
+    "SteadyState": SteadyState,
+    "Branch": Branch,
+    "Trajectory": Trajectory,
+    "Spectrum": Spectrum,
+}
 _WITH_GROUPS = {"Diagram": Diagram, "DesignResult": DesignResult}
 
 
 def load(path: str | os.PathLike):
-    """Read a `SteadyState`, `Branch`, `Diagram`, `Trajectory` or `DesignResult` written
+    """Read a `SteadyState`, `Branch`, `Diagram`, `Trajectory`, `Spectrum` or `DesignResult` written
     by its `to_netcdf(path)`. Arrays come back bit for bit; a loaded `SteadyState`
     warm-starts `solve_steady` as the original does.
 

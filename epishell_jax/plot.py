@@ -28,6 +28,7 @@ __all__ = [
     "diagram_lines",
     "snapshots",
     "movie",
+    "modes",
     "save",
 ]
 
@@ -254,6 +255,44 @@ def branches(branches, y: str = "volume", ax=None, labels=None):
     ax.set_xlabel(LABELS.get(param, param))
     ax.set_ylabel(LABELS.get(y, y))
     ax.legend(fontsize=7)
+    return ax
+
+
+def modes(spectrum, modes: int = 3, amplitude: float = 0.15, ax=None):
+    """The steady meridian of a `Spectrum` (black) and the shape displaced by each of its
+    leading `modes` (amplitude x the mode, mode scaled to max(|h|, |w|) = 1), labelled
+    with their growth rates; unstable modes dashed."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4, 4.5))
+    x, z = spectrum.x, spectrum.z
+    # outward normal n = (sin psi, -cos psi) and tangent t = (cos psi, sin psi) from the
+    # meridian's own slope
+    dx, dz = np.gradient(x, spectrum.s), np.gradient(z, spectrum.s)
+    for sign in (1, -1):
+        ax.plot(sign * x, z, color="k", lw=1.5)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k in range(min(modes, len(spectrum.eigenvalues))):
+        h, w = spectrum.h[k], spectrum.w[k]
+        xm = x + amplitude * (h * dz + w * dx)
+        zm = z + amplitude * (-h * dx + w * dz)
+        lam = spectrum.eigenvalues[k]
+        style = "--" if lam.real > 0 else "-"
+        label = f"{lam.real:.4g}" + (f" {lam.imag:+.3g}i" if abs(lam.imag) > 0 else "")
+        for sign in (1, -1):
+            ax.plot(
+                sign * xm,
+                zm,
+                style,
+                color=colors[k % len(colors)],
+                lw=1,
+                label=label if sign == 1 else None,
+            )
+    ax.set_aspect("equal")
+    ax.set_xlabel("$x$")
+    ax.set_ylabel("$z$")
+    ax.legend(title="growth rate", fontsize=7)
     return ax
 
 

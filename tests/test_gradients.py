@@ -100,9 +100,11 @@ def _run_case(spec, names):
     return scene, J
 
 
-# zeta-free (~30 s) runs with -m slow; zeta-fixed, with its Laplace-law checks, by default
+# zeta-free (~30 s) and zeta_c-free (~65 s) run with -m slow; zeta-fixed, with its
+# Laplace-law checks, by default
 @pytest.mark.parametrize(
-    "case", [pytest.param(c, marks=pytest.mark.slow) if c == "zeta-free" else c for c in CASES]
+    "case",
+    [pytest.param(c, marks=pytest.mark.slow) if c.endswith("-free") else c for c in CASES],
 )
 def test_jacobian_matches_central_differences(case):
     spec, names = CASES[case]

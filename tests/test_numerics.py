@@ -21,6 +21,9 @@ def test_fixed_volume_invariants():
     assert float(sol.error_estimate) <= 1e-8
 
 
+# ~140 s of compilation (seven meshes); the cheap guard of the default run is the
+# error-estimate test below
+@pytest.mark.slow
 def test_convergence_orders():
     """The RK4 solution (extrapolate=False) converges at order 4; the Richardson-
     extrapolated unknowns (the default) at order >= 5, and >= 1000x closer to the
@@ -160,6 +163,8 @@ np.save(sys.argv[1], np.stack([np.asarray(sols.L), np.asarray(sols.P),
 """
 
 
+# ~75 s; the default run keeps the sharded diagram (tests/test_diagram.py)
+@pytest.mark.slow
 def test_batch_sharded_over_four_host_devices(tmp_path):
     """With 4 (host) devices a batch of 6 lanes is sharded (padded to 8); every lane,
     the failed one included, equals the one-device batch."""

@@ -1,0 +1,1 @@
+"""Linear stability of steady shapes (the linearised shape dynamics)."""

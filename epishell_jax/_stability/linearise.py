@@ -1,0 +1,138 @@
+"""The linearised shape dynamics at a steady state, on a smooth basis of displacements.
+
+The dynamics moves material points with the surface velocity, which the velocity BVP
+gives as a function of the shape (`_collocation.velocity`). At a steady state that
+velocity vanishes, so a small displacement delta X = h n + w t of the material points
+(normal h, tangential w) grows as d(delta X)/dt = J delta X with J delta X the velocity
+of the displaced shape: the normal and tangential velocity v_n, v^s at the nodes. J is
+one forward-mode derivative of the velocity solve per displacement direction.
+
+The directions are a cosine series for h and a sine series for w in s / L: they satisfy
+the pole conditions of a smooth axisymmetric displacement (d_s h = 0 and w = 0 at the
+poles), and each field's image is projected back onto its series by least squares at
+the nodes. On nodal values instead (one direction per node), the linearisation holds
+spurious slow modes: tangential fields near a pole that are divergence-free away from
+it (w ~ 1 / sin s on a sphere), which no smooth displacement is and which the nodes
+resolve worse the finer they are (measured on the homogeneous sphere: a leading
+eigenvalue of -0.15, +0.025, +0.010 at 33, 65, 129 nodes, where the series gives -11.313
+on all three). On a sphere the series holds the exact eigenmodes (P_l(cos s) and its
+derivative are trigonometric polynomials of degree l).
+
+The displaced shape is built by the kinematics of the dynamics' own time update
+(`_dynamics.update.euler_update` with the displacement as velocity and dt = epsilon,
+then the curvature reset), so the linearisation is that of the scheme `evolve` steps.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import interpax
+import jax
+import jax.numpy as jnp
+
+from .._collocation.gauss import GAUSS_B, GAUSS_C
+from .._collocation.nematic import nematic_on_nodes
+from .._collocation.surface import SF, Surface
+from .._collocation.velocity import VF, Velocity, solve_velocity
+from .._dynamics.update import curvature_from_shape, euler_update, volume_area
+from .._model.equations import IDX
+from .._model.scene import Kind
+
+
+def displacement_velocity(surf: Surface, h, w) -> Velocity:
+    """A `Velocity` whose normal and tangential components are the displacement (h, w)
+    at the nodes (their s-derivatives from cubic splines, d_s h = 0 at the poles) and
+    whose arclength rate is r_s = int (h C_s^s + d_s w) ds: the input of `euler_update`
+    that moves the material points by (h, w) per unit time."""
+    s = surf.s
+    n = s.shape[0]
+    with jax.numpy_dtype_promotion("standard"):
+        sh = interpax.CubicSpline(s, h, bc_type=((1, 0.0), (1, 0.0)), check=False)
+        sw = interpax.CubicSpline(s, w, check=False)
+        dh, dw = sh(s, nu=1), sw(s, nu=1)
+        step = jnp.diff(s)
+        sg = (s[:-1, None] + step[:, None] * jnp.asarray(GAUSS_C)[None]).ravel()
+        vals = surf.spline()(sg)
+        Css = vals[:, SF["C"]] - vals[:, SF["Cp"]]
+        integrand = (sh(sg) * Css + sw(sg, nu=1)).reshape(n - 1, 3)
+    drs = jnp.sum(step[:, None] * jnp.asarray(GAUSS_B)[None] * integrand, axis=1)
+    y = jnp.zeros((n, 6))
+    y = y.at[:, VF["vs"]].set(w).at[:, VF["dvs"]].set(dw)
+    y = y.at[:, VF["vn"]].set(h).at[:, VF["dvn"]].set(dh)
+    zero = jnp.zeros(())
+    return Velocity(
+        y=y,
+        stages=jnp.zeros((n - 1, 3, 6)),
+        s_stages=sg.reshape(n - 1, 3),
+        P=zero,
+        fc=zero,
+        dVdt=zero,
+        rs=jnp.concatenate([jnp.zeros(1), jnp.cumsum(drs)]),
+        zc=zero,
+    )
+
+
+def series_bases(s, n_series: int):
+    """(cosine basis of h (N+1, K+1), sine basis of w (N+1, K)) at the nodes s, K =
+    n_series: cos(k pi s / L), k = 0..K, and sin(k pi s / L), k = 1..K."""
+    k = jnp.arange(n_series + 1, dtype=s.dtype)
+    arg = jnp.pi * s[:, None] * k[None] / s[-1]
+    return jnp.cos(arg), jnp.sin(arg[:, 1:])
+
+
+def _centroid(surf: Surface):
+    """The area-weighted centroid height int x z ds / int x ds (the velocity solve's)."""
+    step = jnp.diff(surf.s)
+    vals = surf.spline().on_intervals(GAUSS_C)
+    x, z = vals[..., SF["x"]], vals[..., SF["z"]]
+    wq = step[:, None] * jnp.asarray(GAUSS_B)[None]
+    return jnp.sum(wq * x * z) / jnp.sum(wq * x)
+
+
+@functools.lru_cache(maxsize=32)
+def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
+    """The jitted map (surface s, y, scene values, nematic guess) -> the images of the
+    2 n_series + 1 basis directions: (v_n, v^s at the nodes, q at the nodes (nematic;
+    else zeros), dV, dz_c) per direction, and the base state's velocity and q (the
+    steady residual). One compiled function per (kind, nodes, series length)."""
+
+    def run(s, y, sv, q0, w0):
+        surf = Surface(s=s, y=y)
+        Bh, Bw = series_bases(s, n_series)
+        lc = sv[IDX["lc"]]
+
+        def velocity_of(shape, guess):
+            nem = None
+            if kind.nematic:
+                nem = nematic_on_nodes(
+                    shape.s, shape.y[:, SF["x"]], shape.y[:, SF["psi"]], lc, guess[0], guess[1]
+                )
+            vel = solve_velocity(shape, kind, sv, 1.0, nematic=nem)
+            q = nem.q if nem is not None else jnp.zeros_like(shape.s)
+            return vel, q, nem
+
+        base_vel, base_q, base_nem = velocity_of(surf, (q0, w0))
+        guess = (base_nem.q, base_nem.w) if kind.nematic else (q0, w0)
+
+        def image(a, eps):
+            h = Bh @ a[: n_series + 1]
+            w = Bw @ a[n_series + 1 :]
+            moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, eps)
+            moved = curvature_from_shape(moved)
+            vel, q, _ = velocity_of(moved, guess)
+            V, _ = volume_area(moved)
+            return vel.y[:, VF["vn"]], vel.y[:, VF["vs"]], q, V, _centroid(moved)
+
+        def column(a):
+            return jax.jvp(lambda e: image(a, e), (0.0,), (1.0,))[1]
+
+        # a few directions at a time (one batched solve of all 2K + 1 tangents holds
+        # every direction's collocation system at once), padded with zero directions to
+        # a multiple of the batch: a remainder would compile the body a second time
+        m = 2 * n_series + 1
+        eye = jnp.eye(m, -(-m // 8) * 8).T
+        cols = jax.tree.map(lambda c: c[:m], jax.lax.map(column, eye, batch_size=8))
+        return cols, (base_vel.y[:, VF["vn"]], base_vel.y[:, VF["vs"]], base_q)
+
+    return jax.jit(run)
