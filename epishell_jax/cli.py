@@ -179,6 +179,38 @@ def steady(
         raise typer.Exit(1)
 
 
+@app.command()
+@scene_options
+def stability(
+    scene_args: dict,
+    scene_file: str | None,
+    n: Annotated[int, typer.Option(help="terms of each displacement series")] = 32,
+    nodes: Annotated[int, typer.Option(help="the dynamics' nodes")] = 129,
+    rtol: Annotated[float, typer.Option(help="target error estimate of the steady shape")] = 1e-6,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    out: Annotated[str | None, typer.Option(help="NetCDF file of the spectrum")] = None,
+    plot: Annotated[str | None, typer.Option(help="PNG of the leading modes")] = None,
+) -> None:
+    """The growth rates of the axisymmetric perturbations of one steady shape (default
+    scene: isotropic bending with a sigmoid profile, la = 0.3, zeta_c = 4, fixed volume)."""
+    import epishell_jax as es
+
+    try:
+        sc = _scene_from(scene_args, scene_file, default={**DEFAULT_SCENE, "profile": "sigmoid"})
+        sol = es.solve_steady(sc, rtol=rtol, throw=False)
+        if not sol.success:
+            typer.echo(f"solver failed: {sol.message}", err=True)
+            raise typer.Exit(1)
+        spec = es.stability(sol, n=n, nodes=nodes)
+    except ValueError as e:
+        raise _fail(e) from e
+    _echo_summary(spec.summary(), as_json)
+    if out:
+        spec.to_netcdf(out)
+    if plot:
+        es.plot.save(spec.plot(), plot)
+
+
 def _continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds=None):
     return dict(
         ds=ds,
@@ -212,6 +244,9 @@ def branch(
     max_folds: Annotated[
         int | None, typer.Option(help="end a branch at its n-th fold (default: no limit)")
     ] = None,
+    stability: Annotated[
+        bool, typer.Option("--stability", help="the linear stability of every row")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the branch")] = None,
     plot: Annotated[
@@ -229,6 +264,7 @@ def branch(
             to,
             progress=True,
             throw=False,
+            stability=stability,
             **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds),
         )
     except ValueError as e:

@@ -236,7 +236,9 @@ def diagram_lines(diagram, ax=None, ideal_neck: bool | None = None, ymax: float 
 
 def branches(branches, y: str = "volume", ax=None, labels=None):
     """Branches in the (control, y) plane (e.g. y = "volume" for Fig. Bending c, "P" for
-    Fig. Bending g), with the folds and terminal events marked."""
+    Fig. Bending g), with the folds and terminal events marked. A branch computed with
+    `stability=True` is drawn solid where its rows are stable and dashed where they have
+    an unstable mode."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -246,7 +248,15 @@ def branches(branches, y: str = "volume", ax=None, labels=None):
             continue
         label = labels[k] if labels is not None else f"$l_a/L_0$ = {float(br.scene.la):g}"
         c, v = np.asarray(br.control), np.asarray(getattr(br, y))
-        (line,) = ax.plot(c, v, lw=1.5, label=label)
+        if br.n_unstable is None:
+            (line,) = ax.plot(c, v, lw=1.5, label=label)
+        else:
+            # rows of unknown stability (-1, at a fold) join the stable part
+            unstable = np.asarray(br.n_unstable) > 0
+            (line,) = ax.plot(c, np.where(unstable, np.nan, v), lw=1.5, label=label)
+            # the dashed part overlaps one row into the solid one, so the curve is joined
+            edge = unstable | np.roll(unstable, 1) | np.roll(unstable, -1)
+            ax.plot(c, np.where(edge, v, np.nan), "--", lw=1.5, color=line.get_color())
         for ev in br.events:
             i = min(ev.row + 1, len(br) - 1)
             marker = "o" if ev.kind == "fold" else "x"

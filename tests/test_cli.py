@@ -140,11 +140,11 @@ def test_every_command_takes_every_scene_field_as_the_same_flag():
     import inspect
 
     import epishell_jax as es
-    from epishell_jax.cli import SCENE_FIELDS, branch, diagram, evolve, steady
+    from epishell_jax.cli import SCENE_FIELDS, branch, diagram, evolve, stability, steady
 
     fields = {f.name for f in dataclasses.fields(es.Scene)} - {"batched"}
     assert set(SCENE_FIELDS) == fields
-    for cmd in (steady, branch, diagram, evolve):
+    for cmd in (steady, branch, diagram, evolve, stability):
         assert fields | {"scene"} <= set(inspect.signature(cmd).parameters), cmd.__name__
     res = runner.invoke(app, ["evolve", "--help"])
     for name in ("eta_V", "coefficients", "zeta_cn0"):
@@ -179,3 +179,22 @@ def test_help_and_bad_flags_answer_without_importing_jax():
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+
+
+def test_stability_cli_json_netcdf_png(tmp_path):
+    """`epishell stability`: the homogeneous sphere's spectrum (stable, rates negative)."""
+    import epishell_jax as es
+
+    nc, png = tmp_path / "spec.nc", tmp_path / "modes.png"
+    res = runner.invoke(
+        app,
+        ["stability", "--la", "1", "--zeta", "10", "--volume", "free", "--n", "16"]
+        + ["--nodes", "65", "--json", "--out", str(nc), "--plot", str(png)],
+    )
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output.strip().splitlines()[-1])
+    assert out["stable"] is True and out["n_unstable"] == 0
+    assert all(r < 0 for r in out["leading"])
+    assert es.load(nc).n_unstable == 0 and png.stat().st_size > 1000
+    res = runner.invoke(app, ["stability", "--la", "1", "--n", "1"])
+    assert res.exit_code == 2 and "n must be" in res.output

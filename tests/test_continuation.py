@@ -164,6 +164,8 @@ def test_bad_input(kwargs, match):
         es.continue_branch(sc, args.pop("param"), args.pop("to"), **args)
 
 
+# ~60 s; the default run continues in activities everywhere else
+@pytest.mark.slow
 def test_continue_in_K_matches_direct_solve():
     """param may be a material constant: K from 1000 down to 300 (fixed volume); the end
     point equals a direct solve at K = 300, and V stays 4 pi / 3 along the branch."""

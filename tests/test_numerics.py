@@ -57,7 +57,11 @@ def _named_error(sol, ref):
     return out
 
 
-@pytest.mark.parametrize("scene,steps", [(BENDING, 16), (BENDING, 8), (TENSION, 8)])
+# BENDING at 16 steps (~70 s, one more mesh to compile) runs with -m slow
+@pytest.mark.parametrize(
+    "scene,steps",
+    [pytest.param(BENDING, 16, marks=pytest.mark.slow), (BENDING, 8), (TENSION, 8)],
+)
 def test_error_estimate_bounds_the_true_error(scene, steps):
     """RK4 (extrapolate=False): the estimate is the solution's error within 2x and not
     50x pessimistic. extrapolate="full": the estimate (three levels of steps) bounds the

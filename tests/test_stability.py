@@ -33,27 +33,36 @@ def breathing_rate(scene) -> float:
 
 
 def test_sphere_breathing_mode_matches_its_closed_form(sphere):
-    """The uniform mode's rate to 1e-6 (measured: 1e-12), every rate negative, and the
-    leading rates converge as the dynamics' nodes are refined."""
+    """The uniform mode's rate to 1e-6 (measured: 1e-12), every rate negative, the
+    translation removed."""
     lam = breathing_rate(sphere.scene)
-    coarse = es.stability(sphere, n=16, nodes=65)
-    fine = es.stability(sphere, n=16, nodes=129)
-    for spec in (coarse, fine):
-        k = np.argmin(np.abs(spec.eigenvalues - lam))
-        assert abs(spec.eigenvalues[k] - lam) <= 1e-6 * abs(lam), (spec.eigenvalues[k], lam)
-        # the uniform mode: h constant, no tangential motion
-        h = spec.h[k]
-        assert np.ptp(h) < 1e-6 and np.max(np.abs(spec.w[k])) < 1e-6
-        assert spec.stable and spec.n_unstable == 0
-        assert np.all(spec.eigenvalues.real < 0)
-        # the translation was removed (no zero rate left)
-        assert np.min(np.abs(spec.eigenvalues)) > 1.0
-    # leading rates: the shape modes l = 2, 3, 4 (measured -11.313, -45.495, -92.498)
-    a, b = coarse.eigenvalues[:3].real, fine.eigenvalues[:3].real
-    assert np.all(np.abs(a - b) <= 1e-4 * np.abs(b)), (a, b)
-    assert b[0] < -5.0
-    # the nodes' steady residual is the discretisation level
-    assert fine.residual < 1e-8
+    spec = es.stability(sphere, n=16, nodes=65)
+    k = np.argmin(np.abs(spec.eigenvalues - lam))
+    assert abs(spec.eigenvalues[k] - lam) <= 1e-6 * abs(lam), (spec.eigenvalues[k], lam)
+    # the uniform mode: h constant, no tangential motion
+    assert np.ptp(spec.h[k]) < 1e-6 and np.max(np.abs(spec.w[k])) < 1e-6
+    assert spec.stable and spec.n_unstable == 0
+    assert np.all(spec.eigenvalues.real < 0)
+    # no zero rate is left: the translation was removed
+    assert np.min(np.abs(spec.eigenvalues)) > 1.0
+    # the leading rates are the shape modes l = 2, 3, 4 (-11.313, -45.495, -92.498 at
+    # 129 nodes and more, see the slow test below)
+    np.testing.assert_allclose(spec.eigenvalues[:3].real, [-11.313, -45.495, -92.498], rtol=1e-4)
+    assert spec.residual < 1e-8
+
+
+@pytest.mark.slow
+def test_sphere_rates_converge_as_the_nodes_are_refined(sphere):
+    """The leading rates at 65, 129, 257 and 513 nodes: the differences fall at the
+    collocation's order (measured ~4), and more series terms change nothing on the
+    sphere (its modes are trigonometric polynomials)."""
+    rates = [es.stability(sphere, n=16, nodes=m).eigenvalues[:4].real for m in (65, 129, 257, 513)]
+    d = [np.max(np.abs(a - b)) for a, b in zip(rates[:-1], rates[1:], strict=True)]
+    order = np.log2(np.array(d[:-1]) / np.array(d[1:]))
+    print("differences", d, "observed order", order)
+    assert np.all(order > 3.0), (d, order)
+    more = es.stability(sphere, n=32, nodes=129).eigenvalues[:4].real
+    np.testing.assert_allclose(more, rates[1], rtol=1e-9)
 
 
 def test_spectrum_round_trips_through_netcdf(sphere, tmp_path):
@@ -70,22 +79,59 @@ def test_spectrum_round_trips_through_netcdf(sphere, tmp_path):
     assert png.stat().st_size > 1000
 
 
-def test_stability_changes_by_one_mode_across_a_fold():
+def test_stability_changes_by_one_mode_across_a_fold(tmp_path):
     """App. "Change of stability at a fold in a solution branch": along a free-volume
-    bending branch (la = 0.35, sigmoid profile) one growth rate crosses zero at the fold,
-    from stable rows before it to rows with exactly one unstable mode after it."""
+    bending branch (la = 0.35, sigmoid profile, `stability=True`) the rows before the fold
+    are stable and those after it have exactly one unstable mode."""
     sc = es.Scene(la=0.35, zeta_c=0.0, volume="free", profile="sigmoid")
-    br = es.continue_branch(sc, "zeta_c", 40.0, max_steps=300)
+    br = es.continue_branch(sc, "zeta_c", 40.0, max_steps=300, stability=True)
     fold = br.event("fold")
     assert fold is not None
-    before, after = fold.row - 1, fold.row + 1
-    s0 = es.stability(br.state(before), n=16)
-    s1 = es.stability(br.state(after), n=16)
-    assert s0.n_unstable == 0 and s1.n_unstable == 1, (s0.eigenvalues[:3], s1.eigenvalues[:3])
-    # the rate that crosses is the leading one, small on both sides of the fold
-    # (measured -13.2 and +13.0) against the next ones (-138.8, -132.3)
-    assert abs(s0.leading.real) < 0.2 * abs(s0.eigenvalues[1].real)
-    assert abs(s1.leading.real) < 0.2 * abs(s1.eigenvalues[1].real)
+    n_unstable, rate = np.asarray(br.n_unstable), np.asarray(br.leading_rate)
+    known = n_unstable >= 0
+    rows = np.arange(len(br))
+    before, after = known & (rows < fold.row), known & (rows > fold.row)
+    assert before.sum() >= 5 and after.sum() >= 5
+    assert np.all(n_unstable[before] == 0) and np.all(n_unstable[after] == 1), n_unstable
+    # the rate that crosses is the leading one: small next to the fold on both sides
+    # (measured -12.1 and +14.1 at the rows beside it, -58.6 five rows before)
+    assert rate[fold.row - 1] < 0 < rate[fold.row + 1]
+    assert abs(rate[fold.row - 1]) < 0.3 * abs(rate[fold.row - 5])
+    # stored with the branch, and drawn dashed where unstable
+    br.to_netcdf(tmp_path / "branch.nc")
+    back = es.load(tmp_path / "branch.nc")
+    np.testing.assert_array_equal(np.asarray(back.n_unstable), n_unstable)
+    es.plot.save(es.plot.branches([br]), str(tmp_path / "branch.png"))
+    with pytest.raises(ValueError, match="stability"):
+        es.continue_branch(es.Scene(la=0.35), "zeta_c", 1.0, stability=True)
+
+
+@pytest.mark.slow
+def test_the_leading_rate_crosses_zero_at_the_fold():
+    """The same branch with rows 0.05 apart in arclength: the leading rate, interpolated
+    along the arclength between the rows around the fold, is zero within 1e-4 (in the
+    control) of the located fold."""
+    sc = es.Scene(la=0.35, zeta_c=0.0, volume="free", profile="sigmoid")
+    br = es.continue_branch(sc, "zeta_c", 40.0, ds=0.05, ds_max=0.05, max_steps=400, max_folds=2)
+    fold = br.event("fold")
+    sigma = np.concatenate([[0.0], np.cumsum(np.asarray(br.ds)[1:])])
+    rows = [r for r in range(fold.row - 4, fold.row + 5) if r != fold.row]
+    rate = []
+    for r in rows:
+        state = br.state(r)
+        rate.append(es.stability(state).leading.real if state.success else np.nan)
+    rate = np.asarray(rate)
+    ok = np.isfinite(rate)
+    assert np.sum(rate[ok] < 0) >= 2 and np.sum(rate[ok] > 0) >= 2, rate
+    # the zero of a cubic through the rates, and the control there from a cubic in sigma
+    s_r = sigma[rows][ok]
+    roots = np.roots(np.polyfit(s_r, rate[ok], 3))
+    roots = roots[np.isreal(roots)].real
+    s0 = roots[np.argmin(np.abs(roots - sigma[fold.row]))]
+    near = np.argsort(np.abs(sigma - s0))[:5]
+    c0 = np.polyval(np.polyfit(sigma[near], np.asarray(br.control)[near], 3), s0)
+    print("zero of the leading rate at control", c0, "fold", fold.value)
+    assert abs(c0 - fold.value) < 1e-4, (c0, fold.value)
 
 
 @pytest.mark.parametrize(
@@ -119,3 +165,63 @@ def test_bad_states_raise(sphere):
     assert not failed.success
     with pytest.raises(ValueError, match="successful steady state"):
         es.stability(failed)
+
+
+def _relax_rate(state, spectrum, mode: int = 0, amplitude: float = 1e-3, t_span: float = 0.3):
+    """Time-step the nonlinear dynamics (`evolve`'s own kernel) from the steady shape
+    displaced by `amplitude` x a mode; the rate of change of log max |v_n| over the
+    second half of `t_span` (the faster modes the displacement also excites have
+    decayed by then). The amplitude keeps the mode's velocity well above the steady
+    shape's own residual velocity on the dynamics' nodes (~3e-5 here)."""
+    import jax.numpy as jnp
+
+    from epishell_jax._collocation.velocity import Velocity
+    from epishell_jax._dynamics.evolve import _kernels, surface_from_steady
+    from epishell_jax._dynamics.stepping import StepOptions, StepState, strongly_typed
+    from epishell_jax._dynamics.update import curvature_from_shape, euler_update, volume_area
+    from epishell_jax._stability.linearise import displacement_velocity
+
+    kind, sv = state.kind, jnp.asarray(state.scene.values())
+    surf = surface_from_steady(state, spectrum.nodes)
+    h, w = jnp.asarray(spectrum.h[mode]), jnp.asarray(spectrum.w[mode])
+    moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, amplitude)
+    moved = curvature_from_shape(moved)
+    # t starts at 1: the activity ramp (mu_t = 0.01) is fully on
+    st = StepState(
+        surf=moved,
+        t=jnp.asarray(1.0),
+        dt=jnp.asarray(1e-4),
+        steps=jnp.zeros((), jnp.int64),
+        rejected=jnp.zeros((), jnp.int64),
+        stop=jnp.zeros((), jnp.int64),
+        max_vn=jnp.asarray(jnp.inf),
+        remeshes=jnp.zeros((), jnp.int64),
+        V0=volume_area(surf)[0],
+        vel=Velocity.zeros(spectrum.nodes),
+        vel_ok=jnp.asarray(False),
+    )
+    adv, observe = _kernels(kind, StepOptions(tol_t=1e-4, stops=()), False)
+    st = strongly_typed(st)
+    tol = jnp.asarray(1e-4)
+    times, vn = [], []
+    for t in 1.0 + np.linspace(0.5, 1.0, 6) * t_span:
+        st = adv(st, jnp.asarray(t), sv, tol)
+        times.append(float(st.t))
+        vn.append(float(observe(st)["max_vn"]))
+    return np.polyfit(times, np.log(vn), 1)[0]
+
+
+@pytest.mark.slow
+def test_perturbations_decay_and_grow_at_the_predicted_rates():
+    """The dynamics from a steady shape plus a small multiple of its leading mode: the
+    perturbation decays (stable row before the fold) or grows (unstable row after it) at
+    the spectrum's leading rate, within 5 %."""
+    sc = es.Scene(la=0.35, zeta_c=0.0, volume="free", profile="sigmoid")
+    br = es.continue_branch(sc, "zeta_c", 40.0, max_steps=300)
+    fold = br.event("fold")
+    for row in (fold.row - 1, fold.row + 1):
+        state = br.state(row)
+        spec = es.stability(state)
+        lam = spec.leading.real
+        got = _relax_rate(state, spec, t_span=2.0 / abs(lam))
+        assert abs(got - lam) <= 0.05 * abs(lam), (row, got, lam)

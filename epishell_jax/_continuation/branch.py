@@ -65,7 +65,11 @@ class Branch(eqx.Module):
     positions (they move to follow necks and tubes), from which `state(i)` rebuilds the
     full `SteadyState`; `meridian` (n_rows, 64, 3) is a light copy of each shape (x, z,
     s0 uniform in s). `stop_reason` is one of `_results.BRANCH_STOPS` (0 rows: the first
-    point failed); `events` lists the located events.
+    point failed); `events` lists the located events. With `stability=True`
+    (`continue_branch`, `phase_diagram`): `n_unstable` (n_rows,) the number of unstable
+    axisymmetric modes of each row (-1 where the row's state could not be rebuilt, at a
+    fold) and `leading_rate` (n_rows,) the largest real part of its growth rates
+    (`es.stability`); else both None.
     """
 
     control: jax.Array
@@ -99,6 +103,9 @@ class Branch(eqx.Module):
     eps: float = eqx.field(static=True)
     rtol: float = eqx.field(static=True)
     extrapolate: bool = eqx.field(static=True, default=True)
+    # per-row stability (`continue_branch(..., stability=True)`), else None
+    n_unstable: jax.Array | None = None
+    leading_rate: jax.Array | None = None
 
     def __len__(self) -> int:
         return int(self.control.shape[0])
@@ -153,6 +160,11 @@ class Branch(eqx.Module):
             "control_end": float(c[-1]) if len(c) else None,
             "events": [(e.kind, e.value) for e in self.events],
             "segments": self.segments,
+            **(
+                {}
+                if self.n_unstable is None
+                else {"unstable_rows": int(np.sum(np.asarray(self.n_unstable) > 0))}
+            ),
         }
 
     def to_xarray(self) -> xr.Dataset:
@@ -161,6 +173,9 @@ class Branch(eqx.Module):
         ds["z"] = (("step", "unknown"), np.asarray(self.z))
         ds["nodes"] = (("step", "node"), np.asarray(self.nodes))
         ds["meridian"] = (("step", "point", "xzs0"), np.asarray(self.meridian))
+        if self.n_unstable is not None:
+            ds["n_unstable"] = ("step", np.asarray(self.n_unstable))
+            ds["leading_rate"] = ("step", np.asarray(self.leading_rate))
         meta = dict(
             param=self.param,
             stop_reason=self.stop_reason,
@@ -178,7 +193,10 @@ class Branch(eqx.Module):
     @classmethod
     def from_xarray(cls, ds: xr.Dataset) -> Branch:
         scene, meta = untag(ds, "Branch")
-        fields = {f: jnp.asarray(ds[f].values) for f in (*ROW_FIELDS, "z", "nodes", "meridian")}
+        extra = ("n_unstable", "leading_rate") if "n_unstable" in ds else ()
+        fields = {
+            f: jnp.asarray(ds[f].values) for f in (*ROW_FIELDS, "z", "nodes", "meridian", *extra)
+        }
         events = tuple(Event(k, float(v), int(r), bool(t)) for k, v, r, t in meta.pop("events"))
         return cls(**fields, scene=scene, events=events, kind=scene.kind, **meta)
 

@@ -11,6 +11,7 @@ import numpy as np
 from .._model.scene import _NEMATIC_FIELDS, ACTIVITY_FIELDS, Scene
 from .._options import UNSET, merge
 from .._results import SolverError
+from .._stability.along import check_stability_request, with_stability
 from .._steady.defaults import default_segments
 from .branch import Branch, empty_branch, rows_to_branch
 from .driver import Driver, tqdm_progress
@@ -81,6 +82,7 @@ def continue_branch(
     max_steps_per_segment: int = UNSET,
     extrapolate: bool = UNSET,
     max_folds: int | None = UNSET,
+    stability: bool = False,
     progress: bool = False,
     throw: bool = True,
 ) -> Branch:
@@ -120,6 +122,9 @@ def continue_branch(
       extrapolation's own (from a third level, h/4); the branch is followed on the RK4
       discretisation, and branches start at 8 RK4 steps a segment instead of 32 (16 for
       nematic kinds). `False`: RK4 rows and estimates.
+    - `stability`: also the linear stability of every row (`es.stability` of its state,
+      default resolution): `Branch.n_unstable` and `Branch.leading_rate`. Smooth
+      profiles only (those the dynamics takes).
     - `throw`: raise `SolverError` if not a single point could be computed; with
       `throw=False` such a branch comes back empty (0 rows), its `stop_reason` says why.
 
@@ -147,10 +152,12 @@ def continue_branch(
         max_folds=max_folds,
     )
     opts = make_options(scene, param, to, copts)
+    check_stability_request(scene, stability)
     scene = continuation_scene(scene, param)
     drv = Driver([scene], opts)
     drv.run(progress=tqdm_progress(opts.max_steps, f"branch {param}") if progress else None)
-    return lane_branch(drv, 0, scene, throw)
+    branch = lane_branch(drv, 0, scene, throw)
+    return with_stability(branch) if stability and len(branch) else branch
 
 
 def lane_branch(drv: Driver, b: int, scene: Scene, throw: bool) -> Branch:

@@ -13,6 +13,7 @@ from .._io import tag, untag, write_netcdf_atomic
 from .._model.scene import Scene
 from .._options import UNSET, merge
 from .._solver.sharding import lane_sharding
+from .._stability.along import check_stability_request, with_stability
 from .branch import ROW_FIELDS, Branch
 from .continue_branch import continuation_scene, lane_branch, make_options
 from .driver import Driver, tqdm_progress
@@ -61,6 +62,13 @@ class Diagram:
             for i, br in enumerate(self.branches):
                 a[i, : len(br)] = np.asarray(getattr(br, f), dtype=float)
             data[f] = (("la", "step"), a)
+        if any(b.n_unstable is not None for b in self.branches):
+            for f in ("n_unstable", "leading_rate"):
+                a = np.full((len(self.la), n), np.nan)
+                for i, br in enumerate(self.branches):
+                    if getattr(br, f) is not None:
+                        a[i, : len(br)] = np.asarray(getattr(br, f), dtype=float)
+                data[f] = (("la", "step"), a)
         data["n_rows"] = ("la", np.array([len(b) for b in self.branches]))
         data["stop_reason"] = ("la", np.array(self.stop_reasons, dtype=object).astype(str))
         for k in EVENT_KINDS:
@@ -118,6 +126,7 @@ def phase_diagram(
     resume: bool = True,
     progress: bool = True,
     callback=None,
+    stability: bool = False,
 ) -> Diagram:
     """Branches of `param` from the sphere towards `to`, one for each value of `la`, all
     computed together: every continuation attempt of all lanes is one call of one
@@ -135,6 +144,9 @@ def phase_diagram(
       is continued, so finished lanes are not recomputed.
     - `progress`: a progress bar (accepted steps, finished lanes) on stderr.
     - `callback(driver)`: called after every iteration (e.g. to stop early).
+    - `stability`: also the linear stability of every row of every lane
+      (`Branch.n_unstable`, `Branch.leading_rate`; `es.stability` of each row's state,
+      row by row after the diagram).
 
     **Returns:** a `Diagram` (`branches`, `line(kind)`, `to_xarray`, `to_netcdf`).
     """
@@ -165,14 +177,19 @@ def phase_diagram(
     )
     opts = make_options(scene, param, to, copts)
     scenes = [continuation_scene(scene.replace(la=float(v)), param) for v in la]
+    for sc in scenes:
+        check_stability_request(sc, stability)
     if len({s.kind for s in scenes}) != 1:
         raise ValueError(
             "la: with a step profile, la = 1 and la < 1 are different kinds "
             "of scene; run them as two diagrams"
         )
-    return run_lanes(
+    diagram = run_lanes(
         scenes, opts, la, checkpoint=checkpoint, resume=resume, progress=progress, callback=callback
     )
+    if stability:
+        diagram.branches = [with_stability(b) if len(b) else b for b in diagram.branches]
+    return diagram
 
 
 def run_lanes(

@@ -19,8 +19,8 @@ on all three). On a sphere the series holds the exact eigenmodes (P_l(cos s) and
 derivative are trigonometric polynomials of degree l).
 
 The displaced shape is built by the kinematics of the dynamics' own time update
-(`_dynamics.update.euler_update` with the displacement as velocity and dt = epsilon,
-then the curvature reset), so the linearisation is that of the scheme `evolve` steps.
+(`_dynamics.update.euler_update` with the displacement as velocity, then the curvature
+reset), so the linearisation is that of the scheme `evolve` steps.
 """
 
 from __future__ import annotations
@@ -115,24 +115,23 @@ def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
         base_vel, base_q, base_nem = velocity_of(surf, (q0, w0))
         guess = (base_nem.q, base_nem.w) if kind.nematic else (q0, w0)
 
-        def image(a, eps):
+        def image(a):
+            # the material points moved by (h, w) = the series with coefficients a, to
+            # first order (what one Euler step of unit length with that velocity does)
             h = Bh @ a[: n_series + 1]
             w = Bw @ a[n_series + 1 :]
-            moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, eps)
+            moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, 1.0)
             moved = curvature_from_shape(moved)
             vel, q, _ = velocity_of(moved, guess)
             V, _ = volume_area(moved)
             return vel.y[:, VF["vn"]], vel.y[:, VF["vs"]], q, V, _centroid(moved)
 
-        def column(a):
-            return jax.jvp(lambda e: image(a, e), (0.0,), (1.0,))[1]
-
-        # a few directions at a time (one batched solve of all 2K + 1 tangents holds
-        # every direction's collocation system at once), padded with zero directions to
-        # a multiple of the batch: a remainder would compile the body a second time
         m = 2 * n_series + 1
-        eye = jnp.eye(m, -(-m // 8) * 8).T
-        cols = jax.tree.map(lambda c: c[:m], jax.lax.map(column, eye, batch_size=8))
+        _, along = jax.linearize(image, jnp.zeros(m))
+        # one direction after the other: a vmap over the directions batches the velocity
+        # solve's small LAPACK factorisations, and on the CPU large batched LAPACK calls
+        # can deadlock jaxlib's thread pool (hung at 513 nodes, 8 directions a batch)
+        cols = jax.lax.map(along, jnp.eye(m))
         return cols, (base_vel.y[:, VF["vn"]], base_vel.y[:, VF["vs"]], base_q)
 
     return jax.jit(run)

@@ -1,0 +1,78 @@
+"""Cost of a spectrum (`es.stability`) against one steady solve, and of `stability=True`
+on a branch, at the defaults.
+
+    python benchmarks/stability.py [--quick]
+
+Scenes: the homogeneous sphere (la = 1, zeta = 10, free volume), a weakly active and a
+strongly deformed sigmoid bending shape (la = 0.35, zeta_c = 4 and 11, free volume) and
+a nematic tension shape (la = 1, zeta_n = 1, free volume). For each: the first call
+(compile + run) and the warm time of `stability` against a warm `solve_steady` of the
+same scene from its own state, and the leading rates at the default resolution against
+a finer one (n 48, nodes 257) as the resolution error. Then the la = 0.35 branch to its
+fold and beyond, with and without `stability=True`.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+import epishell_jax as es
+
+SCENES = (
+    ("sphere, zeta 10", es.Scene(la=1.0, zeta=10.0, volume="free"), dict(rtol=1e-10)),
+    (
+        "bending la .35, zeta_c 4",
+        es.Scene(la=0.35, zeta_c=4.0, volume="free", profile="sigmoid"),
+        {},
+    ),
+    (
+        "bending la .35, zeta_c 11",
+        es.Scene(la=0.35, zeta_c=11.0, volume="free", profile="sigmoid"),
+        {},
+    ),
+    ("nematic tension la 1, zeta_n 1", es.Scene(la=1.0, zeta_n=1.0, volume="free"), {}),
+)
+
+
+def timed(f, repeat=1):
+    t = time.perf_counter()
+    for _ in range(repeat):
+        out = f()
+    return out, (time.perf_counter() - t) / repeat
+
+
+def main(quick=False):
+    print(
+        "scene | first call s | warm spectrum ms | warm solve ms | ratio | leading rates"
+        " | vs n 48, nodes 257"
+    )
+    for name, sc, kw in SCENES[:2] if quick else SCENES:
+        state = es.solve_steady(sc, **kw)
+        _, first = timed(lambda st=state: es.stability(st))
+        spec, warm = timed(lambda st=state: es.stability(st), repeat=3)
+        _, solve = timed(lambda sc=sc, st=state, kw=kw: es.solve_steady(sc, guess=st, **kw), 3)
+        fine = es.stability(state, n=48, nodes=257)
+        lead, ref = spec.eigenvalues[:3].real, fine.eigenvalues[:3].real
+        err = np.max(np.abs(lead - ref) / np.abs(ref))
+        print(
+            f"{name} | {first:.1f} | {1e3 * warm:.0f} | {1e3 * solve:.1f} | {warm / solve:.1f} | "
+            f"{np.array2string(lead, precision=4)} | {err:.1e} (stable {spec.stable})"
+        )
+    sc = es.Scene(la=0.35, zeta_c=0.0, volume="free", profile="sigmoid")
+    es.continue_branch(sc, "zeta_c", 40.0, max_steps=300)  # compile
+    br, plain = timed(lambda: es.continue_branch(sc, "zeta_c", 40.0, max_steps=300))
+    sb, with_s = timed(
+        lambda: es.continue_branch(sc, "zeta_c", 40.0, max_steps=300, stability=True)
+    )
+    print(
+        f"branch la .35 ({len(br)} rows, {br.stop_reason}): {plain:.1f} s; with stability "
+        f"{with_s:.1f} s ({with_s / plain:.1f}x, {1e3 * (with_s - plain) / len(br):.0f} ms a row); "
+        f"n_unstable {np.asarray(sb.n_unstable).tolist()}"
+    )
+
+
+if __name__ == "__main__":
+    main(quick="--quick" in sys.argv)
