@@ -194,8 +194,10 @@ def stability(
     """The growth rates of the axisymmetric perturbations of one steady shape (default
     scene: isotropic bending with a sigmoid profile, la = 0.3, zeta_c = 4, fixed volume)."""
     import epishell_jax as es
+    from epishell_jax._stability.spectrum import check_resolution
 
     try:
+        check_resolution(n, nodes)  # before the solve compiles anything
         sc = _scene_from(scene_args, scene_file, default={**DEFAULT_SCENE, "profile": "sigmoid"})
         sol = es.solve_steady(sc, rtol=rtol, throw=False)
         if not sol.success:

@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 import xarray as xr
 from typer.testing import CliRunner
 
@@ -181,6 +182,8 @@ def test_help_and_bad_flags_answer_without_importing_jax():
     assert res.returncode == 0, res.stderr
 
 
+# ~60 s of compilation beside the stability tests; the default run keeps the usage error
+@pytest.mark.slow
 def test_stability_cli_json_netcdf_png(tmp_path):
     """`epishell stability`: the homogeneous sphere's spectrum (stable, rates negative)."""
     import epishell_jax as es
@@ -196,5 +199,8 @@ def test_stability_cli_json_netcdf_png(tmp_path):
     assert out["stable"] is True and out["n_unstable"] == 0
     assert all(r < 0 for r in out["leading"])
     assert es.load(nc).n_unstable == 0 and png.stat().st_size > 1000
-    res = runner.invoke(app, ["stability", "--la", "1", "--n", "1"])
+
+
+def test_stability_cli_usage_error():
+    res = runner.invoke(app, ["stability", "--la", "1", "--zeta", "1", "--n", "1"])
     assert res.exit_code == 2 and "n must be" in res.output

@@ -128,6 +128,16 @@ class Spectrum:
         return plot.modes(self, modes=modes, amplitude=amplitude, ax=ax)
 
 
+def check_resolution(n, nodes) -> int:
+    """The series length (None: 32) and node count of `stability`, checked."""
+    n = 32 if n is None else n
+    if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 256:
+        raise ValueError(f"n must be an integer in [2, 256], got {n!r}")
+    if isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 2 * n + 1:
+        raise ValueError(f"nodes must be an integer >= 2 n + 1 = {2 * n + 1}, got {nodes!r}")
+    return n
+
+
 def stability(state, *, n: int | None = None, nodes: int = 129) -> Spectrum:
     """The spectrum of the axisymmetric (m = 0) linearisation of the shape dynamics at a
     steady state.
@@ -167,11 +177,7 @@ def stability(state, *, n: int | None = None, nodes: int = 129) -> Spectrum:
             "state.scene.profile: the stability of a step profile with la < 1 is not "
             "defined on the dynamics' smooth surfaces; use 'sigmoid' or 'gaussian'"
         )
-    n = 32 if n is None else n
-    if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 256:
-        raise ValueError(f"n must be an integer in [2, 256], got {n!r}")
-    if isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 2 * n + 1:
-        raise ValueError(f"nodes must be an integer >= 2 n + 1 = {2 * n + 1}, got {nodes!r}")
+    n = check_resolution(n, nodes)
     sv = np.asarray(state.scene.values())
     if np.any(sv[IDX["eta_cb"]] <= 0) or np.any(sv[IDX["eta_b"]] <= 0):
         raise ValueError("state.scene: eta_b and eta_cb must be > 0 for the dynamics")
