@@ -175,7 +175,6 @@ def _relax_rate(state, spectrum, mode: int = 0, amplitude: float = 1e-3, t_span:
     shape's own residual velocity on the dynamics' nodes (~3e-5 here)."""
     import jax.numpy as jnp
 
-    from epishell_jax._collocation.velocity import Velocity
     from epishell_jax._dynamics.evolve import _kernels, surface_from_steady
     from epishell_jax._dynamics.stepping import StepOptions, StepState, strongly_typed
     from epishell_jax._dynamics.update import curvature_from_shape, euler_update, volume_area
@@ -186,20 +185,9 @@ def _relax_rate(state, spectrum, mode: int = 0, amplitude: float = 1e-3, t_span:
     h, w = jnp.asarray(spectrum.h[mode]), jnp.asarray(spectrum.w[mode])
     moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, amplitude)
     moved = curvature_from_shape(moved)
-    # t starts at 1: the activity ramp (mu_t = 0.01) is fully on
-    st = StepState(
-        surf=moved,
-        t=jnp.asarray(1.0),
-        dt=jnp.asarray(1e-4),
-        steps=jnp.zeros((), jnp.int64),
-        rejected=jnp.zeros((), jnp.int64),
-        stop=jnp.zeros((), jnp.int64),
-        max_vn=jnp.asarray(jnp.inf),
-        remeshes=jnp.zeros((), jnp.int64),
-        V0=volume_area(surf)[0],
-        vel=Velocity.zeros(spectrum.nodes),
-        vel_ok=jnp.asarray(False),
-    )
+    # t starts at 1: the activity ramp (mu_t = 0.01) is fully on; the volume held is
+    # the steady shape's
+    st = StepState.start(moved, 1e-4, t=1.0, V0=volume_area(surf)[0])
     adv, observe = _kernels(kind, StepOptions(tol_t=1e-4, stops=()), False)
     st = strongly_typed(st)
     tol = jnp.asarray(1e-4)

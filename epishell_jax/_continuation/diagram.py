@@ -57,18 +57,14 @@ class Diagram:
 
         n = max([len(b) for b in self.branches] or [0])
         data = {}
-        for f in ROW_FIELDS:
+        # the per-row stability fields only where some lane has them (NaN in the others)
+        stab = any(b.n_unstable is not None for b in self.branches)
+        for f in (*ROW_FIELDS, *(("n_unstable", "leading_rate") if stab else ())):
             a = np.full((len(self.la), n), np.nan)
             for i, br in enumerate(self.branches):
-                a[i, : len(br)] = np.asarray(getattr(br, f), dtype=float)
+                if getattr(br, f) is not None:
+                    a[i, : len(br)] = np.asarray(getattr(br, f), dtype=float)
             data[f] = (("la", "step"), a)
-        if any(b.n_unstable is not None for b in self.branches):
-            for f in ("n_unstable", "leading_rate"):
-                a = np.full((len(self.la), n), np.nan)
-                for i, br in enumerate(self.branches):
-                    if getattr(br, f) is not None:
-                        a[i, : len(br)] = np.asarray(getattr(br, f), dtype=float)
-                data[f] = (("la", "step"), a)
         data["n_rows"] = ("la", np.array([len(b) for b in self.branches]))
         data["stop_reason"] = ("la", np.array(self.stop_reasons, dtype=object).astype(str))
         for k in EVENT_KINDS:

@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from .._collocation.nematic import NematicField, sphere_guess
 from .._collocation.surface import SF, SURFACE_FIELDS, Surface, sphere_surface
-from .._collocation.velocity import VEL_FIELDS, VF, Velocity
+from .._collocation.velocity import VEL_FIELDS, VF
 from .._discretisation.sampling import half_interpolants
 from .._model.equations import IDX, L0, strain
 from .._model.observables import neck_radius_of
@@ -121,6 +121,17 @@ def _compiler_options():
     return {"xla_cpu_multi_thread_eigen": False} if jax.default_backend() == "cpu" else None
 
 
+def check_dynamics_values(kind: Kind, sv: np.ndarray, name: str = "scene") -> None:
+    """The material values the dynamics needs (eager, before anything compiles); `name`
+    is the argument the message names."""
+    if np.any(sv[..., IDX["eta_cb"]] <= 0):
+        raise ValueError(f"{name}.eta_cb must be > 0 for the dynamics")
+    if np.any(sv[..., IDX["eta_b"]] <= 0):
+        raise ValueError(f"{name}.eta_b must be > 0 for the dynamics (explicit stepping)")
+    if kind.nematic and np.any(np.asarray(sv[..., IDX["lc"]]) >= 0.5):
+        raise ValueError(f"{name}.lc must be < 1/2 for a nematic run (no ordered state)")
+
+
 def evolve(
     scene: Scene,
     *,
@@ -213,12 +224,7 @@ def evolve(
             "'gaussian'), or 'step' with la = 1"
         )
     sv = np.asarray(scene.values())
-    if np.any(sv[..., IDX["eta_cb"]] <= 0):
-        raise ValueError("scene.eta_cb must be > 0 for the dynamics")
-    if np.any(sv[..., IDX["eta_b"]] <= 0):
-        raise ValueError("scene.eta_b must be > 0 for the dynamics (explicit stepping)")
-    if kind.nematic and np.any(np.asarray(sv[..., IDX["lc"]]) >= 0.5):
-        raise ValueError("scene.lc must be < 1/2 for a nematic run (no ordered state)")
+    check_dynamics_values(kind, sv)
     batch = scene.batch_size
     adv, observe = _kernels(kind, kernel_options(o), batch is not None)
 
@@ -229,22 +235,7 @@ def evolve(
         if kind.nematic:
             nem = jnp.asarray(np.stack(sphere_guess(s0, float(svb[IDX["lc"]])), axis=-1))
             nem_field = NematicField.zeros(len(s0))
-        return StepState(
-            surf=surf,
-            t=jnp.zeros(()),
-            dt=jnp.asarray(float(dt0)),
-            nem=nem,
-            steps=jnp.zeros((), jnp.int64),
-            rejected=jnp.zeros((), jnp.int64),
-            stop=jnp.zeros((), jnp.int64),
-            max_vn=jnp.asarray(jnp.inf),
-            remeshes=jnp.zeros((), jnp.int64),
-            V0=volume_area(surf)[0],
-            # placeholders (vel_ok False): the kernel's first solve is on this state
-            vel=Velocity.zeros(len(s0)),
-            vel_ok=jnp.asarray(False),
-            nem_field=nem_field,
-        )
+        return StepState.start(surf, dt0, nem=nem, nem_field=nem_field)
 
     svj = jnp.asarray(sv)
     if batch is None:

@@ -18,7 +18,14 @@ from .._model.observables import neck_radius_of, self_intersects_of
 from .._model.scene import Kind
 from .._results import RESULTS, TRAJECTORY_STOPS
 from .nodes import equidistributed, mesh_imbalance, mesh_weights, redistribute
-from .update import curvature_from_shape, euler_update, project_volume, ramp, step_error
+from .update import (
+    curvature_from_shape,
+    euler_update,
+    project_volume,
+    ramp,
+    step_error,
+    volume_area,
+)
 
 #: stop codes of a lane inside the kernels (index into STOP_CODES; `_results.STOP_REASONS`
 #: says what each means)
@@ -62,6 +69,28 @@ class StepState(eqx.Module):
     #: q on `surf` (nematic scenes), valid while `vel_ok`
     nem_field: NematicField | None = None
     remeshes: jax.Array | None = None  # number of node redistributions so far
+
+    @classmethod
+    def start(cls, surf: Surface, dt, t=0.0, V0=None, nem=None, nem_field=None) -> StepState:
+        """A run's first state on `surf` at time `t` with first step `dt`; its velocity is
+        still unknown (the kernel's first solve is on it). `V0`: the volume a
+        fixed-volume run holds (default: `surf`'s)."""
+        n = surf.s.shape[0]
+        return cls(
+            surf=surf,
+            t=jnp.asarray(float(t)),
+            dt=jnp.asarray(float(dt)),
+            nem=nem,
+            steps=jnp.zeros((), jnp.int64),
+            rejected=jnp.zeros((), jnp.int64),
+            stop=jnp.zeros((), jnp.int64),
+            max_vn=jnp.asarray(jnp.inf),
+            remeshes=jnp.zeros((), jnp.int64),
+            V0=volume_area(surf)[0] if V0 is None else V0,
+            vel=Velocity.zeros(n),
+            vel_ok=jnp.asarray(False),
+            nem_field=nem_field,
+        )
 
 
 def dt_cap(sv, dt_max):

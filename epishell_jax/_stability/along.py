@@ -13,7 +13,7 @@ from .spectrum import stability
 UNKNOWN = -1
 
 
-def with_stability(branch, n: int | None = None, nodes: int = 129, progress=None):
+def with_stability(branch, n: int | None = None, nodes: int = 129):
     """`branch` with the per-row fields `n_unstable` (int; `UNKNOWN` where the row's
     state could not be rebuilt) and `leading_rate` (the largest real part of a growth
     rate; NaN there) filled in from `stability` of each row's state.
@@ -29,8 +29,6 @@ def with_stability(branch, n: int | None = None, nodes: int = 129, progress=None
         if bool(state.success):
             spec = stability(state, n=n, nodes=nodes)
             count[i], lead[i] = spec.n_unstable, spec.leading.real
-        if progress is not None:
-            progress(i + 1)
     return eqx.tree_at(
         lambda b: (b.n_unstable, b.leading_rate),
         branch,

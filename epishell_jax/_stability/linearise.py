@@ -81,39 +81,28 @@ def series_bases(s, n_series: int):
     return jnp.cos(arg), jnp.sin(arg[:, 1:])
 
 
-def _centroid(surf: Surface):
-    """The area-weighted centroid height int x z ds / int x ds (the velocity solve's)."""
-    step = jnp.diff(surf.s)
-    vals = surf.spline().on_intervals(GAUSS_C)
-    x, z = vals[..., SF["x"]], vals[..., SF["z"]]
-    wq = step[:, None] * jnp.asarray(GAUSS_B)[None]
-    return jnp.sum(wq * x * z) / jnp.sum(wq * x)
-
-
 @functools.lru_cache(maxsize=32)
 def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
     """The jitted map (surface s, y, scene values, nematic guess) -> the images of the
     2 n_series + 1 basis directions: (v_n, v^s at the nodes, q at the nodes (nematic;
-    else zeros), dV, dz_c) per direction, and the base state's velocity and q (the
-    steady residual). One compiled function per (kind, nodes, series length)."""
+    else zeros), dV, dz_c) per direction, and the steady shape's (v_n, v^s, q) (its
+    velocity is the steady residual). One compiled function per (kind, nodes, series length)."""
 
     def run(s, y, sv, q0, w0):
         surf = Surface(s=s, y=y)
         Bh, Bw = series_bases(s, n_series)
         lc = sv[IDX["lc"]]
 
-        def velocity_of(shape, guess):
-            nem = None
-            if kind.nematic:
-                nem = nematic_on_nodes(
-                    shape.s, shape.y[:, SF["x"]], shape.y[:, SF["psi"]], lc, guess[0], guess[1]
-                )
-            vel = solve_velocity(shape, kind, sv, 1.0, nematic=nem)
-            q = nem.q if nem is not None else jnp.zeros_like(shape.s)
-            return vel, q, nem
+        def order_of(shape, guess):
+            return nematic_on_nodes(
+                shape.s, shape.y[:, SF["x"]], shape.y[:, SF["psi"]], lc, guess[0], guess[1]
+            )
 
-        base_vel, base_q, base_nem = velocity_of(surf, (q0, w0))
-        guess = (base_nem.q, base_nem.w) if kind.nematic else (q0, w0)
+        # the perturbed shapes' nematic solves start from the steady shape's q
+        guess = (q0, w0)
+        if kind.nematic:
+            base = order_of(surf, guess)
+            guess = (base.q, base.w)
 
         def image(a):
             # the material points moved by (h, w) = the series with coefficients a, to
@@ -122,16 +111,19 @@ def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
             w = Bw @ a[n_series + 1 :]
             moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, 1.0)
             moved = curvature_from_shape(moved)
-            vel, q, _ = velocity_of(moved, guess)
+            nem = order_of(moved, guess) if kind.nematic else None
+            vel = solve_velocity(moved, kind, sv, 1.0, nematic=nem)
+            q = nem.q if nem is not None else jnp.zeros_like(moved.s)
             V, _ = volume_area(moved)
-            return vel.y[:, VF["vn"]], vel.y[:, VF["vs"]], q, V, _centroid(moved)
+            return vel.y[:, VF["vn"]], vel.y[:, VF["vs"]], q, V, vel.zc
 
         m = 2 * n_series + 1
-        _, along = jax.linearize(image, jnp.zeros(m))
+        # the primal (a = 0) is the steady shape itself: its velocity is the residual
+        steady, along = jax.linearize(image, jnp.zeros(m))
         # one direction after the other: a vmap over the directions batches the velocity
         # solve's small LAPACK factorisations, and on the CPU large batched LAPACK calls
         # can deadlock jaxlib's thread pool (hung at 513 nodes, 8 directions a batch)
         cols = jax.lax.map(along, jnp.eye(m))
-        return cols, (base_vel.y[:, VF["vn"]], base_vel.y[:, VF["vs"]], base_q)
+        return cols, steady[:3]
 
     return jax.jit(run)

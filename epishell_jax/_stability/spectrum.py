@@ -163,7 +163,7 @@ def stability(state, *, n: int | None = None, nodes: int = 129) -> Spectrum:
 
     Returns: a `Spectrum`.
     """
-    from .._dynamics.evolve import surface_from_steady
+    from .._dynamics.evolve import check_dynamics_values, surface_from_steady
     from .._steady.state import SteadyState
 
     if not isinstance(state, SteadyState):
@@ -179,9 +179,8 @@ def stability(state, *, n: int | None = None, nodes: int = 129) -> Spectrum:
         )
     n = check_resolution(n, nodes)
     sv = np.asarray(state.scene.values())
-    if np.any(sv[IDX["eta_cb"]] <= 0) or np.any(sv[IDX["eta_b"]] <= 0):
-        raise ValueError("state.scene: eta_b and eta_cb must be > 0 for the dynamics")
     kind = state.kind
+    check_dynamics_values(kind, sv, "state.scene")
     surf = surface_from_steady(state, nodes)
     s = np.asarray(surf.s)
     if kind.nematic:
