@@ -5,9 +5,14 @@
 For each branch of the issue "Fast and robust by default" (nematic bending, la = 0.5,
 fixed volume, zeta_cn 0 -> 60 in at most 120 rows; nematic tension, la = 1, free volume,
 zeta_n 0 -> 3, through its fold and back): the warm wall time per accepted row, and for
-every 10th row a warm `solve_steady` of that row's scene from that row's state at the
-same rtol (its mesh chosen by the error control: the cheapest that meets rtol). Prints
-the distribution of (row cost) / (warm solve of that row's shape), and the meshes used.
+every 10th row two warm `solve_steady` calls of that row's scene at the same rtol (each
+mesh chosen by the error control: the cheapest that meets rtol):
+
+- from the previous row's state: one step of a warm-started walk in the control (what
+  a user without continuation does; the issue's "walk");
+- from the row's own state: the floor (Newton starts at the solution).
+
+Prints the distribution of (row cost) / (warm solve) for both, and the meshes used.
 """
 
 from __future__ import annotations
@@ -49,16 +54,16 @@ def main(quick=False):
         warm = time.perf_counter() - t0
         n = len(br)
         row = warm / n
-        ratios, solves = [], []
-        for i in range(0, n, 10):
+        ratios, walk_ratios, solves = [], [], []
+        for i in range(1, n, 10):
             sc = scene.replace(**{param: float(br.control[i])})
-            guess = br.state(i)
-            es.solve_steady(sc, guess=guess)  # compile / load this mesh's kernel
-            t0 = time.perf_counter()
-            st = es.solve_steady(sc, guess=guess)
-            w = time.perf_counter() - t0
+            for guess, into in ((br.state(i), ratios), (br.state(i - 1), walk_ratios)):
+                es.solve_steady(sc, guess=guess, throw=False)  # compile / load the kernel
+                t0 = time.perf_counter()
+                st = es.solve_steady(sc, guess=guess, throw=False)
+                w = time.perf_counter() - t0
+                into.append(row / w if st.success else np.nan)
             solves.append((i, w, st.mesh.steps, st.mesh.segments))
-            ratios.append(row / w)
         r = np.asarray(ratios)
         meshes = sorted(
             {(int(a), int(b)) for a, b in zip(br.mesh_segments, br.mesh_steps, strict=True)}
@@ -69,15 +74,18 @@ def main(quick=False):
             f"{meshes}"
         )
         print(
-            f"  warm solves of rows {[s[0] for s in solves]}: "
+            f"  warm solves of rows {[s[0] for s in solves]} from the previous row: "
             f"{[round(1e3 * s[1], 1) for s in solves]} ms on "
             f"{sorted({(int(s[3]), int(s[2])) for s in solves})}"
         )
-        print(
-            f"  row cost / warm solve: median {np.median(r):.2f}, min {r.min():.2f}, "
-            f"max {r.max():.2f} (target <= ~3)",
-            flush=True,
-        )
+        for label, rr in (("the previous row (walk)", np.asarray(walk_ratios)), ("itself", r)):
+            good = rr[np.isfinite(rr)]
+            print(
+                f"  row cost / warm solve from {label}: median {np.median(good):.2f}, "
+                f"min {good.min():.2f}, max {good.max():.2f} (target <= ~3); "
+                f"{int(np.sum(~np.isfinite(rr)))} of {len(rr)} warm solves failed",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

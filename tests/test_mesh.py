@@ -1,4 +1,5 @@
-"""The shooting meshes: the nematic kinds' graded pole regions (`fine_poles`)."""
+"""The shooting meshes: the pole segments' geometric grids, which reach the interior
+step, and the nematic kinds' graded pole regions (`fine_poles`)."""
 
 import numpy as np
 import pytest
@@ -42,6 +43,28 @@ def test_fine_pole_chunks_are_geometric_and_do_not_move_with_the_steps(split, se
         h_geo = mesh.grids[c - 1, -1] - mesh.grids[c - 1, -2]
         h_int = mesh.grids[c, 1] - mesh.grids[c, 0]
         assert 0.5 < h_geo / h_int < 2.0
+
+
+@pytest.mark.parametrize("steps", [4, 8, 16, 32])
+@pytest.mark.parametrize("segments", [16, 64])
+def test_pole_segments_reach_the_interior_step(steps, segments):
+    """The isotropic kinds' pole segments grade geometrically from eps until their step is
+    the interior one, at every step count: no interior step is more than ~1.1 times its
+    distance to the pole at the junction (at 8 steps, ratio 2 would leave 3.5, where
+    the default solve of the free-volume sphere finds a spurious root; see
+    test_sphere_tension)."""
+    mesh = MultipleShooting(segments=segments, steps=steps).build(False)
+    g = mesh.grids
+    h_int = g[1, 1] - g[1, 0]
+    for pole_seg, interior, dist in ((g[0], g[1], g[0]), (g[-1], g[-2], 1.0 - g[-1])):
+        # the pole segment's last step is the interior step (to the fit's rescaling)
+        assert 0.5 < abs(pole_seg[-1] - pole_seg[-2]) / h_int <= 1.0 + 1e-9
+        # the first interior step against its distance to the pole
+        h_next = abs(interior[1] - interior[0])
+        assert h_next / dist[-1] <= 1.1, (steps, h_next / dist[-1])
+        # away from the pole from eps
+        assert abs(dist[0] - 1e-5) < 1e-12 and np.all(np.diff(dist) > 0)
+    assert np.allclose(np.diff(g[1]), h_int)
 
 
 def test_nematic_solve_has_the_pole_chunks_as_unknowns():

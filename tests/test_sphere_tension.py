@@ -21,6 +21,23 @@ def test_sphere_to_1e_10(sphere):
     assert np.isnan(float(sphere.neck_radius)) and not bool(sphere.self_intersects)
 
 
+@pytest.mark.parametrize("zeta", [-10.0, 1.0, 10.0, 100.0])
+def test_homogeneous_sphere_at_the_defaults(zeta):
+    """la = 1, free volume, default rtol, from the unit sphere: a sphere of radius
+    R = sqrt(1 - zeta / 2K) (2 K u + zeta = 0), and the error estimate bounds the error.
+    A pole grid that ends short of the interior step (3.5 interior steps from the north
+    pole at 8 steps with ratio 2) admits a spurious discrete root at zeta = 10 (L off by
+    1.1e-5, estimate 2.9e-8) and an invalid shape at zeta = 100 (test_mesh)."""
+    K = 1000.0
+    sol = es.solve_steady(es.Scene(la=1.0, zeta=zeta, K=K, volume="free"))
+    R = math.sqrt(1.0 - zeta / (2 * K))
+    est = float(sol.error_estimate)
+    assert sol.success and est <= 1e-6
+    assert abs(float(sol.L) - math.pi * R) / (1 + math.pi * R) <= est, (sol.L, math.pi * R, est)
+    p = sol.sample(201)
+    assert np.max(np.abs(p["x"] - R * np.sin(p["s"] / R))) <= 1e-6
+
+
 @pytest.mark.parametrize("la, dzeta", [(0.3, 5.0), (0.5, 80.0), (0.8, 400.0)])
 def test_tension_free_volume(la, dzeta):
     K = 1000.0

@@ -11,10 +11,7 @@ ZETA = 10.0  # homogeneous isotropic tension of the sphere scene
 
 @pytest.fixture(scope="module")
 def sphere():
-    # rtol 1e-10: the default solve of this scene from the unit sphere lands on a
-    # spurious discrete root at 8 steps (L off by 1.1e-5, estimate 2.9e-8; open, see
-    # benchmarks/README.md), and the breathing rate is checked to 1e-6
-    return es.solve_steady(es.Scene(la=1.0, zeta=ZETA, volume="free"), rtol=1e-10)
+    return es.solve_steady(es.Scene(la=1.0, zeta=ZETA, volume="free"))
 
 
 def breathing_rate(scene) -> float:

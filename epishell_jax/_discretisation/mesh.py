@@ -34,21 +34,38 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def _pole_ratio(n: int) -> float:
+def _pole_ratio(n: int, reach: float = 0.0) -> float:
     """Geometric ratio of the pole grid: 2 at 16 steps, -> 1 as 2^(16/n) when refined,
     so that the pole steps (h/s ~ ln r) shrink like the interior ones and the pole
-    segment converges at the method's order."""
-    return 2.0 ** (16.0 / max(n, 16))
+    segment converges at the method's order.
+
+    Below 16 steps, ratio 2 may not reach the interior step: at 8 steps from eps = 1e-5
+    the grid ends 2.6e-3 from the pole while the interior step is ~9e-3, so the last
+    interior segment's final steps are ~3.5 times their distance to the pole. Integrated
+    forward towards the north pole, that segment then admits a spurious discrete root
+    (measured: the free-volume sphere at la = 1, zeta = 10, L off by 1.1e-5 with an
+    estimate of 2.9e-8). So the ratio grows until the last geometric step reaches
+    `reach` (the interior step over eps): r^(n - 1) (r - 1) >= reach."""
+    r = 2.0 ** (16.0 / max(n, 16))
+    if reach > 0.0 and r ** (n - 1) * (r - 1.0) < reach:
+        lo, hi = r, 2.0 * r
+        while hi ** (n - 1) * (hi - 1.0) < reach:
+            hi *= 2.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if mid ** (n - 1) * (mid - 1.0) < reach else (lo, mid)
+        r = hi
+    return r
 
 
 def _pole_grid(eps: float, h: float, n: int) -> np.ndarray:
-    """n steps from eps: geometric (ratio 2^(16/n)) up to step h, then uniform steps h."""
+    """n steps from eps: geometric (`_pole_ratio`) up to step h, then uniform steps h."""
     return _pole_grid_cached(float(eps), float(h), int(n)).copy()
 
 
 @functools.lru_cache(maxsize=4096)
 def _pole_grid_cached(eps: float, h: float, n: int) -> np.ndarray:
-    r = _pole_ratio(n)
+    r = _pole_ratio(n, h / eps)
     p = [eps]
     for _ in range(n):
         step = min((r - 1.0) * p[-1], h)
