@@ -94,6 +94,16 @@ def test_blocks_are_the_jacobian_and_solve_like_dense(name, M):
     _, xn = fac2.null_and_particular(jnp.asarray(r))
     Jx = np.concatenate([J, e], 1)
     assert np.linalg.norm(Jx @ np.asarray(xn)) < 1e-12 * np.linalg.norm(Jx) * np.linalg.norm(xn)
+    # the signed determinant of the augmented matrix (the branch-point test function)
+    # without forming it: |det| as the dense LU's, and its sign up to one constant of
+    # the sizes (the elimination's column order), the same for every bordering row
+    ratios = []
+    for cc in (c, -c, rng.standard_normal(c.shape)):
+        sb, lb = (float(v) for v in fac2.bordered_slogdet(jnp.asarray(cc)))
+        sd, ld = np.linalg.slogdet(np.concatenate([Jx, cc[None]], 0))
+        assert abs(lb - ld) <= 1e-9 * max(1.0, abs(ld)), (lb, ld)
+        ratios.append(sb * sd)
+    assert ratios[0] == ratios[1] == ratios[2] and abs(ratios[0]) == 1.0
 
 
 def test_bad_method():

@@ -160,7 +160,7 @@ def test_bad_states_raise(sphere):
         es.Scene(la=1.0, zeta=ZETA, volume="free"), max_newton_steps=1, throw=False
     )
     assert not failed.success
-    with pytest.raises(ValueError, match="successful steady state"):
+    with pytest.raises(ValueError, match="converged steady state"):
         es.stability(failed)
 
 

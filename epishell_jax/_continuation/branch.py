@@ -40,9 +40,12 @@ ROW_FIELDS = (
 
 
 class Event(NamedTuple):
-    """A located event: `kind` in {"fold", "neck", "self_contact"}, the control value
-    `value` at which it happens (refined), the row index just before it, and whether it
-    ended the branch."""
+    """A located event: `kind` in {"fold", "branch_point", "neck", "self_contact"}, the
+    control value `value` at which it happens (refined), the row index just before it
+    (for a branch point: the row of the located point itself, within ~1e-8 of `value`),
+    and whether it ended the branch. A "branch_point" is a simple bifurcation point: the
+    determinant of the augmented Jacobian [dR/dz, dR/dp; tangent] changes sign there
+    (at a fold it does not)."""
 
     kind: str
     value: float

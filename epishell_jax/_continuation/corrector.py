@@ -68,14 +68,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         return sv.at[param_index].set(p)
 
     def lin(u, sv, mesh):
-        """Residual, the factored Jacobian [dR/dz, dR/dp] (block elimination, the control
-        parameter as one more global column)."""
-        z, p = u[:N], u[N]
-        svp = with_param(sv, p)
-        e = jnp.zeros_like(sv).at[param_index].set(1.0)
-        _, Jp = jax.jvp(lambda s: prob.residual(z, s, mesh), (svp,), (e,))
-        F, bs, _ = prob.linearise_blocks(z, svp, mesh, extra=Jp[:, None])
-        return F, factor(bs)
+        return linearise_augmented(prob, param_index, u, sv, mesh)
 
     def attempt(u_pred, u0, tau0, c, g, sv, mesh, extrap):
         scale = 1.0 + jnp.abs(u0)
@@ -121,6 +114,9 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
         t = fac.solve_bordered(jnp.zeros(prob.rows), c, 1.0)
         t = t / jnp.sqrt(jnp.sum(W * t * t))
         t = jnp.where(jnp.sum(W * t * tau0) < 0, -t, t)
+        # the branch-point test function: det [dR/du; (W t)^T], whose sign changes at a
+        # simple branch point and not at a fold (`BlockFactors.bordered_slogdet`)
+        bp_sign, bp_logdet = fac.bordered_slogdet(W * t)
         z, p = u[:N], u[N]
         svp = with_param(sv, p)
         # error estimate through the augmented system: at a fold dR/dz is singular, but
@@ -161,10 +157,24 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
             result=result._value,
             cos=jnp.sum(W * t * tau0),
             last_correction=last,
+            bp_sign=bp_sign,
+            bp_logdet=bp_logdet,
             **obs,
         )
 
     return jax.jit(jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None)))
+
+
+def linearise_augmented(prob: ShootingProblem, param_index: int, u, sv, mesh):
+    """Residual and the factored Jacobian [dR/dz, dR/dp] at u = (z, p) (block
+    elimination, the control parameter as one more global column)."""
+    N = prob.size
+    z, p = u[:N], u[N]
+    svp = sv.at[param_index].set(p)
+    e = jnp.zeros_like(sv).at[param_index].set(1.0)
+    _, Jp = jax.jvp(lambda s: prob.residual(z, s, mesh), (svp,), (e,))
+    F, bs, _ = prob.linearise_blocks(z, svp, mesh, extra=Jp[:, None])
+    return F, factor(bs)
 
 
 def param_index(param: str) -> int:

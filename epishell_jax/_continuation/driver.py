@@ -30,7 +30,7 @@ from .._steady.guesses import sphere_guess
 from .._steady.solve import solve_steady
 from .checkpoint import Checkpointing
 from .corrector import param_index, secant_point, step_kernel, weights
-from .events import EventSearch
+from .events import EventSearch, bp_value
 from .lane import INVALID, OK, Lane
 from .meshing import LaneMeshing
 from .options import Options, initial_steps
@@ -168,6 +168,13 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
             sig = secant_point(sr["lo"][:2], sr["hi"][:2])
             if sr["kind"] == "self_contact":
                 sig = 0.5 * (sr["lo"][0] + sr["hi"][0])
+            elif sr["kind"] == "branch_point":
+                # secant and bisection by turns (no Illinois: the bracket's values stay
+                # exact), or the point `_bp_search_done` asked for after a failure
+                if sr.get("next") is not None:
+                    sig = sr["next"]
+                elif sr["n"] % 2:
+                    sig = 0.5 * (sr["lo"][0] + sr["hi"][0])
             u0, t0 = sr["u0"], sr["tau0"]
             return u0 + sig * t0, u0, t0, W * t0, sig, ("search", sig)
         ds = lane.ds
@@ -366,6 +373,32 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
                 resume_stop=lane.stop,
             )
             lane.stop = None
+        elif self._branch_point_between(prev, lane.rows[-1]):
+            new = lane.rows[-1]
+            # the search re-anchors at its bracket ends: their RK4 points and tangents
+            prev["_u"], prev["_tau"] = u0.copy(), t0.copy()
+            new["_u"], new["_tau"] = lane.u.copy(), lane.tau.copy()
+            self._start_search(
+                lane,
+                "branch_point",
+                u0,
+                t0,
+                (0.0, prev["bp_sign"], prev),
+                (sig, bp_value(new, prev["bp_logdet"]), new),
+                resume_stop=lane.stop,
+            )
+            lane.search.update(ref=prev["bp_logdet"], tau_ref=t0.copy())
+            lane.stop = None
+
+    def _branch_point_between(self, prev, new) -> bool:
+        """The test function changed sign between two accepted rows on the same
+        segments (its sign is defined up to a constant of the system's size)."""
+        return (
+            prev["mesh_segments"] == new["mesh_segments"]
+            and prev.get("bp_sign", 0.0) * new["bp_sign"] < 0
+            and math.isfinite(prev["bp_logdet"])
+            and math.isfinite(new["bp_logdet"])
+        )
 
     # ---- loop ---------------------------------------------------------------------------
     def run(self, progress=None, checkpoint=None, callback=None, every: float = 10.0):

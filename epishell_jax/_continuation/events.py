@@ -1,14 +1,24 @@
 """Event location of the continuation lanes (a mixin of `Driver`): a sign change of a
-test function (fold: d param / ds; neck: neck radius - neck_stop; self-contact) between
-two accepted points starts a bisection along the secant, one kernel call per iteration,
-until the event is located; terminal events end the branch."""
+test function (fold: d param / ds; branch point: det of the augmented Jacobian; neck:
+neck radius - neck_stop; self-contact) between two accepted points starts a bisection
+along the secant, one kernel call per iteration, until the event is located; terminal
+events end the branch."""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .branch import Event
 from .lane import OK
+
+
+def bp_value(row, ref: float) -> float:
+    """The branch-point test function of a row, det of the augmented Jacobian scaled by
+    exp(-ref) (its magnitude spans many decades along a branch; the secant needs only
+    its values near the zero)."""
+    return row["bp_sign"] * math.exp(max(-700.0, min(700.0, row["bp_logdet"] - ref)))
 
 
 class EventSearch:
@@ -17,8 +27,9 @@ class EventSearch:
     def _start_search(self, lane, kind, u0, t0, lo, hi, resume_stop=None):
         """Locate an event between lo and hi = (sigma, f, row): points at arclength sigma
         from u0 along the plane normal to t0, where f changes sign."""
-        # the row just before the event (a fold's far point is already appended)
-        row = len(lane.rows) - (2 if kind == "fold" else 1)
+        # the row just before the event (the far point of a fold or a branch point is
+        # already appended)
+        row = len(lane.rows) - (2 if kind in ("fold", "branch_point") else 1)
         lane.search = dict(
             kind=kind,
             u0=u0.copy(),
@@ -31,8 +42,64 @@ class EventSearch:
             resume_stop=resume_stop,
         )
 
+    def _bp_search_done(self, lane, ob, sig) -> None:
+        """One point of a branch-point search. The corrector is singular at the point
+        itself (both branches cross every plane through it), so next to it it fails or
+        lands on the crossing branch (its tangent then turns away from the old one):
+        such a point has no test-function value, and the next one goes halfway towards
+        the far end of the bracket. The zero is interpolated on the bracket left after
+        `max_search` points or once it is below 1e-8 in the control."""
+        sr = lane.search
+        sr["n"] += 1
+        o = self.opts
+        # on the branch being followed: its tangent near the one where the search began
+        # (the crossing branch's, at a pitchfork, is orthogonal to it)
+        along = float(np.sum(self.W * ob["tau"] * sr["tau_ref"]))
+        if int(ob["result"]) == OK and along > 0.9:
+            row = self._row(lane, ob, sig)
+            row["_u"], row["_tau"] = ob["u"].copy(), ob["tau"].copy()
+            f = bp_value(row, sr["ref"])
+            side = "lo" if f * sr["lo"][1] > 0 else "hi"
+            sr[side] = (sig, f, row)
+            sr["next"] = None
+            # the next points start from this one (a predictor error ~ their distance
+            # squared, small enough for Newton beside the singular point)
+            self._anchor(sr, row, self.W)
+        else:
+            lo_s, hi_s = sr["lo"][0], sr["hi"][0]
+            far = lo_s if abs(sig - lo_s) > abs(sig - hi_s) else hi_s
+            sr["next"] = 0.5 * (sig + far)
+        (_, f_lo, r_lo), (_, f_hi, r_hi) = sr["lo"], sr["hi"]
+        p_lo, p_hi = r_lo["control"], r_hi["control"]
+        if abs(p_hi - p_lo) >= 1e-8 and sr["n"] < o.max_search:
+            return
+        value = p_lo + (p_hi - p_lo) * f_lo / (f_lo - f_hi)
+        # the located point becomes a row (before the far point): the bracket end
+        # nearer the zero
+        best = r_lo if abs(p_lo - value) <= abs(p_hi - value) else r_hi
+        if not any(r is best for r in lane.rows):
+            lane.rows.insert(len(lane.rows) - 1, best)
+        row = next(i for i, r in enumerate(lane.rows) if r is best)
+        lane.events.append(Event("branch_point", float(value), row, False))
+        lane.search = None
+        lane.stop = sr["resume_stop"]
+
+    @staticmethod
+    def _anchor(sr, row, W) -> None:
+        """Re-parametrise a branch-point search from `row` (a bracket end holding its
+        RK4 point `_u` and tangent `_tau`): the planes normal to its tangent, the
+        bracket ends' arclengths measured from it."""
+        u0, t0 = row["_u"], row["_tau"]
+        sr["u0"], sr["tau0"] = u0.copy(), t0.copy()
+        for end in ("lo", "hi"):
+            _, f, r = sr[end]
+            sr[end] = (float(np.sum(W * t0 * (r["_u"] - u0))), f, r)
+
     def _search_done(self, lane, ob, sig) -> None:
         sr = lane.search
+        if sr["kind"] == "branch_point":
+            self._bp_search_done(lane, ob, sig)
+            return
         sr["n"] += 1
         o = self.opts
         ok = int(ob["result"]) == OK

@@ -46,6 +46,9 @@ class RowAssembly:
             nodes=np.asarray(lane.nodes).copy(),
             meridian=self._meridian(lane, ob),
             self_intersects=bool(ob["self_intersects"]),
+            # the branch-point test function (sign, log |det| of the augmented Jacobian)
+            bp_sign=float(ob["bp_sign"]),
+            bp_logdet=float(ob["bp_logdet"]),
         )
 
     def _meridian(self, lane, ob, k: int = 64) -> np.ndarray:

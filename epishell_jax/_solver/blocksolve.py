@@ -133,6 +133,39 @@ class BlockFactors(eqx.Module):
         xp, xn = self.null_and_particular(F)
         return xp + ((b - c @ xp) / (c @ xn)) * xn
 
+    def null_vector(self):
+        """The null vector of J (one extra column), in the ordering of (z, extra), from
+        the final system's null vector (unit length there) and the backward sweep."""
+        c = self.final.shape[0]
+        Qf, Rf = jnp.linalg.qr(self.final.T, mode="complete")
+        xn = Qf[:, c]
+        n0, ns = self._backward(
+            jnp.zeros(self.R0.shape[0]), jnp.zeros(self.R.shape[:2]), xn[:4], xn[4:]
+        )
+        return self._to_z(n0, ns, xn[:4], xn[4:]), Qf, Rf
+
+    def bordered_slogdet(self, c):
+        """(sign, log |det|) of [J; c^T] (one extra column), up to a sign that depends
+        only on the sizes (the column order of the elimination against z's).
+
+        The rows of J are transformed by the orthogonal factors (det +-1 each) into
+        [[R, S], [0, F]] with R the triangular node blocks and F the final c x (c + 1)
+        system; with x_n = (-R^-1 S n_f, n_f) the null vector of J (n_f the unit null
+        vector of F), det [[R, S], [0, F], [c^T]] = det R (c . x_n) det [F; n_f^T], and
+        det [F; n_f^T] = det Rf det Qf from the complete QR F^T = Qf [Rf; 0]. So no
+        matrix of the full size is formed. Along a branch with c the oriented tangent,
+        the sign changes at simple branch points and not at folds (the augmented
+        Jacobian is regular there)."""
+        xn, Qf, Rf = self.null_vector()
+        cx = c @ xn
+        diag = jnp.concatenate(
+            [jnp.diagonal(self.R0), jnp.diagonal(self.R, axis1=-2, axis2=-1).reshape(-1)]
+        )
+        diag = jnp.concatenate([diag, jnp.diagonal(Rf)])
+        s_q = jnp.linalg.slogdet(self.Q0T)[0] * jnp.prod(jnp.linalg.slogdet(self.QT)[0])
+        sign = s_q * jnp.linalg.slogdet(Qf)[0] * jnp.prod(jnp.sign(diag)) * jnp.sign(cx)
+        return sign, jnp.sum(jnp.log(jnp.abs(diag))) + jnp.log(jnp.abs(cx))
+
 
 class DenseFactors(eqx.Module):
     """The assembled Jacobian, LU-factored, with the interface of `BlockFactors` (for
@@ -148,6 +181,9 @@ class DenseFactors(eqx.Module):
     def solve_bordered(self, F, c, b):
         Ja = jnp.concatenate([self.J, c[None]], axis=0)
         return jnp.linalg.solve(Ja, jnp.concatenate([F, jnp.atleast_1d(b)]))
+
+    def bordered_slogdet(self, c):
+        return jnp.linalg.slogdet(jnp.concatenate([self.J, c[None]], axis=0))
 
 
 def factor(bs: BlockSystem, method: str = "block") -> BlockFactors | DenseFactors:

@@ -7,6 +7,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._results import RESULTS
 from .spectrum import stability
 
 #: `n_unstable` of a row whose state could not be rebuilt (see `with_stability`)
@@ -19,14 +20,18 @@ def with_stability(branch, n: int | None = None, nodes: int = 129):
     rate; NaN there) filled in from `stability` of each row's state.
 
     A row's state is rebuilt by a Newton solve in the row's own control value
-    (`Branch.state`); at a fold that solve is singular and may fail, so a row within
+    (`Branch.state`). Next to a fold that solve's Jacobian is nearly singular: its error
+    estimate for z at fixed control (through that Jacobian) may exceed rtol while the
+    row itself, determined by the regular augmented system, meets it; such a converged
+    state is the row's shape and is used. At a fold the solve may fail, so a row within
     rounding of a fold can come back `UNKNOWN`: the rows on both sides tell its
     stability."""
+    converged = (RESULTS.successful, RESULTS.tolerance_not_met)
     count = np.full(len(branch), UNKNOWN, dtype=np.int32)
     lead = np.full(len(branch), np.nan)
     for i in range(len(branch)):
         state = branch.state(i)
-        if bool(state.success):
+        if state.result in converged:
             spec = stability(state, n=n, nodes=nodes)
             count[i], lead[i] = spec.n_unstable, spec.leading.real
     return eqx.tree_at(

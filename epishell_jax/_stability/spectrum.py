@@ -14,6 +14,7 @@ from .._collocation.surface import SF
 from .._io import tag, untag, write_netcdf_atomic
 from .._model.equations import IDX
 from .._model.scene import Scene
+from .._results import RESULTS
 from .linearise import linearisation_kernel, series_bases
 
 #: relative size (against the largest |eigenvalue|) below which a growth rate counts as
@@ -155,8 +156,10 @@ def stability(state, *, n: int | None = None, nodes: int = 129) -> Spectrum:
     m != 0 are outside it, so `stable` means stable against axisymmetric perturbations.
 
     Arguments:
-        state: a successful, single `SteadyState` of a smooth scene (the profiles the
+        state: a converged, single `SteadyState` of a smooth scene (the profiles the
             dynamics takes: 'sigmoid', 'gaussian', 'sigmoids', or 'step' with la = 1).
+            Converged: successful, or `tolerance_not_met` (its shape is a solution;
+            the spectrum's own resolution is `n` and `nodes`).
         n: terms of each series (None: 32); the returned modes number 2 n + 1 minus the
             removed ones.
         nodes: the dynamics' nodes on which the velocity is solved (uniform in s).
@@ -170,8 +173,8 @@ def stability(state, *, n: int | None = None, nodes: int = 129) -> Spectrum:
         raise ValueError(f"state must be a SteadyState, got {type(state).__name__}")
     if state.batched:
         raise ValueError("state: a single steady state (index a batch: state[i])")
-    if not bool(state.success):
-        raise ValueError(f"state: a successful steady state is needed ({state.message})")
+    if state.result not in (RESULTS.successful, RESULTS.tolerance_not_met):
+        raise ValueError(f"state: a converged steady state is needed ({state.message})")
     if state.kind.split:
         raise ValueError(
             "state.scene.profile: the stability of a step profile with la < 1 is not "
