@@ -31,6 +31,7 @@ _PUBLIC = {
     "Branch": "._continuation.branch",
     "Event": "._continuation.branch",
     "continue_branch": "._continuation.continue_branch",
+    "switch_branch": "._continuation.switch",
     "ContinuationOptions": "._continuation.options",
     "Diagram": "._continuation.diagram",
     "phase_diagram": "._continuation.diagram",
@@ -79,6 +80,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from ._continuation.diagram import Diagram as Diagram
     from ._continuation.diagram import phase_diagram as phase_diagram
     from ._continuation.options import ContinuationOptions as ContinuationOptions
+    from ._continuation.switch import switch_branch as switch_branch
     from ._design.design import LevenbergMarquardt as LevenbergMarquardt
     from ._design.design import design as design
     from ._design.result import DesignResult as DesignResult

@@ -45,7 +45,7 @@ class Event(NamedTuple):
     (for a branch point: the row of the located point itself, within ~1e-8 of `value`),
     and whether it ended the branch. A "branch_point" is a simple bifurcation point: the
     determinant of the augmented Jacobian [dR/dz, dR/dp; tangent] changes sign there
-    (at a fold it does not)."""
+    (at a fold it does not); `es.switch_branch` follows the branch that crosses it."""
 
     kind: str
     value: float

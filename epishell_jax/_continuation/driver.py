@@ -163,6 +163,10 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
             return u, u, tau, ep, 0.0, ("init",)
         if lane.phase == "remesh":
             return u, u, tau, W * tau, 0.0, ("remesh",)
+        if lane.phase == "switch":
+            # off a branch point along the bifurcating direction tau: on the plane
+            # through u normal to it (`switch_branch` put u there)
+            return u, u, tau, W * tau, 0.0, ("switch",)
         if lane.search is not None:
             sr = lane.search
             sig = secant_point(sr["lo"][:2], sr["hi"][:2])
@@ -234,6 +238,8 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
                 meta = reqs[b][5]
                 if meta[0] == "init":
                     self._init_done(b, lane, ob)
+                elif meta[0] == "switch":
+                    self._switch_done(lane, ob)
                 elif meta[0] == "remesh":
                     self._remesh_done(lane, ob)
                 elif meta[0] == "search":
@@ -282,6 +288,18 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
             )
             .nodes
         )
+
+    def _switch_done(self, lane, ob) -> None:
+        """The first point of a switched branch: its first row, or the end."""
+        if int(ob["result"]) != OK:
+            lane.stop = "newton_failed"
+            return
+        if self._refine_mesh(lane, ob, move=False):
+            return
+        lane.u, lane.tau = ob["u"].copy(), ob["tau"].copy()
+        lane.dense = ob["y"].copy()
+        lane.rows.append(self._row(lane, ob, 0.0))
+        lane.phase = "step"
 
     def _step_done(self, lane, ob, ds) -> None:
         """The host-side outcome of one lane's attempt: accept (and look for events,

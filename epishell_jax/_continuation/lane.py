@@ -15,8 +15,9 @@ OK = int(RESULTS.successful._value)
 INVALID = int(RESULTS.invalid_shape._value)
 
 #: what a lane's next kernel call does: converge its first point from the sphere, step
-#: along the branch, or re-converge its point after its nodes moved
-Phase = Literal["init", "step", "remesh"]
+#: along the branch, re-converge its point after its nodes moved, or converge the first
+#: point off a branch point (`switch_branch`)
+Phase = Literal["init", "step", "remesh", "switch"]
 
 #: why a branch stopped (None while it runs): `_results.BRANCH_STOPS`
 Stop = Literal["reached", "neck", "self_contact", "newton_failed", "max_steps", "max_folds"]
