@@ -34,8 +34,8 @@ def test_the_fold_is_no_branch_point_and_the_branch_point_is_located(tension_bra
     assert abs(ctrl[i] - bp.value) < 1e-4
     assert abs(dpds[i]) > 0.3
     assert ctrl[i + 1] < bp.value < ctrl[i - 1]
-    # measured: 0.3643970; a straight line through the test function at regular points
-    # of the bracket puts its zero at 0.364395 (benchmarks/README.md)
+    # measured: 0.3643953; straight lines through the test function at converged
+    # points 3e-5 .. 3e-3 away put its zero at 0.364394-0.364396 (benchmarks/README.md)
     assert abs(bp.value - 0.36440) < 1e-4
     # its row is a full row of the branch (stored with the others)
     state = br.state(i)

@@ -71,7 +71,13 @@ class EventSearch:
             sr["next"] = 0.5 * (sig + far)
         (_, f_lo, r_lo), (_, f_hi, r_hi) = sr["lo"], sr["hi"]
         p_lo, p_hi = r_lo["control"], r_hi["control"]
-        if abs(p_hi - p_lo) >= 1e-8 and sr["n"] < o.max_search:
+        # the bracket stops shrinking once both ends stand at the edge of the region
+        # where the corrector fails (measured: +-2e-5 in the control): 4 points without
+        # progress end the search
+        widths = sr.setdefault("widths", [])
+        widths.append(abs(p_hi - p_lo))
+        stalled = len(widths) > 4 and widths[-1] >= 0.9 * widths[-5]
+        if abs(p_hi - p_lo) >= 1e-8 and sr["n"] < o.max_search and not stalled:
             return
         value = p_lo + (p_hi - p_lo) * f_lo / (f_lo - f_hi)
         # the located point becomes a row (before the far point): the bracket end
