@@ -324,6 +324,10 @@ def diagram(
     ] = None,
     checkpoint: Annotated[str | None, typer.Option(help="checkpoint file")] = None,
     resume: Annotated[bool, typer.Option(help="continue an existing checkpoint")] = True,
+    stability: Annotated[
+        bool,
+        typer.Option("--stability", help="the linear stability of every row (shaded if stable)"),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the diagram")] = None,
     plot: Annotated[str | None, typer.Option(help="PNG of the shape diagram")] = None,
@@ -346,6 +350,7 @@ def diagram(
             checkpoint=checkpoint,
             resume=resume,
             progress=True,
+            stability=stability,
             **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds),
         )
     except ValueError as e:
@@ -359,6 +364,10 @@ def diagram(
             for k in ("fold", "neck", "self_contact")
         },
     }
+    if stability:
+        summary["unstable_rows"] = [
+            None if b.n_unstable is None else int((b.n_unstable > 0).sum()) for b in d.branches
+        ]
     _echo_summary(summary, as_json)
     if out:
         d.to_netcdf(out)

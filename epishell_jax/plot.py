@@ -141,7 +141,9 @@ def diagram(
     start_shape: bool = True,
 ):
     """The shape diagram: small shapes placed at (la, control), the fold / neck /
-    self-contact lines, and (isotropic bending, free volume) the ideal-neck curve.
+    self-contact lines, (isotropic bending, free volume) the ideal-neck curve, and for a
+    diagram with stability (`phase_diagram(..., stability=True)`) a light green band
+    where the branch is stable.
 
     `ylim`, `xlim`: the axis ranges (default: the diagram's), which also set the shapes'
     aspect, so that several diagrams drawn on one axis (both signs of an activity) share
@@ -187,12 +189,43 @@ def diagram(
             mer = np.asarray(br.meridian[i])
             # shapes are drawn in data units of x; the y scale is matched by the aspect
             _draw_shape(ax, mer, la[b], la[b], c[i], size, br.scene.profile, stretch)
+    _stable_bands(ax, diagram, la, dla)
     diagram_lines(diagram, ax, ideal_neck, ymax)
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize=7)
     return ax
+
+
+def _stable_bands(ax, diagram, la, dla) -> None:
+    """Where the lanes carry their rows' stability (`stability=True`): a light band along
+    each run of consecutive stable rows (no unstable mode), over the control values the
+    run covers, one lane wide."""
+    labelled = False
+    for b, br in enumerate(diagram.branches):
+        if br is None or len(br) == 0 or br.n_unstable is None:
+            continue
+        stable = np.asarray(br.n_unstable) == 0
+        c = np.asarray(br.control)
+        start = None
+        for i in range(len(c) + 1):
+            if i < len(c) and stable[i]:
+                start = i if start is None else start
+                continue
+            if start is not None:
+                lo, hi = float(np.min(c[start:i])), float(np.max(c[start:i]))
+                ax.fill_betweenx(
+                    [lo, hi],
+                    la[b] - 0.45 * dla,
+                    la[b] + 0.45 * dla,
+                    color="tab:green",
+                    alpha=0.15,
+                    lw=0,
+                    label=None if labelled else "stable",
+                )
+                labelled = True
+                start = None
 
 
 def diagram_lines(diagram, ax=None, ideal_neck: bool | None = None, ymax: float | None = None):

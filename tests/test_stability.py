@@ -210,3 +210,36 @@ def test_perturbations_decay_and_grow_at_the_predicted_rates():
         lam = spec.leading.real
         got = _relax_rate(state, spec, t_span=2.0 / abs(lam))
         assert abs(got - lam) <= 0.05 * abs(lam), (row, got, lam)
+
+
+def test_diagram_with_stability_and_its_shading(tmp_path):
+    """Weakly active shapes are stable (every lane's rows), and `epishell diagram
+    --stability` reports it and shades the stable bands."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from epishell_jax.cli import app
+
+    png = tmp_path / "d.png"
+    res = CliRunner().invoke(
+        app,
+        [
+            "diagram", "--la-values", "0.3,0.4", "--to", "2", "--volume", "free",
+            "--profile", "sigmoid", "--max-steps", "4", "--stability", "--json",
+            "--plot", str(png),
+        ],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output.strip().splitlines()[-1])
+    assert summary["unstable_rows"] == [0, 0]
+    assert png.stat().st_size > 1000
+    d = es.phase_diagram(
+        es.Scene(volume="free", profile="sigmoid"), "zeta_c", [0.3, 0.4], 2.0,
+        max_steps=4, stability=True,
+    )  # fmt: skip
+    for b in d.branches:
+        assert np.all(np.asarray(b.n_unstable) == 0)
+        assert np.all(np.asarray(b.leading_rate) < 0)
+    ax = es.plot.diagram(d)
+    assert "stable" in ax.get_legend_handles_labels()[1]
