@@ -153,3 +153,28 @@ def test_a_computation_runs_in_its_own_process_and_a_dead_one_is_reported(tmp_pa
     monkeypatch.setattr(R.sys, "executable", "false")  # a worker that exits at once
     dead = R._isolated(["rescalingtension-a"], True, str(tmp_path), False)
     assert dead[0].status == "failed: the worker process exited with code 1"
+
+
+@pytest.mark.slow
+def test_supplefig_bending_necks(tmp_path):
+    """Fig. supplefig_Bending at la = 0.9, at the branch's last row (neck radius 1e-3):
+    free volume, t_s^s = t_n^s = u = 0 and m_s^s constant (App. "Analytical solution for
+    the free volume case"), the neck at the ideal-neck curve; conserved volume, t_s^s
+    changes sign across the neck while m_s^s is continuous. Measured: |t| <= 3.1e-3,
+    |u| <= 1.6e-6, m spread 7.2e-3 (of 26), neck at 21.5002 against 21.5200; t_s^s
+    +50 / -50, m_s^s 34.5 / 34.0 either side."""
+    from epishell_jax.analytic import ideal_neck_curve
+
+    es.reproduce("supplefig_bending-a", out=tmp_path)
+    es.reproduce("supplefig_bending-b", out=tmp_path)
+    a = json.loads(xr.open_dataset(tmp_path / "supplefig_bending-a.nc").attrs["checks"])
+    b = json.loads(xr.open_dataset(tmp_path / "supplefig_bending-b.nc").attrs["checks"])
+    assert a["stop"] == b["stop"] == "neck"
+    assert a["max |t_s^s|"] < 1e-2 and a["max |t_n^s|"] < 1e-2 and a["max |u|"] < 1e-5
+    assert a["spread of m_s^s"] < 1e-3 * 26.0
+    ideal = float(ideal_neck_curve(np.asarray([0.9]))[0])
+    assert abs(a["zeta_c at the last row"] - ideal) < 2e-3 * ideal
+    t_before, t_after = b["t_s^s just before and after the neck"]
+    assert t_before > 10.0 and t_after < -10.0
+    m_before, m_after = b["m_s^s just before and after the neck"]
+    assert abs(m_before - m_after) < 0.05 * abs(m_before)

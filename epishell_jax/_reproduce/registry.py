@@ -45,9 +45,27 @@ def _letters(prefix: str, figure: str, letters: str, titles: dict) -> list[Panel
 
 def _all_panels() -> dict[str, Panel]:
     """Every panel the issue names, with the implemented ones filled in."""
-    from . import appendix, bending, disc, dynamics, nematic_bending, order, signed_diagrams
+    from . import (
+        appendix,
+        bending,
+        bending_necks,
+        disc,
+        dynamics,
+        nematic_bending,
+        order,
+        signed_diagrams,
+    )
 
-    modules = (bending, dynamics, order, signed_diagrams, nematic_bending, appendix, disc)
+    modules = (
+        bending,
+        bending_necks,
+        dynamics,
+        order,
+        signed_diagrams,
+        nematic_bending,
+        appendix,
+        disc,
+    )
     implemented = {p.name: p for m in modules for p in m.PANELS}
     names = [
         *_letters("bending", "Bending", "abcdefghi", {}),
