@@ -116,7 +116,10 @@ def test_the_leading_rate_crosses_zero_at_the_fold():
     rate = []
     for r in rows:
         state = br.state(r)
-        rate.append(es.stability(state).leading.real if state.success else np.nan)
+        # next to the fold the fixed-control rebuild may report tolerance_not_met (its
+        # estimate through the nearly singular dR/dz): converged, so used (with_stability)
+        converged = state.result in (es.RESULTS.successful, es.RESULTS.tolerance_not_met)
+        rate.append(es.stability(state).leading.real if converged else np.nan)
     rate = np.asarray(rate)
     ok = np.isfinite(rate)
     assert np.sum(rate[ok] < 0) >= 2 and np.sum(rate[ok] > 0) >= 2, rate
