@@ -121,12 +121,10 @@ class BlockFactors(eqx.Module):
         transpose (the minimum-norm solution there, and its null vector)."""
         g0, g, rhs = self._forward(F)
         c = self.final.shape[0]
-        Qf, Rf = jnp.linalg.qr(self.final.T, mode="complete")  # (c+1, c+1), (c+1, c)
+        xn, Qf, Rf = self.null_vector()
         xp = Qf[:, :c] @ jsl.solve_triangular(Rf[:c].T, rhs, lower=True)
-        xn = Qf[:, c]
         u0, us = self._backward(g0, g, xp[:4], xp[4:])
-        n0, ns = self._backward(jnp.zeros_like(g0), jnp.zeros_like(g), xn[:4], xn[4:])
-        return self._to_z(u0, us, xp[:4], xp[4:]), self._to_z(n0, ns, xn[:4], xn[4:])
+        return self._to_z(u0, us, xp[:4], xp[4:]), xn
 
     def solve_bordered(self, F, c, b):
         """Solve [J; c^T] x = [F; b] (one extra column) without forming it."""
@@ -137,7 +135,7 @@ class BlockFactors(eqx.Module):
         """The null vector of J (one extra column), in the ordering of (z, extra), from
         the final system's null vector (unit length there) and the backward sweep."""
         c = self.final.shape[0]
-        Qf, Rf = jnp.linalg.qr(self.final.T, mode="complete")
+        Qf, Rf = jnp.linalg.qr(self.final.T, mode="complete")  # (c+1, c+1), (c+1, c)
         xn = Qf[:, c]
         n0, ns = self._backward(
             jnp.zeros(self.R0.shape[0]), jnp.zeros(self.R.shape[:2]), xn[:4], xn[4:]
