@@ -72,27 +72,36 @@ def meridian(sol, ax=None, n: int = 400, title: str | None = None):
             # keep the curve continuous across the boundary
             ax.plot(xs, np.where(mask, z, np.nan), color=color, lw=2.5)
     if sol.kind.nematic:
-        q = prof["q"]
-        for i in np.linspace(0, n - 1, 24).astype(int)[1:-1]:
-            if abs(q[i]) < 0.2:
-                continue
-            if q[i] > 0:  # circumferential director: a chord across the section
-                ax.plot([-x[i], x[i]], [z[i], z[i]], color="k", lw=0.5, alpha=0.5)
-            else:  # meridional director: a tick along the meridian
-                t = np.array([np.cos(prof["psi"][i]), np.sin(prof["psi"][i])]) * 0.06
-                for sign in (1, -1):
-                    ax.plot(
-                        [sign * x[i] - sign * t[0], sign * x[i] + sign * t[0]],
-                        [z[i] - t[1], z[i] + t[1]],
-                        color="k",
-                        lw=1.0,
-                    )
+        _directors(ax, x, z, _director_sign(sol.scene) * prof["q"])
     ax.set_aspect("equal")
     ax.set_xlabel("x / R0")
     ax.set_ylabel("z / R0")
     if title:
         ax.set_title(title)
     return ax
+
+
+def _director_sign(scene) -> float:
+    """-1 where the figure draws the director of -Q (the paper's convention for a
+    negative nematic bending moment in the active region), else 1."""
+    return -1.0 if float(scene.zeta_cn) + float(scene.zeta_cn0) < 0 else 1.0
+
+
+def _directors(ax, x, z, q, n: int = 24) -> list:
+    """Director lines on a meridian section where |q| >= 0.2, as the surface's director
+    lines look from the side: for q > 0 (circumferential order) rings, drawn as chords
+    across the section at `n` points; for q < 0 (meridional order) meridians at five
+    azimuths phi, drawn as (x cos phi, z). Returns the line artists."""
+    out = []
+    for i in np.linspace(0, len(x) - 1, n).astype(int)[1:-1]:
+        if q[i] >= 0.2:
+            out += ax.plot([-x[i], x[i]], [z[i], z[i]], color="k", lw=0.5, alpha=0.5)
+    along = q <= -0.2
+    if np.any(along):
+        for c in np.cos(np.linspace(0.0, np.pi, 7)[1:-1]):
+            xs = np.where(along, c * x, np.nan)
+            out += ax.plot(xs, np.where(along, z, np.nan), color="k", lw=0.5, alpha=0.5)
+    return out
 
 
 def save_meridian(sol, path: str, title: str | None = None) -> None:
@@ -366,6 +375,9 @@ def snapshots(tr, path: str | None = None, n_panels: int = 5, arrows: bool = Tru
         for sign in (1.0, -1.0):
             ax.plot(sign * np.where(act, x, np.nan), np.where(act, z, np.nan), color=ACTIVE)
             ax.plot(sign * np.where(~act, x, np.nan), np.where(~act, z, np.nan), color=PASSIVE)
+        if "q" in tr.fields:
+            sgn = _director_sign(tr.scene)
+            _directors(ax, x, z, sgn * tr.fields["q"][k], n=16)
         if arrows:
             vn, vs, psi = (tr.velocity["vn"][k], tr.velocity["vs"][k], tr.fields["psi"][k])
             ux = vn * np.sin(psi) + vs * np.cos(psi)
@@ -429,6 +441,9 @@ def movie(tr, path: str, fps: int = 10, arrows: bool = True) -> None:
             lines[i].set_data(sign * np.where(sel, x, np.nan), np.where(sel, z, np.nan))
         while quiv:
             quiv.pop().remove()
+        if "q" in tr.fields:
+            q = _director_sign(tr.scene) * tr.fields["q"][k]
+            quiv.extend(_directors(ax, x, z, q, n=16))
         if arrows:
             vn, vs, psi = tr.velocity["vn"][k], tr.velocity["vs"][k], tr.fields["psi"][k]
             ux = vn * np.sin(psi) + vs * np.cos(psi)

@@ -115,6 +115,91 @@ def test_nematic_contractile_above_the_fold_constricts_at_the_equator():
     assert tr.observables["pole_distance"][-1] > 4.0
 
 
+def test_nematic_contractile_far_above_the_fold_makes_a_tube_with_two_necks():
+    """Fig. Nematic e, la = 1, zeta_n = 2.5, free volume: further above the fold than
+    Fig. Nematic c, a narrow tube forms around the equator, thins, and two necks,
+    symmetric about the equator, constrict at its ends.
+
+    Measured (defaults): neck at t = 2.207 (5196 steps, 12 redistributions, 192 s),
+    pole distance 2 -> 12.1; the necks at s / L = 0.276 and 0.724 (radius 0.0098 each),
+    the tube's radius at the equator 0.075. At zeta_n = 3 and 4 the whole shell becomes
+    one long tube that 129 nodes do not resolve (the runs stop `failed`)."""
+    tr = es.evolve(es.Scene(la=1.0, zeta_n=2.5), t_end=10.0, save_every=0.25)
+    assert tr.stop_reason == "neck"
+    f = tr.final
+    x, rel = f["x"], f["s"] / f["s"][-1]
+    mins = 1 + np.flatnonzero((x[1:-1] <= x[:-2]) & (x[1:-1] < x[2:]))
+    lo, hi = sorted(mins[np.argsort(x[mins])[:2]])  # the two narrowest
+    assert x[lo] < 0.02 and x[hi] < 0.02
+    assert abs(rel[lo] + rel[hi] - 1.0) < 0.02  # symmetric about the equator
+    assert 0.1 < rel[lo] < 0.4
+    eq = int(np.argmin(np.abs(rel - 0.5)))
+    assert x[eq] > 3 * max(x[lo], x[hi])  # a tube between them, not a third neck
+    assert tr.observables["pole_distance"][-1] > 6.0
+
+
+def test_nematic_contractile_patch_separates_a_nematic_free_bubble():
+    """Fig. Nematic h, la = 0.2, zeta_n = 50 (above the steady branch's fold at 42.92),
+    conserved volume: a neck forms inside the active region and constricts, and the
+    small bubble it separates is nematic-free (q -> 0; App. "Stability of the isotropic
+    state": a sphere of radius ~ lc does not order) and nearly spherical.
+
+    Measured (defaults, 129 nodes): neck at t = 0.481 (1793 steps, 76 redistributions,
+    107 s), at s0 = 0.079 pi (the active region: s0 < 0.2 pi); the bubble's volume
+    7.9e-3 (equivalent radius 0.124), max |q| in it 1.3e-3 (0.999 outside)."""
+    sc = es.Scene(la=0.2, zeta_n=50.0, profile="sigmoid", volume="fixed")
+    tr = es.evolve(sc, t_end=10.0, save_every=0.1)
+    assert tr.stop_reason == "neck"
+    _assert_volume_conserved(tr)
+    f = tr.final
+    i = neck_node(f)
+    assert f["s0"][i] < 0.2 * math.pi  # in the active region
+    bubble = abs(np.trapezoid(math.pi * f["x"][: i + 1] ** 2, f["z"][: i + 1]))
+    radius = (3 * bubble / (4 * math.pi)) ** (1 / 3)
+    assert 0.05 < radius < 0.3  # comparable to lc = 0.1
+    assert np.max(np.abs(f["q"][:i])) < 0.05 < 0.9 < np.max(f["q"][i:])
+
+
+def test_nematic_contractile_larger_patch_separates_an_ordered_bubble():
+    """Fig. Nematic i, la = 0.5, zeta_n = 45 (above the step profile's fold at 35.74),
+    conserved volume: again a neck in the active region, but the bubble it separates is
+    larger and keeps its nematic order (unlike Fig. Nematic h's).
+
+    Measured (defaults): neck at t = 0.212 (1302 steps, 16 redistributions, 18 s), at
+    s0 = 0.124 pi; bubble radius 0.186, max |q| in it 0.74. At zeta_n = 40 the run
+    relaxes to a steady shape (t = 1.78, neck radius 0.054)."""
+    sc = es.Scene(la=0.5, zeta_n=45.0, profile="sigmoid", volume="fixed")
+    tr = es.evolve(sc, t_end=10.0, save_every=0.05)
+    assert tr.stop_reason == "neck"
+    _assert_volume_conserved(tr)
+    f = tr.final
+    i = neck_node(f)
+    assert f["s0"][i] < 0.5 * math.pi
+    bubble = abs(np.trapezoid(math.pi * f["x"][: i + 1] ** 2, f["z"][: i + 1]))
+    assert 0.12 < (3 * bubble / (4 * math.pi)) ** (1 / 3) < 0.4
+    assert np.max(np.abs(f["q"][:i])) > 0.5
+
+
+def test_nematic_bending_tubes_out_and_in_relax_to_the_steady_shapes():
+    """Fig. NematicBending c, la = 0.2, free volume: zeta_cn = -16 grows a tube out of the
+    shell, zeta_cn = 16 one into it, and both runs relax to the steady states of the
+    branch at the same values (the paper: "dynamics simulations confirm that the shapes
+    described above are stable solutions").
+
+    Measured (defaults): relaxed at t = 5.75 (15108 steps, 135 s) and t = 2.81 (8544
+    steps, 92 s); pole distance 2.9516 and 1.2451 against the steady 2.9515 and 1.2451;
+    Delta_shape to the steady shapes 7.9e-5 and 3.6e-5."""
+    for zeta_cn, outward in ((-16.0, True), (16.0, False)):
+        sc = es.Scene(la=0.2, zeta_cn=zeta_cn, profile="sigmoid", volume="free")
+        tr = es.evolve(sc, t_end=10.0, save_every=0.5)
+        assert tr.stop_reason == "relaxed"
+        steady = es.continue_branch(sc.replace(zeta_cn=0.0), "zeta_cn", zeta_cn).final
+        assert es.delta_shape(tr.final, steady) < 2e-4
+        d = tr.observables["pole_distance"][-1]
+        assert d == pytest.approx(float(steady.pole_distance), rel=1e-3)
+        assert (d > 2.5) if outward else (d < 1.5)
+
+
 def test_nematic_bending_negative_self_contact_along_a_circle():
     """Fig. NematicBending f, la = 0.3, zeta_cn = -150, fixed volume: self-contact along
     a circle (the meridian crosses itself away from the axis), not at the poles.

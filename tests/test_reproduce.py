@@ -33,7 +33,39 @@ def test_every_panel_of_the_paper_is_listed_and_sketches_are_not_computed():
     assert set(ISSUE_PANELS) <= set(table)
     sketches = {n for n, p in table.items() if p.status == "drawing"}
     assert sketches == {"geometry", "integralnfb", "plate"}
-    assert all(table[n].status in ("ready", "not implemented") for n in ISSUE_PANELS)
+    assert all(table[n].status == "ready" for n in ISSUE_PANELS)
+
+
+def test_director_lines_are_the_surface_order_seen_from_the_side():
+    """The figures' director lines: circumferential order (q > 0) as rings seen from the
+    side (horizontal chords from -x to x), meridional order (q < 0) as meridians at five
+    azimuths (x cos phi), none near the defects (|q| < 0.2)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from epishell_jax.plot import _directors
+
+    s = np.linspace(0.0, np.pi, 201)
+    x, z = np.sin(s), 1.0 - np.cos(s)
+    q = np.where(s < 0.1, 0.05, 1.0)  # a defect core at the south pole
+    fig, ax = plt.subplots()
+    rings = _directors(ax, x, z, q, n=12)
+    assert len(rings) == 10
+    for line in rings:
+        xs, zs = line.get_xdata(), line.get_ydata()
+        assert zs[0] == zs[1] and -xs[0] == xs[1] > 0
+        i = int(np.argmin(np.abs(z - zs[0])))
+        assert xs[1] == pytest.approx(x[i])
+    meridians = _directors(ax, x, z, -q)
+    assert len(meridians) == 5
+    cos_phi = sorted(float(np.nanmax(m.get_xdata() / x)) for m in meridians)
+    assert cos_phi == pytest.approx(sorted(np.cos(np.linspace(0, np.pi, 7)[1:-1])))
+    for m in meridians:  # not drawn in the defect core
+        assert np.all(np.isnan(m.get_xdata()[s < 0.1]))
+    assert _directors(ax, x, z, np.full_like(s, 0.1)) == []
+    plt.close(fig)
 
 
 def test_list_answers_without_importing_jax():
@@ -178,3 +210,28 @@ def test_supplefig_bending_necks(tmp_path):
     assert t_before > 10.0 and t_after < -10.0
     m_before, m_after = b["m_s^s just before and after the neck"]
     assert abs(m_before - m_after) < 0.05 * abs(m_before)
+
+
+@pytest.mark.slow
+def test_quick_nematic_details_and_the_overview(tmp_path):
+    """Quick versions of Fig. Nematic b and d (both drawn from the free-volume nematic
+    tension diagram) and of Fig. figoverview. Fig. Nematic d's law: with extensile
+    nematic tension in the active region (delta zeta_n < 0) the south pole flattens,
+    C_k^k(s = 0) falling from the sphere's 2 at every step along every lane. Measured
+    (quick, lanes la 0.3, 0.7, to -2): 2 -> 1.74 and 2 -> 1.37."""
+    for name in ("nematic-b", "nematic-d", "figoverview"):
+        (run,) = es.reproduce(name, quick=True, out=tmp_path)
+        assert run.status == "done" and (tmp_path / f"{name}.png").stat().st_size > 10_000
+    with xr.open_dataset(tmp_path / "nematic-d.nc", engine="h5netcdf", group="neg_pole") as g:
+        assert g.sizes["lane"] == 2
+        for k in range(g.sizes["lane"]):
+            zeta, c = g["zeta_n"][k].values, g["C_south_pole"][k].values
+            ok = np.isfinite(c)
+            assert ok.sum() > 5 and c[0] == pytest.approx(2.0, abs=1e-6)
+            assert np.all(np.diff(zeta[ok]) < 0) and np.all(np.diff(c[ok]) < 0)
+    with xr.open_dataset(tmp_path / "figoverview.nc", engine="h5netcdf") as ov:
+        from epishell_jax._reproduce.overview import QUICK_FRACTION, SHAPES
+
+        assert list(ov["stop_reason"].values) == ["reached"] * len(SHAPES)
+        ends = [QUICK_FRACTION * s[3] for s in SHAPES]
+        assert ov["value"].values == pytest.approx(ends)

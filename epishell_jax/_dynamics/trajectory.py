@@ -25,7 +25,8 @@ class Trajectory:
       x, z, psi, C, dC, Cp, u, s0, and for nematic scenes q, w = d_s q;
       `velocity[name]`: (.., T, N+1) for vs, dvs, tns, mss, vn, dvn.
     - `observables[name]`: (.., T) for P, fc, dVdt, zc, volume, area, pole_distance,
-      equator_radius, neck_radius (NaN without an interior minimum of x), max_vn.
+      equator_radius (the largest x), neck_radius (NaN without an interior minimum of x),
+      max_vn.
     - `stop_reason`: one of "t_end", "relaxed", "neck", "self_contact", "max_steps",
       "failed" (a list for a batch); `t_stop`, `steps`, `rejected`, `remeshes` (node
       redistributions; 0 with `evolve(remesh=None)`).

@@ -53,6 +53,7 @@ def _all_panels() -> dict[str, Panel]:
         dynamics,
         nematic_bending,
         order,
+        overview,
         signed_diagrams,
     )
 
@@ -65,6 +66,7 @@ def _all_panels() -> dict[str, Panel]:
         nematic_bending,
         appendix,
         disc,
+        overview,
     )
     implemented = {p.name: p for m in modules for p in m.PANELS}
     names = [
