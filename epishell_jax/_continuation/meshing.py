@@ -13,7 +13,6 @@ import numpy as np
 from .._discretisation.mesh import MultipleShooting
 from .._discretisation.remesh import density_function, monitor_density, transfer, uneven
 from .._discretisation.segment_rule import MAX_SEGMENTS, curvature_integral_dense, segments_needed
-from .._steady.defaults import default_density
 from .._steady.guesses import t_to_s
 from .lane import OK
 
@@ -80,8 +79,10 @@ class LaneMeshing:
     def _remesh_done(self, lane, ob) -> None:
         saved = lane.saved
         lane.saved = None
-        if int(ob["result"]) == OK and float(ob["cos"]) > self.opts.cos_min:
-            lane.update(u=ob["u"].copy(), tau=ob["tau"].copy(), dense=ob["y"].copy(), phase="step")
+        cos = self._global_cos(ob["tau"], lane.tau)
+        if int(ob["result"]) == OK and abs(cos) > self.opts.cos_min:
+            tau = ob["tau"] if cos > 0 else -ob["tau"]
+            lane.update(u=ob["u"].copy(), tau=tau.copy(), dense=ob["y"].copy(), phase="step")
             return
         if saved is None:  # a new segment count (`_regrid`): nothing to go back to
             lane.stop = "newton_failed"
@@ -91,6 +92,17 @@ class LaneMeshing:
             u=saved["u"], tau=saved["tau"], nodes=saved["nodes"], dense=saved["dense"], phase="step"
         )
         lane.steps = min(2 * lane.steps, self.opts.max_steps_per_segment)
+
+    def _global_cos(self, t_new, t_old) -> float:
+        """cos of the angle between two tangents on their mesh-independent parts (the
+        global and pole unknowns and the control): the node part of a carried tangent is
+        interpolated (linearly: near a closing neck it is far off, cos 0.38 on the whole
+        vector for a point that converged in two iterations)."""
+        prob = self._prob(8)
+        g = np.r_[np.arange(prob.p + prob.n_pole), len(t_new) - 1]
+        w, a, b = self.W[g], t_new[g], t_old[g]
+        den = np.sqrt(np.sum(w * a * a) * np.sum(w * b * b))
+        return float(np.sum(w * a * b) / den) if den > 0 else 0.0
 
     def _dense_coordinates(self, lane, u):
         """(t, s) (M, n+1) of the lane's dense states, every segment in increasing t, for
@@ -127,22 +139,24 @@ class LaneMeshing:
 
     def _regrid(self, segments: int) -> None:
         """Carry every live lane's last accepted point (its dense states, by cubic
-        interpolation in t) onto `segments` segments with the default node placement;
-        each lane re-converges it (phase "remesh") and continues from there."""
+        interpolation in t) onto `segments` segments placed with the density of its
+        current nodes; each lane re-converges it (phase "remesh") and continues from
+        there."""
         old_segments = self.segments
         log.info("continuation: %d -> %d shooting segments", old_segments, segments)
         self.segments = segments
         self._resize()
-        for b, lane in enumerate(self.lanes):
+        for lane in self.lanes:
             if lane.stop is not None:
                 continue
+            # the lane's own node density, twice the nodes: nodes moved into a neck or a
+            # tube stay there (the default placement put a closing neck of radius 1.4e-3
+            # between two nodes, and its point did not re-converge: la 0.8, free volume)
+            edges = lane.nodes[self.chunks : len(lane.nodes) - self.chunks]
+            density = density_function(edges, 1.0 / np.diff(edges))
             new = (
                 self._mcfg(lane.steps)
-                .build(
-                    self.kind.split,
-                    default_density(self.kind, self.sv[b]),
-                    fine_poles=self.kind.nematic,
-                )
+                .build(self.kind.split, density, fine_poles=self.kind.nematic)
                 .nodes
             )
             u, tau = self._carried(lane, new, old_segments)
