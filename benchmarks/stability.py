@@ -10,6 +10,13 @@ a nematic tension shape (la = 1, zeta_n = 1, free volume). For each: the first c
 same scene from its own state, and the leading rates at the default resolution against
 a finer one (n 48, nodes 257) as the resolution error. Then the la = 0.35 branch to its
 fold and beyond, with and without `stability=True`.
+
+    python benchmarks/stability.py --only fold-line
+
+A fold line (`es.fold_line`, isotropic bending and nematic tension, free volume, from the
+la = 0.5 branch's first fold) against locating the same folds by sweeping la: one
+`continue_branch` to its first fold at each la of the line's points; warm times, and the
+largest relative difference of the folds.
 """
 
 from __future__ import annotations
@@ -74,5 +81,42 @@ def main(quick=False):
     )
 
 
+FOLD_CASES = (
+    ("isotropic bending", "zeta_c", 40.0, (0.45, 0.6)),
+    ("nematic tension", "zeta_n", 10.0, (0.4, 0.7)),
+)
+
+
+def _sweep(las, param, to) -> dict:
+    """The first fold of a branch at each la (the sweep the fold line replaces)."""
+    return {
+        la: es.continue_branch(es.Scene(la=la, volume="free"), param, to, max_folds=1).folds[0]
+        for la in las
+    }
+
+
+def fold_lines():
+    print("case | points | fold line warm s | sweep warm s (branches) | ratio | max rel diff")
+    for name, param, to, ends in FOLD_CASES:
+        br = es.continue_branch(es.Scene(la=0.5, volume="free"), param, to, max_folds=1)
+        lines = [es.fold_line(br, 0, "la", e) for e in ends]  # compile
+        lines, t_line = timed(lambda br=br, ends=ends: [es.fold_line(br, 0, "la", e) for e in ends])
+        las = sorted({float(a) for ln in lines for a in ln.along})
+        _sweep(las[:1], param, to)  # compile
+        folds, t_sweep = timed(lambda las=las, param=param, to=to: _sweep(las, param, to))
+        diff = max(
+            abs(c / folds[float(a)] - 1)
+            for ln in lines
+            for a, c in zip(ln.along, ln.control, strict=True)
+        )
+        print(
+            f"{name} | {len(las)} | {t_line:.2f} | {t_sweep:.2f} ({len(las)}) | "
+            f"{t_sweep / t_line:.1f}x | {diff:.1e}"
+        )
+
+
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv)
+    if "--only" in sys.argv and sys.argv[sys.argv.index("--only") + 1] == "fold-line":
+        fold_lines()
+    else:
+        main(quick="--quick" in sys.argv)

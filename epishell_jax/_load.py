@@ -6,6 +6,7 @@ import os
 
 from ._continuation.branch import Branch
 from ._continuation.diagram import Diagram
+from ._continuation.fold_line import FoldLine
 from ._design.result import DesignResult
 from ._dynamics.trajectory import Trajectory
 from ._io import TYPE_ATTR, group_names, read_netcdf
@@ -15,6 +16,7 @@ from ._steady.state import SteadyState
 _PLAIN = {
     "SteadyState": SteadyState,
     "Branch": Branch,
+    "FoldLine": FoldLine,
     "Trajectory": Trajectory,
     "Spectrum": Spectrum,
 }
@@ -22,9 +24,9 @@ _WITH_GROUPS = {"Diagram": Diagram, "DesignResult": DesignResult}
 
 
 def load(path: str | os.PathLike):
-    """Read a `SteadyState`, `Branch`, `Diagram`, `Trajectory`, `Spectrum` or `DesignResult` written
-    by its `to_netcdf(path)`. Arrays come back bit for bit; a loaded `SteadyState`
-    warm-starts `solve_steady` as the original does.
+    """Read a `SteadyState`, `Branch`, `Diagram`, `FoldLine`, `Trajectory`, `Spectrum` or
+    `DesignResult` written by its `to_netcdf(path)`. Arrays come back bit for bit; a
+    loaded `SteadyState` warm-starts `solve_steady` as the original does.
 
     Raises `ValueError` naming `path` if the file is missing or holds no such result."""
     if not os.path.isfile(path):

@@ -286,6 +286,52 @@ def branch(
         es.plot.save(axes[0], plot)
 
 
+@app.command(name="fold-line")
+@scene_options
+def fold_line(
+    scene_args: dict,
+    scene_file: str | None,
+    param: Annotated[str, typer.Option(help="control parameter of the branch")] = "zeta_c",
+    to: Annotated[float, typer.Option(help="end value of the branch that finds the fold")] = 40.0,
+    fold: Annotated[int, typer.Option(help="which fold of the branch (0: the first)")] = 0,
+    along: Annotated[str, typer.Option(help="the second parameter (a Scene field)")] = "la",
+    along_to: Annotated[float, typer.Option(help="end value of the second parameter")] = 0.6,
+    max_steps: Annotated[int, typer.Option(help="most points of the fold line")] = 200,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    out: Annotated[str | None, typer.Option(help="NetCDF file of the fold line")] = None,
+    plot: Annotated[str | None, typer.Option(help="PNG of the fold line")] = None,
+) -> None:
+    """Continue a fold of a branch in a second parameter (default: the first fold of the
+    free-volume isotropic bending branch at la = 0.5, along la to 0.6)."""
+    import epishell_jax as es
+    from epishell_jax._continuation.fold_line import check_along
+
+    try:
+        sc = _scene_from(scene_args, scene_file, default={"la": 0.5, "volume": "free"})
+        if isinstance(fold, bool) or fold < 0:
+            raise ValueError(f"--fold must be >= 0, got {fold}")
+        check_along(sc, param, along, along_to)  # before the branch compiles anything
+        br = es.continue_branch(sc, param, to, max_folds=fold + 1, progress=True, throw=False)
+        if len(br.folds) <= fold:
+            typer.echo(
+                f"the branch has {len(br.folds)} folds up to {param} = {to} ({br.stop_reason})",
+                err=True,
+            )
+            raise typer.Exit(1)
+        fl = es.fold_line(
+            br, fold, along, along_to, max_steps=max_steps, progress=True, throw=False
+        )
+    except ValueError as e:
+        raise _fail(e) from e
+    _echo_summary(fl.summary(), as_json)
+    if out:
+        fl.to_netcdf(out)
+    if plot:
+        es.plot.save(es.plot.fold_lines([fl]), plot)
+    if fl.stop_reason == "newton_failed":
+        raise typer.Exit(1)
+
+
 def _la_values(la: str | None, la_min: float, la_max: float, n_la: int):
     if la is not None:
         try:

@@ -26,6 +26,7 @@ __all__ = [
     "branches",
     "diagram",
     "diagram_lines",
+    "fold_lines",
     "snapshots",
     "movie",
     "modes",
@@ -148,6 +149,7 @@ def diagram(
     ylim: tuple[float, float] | None = None,
     xlim: tuple[float, float] | None = None,
     start_shape: bool = True,
+    fold_lines=None,
 ):
     """The shape diagram: small shapes placed at (la, control), the fold / neck /
     self-contact lines, (isotropic bending, free volume) the ideal-neck curve, and for a
@@ -157,7 +159,8 @@ def diagram(
     `ylim`, `xlim`: the axis ranges (default: the diagram's), which also set the shapes'
     aspect, so that several diagrams drawn on one axis (both signs of an activity) share
     it. `start_shape=False` leaves out each lane's first shape (the sphere, when another
-    diagram on the axis draws it already)."""
+    diagram on the axis draws it already). `fold_lines`: `FoldLine`s along la
+    (`es.fold_line`) drawn over the lanes' fold points."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -200,6 +203,8 @@ def diagram(
             _draw_shape(ax, mer, la[b], la[b], c[i], size, br.scene.profile, stretch)
     _stable_bands(ax, diagram, la, dla)
     diagram_lines(diagram, ax, ideal_neck, ymax)
+    if fold_lines:
+        _fold_lines([f for f in fold_lines if f.along_param == "la"], ax)
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     if ax.get_legend_handles_labels()[0]:
@@ -274,6 +279,30 @@ def diagram_lines(diagram, ax=None, ideal_neck: bool | None = None, ymax: float 
     ax.set_xlabel(LABELS["la"])
     ax.set_ylabel(LABELS.get(diagram.param, diagram.param))
     return ax
+
+
+def fold_lines(lines, ax=None):
+    """Fold lines (`es.fold_line`) in the (second parameter, control) plane: each a thin
+    black line through its points, the first point (the branch's fold) a circle, a turn
+    (two folds meeting) a star."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 4))
+    _fold_lines(lines, ax)
+    if lines:
+        ax.set_xlabel(LABELS.get(lines[0].along_param, lines[0].along_param))
+        ax.set_ylabel(LABELS.get(lines[0].param, lines[0].param))
+    return ax
+
+
+def _fold_lines(lines, ax) -> None:
+    for k, fl in enumerate(lines):
+        label = "fold line (continued)" if k == 0 else None
+        ax.plot(fl.along, fl.control, "k-", lw=0.9, label=label)
+        ax.plot(fl.along[:1], fl.control[:1], "ko", ms=4, mfc="none")
+        for ev in fl.events:
+            ax.plot([ev.value], [fl.control[-1]], "k*", ms=8)
 
 
 def branches(branches, y: str = "volume", ax=None, labels=None):

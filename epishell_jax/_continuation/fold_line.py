@@ -1,0 +1,492 @@
+"""`fold_line`: a fold of a branch continued in a second parameter.
+
+At a fold of a branch R(z; p) = 0 (z the shooting unknowns, p the control) the Jacobian
+J = dR/dz is singular. Its fold line is the curve of points (z, p, q) where R = 0 and J
+is singular, q a second Scene field (e.g. la). Singularity is the zero of g, the last
+component of the solution of the bordered system
+
+    [J    b] [v]   [0]
+    [c^T  0] [g] = [1]
+
+with b and c close to J's left and right null vectors, so that the bordered matrix stays
+regular on the line: the minimally augmented fold system (Govaerts, *Numerical methods
+for bifurcations of dynamical equilibria*, 2000; as in MatCont and BifurcationKit.jl).
+Its derivative needs w, the solution of the transposed system: dg/dX = -w . d(J v)/dX,
+one reverse-mode pass over one `jax.jvp` of the residual. b and c are refreshed (w and
+v) at every point of the line.
+
+The curve X = (z, p, q) is followed by pseudo-arclength steps (the norm of the branches,
+with q weighted like p), so it is not bound to be a graph over q: where it turns back in
+q (two folds of the branch meet and vanish, a cusp of the diagram) the line stops with
+`stop_reason` "turned" and an `Event(kind="turn")`. The shooting mesh is the fold row's
+for the whole line. Each point's linear algebra is dense: an (N + 2)-square LU, N ~ 200
+unknowns on the default meshes (256 segments would make it 2300: use a branch with the
+default segments).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import numpy as np
+import xarray as xr
+
+from .._discretisation.mesh import MultipleShooting
+from .._discretisation.shooting import ShootingProblem
+from .._io import tag, untag, write_netcdf_atomic
+from .._model import equations as eq
+from .._model.equations import Layout
+from .._model.scene import Kind, Scene
+from .._results import SolverError
+from .._solver.blocksolve import dense
+from .._steady.defaults import default_density
+from .._steady.kernel import mesh_arrays
+from .branch import Branch, Event
+from .corrector import weights
+
+#: the stop reasons of a fold line
+FOLD_LINE_STOPS = ("reached", "turned", "max_steps", "newton_failed")
+#: Newton iterations a step may take before its length is halved
+_MAX_ITER = 8
+#: scene fields a fold can be continued in (numeric, not the kind's switches)
+ALONG_FIELDS = tuple(f for f in eq.IDX if f not in ("eta_b", "eta_cb", "eta_V"))
+
+
+@dataclass(frozen=True)
+class FoldLine:
+    """A fold of a branch continued in a second parameter (`es.fold_line`).
+
+    - `along` (rows,): the values of the second parameter `along_param` (e.g. la);
+    - `control` (rows,): the fold's value of the branch's control `param` there;
+    - `arclength` (rows,): the distance along the line (the norm of its steps:
+      |dz|^2 / N + dcontrol^2 + dalong^2), and `slopes` (rows, 2) the derivatives of
+      (along, control) in it, with which `at` interpolates;
+    - `L` (rows,): the meridian length of the fold's shape;
+    - `z` (rows, N): the shooting unknowns of each point, on the mesh of the fold row
+      (`segments`, `steps`, `nodes`; a fold is where the fixed-control solve is
+      singular, so these are not rebuilt into `SteadyState`s);
+    - `stop_reason`: "reached" (`to` reached), "turned" (the line turns back in `along`:
+      the branch's fold meets another one and both vanish), "max_steps" or
+      "newton_failed"; `events`: the turn, if any (`Event(kind="turn")`).
+
+    `at(value)` interpolates the control at a value of `along` on the part of the line
+    from its start to its first turn."""
+
+    along: np.ndarray
+    control: np.ndarray
+    arclength: np.ndarray
+    slopes: np.ndarray
+    L: np.ndarray
+    z: np.ndarray
+    nodes: np.ndarray
+    scene: Scene
+    param: str
+    along_param: str
+    segments: int
+    steps: int
+    eps: float
+    rtol: float
+    stop_reason: str
+    events: tuple = ()
+
+    def __len__(self) -> int:
+        return len(self.along)
+
+    def _monotone(self) -> int:
+        """Rows of the first part of the line that is monotone in `along`."""
+        d = np.sign(np.diff(self.along))
+        if len(d) == 0:
+            return len(self)
+        turn = np.flatnonzero(d != d[0])
+        return int(turn[0]) + 1 if turn.size else len(self)
+
+    def at(self, value: float) -> float:
+        """The fold's control value at `along_param = value`, on the part of the line from
+        its start to its first turn. Both coordinates are interpolated in the line's
+        arclength (cubic Hermite, with the points' tangents), which stays smooth where
+        the line is steep in `along` (next to a turn the control goes like a square root
+        of the distance in `along`). Raises `ValueError` outside that part of the
+        line."""
+        if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
+            raise ValueError(f"value must be a number, got {value!r}")
+        n = self._monotone()
+        a, c = self.along[:n], self.control[:n]
+        lo, hi = float(min(a[0], a[-1])), float(max(a[0], a[-1]))
+        if not lo <= value <= hi:
+            raise ValueError(
+                f"value: {self.along_param} = {value} is outside the fold line's "
+                f"range [{lo:.6g}, {hi:.6g}]"
+            )
+        if n == 1:
+            return float(c[0])
+        from scipy.interpolate import CubicHermiteSpline
+        from scipy.optimize import brentq
+
+        s = self.arclength[:n]
+        sa = CubicHermiteSpline(s, a, self.slopes[:n, 0])
+        sc = CubicHermiteSpline(s, c, self.slopes[:n, 1])
+        key, v = (a, value) if a[-1] > a[0] else (-a, -value)  # increasing for searchsorted
+        k = int(np.clip(np.searchsorted(key, v), 1, n - 1))
+        for j in (k - 1, k):  # a point of the line (its ends land exactly)
+            if a[j] == value:
+                return float(c[j])
+        root = brentq(lambda t: float(sa(t)) - value, s[k - 1], s[k], xtol=1e-14)
+        return float(sc(root))
+
+    def scene_at(self, i: int) -> Scene:
+        return self.scene.replace(
+            **{self.param: float(self.control[i]), self.along_param: float(self.along[i])}
+        )
+
+    def summary(self) -> dict:
+        return {
+            "param": self.param,
+            "along": self.along_param,
+            "points": len(self),
+            "stop_reason": self.stop_reason,
+            "along_range": [float(np.min(self.along)), float(np.max(self.along))],
+            "control_start": float(self.control[0]),
+            "control_end": float(self.control[-1]),
+            "events": [(e.kind, e.value) for e in self.events],
+        }
+
+    def to_xarray(self) -> xr.Dataset:
+        ds = xr.Dataset(
+            {
+                "along": ("point", self.along),
+                "control": ("point", self.control),
+                "arclength": ("point", self.arclength),
+                "slopes": (("point", "pair"), self.slopes),
+                "L": ("point", self.L),
+                "z": (("point", "unknown"), self.z),
+                "nodes": ("node", self.nodes),
+            }
+        )
+        meta = dict(
+            param=self.param,
+            along_param=self.along_param,
+            segments=self.segments,
+            steps=self.steps,
+            eps=self.eps,
+            rtol=self.rtol,
+            stop_reason=self.stop_reason,
+            events=[list(e) for e in self.events],
+        )
+        return tag(ds, "FoldLine", self.scene, meta)
+
+    def to_netcdf(self, path) -> None:
+        write_netcdf_atomic(self.to_xarray(), path)
+
+    @classmethod
+    def from_xarray(cls, ds: xr.Dataset) -> FoldLine:
+        scene, meta = untag(ds, "FoldLine")
+        events = tuple(Event(k, float(v), int(r), bool(t)) for k, v, r, t in meta.pop("events"))
+        names = ("along", "control", "arclength", "slopes", "L", "z", "nodes")
+        arrays = {k: np.asarray(ds[k].values) for k in names}
+        return cls(**arrays, scene=scene, events=events, **meta)
+
+
+@functools.lru_cache(maxsize=16)
+def _kernel(kind: Kind, M: int, n: int, pidx: int, qidx: int):
+    """(X, tref, row, h, ref, sv, mesh) -> (dX, tline, t, g, |R|) at X = (z, p, q):
+    the Newton correction dX of the fold system [R; g; row . X - h] (g = t_p, the fold
+    test function), the fold line's tangent `tline` ([dR/dX; dg/dX; ref] tline = e_last,
+    unnormalised) and the branch tangent t (the null vector of [dR/dz, dR/dp] with
+    (W tref) . t = 1), g and max |R|. The Jacobian of R is assembled dense."""
+    prob = ShootingProblem(Layout(kind), M, n)
+    N = prob.size
+    W = jnp.asarray(weights(prob))
+
+    def scene_vector(sv, X):
+        return sv.at[pidx].set(X[N]).at[qidx].set(X[N + 1])
+
+    def run(X, tref, row, h, ref, sv, mesh):
+        z, s = X[:N], scene_vector(sv, X)
+
+        def d_param(i):
+            e = jnp.zeros_like(sv).at[i].set(1.0)
+            return jax.jvp(lambda t: prob.residual(z, t, mesh), (s,), (e,))[1]
+
+        extra = jnp.stack([d_param(pidx), d_param(qidx)], axis=1)
+        F, bs, _ = prob.linearise_blocks(z, s, mesh, extra=extra)
+        A = dense(bs)
+        Bm = jnp.concatenate([A[:, : N + 1], (W * tref)[None]], axis=0)
+        lu = jsl.lu_factor(Bm)
+        e_p = jnp.zeros(N + 1).at[N].set(1.0)
+        t = jsl.lu_solve(lu, e_p)  # [dR/dz, dR/dp] t = 0, (W tref) . t = 1
+        y = jsl.lu_solve(lu, e_p, trans=1)[:N]
+
+        def y_at(Y):  # y . [dR/dz, dR/dp](Y) t, with y and t fixed
+            res = lambda u: prob.residual(
+                u[:N], scene_vector(sv, jnp.concatenate([u, Y[N + 1 :]])), mesh
+            )
+            return jnp.dot(y, jax.jvp(res, (Y[: N + 1],), (t,))[1])
+
+        # dt/dX = -Bm^-1 [d(A t)/dX; 0], so dg/dX = d t_p / dX = -y . d(A t)/dX
+        gX = -jax.grad(y_at)(X)
+        G = jnp.concatenate([A, gX[None]], axis=0)
+        lu2 = jsl.lu_factor(jnp.concatenate([G, row[None]], axis=0))
+        dX = jsl.lu_solve(lu2, jnp.concatenate([F, jnp.stack([t[N], row @ X - h])]))
+        e_last = jnp.zeros(N + 2).at[N + 1].set(1.0)
+        tline = jnp.linalg.solve(jnp.concatenate([G, ref[None]], axis=0), e_last)
+        return dX, tline, t, t[N], jnp.max(jnp.abs(F))
+
+    return jax.jit(run)
+
+
+def fold_line(
+    branch: Branch,
+    fold: int = 0,
+    along: str = "la",
+    to: float | None = None,
+    *,
+    ds: float = 0.1,
+    ds_min: float = 1e-5,
+    ds_max: float = 0.5,
+    max_steps: int = 200,
+    newton_tol: float = 1e-10,
+    progress: bool = False,
+    throw: bool = True,
+) -> FoldLine:
+    """Continue fold number `fold` of `branch` in a second parameter.
+
+    **Arguments:**
+
+    - `branch`: a `Branch` (`continue_branch`, or a lane of `phase_diagram`) with at
+      least `fold + 1` located folds.
+    - `fold`: which fold (0: the first along the branch).
+    - `along`: the second parameter, a numeric Scene field other than the branch's
+      control (`la`, an activity, `K`, `lc`, `width`).
+    - `to`: the end value of `along`; it must keep the scene's kind (for `la` with a
+      step profile: 0 < to < 1).
+    - `ds`, `ds_min`, `ds_max`: initial, smallest and largest step in the arclength of
+      (z, control, along) (|dz|^2 / N + dcontrol^2 + dalong^2).
+    - `max_steps`: most points. `newton_tol`: the corrector's tolerance on the largest
+      relative change of the unknowns.
+    - `progress`: a progress bar (tqdm) on stderr.
+    - `throw`: raise `SolverError` if the first point does not converge (else return
+      a line with `stop_reason` "newton_failed" and no points).
+
+    **Returns:** a `FoldLine`; its first point is the fold of `branch` (converged on the
+    fold row's mesh), its last one at `along = to` when `stop_reason` is "reached".
+    """
+    ev, along, to = _check(branch, fold, along, to)
+    for name, v in (("ds", ds), ("ds_min", ds_min), ("ds_max", ds_max)):
+        if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
+            raise ValueError(f"{name} must be a positive number, got {v!r}")
+    if not ds_min <= ds <= ds_max:
+        raise ValueError(f"ds must lie in [ds_min, ds_max], got {ds} not in [{ds_min}, {ds_max}]")
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+
+    i = ev.row
+    kind, param = branch.kind, branch.param
+    segments, steps = int(branch.mesh_segments[i]), int(branch.mesh_steps[i])
+    z, nodes = np.asarray(branch.z[i]), np.asarray(branch.nodes[i])
+    z, nodes = z[np.isfinite(z)], nodes[np.isfinite(nodes)]
+    scene = branch.scene_at(i)
+    sv = np.asarray(scene.values())
+    mcfg = MultipleShooting(segments=segments, steps=steps, eps=branch.eps)
+    mesh = mcfg.build(kind.split, default_density(kind, sv), fine_poles=kind.nematic, nodes=nodes)
+    mesh = {k: jnp.asarray(v) for k, v in mesh_arrays(mesh).items()}
+    pidx, qidx = eq.IDX[param], eq.IDX[along]
+    M = mcfg.total(kind.nematic, kind.split)
+    kern = _kernel(kind, M, steps, pidx, qidx)
+    N = len(z)
+    Wb = weights(ShootingProblem(Layout(kind), M, steps))  # the branches' norm, on (z, p)
+    W = np.append(Wb, 1.0)  # and `along` weighted like the control
+    q0 = float(sv[qidx])
+    svj = jnp.asarray(sv)
+
+    def lin(X, tref, row, h, ref):
+        out = kern(*(jnp.asarray(a) for a in (X, tref, row, h, ref)), svj, mesh)
+        return [np.asarray(a) for a in out]
+
+    X = np.concatenate([z, [float(branch.control[i]), q0]])
+    # the reference for the branch tangent's normalisation: the secant to the fold's far
+    # point (the next row), which the tangent at the fold is close to
+    tref = _secant(branch, i, N)
+    tref = tref / math.sqrt(float(np.sum(Wb * tref * tref)))
+    # the fold at q0: Newton on (R, g) in (z, p), q fixed
+    sign = 1.0 if to > q0 else -1.0
+    e_q = np.zeros(N + 2)
+    e_q[N + 1] = 1.0
+    X, tref, t, ok, _ = _correct(lin, X, tref, Wb, W, e_q, q0, sign * e_q, tol=newton_tol)
+    if not ok:
+        if throw:
+            raise SolverError(f"fold_line: the fold of row {i} did not converge")
+        return _result(branch, [], [], W, along, nodes, segments, steps, "newton_failed", (), N)
+
+    points, tangents, events = [X], [t], []
+    stop, h = "max_steps", float(ds)
+    bar = _bar(progress, max_steps, along)
+    for _ in range(max_steps - 1):
+        X_pred = X + h * t
+        landing = sign * (X_pred[N + 1] - to) >= 0  # this step would pass `to`
+        if landing:  # the last point: at `along` = to
+            X_pred = X + ((to - X[N + 1]) / t[N + 1]) * t
+            row, level = e_q, to
+        else:  # on the plane normal to the tangent, h from X
+            row, level = W * t, float(W * t @ X + h)
+        Xn, tn_ref, tn, ok, iters = _correct(
+            lin, X_pred, tref, Wb, W, row, level, W * t, tol=newton_tol
+        )
+        if ok and not landing and sign * (Xn[N + 1] - to) > 0:
+            # the corrected point went past `to` (the predictor did not): land instead
+            landing = True
+            X_pred = X + ((to - X[N + 1]) / t[N + 1]) * t
+            Xn, tn_ref, tn, ok, iters = _correct(
+                lin, X_pred, tref, Wb, W, e_q, to, W * t, tol=newton_tol
+            )
+        if not ok:
+            h *= 0.5
+            if h < ds_min:
+                stop = "newton_failed"
+                break
+            continue
+        if tn[N + 1] * sign < 0 and not landing:
+            # the line turns back in `along`: the turn lies near the vertex of the
+            # parabola through the last three points' (s, along)
+            events.append(Event("turn", _turn_value(points, Xn, N), len(points) - 1, True))
+            points.append(Xn)
+            tangents.append(tn)
+            stop = "turned"
+            break
+        X, tref, t = Xn, tn_ref, tn
+        points.append(X)
+        tangents.append(t)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix({along: f"{X[N + 1]:.5g}", param: f"{X[N]:.6g}"})
+        if landing:
+            stop = "reached"
+            break
+        # as the branches' corrector: <= 4 iterations (to newton_tol, from the tangent
+        # predictor) is easy: grow; 5-6 keep; more: shrink
+        h = min(ds_max, 1.5 * h) if iters <= 4 else (h if iters <= 6 else max(ds_min, 0.7 * h))
+    if bar is not None:
+        bar.close()
+    return _result(branch, points, tangents, W, along, nodes, segments, steps, stop, events, N)
+
+
+def _correct(lin, X, tref, Wb, W, row, level, ref, *, tol):
+    """Newton on R = 0, g = 0, row . X = level. Returns the point, the branch tangent
+    there (W-normalised: the next reference), the fold line's unit tangent there
+    (oriented along `ref`), whether it converged and the iterations."""
+    scale = 1.0 + np.abs(X)
+    prev = math.inf
+    for it in range(1, _MAX_ITER + 1):
+        dX, tline, t, _, _ = lin(X, tref, row, level, ref)
+        size = float(np.max(np.abs(dX) / scale))
+        if not math.isfinite(size) or (it > 1 and size > prev and size > 100 * tol):
+            break
+        X = X - dX
+        prev = size
+        if size <= tol:
+            # the tangents of this iteration, at a point within tol of the converged one
+            tline = tline / math.sqrt(float(np.sum(W * tline * tline)))
+            if not (np.all(np.isfinite(tline)) and np.all(np.isfinite(t))):
+                break
+            return X, t / math.sqrt(float(np.sum(Wb * t * t))), tline, True, it
+    return X, tref, None, False, it
+
+
+def _secant(branch, i: int, N: int) -> np.ndarray:
+    """(z, p) of row i + 1 minus row i (or a fixed vector where they differ in size)."""
+    rows = [np.asarray(branch.z[k]) for k in (i, min(i + 1, len(branch) - 1))]
+    if all(np.isfinite(r).sum() == N for r in rows) and i + 1 < len(branch):
+        dz = rows[1][np.isfinite(rows[1])] - rows[0][np.isfinite(rows[0])]
+        dp = float(branch.control[i + 1] - branch.control[i])
+        d = np.concatenate([dz, [dp]])
+        if np.any(d != 0):
+            return d
+    return np.ones(N + 1)
+
+
+def _turn_value(points, Xn, N) -> float:
+    """The extreme value of `along` near a turn: the vertex of the parabola through the
+    last three points, as a function of their distance along the line."""
+    P = [*points[-2:], Xn]
+    if len(P) < 3:
+        return float(max(p[N + 1] for p in P))
+    s = np.concatenate([[0.0], np.cumsum([np.linalg.norm(P[k + 1] - P[k]) for k in range(2)])])
+    a, b_, c_ = np.polyfit(s, [p[N + 1] for p in P], 2)
+    if a == 0:
+        return float(P[-1][N + 1])
+    vertex = np.clip(-b_ / (2 * a), s[0], s[-1])
+    return float(np.polyval([a, b_, c_], vertex))
+
+
+def _result(branch, points, tangents, W, along, nodes, segments, steps, stop, events, N):
+    P = np.asarray(points, dtype=float).reshape(-1, N + 2)
+    T = np.asarray(tangents, dtype=float).reshape(-1, N + 2)
+    lidx = ShootingProblem(Layout(branch.kind), segments, steps).layout.p("L")
+    # the arclength of the line in the norm of its steps, in which T is the unit tangent
+    steps_s = np.sqrt(np.sum(W * np.diff(P, axis=0) ** 2, axis=1))
+    return FoldLine(
+        along=P[:, N + 1],
+        control=P[:, N],
+        arclength=np.concatenate([[0.0], np.cumsum(steps_s)]),
+        slopes=T[:, [N + 1, N]],
+        L=P[:, lidx],
+        z=P[:, :N],
+        nodes=np.asarray(nodes, dtype=float),
+        scene=branch.scene,
+        param=branch.param,
+        along_param=along,
+        segments=segments,
+        steps=steps,
+        eps=float(branch.eps),
+        rtol=float(branch.rtol),
+        stop_reason=stop,
+        events=tuple(events),
+    )
+
+
+def _bar(progress: bool, total: int, along: str):
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=f"fold line in {along}", leave=False)
+
+
+def _check(branch, fold, along, to):
+    """Validate the arguments (before anything compiles)."""
+    if not isinstance(branch, Branch):
+        raise ValueError(f"branch must be an epishell_jax.Branch, got {type(branch).__name__}")
+    folds = [e for e in branch.events if e.kind == "fold"]
+    if isinstance(fold, bool) or not isinstance(fold, int):
+        raise ValueError(f"fold must be an integer index of the branch's folds, got {fold!r}")
+    if not 0 <= fold < len(folds):
+        raise ValueError(f"fold: the branch has {len(folds)} folds, no fold {fold}")
+    return folds[fold], *check_along(branch.scene, branch.param, along, to)
+
+
+def check_along(scene: Scene, param: str, along, to) -> tuple[str, float]:
+    """Validate the second parameter and its end value for a fold line of a `param`
+    branch of `scene` (also used by the command line before the branch is computed)."""
+    if not isinstance(along, str) or along not in ALONG_FIELDS:
+        raise ValueError(f"along must be one of {ALONG_FIELDS}, got {along!r}")
+    if along == param:
+        raise ValueError(f"along must differ from the branch's control {param!r}")
+    number = isinstance(to, int | float | np.floating) and not isinstance(to, bool)
+    if not number or not math.isfinite(to):
+        raise ValueError(f"to must be a finite number, got {to!r}")
+    start = float(np.asarray(getattr(scene, along)))
+    if to == start:
+        raise ValueError(f"to must differ from the start value {along} = {start}")
+    if along in ("K", "lc", "width") and to <= 0:
+        raise ValueError(f"to: {along} must stay > 0, got {to}")
+    try:
+        end = scene.replace(**{along: float(to)})
+    except ValueError as e:
+        raise ValueError(f"to: {along} = {to} is not a valid scene value ({e})") from None
+    if end.kind != scene.kind:
+        raise ValueError(f"to: {along} = {to} changes the kind of scene")
+    return along, float(to)

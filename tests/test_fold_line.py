@@ -1,0 +1,130 @@
+"""`es.fold_line`: a fold continued in a second parameter, against the folds that
+one-parameter branches find at each la; where two folds meet the line turns; bad input;
+the file form and the command line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import epishell_jax as es
+
+
+def _first_fold(la: float) -> float:
+    br = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_c", 40.0, max_folds=1)
+    assert br.stop_reason == "max_folds"
+    return br.folds[0]
+
+
+@pytest.fixture(scope="module")
+def branch():
+    """Isotropic bending, free volume, la = 0.5: the branch to its first fold (9.6443)."""
+    return es.continue_branch(es.Scene(la=0.5, volume="free"), "zeta_c", 40.0, max_folds=1)
+
+
+def test_fold_line_passes_through_the_branches_folds(branch):
+    """The fold of the la = 0.5 branch continued in la, up to 0.6 and down to 0.45,
+    against the first folds of branches at la = 0.45, 0.55 and 0.6. The line lives on the
+    fold row's RK4 mesh, the branches' folds on their extrapolated rows: measured
+    relative differences 4.4e-7 (0.45), 2.8e-6 (0.55), 9.3e-7 (0.6); the issue asks
+    1e-4."""
+    up = es.fold_line(branch, 0, "la", 0.6)
+    down = es.fold_line(branch, 0, "la", 0.45)
+    assert up.stop_reason == down.stop_reason == "reached"
+    assert up.along[-1] == 0.6 and down.along[-1] == 0.45
+    assert up.control[0] == pytest.approx(branch.folds[0], rel=1e-5)
+    for line, la in ((down, 0.45), (up, 0.55), (up, 0.6)):
+        assert line.at(la) == pytest.approx(_first_fold(la), rel=1e-5)
+    assert np.all(np.diff(up.along) > 0) and np.all(np.diff(down.along) < 0)
+
+
+def test_fold_line_turns_where_two_folds_meet(branch):
+    """Continued down from la = 0.5 the first fold meets the second one near la = 0.3987
+    (zeta_c 18.4; measured): the line turns back in la and stops there. Branches on
+    either side agree: la = 0.4 folds twice (18.13, then back at 17.85), la = 0.397
+    has no such pair (its one fold is at 19.09, further on). At la = 0.4, next to the
+    turn, the line's interpolated fold differs from the branch's by 3.2e-6 (measured)."""
+    line = es.fold_line(branch, 0, "la", 0.2, max_steps=100)
+    assert line.stop_reason == "turned"
+    (turn,) = line.events
+    assert turn.kind == "turn" and 0.397 < turn.value < 0.40
+    br = es.continue_branch(es.Scene(la=0.4, volume="free"), "zeta_c", 40.0, max_folds=2)
+    assert len(br.folds) == 2 and br.folds[1] < br.folds[0]
+    assert line.at(0.4) == pytest.approx(br.folds[0], rel=2e-5)
+    with pytest.raises(ValueError, match="value"):
+        line.at(0.39)  # beyond the turn
+
+
+def test_fold_line_round_trips_through_netcdf(branch, tmp_path):
+    line = es.fold_line(branch, 0, "la", 0.52)
+    line.to_netcdf(tmp_path / "fold.nc")
+    back = es.load(tmp_path / "fold.nc")
+    assert isinstance(back, es.FoldLine)
+    for f in ("along", "control", "L", "z", "nodes"):
+        np.testing.assert_array_equal(getattr(back, f), getattr(line, f))
+    assert back.at(0.51) == line.at(0.51) and back.summary() == line.summary()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(fold=1), "fold"),
+        (dict(fold=True), "fold"),
+        (dict(along="zeta_c"), "along"),
+        (dict(along="eta_b"), "along"),
+        (dict(to=0.5), "to"),
+        (dict(to=1.0), "to"),
+        (dict(to=float("nan")), "to"),
+        (dict(along="K", to=-1.0), "to"),
+        (dict(ds=0.0), "ds"),
+        (dict(max_steps=0), "max_steps"),
+    ],
+)
+def test_bad_input_is_a_value_error_naming_it(branch, kwargs, match):
+    args = dict(fold=0, along="la", to=0.6) | kwargs
+    with pytest.raises(ValueError, match=match):
+        es.fold_line(branch, args.pop("fold"), args.pop("along"), args.pop("to"), **args)
+
+
+def test_a_branch_without_folds_is_refused():
+    br = es.continue_branch(es.Scene(la=0.5, volume="free"), "zeta_c", 2.0)
+    with pytest.raises(ValueError, match="fold"):
+        es.fold_line(br, 0, "la", 0.6)
+    with pytest.raises(ValueError, match="branch"):
+        es.fold_line("not a branch", 0, "la", 0.6)
+
+
+def test_command_line_fold_line(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "epishell_jax.cli", "fold-line", "--along-to", "0.55", "--json"]
+        + ["--out", str(tmp_path / "f.nc"), "--plot", str(tmp_path / "f.png")],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["stop_reason"] == "reached" and summary["along_range"] == [0.5, 0.55]
+    assert (tmp_path / "f.png").stat().st_size > 5_000
+    bad = subprocess.run(
+        [sys.executable, "-m", "epishell_jax.cli", "fold-line", "--along", "nope"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "along" in bad.stderr
+
+
+@pytest.mark.slow
+def test_nematic_tension_fold_line_against_branches():
+    """Nematic tension, free volume: the fold of the la = 0.5 branch (zeta_n 2.408)
+    continued to la = 0.3 and 0.7, where branches fold at 7.3573 and 1.5261 (measured:
+    the line 7.357280 and 1.526051; the folds move by a factor 4.8 over the range)."""
+    br = es.continue_branch(es.Scene(la=0.5, volume="free"), "zeta_n", 10.0, max_folds=1)
+    for la in (0.3, 0.7):
+        line = es.fold_line(br, 0, "la", la)
+        assert line.stop_reason == "reached"
+        ref = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_n", 10.0, max_folds=1)
+        assert line.at(la) == pytest.approx(ref.folds[0], rel=1e-4)
