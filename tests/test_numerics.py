@@ -57,10 +57,17 @@ def _named_error(sol, ref):
     return out
 
 
-# BENDING at 16 steps (~70 s, one more mesh to compile) runs with -m slow
+# BENDING at 16 steps (~70 s, one more mesh to compile) and TENSION (51 s) run with
+# -m slow; in the default run test_sphere_tension checks the estimate against the exact
+# homogeneous sphere at four tensions, test_error_control over 12 scenes, and
+# test_reproduce the patterned tension (this scene's kind) against its exact rescaling
 @pytest.mark.parametrize(
     "scene,steps",
-    [pytest.param(BENDING, 16, marks=pytest.mark.slow), (BENDING, 8), (TENSION, 8)],
+    [
+        pytest.param(BENDING, 16, marks=pytest.mark.slow),
+        (BENDING, 8),
+        pytest.param(TENSION, 8, marks=pytest.mark.slow),
+    ],
 )
 def test_error_estimate_bounds_the_true_error(scene, steps):
     """RK4 (extrapolate=False): the estimate is the solution's error within 2x and not
