@@ -150,14 +150,14 @@ def _draw_details(y: str):
         parts = dict(_parts(groups))
         la = np.asarray(parts["pos"].la, dtype=float)
         pick = sorted({int(np.argmin(np.abs(la - v))) for v in DETAIL_LA})
-        branches, labels = [], []
-        for name in PARTS:
-            d = parts[name]
-            for k in [0] if name.endswith("1") else pick:
-                sign = "> 0" if name.startswith("pos") else "< 0"
-                branches.append(d.branches[k])
-                labels.append(f"$l_a/L_0$ = {float(d.la[k]):g}, activity {sign}")
-        ax = plot.branches(branches, y=y, labels=labels)
+        ax = None
+        for sign in ("pos", "neg"):  # one colour an la, for both signs
+            lanes = [(parts[sign], k) for k in pick] + [(parts[sign + "1"], 0)]
+            labels = [f"$l_a/L_0$ = {float(d.la[k]):g}" for d, k in lanes]
+            if ax is not None:
+                ax.set_prop_cycle(None)
+                labels = ["_nolegend_"] * len(lanes)
+            ax = plot.branches([d.branches[k] for d, k in lanes], y=y, ax=ax, labels=labels)
         ax.axvline(0.0, color="0.8", lw=0.8, zorder=0)
         save_png(ax.figure, path)
 
