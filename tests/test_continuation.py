@@ -104,11 +104,14 @@ def test_branch_to_xarray(fold_branches, tmp_path):
     assert es.load(path).stop_reason == "self_contact"
 
 
+@pytest.mark.slow
 def test_ideal_neck_law_cheap():
-    """The ideal-neck law at one la in the default run: la = 0.85, free volume, the neck
-    value of zeta_c extrapolated to zero neck radius from neck radii down to 1e-2
-    (neck_stop) with long steps, within 1 % of the analytic curve (measured 1.2e-4; the
-    full-resolution version below reaches 5e-6 and is slow)."""
+    """The ideal-neck law at la = 0.85, free volume, the neck value of zeta_c
+    extrapolated to zero neck radius from neck radii down to 1e-2 (neck_stop) with long
+    steps, within 1 % of the analytic curve (measured 1.2e-4; the full-resolution version
+    below reaches 5e-6). Slow since session 20: the default run's
+    test_a_closing_neck_keeps_its_point_when_the_segments_double checks the law at
+    la = 0.8 to 0.1 %."""
     br = es.continue_branch(
         es.Scene(la=0.85, volume="free"), "zeta_c", 25.0, ds_max=2.0, neck_stop=1e-2
     )

@@ -98,7 +98,19 @@ def test_a_branch_without_folds_is_refused():
         es.fold_line("not a branch", 0, "la", 0.6)
 
 
+def test_command_line_refuses_a_bad_second_parameter_before_computing():
+    bad = subprocess.run(
+        [sys.executable, "-m", "epishell_jax.cli", "fold-line", "--along", "nope"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "along" in bad.stderr
+
+
+@pytest.mark.slow
 def test_command_line_fold_line(tmp_path):
+    """The default fold line from the command line (a fresh process: ~20 s of compile
+    from an empty cache)."""
     out = subprocess.run(
         [sys.executable, "-m", "epishell_jax.cli", "fold-line", "--along-to", "0.55", "--json"]
         + ["--out", str(tmp_path / "f.nc"), "--plot", str(tmp_path / "f.png")],
@@ -109,12 +121,6 @@ def test_command_line_fold_line(tmp_path):
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["stop_reason"] == "reached" and summary["along_range"] == [0.5, 0.55]
     assert (tmp_path / "f.png").stat().st_size > 5_000
-    bad = subprocess.run(
-        [sys.executable, "-m", "epishell_jax.cli", "fold-line", "--along", "nope"],
-        capture_output=True,
-        text=True,
-    )
-    assert bad.returncode == 2 and "along" in bad.stderr
 
 
 @pytest.mark.slow

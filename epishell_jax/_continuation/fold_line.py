@@ -1,27 +1,26 @@
 """`fold_line`: a fold of a branch continued in a second parameter.
 
 At a fold of a branch R(z; p) = 0 (z the shooting unknowns, p the control) the Jacobian
-J = dR/dz is singular. Its fold line is the curve of points (z, p, q) where R = 0 and J
-is singular, q a second Scene field (e.g. la). Singularity is the zero of g, the last
-component of the solution of the bordered system
+J = dR/dz is singular. Its fold line is the curve of points X = (z, p, q) where R = 0 and
+J is singular, q a second Scene field (e.g. la). The test function is the one the
+branches locate their folds with: g = t_p, the control component of the branch tangent
+t, the null vector of A = [dR/dz, dR/dp] normalised by (W tref) . t = 1 against the
+previous point's tangent tref. [A; (W tref)^T] stays regular at a fold, and
 
-    [J    b] [v]   [0]
-    [c^T  0] [g] = [1]
+    dt/dX = -[A; (W tref)^T]^-1 [d(A t)/dX; 0],    so    dg/dX = -y . d(A t)/dX
 
-with b and c close to J's left and right null vectors, so that the bordered matrix stays
-regular on the line: the minimally augmented fold system (Govaerts, *Numerical methods
-for bifurcations of dynamical equilibria*, 2000; as in MatCont and BifurcationKit.jl).
-Its derivative needs w, the solution of the transposed system: dg/dX = -w . d(J v)/dX,
-one reverse-mode pass over one `jax.jvp` of the residual. b and c are refreshed (w and
-v) at every point of the line.
+with y from one transposed solve: one reverse-mode pass (`jax.grad`) over one `jax.jvp`
+of the residual. (The textbook minimally augmented system borders J with approximate
+null vectors instead; J's smallest singular vectors, the usual start, were not the
+fold's on the nematic shooting Jacobian, whose singular values span 2.4e5 to 4.5e-9.)
 
-The curve X = (z, p, q) is followed by pseudo-arclength steps (the norm of the branches,
-with q weighted like p), so it is not bound to be a graph over q: where it turns back in
-q (two folds of the branch meet and vanish, a cusp of the diagram) the line stops with
+The curve is followed by pseudo-arclength steps (the norm of the branches, with q
+weighted like p), so it is not bound to be a graph over q: where it turns back in q (two
+folds of the branch meet and vanish, a cusp of the diagram) the line stops with
 `stop_reason` "turned" and an `Event(kind="turn")`. The shooting mesh is the fold row's
-for the whole line. Each point's linear algebra is dense: an (N + 2)-square LU, N ~ 200
-unknowns on the default meshes (256 segments would make it 2300: use a branch with the
-default segments).
+for the whole line (the points carry its RK4 error, ~1e-6 relative at the defaults).
+Each Newton step is dense: an (N + 2)-square LU, N ~ 100-300 unknowns on the default
+meshes (a branch refined to 256 segments would make it ~2300).
 """
 
 from __future__ import annotations
