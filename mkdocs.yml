@@ -14,6 +14,7 @@ nav:
   - Dynamics: dynamics.md
   - Gradients and inverse design: design.md
   - Reproducing the paper: reproduce.md
+  - Running on a cluster: cluster.md
   - Gallery: gallery.md
   - Results and files: results.md
   - The paper's equations in the code: equations.md

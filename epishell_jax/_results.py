@@ -37,8 +37,11 @@ STOP_REASONS = {
     "max_folds": "the branch made `max_folds` folds (branch)",
     "newton_failed": "the corrector did not converge even at the smallest step (branch)",
     "failed": "a time step failed: the velocity problem has no solution (trajectory)",
+    "chunk_failed": "the lane's chunk of a chunked run raised (its error in `Diagram.chunks`)",
 }
 #: the stop reasons a branch can have
 BRANCH_STOPS = ("reached", "neck", "self_contact", "newton_failed", "max_steps", "max_folds")
+#: the stop reason of the lanes of a chunk that raised (a chunked diagram's empty branches)
+CHUNK_STOPS = ("chunk_failed",)
 #: the stop reasons a trajectory can have
 TRAJECTORY_STOPS = ("t_end", "relaxed", "neck", "self_contact", "max_steps", "failed")

@@ -10,6 +10,7 @@ import tomllib
 import typer
 
 # the defaults of `evolve` (a dataclass of plain numbers: importing it loads no JAX)
+from ._distributed.client import SCHEDULER_HELP, WORKERS_HELP, cluster
 from ._dynamics.options import EvolveOptions
 from ._reproduce.command import reproduce_command
 
@@ -368,12 +369,19 @@ def diagram(
     max_folds: Annotated[
         int | None, typer.Option(help="end a branch at its n-th fold (default: no limit)")
     ] = None,
-    checkpoint: Annotated[str | None, typer.Option(help="checkpoint file")] = None,
+    checkpoint: Annotated[
+        str | None, typer.Option(help="checkpoint file (a folder of chunks on a cluster)")
+    ] = None,
     resume: Annotated[bool, typer.Option(help="continue an existing checkpoint")] = True,
     stability: Annotated[
         bool,
         typer.Option("--stability", help="the linear stability of every row (shaded if stable)"),
     ] = False,
+    scheduler: Annotated[str | None, typer.Option(help=SCHEDULER_HELP)] = None,
+    workers: Annotated[int | None, typer.Option(help=WORKERS_HELP)] = None,
+    chunk_size: Annotated[
+        int | None, typer.Option(help="lanes per chunk (default: two chunks a worker, <= 16)")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the diagram")] = None,
     plot: Annotated[str | None, typer.Option(help="PNG of the shape diagram")] = None,
@@ -388,17 +396,21 @@ def diagram(
         raise typer.Exit(2)
     try:
         sc = _scene_from(scene_args, scene_file, default={"volume": "fixed"})
-        d = es.phase_diagram(
-            sc,
-            param,
-            _la_values(la_values, la_min, la_max, n_la),
-            to,
-            checkpoint=checkpoint,
-            resume=resume,
-            progress=True,
-            stability=stability,
-            **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds),
-        )
+        la = _la_values(la_values, la_min, la_max, n_la)
+        with cluster(scheduler, workers) as client:
+            d = es.phase_diagram(
+                sc,
+                param,
+                la,
+                to,
+                checkpoint=checkpoint,
+                resume=resume,
+                progress=True,
+                stability=stability,
+                client=client,
+                chunk_size=chunk_size,
+                **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds),
+            )
     except ValueError as e:
         raise _fail(e) from e
     summary = {

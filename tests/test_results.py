@@ -91,9 +91,9 @@ def test_one_stop_reason_vocabulary():
 
     from epishell_jax._continuation.lane import Stop
     from epishell_jax._dynamics.stepping import STOP_CODES
-    from epishell_jax._results import BRANCH_STOPS, TRAJECTORY_STOPS
+    from epishell_jax._results import BRANCH_STOPS, CHUNK_STOPS, TRAJECTORY_STOPS
 
     assert set(typing.get_args(Stop)) == set(BRANCH_STOPS)
     assert STOP_CODES[1:] == TRAJECTORY_STOPS and STOP_CODES[0] == "running"
-    assert set(BRANCH_STOPS) | set(TRAJECTORY_STOPS) == set(es.STOP_REASONS)
+    assert set(BRANCH_STOPS) | set(TRAJECTORY_STOPS) | set(CHUNK_STOPS) == set(es.STOP_REASONS)
     assert all(isinstance(v, str) and v for v in es.STOP_REASONS.values())

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import os
 import pickle
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import xarray as xr
 
+from .._distributed.chunks import check_chunk_size
+from .._distributed.client import check_client
 from .._io import tag, untag, write_netcdf_atomic
 from .._model.scene import Scene
 from .._options import UNSET, merge
@@ -31,12 +33,16 @@ class Diagram:
     (NaN-padded), the per-lane `stop_reason`, `n_rows` and the diagram lines
     `fold_line`, `neck_line`, `self_contact_line` (dim la; NaN where the lane has no such
     event; the first fold of each lane). `failed` marks the lanes without a branch.
+    `chunks`: for a diagram computed in chunks (`client=` or `chunk_size=`), one dict
+    per chunk: `lanes`, `wall_s`, `attempts` (0: loaded from the checkpoint store) and
+    `error` (None, or why its lanes failed: stop reason "chunk_failed").
     """
 
     la: np.ndarray
     param: str
     branches: list[Branch]
     stop_reasons: list[str]
+    chunks: list[dict] = field(default_factory=list)
 
     @property
     def failed(self) -> np.ndarray:
@@ -70,7 +76,8 @@ class Diagram:
         for k in EVENT_KINDS:
             data[f"{k}_line"] = ("la", self.line(k))
         ds = xr.Dataset(data, coords={"la": self.la, "step": np.arange(n)})
-        return tag(ds, "Diagram", None, dict(param=self.param, stop_reasons=self.stop_reasons))
+        meta = dict(param=self.param, stop_reasons=self.stop_reasons, chunks=self.chunks)
+        return tag(ds, "Diagram", None, meta)
 
     def to_netcdf(self, path) -> None:
         """The diagram's dataset, and each lane's `Branch` as the group `lane<i>`."""
@@ -81,7 +88,13 @@ class Diagram:
     def from_xarray(cls, ds: xr.Dataset, groups: dict) -> Diagram:
         _, meta = untag(ds, "Diagram")
         branches = [Branch.from_xarray(groups[f"lane{i}"]) for i in range(ds.sizes["la"])]
-        return cls(np.asarray(ds["la"].values), meta["param"], branches, meta["stop_reasons"])
+        return cls(
+            np.asarray(ds["la"].values),
+            meta["param"],
+            branches,
+            meta["stop_reasons"],
+            meta.get("chunks", []),
+        )
 
     def summary(self) -> dict:
         """Per lane: la, rows, stop reason, first fold (JSON-ready)."""
@@ -123,6 +136,8 @@ def phase_diagram(
     progress: bool = True,
     callback=None,
     stability: bool = False,
+    client=None,
+    chunk_size: int | None = None,
 ) -> Diagram:
     """Branches of `param` from the sphere towards `to`, one for each value of `la`, all
     computed together: every continuation attempt of all lanes is one call of one
@@ -143,11 +158,27 @@ def phase_diagram(
     - `stability`: also the linear stability of every row of every lane
       (`Branch.n_unstable`, `Branch.leading_rate`; `es.stability` of each row's state,
       row by row after the diagram).
+    - `client`: a `dask.distributed.Client`: the lanes are cut into chunks of
+      `chunk_size` contiguous lanes, each chunk one vmapped computation on one worker,
+      gathered in la order. `checkpoint` is then a folder where each chunk is stored
+      (atomically) as it finishes, and a rerun with `resume=True` loads the finished
+      chunks instead of computing them; a worker lost mid-run costs only its chunk
+      (Dask reruns it elsewhere); a chunk whose computation raises is not retried: its
+      lanes come back failed (stop reason "chunk_failed", the error in
+      `Diagram.chunks`). Not with `callback`.
+    - `chunk_size`: lanes per chunk (default with a client: two chunks per worker
+      thread, at most 16 lanes). Given without a client, the chunks run one after the
+      other in this process: the same numbers as on a cluster (the lanes of a chunk
+      share its meshes, so chunked and unchunked diagrams agree to about `rtol`).
 
     **Returns:** a `Diagram` (`branches`, `line(kind)`, `to_xarray`, `to_netcdf`).
     """
     if not isinstance(scene, Scene) or scene.batched:
         raise ValueError("scene must be a single epishell_jax.Scene (la is set per lane)")
+    check_client(client)
+    check_chunk_size(chunk_size)
+    if callback is not None and (client is not None or chunk_size is not None):
+        raise ValueError("callback: not available with client= or chunk_size= (chunked runs)")
     la = np.asarray(la, dtype=float)
     if la.ndim != 1 or la.size == 0:
         raise ValueError("la must be a non-empty 1-D array")
@@ -180,6 +211,21 @@ def phase_diagram(
             "la: with a step profile, la = 1 and la < 1 are different kinds "
             "of scene; run them as two diagrams"
         )
+    if client is not None or chunk_size is not None:
+        from .._distributed.diagram import run_diagram
+
+        # stability is computed inside each chunk (on its worker)
+        return run_diagram(
+            scenes,
+            opts,
+            la,
+            client=client,
+            chunk_size=chunk_size,
+            checkpoint=checkpoint,
+            resume=resume,
+            progress=progress,
+            stability=stability,
+        )
     diagram = run_lanes(
         scenes, opts, la, checkpoint=checkpoint, resume=resume, progress=progress, callback=callback
     )
@@ -189,11 +235,21 @@ def phase_diagram(
 
 
 def run_lanes(
-    scenes, opts: Options, la, *, checkpoint=None, resume=True, progress=True, callback=None
+    scenes,
+    opts: Options,
+    la,
+    *,
+    checkpoint=None,
+    resume=True,
+    progress=True,
+    callback=None,
+    lanes_per_call: int | None = None,
 ) -> Diagram:
-    """Run the lanes of `scenes` (same kind) to their ends and collect a `Diagram`."""
+    """Run the lanes of `scenes` (same kind) to their ends and collect a `Diagram`;
+    `lanes_per_call`: pad every kernel call to at least this many lanes (idle copies), so
+    that chunks of unequal sizes share one compiled kernel."""
 
-    place, padded = lane_sharding(len(scenes))
+    place, padded = lane_sharding(max(len(scenes), lanes_per_call or 0))
     drv = Driver(scenes, opts, place=place, pad_to=padded)
     if checkpoint is not None and resume and os.path.exists(checkpoint):
         with open(checkpoint, "rb") as f:

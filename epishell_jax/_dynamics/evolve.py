@@ -16,6 +16,9 @@ from .._collocation.nematic import NematicField, sphere_guess
 from .._collocation.surface import SF, SURFACE_FIELDS, Surface, sphere_surface
 from .._collocation.velocity import VEL_FIELDS, VF
 from .._discretisation.sampling import half_interpolants
+from .._distributed.chunks import check_chunk_size
+from .._distributed.client import check_client
+from .._distributed.dynamics import evolve_chunked
 from .._model.equations import IDX, L0, strain
 from .._model.observables import neck_radius_of
 from .._model.scene import Kind, Scene
@@ -153,6 +156,8 @@ def evolve(
     extrapolate: bool = UNSET,
     remesh: float | None = UNSET,
     progress: bool = False,
+    client=None,
+    chunk_size: int | None = None,
 ) -> Trajectory:
     """Evolve `scene` from the undeformed sphere until `t_end` or a stop event.
 
@@ -185,7 +190,14 @@ def evolve(
       to equidistribute it (`nodes.mesh_weights`: curvature plus the sigmoid
       transition) and the fields carried over by their splines. Needed where material
       nodes drain out of a constricting neck or a thin tube.
-    - `progress`: show a tqdm progress bar over the saved states.
+    - `progress`: show a tqdm progress bar over the saved states (with `client`: over
+      the finished lanes).
+    - `client`: a `dask.distributed.Client` (stacked batches only): the lanes are cut
+      into chunks of `chunk_size` lanes (default: two chunks per worker thread, at most
+      16), each run as one vmapped batch on a worker; the trajectories are joined in
+      order (a chunk that stopped earlier repeats its last state, `saved` False). The
+      lanes of a batch are independent, so this is the whole batch's trajectory.
+      `chunk_size` without a client runs the chunks one after the other here.
 
     **Returns:** a `Trajectory`.
 
@@ -196,6 +208,11 @@ def evolve(
     if not isinstance(scene, Scene):
         raise ValueError(f"scene must be an epishell_jax.Scene, got {type(scene).__name__}")
     positive("t_end", t_end)
+    check_client(client)
+    check_chunk_size(chunk_size)
+    chunked = client is not None or chunk_size is not None
+    if chunked and not scene.batched:
+        raise ValueError("client, chunk_size: only for a stacked batch of scenes (stack_scenes)")
     o = merge(
         EvolveOptions,
         options,
@@ -226,6 +243,15 @@ def evolve(
     sv = np.asarray(scene.values())
     check_dynamics_values(kind, sv)
     batch = scene.batch_size
+    if chunked:
+        return evolve_chunked(
+            scene,
+            t_end,
+            o.replace(save_every=save_every),
+            client=client,
+            chunk_size=chunk_size,
+            progress=progress,
+        )
     adv, observe = _kernels(kind, kernel_options(o), batch is not None)
 
     def init(svb):

@@ -7,6 +7,8 @@ from typing import Annotated
 
 import typer
 
+from .._distributed.client import SCHEDULER_HELP, WORKERS_HELP, cluster
+
 
 def reproduce_command(
     name: Annotated[
@@ -16,6 +18,8 @@ def reproduce_command(
     quick: Annotated[bool, typer.Option(help="a coarse version of each panel")] = False,
     out: Annotated[str, typer.Option(help="folder of the NetCDF and PNG files")] = "reproduce",
     resume: Annotated[bool, typer.Option(help="skip panels whose files exist")] = False,
+    scheduler: Annotated[str | None, typer.Option(help=SCHEDULER_HELP)] = None,
+    workers: Annotated[int | None, typer.Option(help=WORKERS_HELP)] = None,
 ) -> None:
     """Regenerate a figure panel of the paper (NetCDF + PNG in --out), or all of them."""
     from .registry import panels
@@ -34,7 +38,8 @@ def reproduce_command(
     from .run import format_table
 
     try:
-        runs = es.reproduce(name, quick=quick, out=out, resume=resume)
+        with cluster(scheduler, workers) as client:
+            runs = es.reproduce(name, quick=quick, out=out, resume=resume, client=client)
     except ValueError as e:
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from e

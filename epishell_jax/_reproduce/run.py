@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import xarray as xr
 
 from .._atomic import atomic_write
+from .._distributed.client import check_client
 from .._io import write_netcdf_atomic
 from .registry import Panel, panels
 
@@ -101,7 +102,11 @@ def _version() -> str:
 
 
 def reproduce(
-    name: str, quick: bool = False, out: str | os.PathLike = "reproduce", resume: bool = False
+    name: str,
+    quick: bool = False,
+    out: str | os.PathLike = "reproduce",
+    resume: bool = False,
+    client=None,
 ) -> list[PanelRun]:
     """Reproduce a panel of the paper (`name`, e.g. "bending-c"; see `epishell reproduce
     --list`), or every computed panel (`name="all"`), with default settings.
@@ -116,6 +121,11 @@ def reproduce(
     each computation (the panels sharing its data) runs in a process of its own, and a
     panel that fails, or whose process dies, is reported with status "failed: ..." while
     the others still run; a single panel's failure raises.
+
+    - `client`: a `dask.distributed.Client`: each computation (with `all`, each group of
+      panels sharing its data) is a task, in a process of its own on a worker, and the
+      table is gathered in the paper's order; `out` must then be a folder the workers
+      can write (a shared file system). A lost worker's task is rerun by Dask.
     """
     table = panels()
     if not isinstance(name, str) or (name != "all" and name not in table):
@@ -125,8 +135,12 @@ def reproduce(
         )
     if not isinstance(quick, bool):
         raise ValueError(f"quick must be True or False, got {quick!r}")
+    check_client(client)
     out = os.fspath(out)
     os.makedirs(out, exist_ok=True)
+    if client is not None:
+        groups = _groups(table) if name == "all" else [[table[name]]]
+        return _on_cluster(client, groups, quick, out, resume, raise_failed=name != "all")
     if name != "all":
         return [_one(table[name], quick, out, resume, {})]
     # `all`: each computation (the panels that share its data) in a fresh process, so
@@ -141,6 +155,33 @@ def reproduce(
             runs += [_one(p, quick, out, resume, {}) for p in group]
             continue
         runs += _isolated(names, quick, out, resume)
+    return runs
+
+
+def _on_cluster(client, groups, quick, out, resume, raise_failed) -> list[PanelRun]:
+    """Each group that computes something as a task (`_isolated` on a worker), the
+    others here; the table in the groups' order, progress on stderr."""
+    from distributed import as_completed
+
+    done, futures, owner = {}, [], {}
+    for k, group in enumerate(groups):
+        names = [p.name for p in group]
+        if all(p.status != "ready" for p in group):
+            done[k] = [_one(p, quick, out, resume, {}) for p in group]
+        else:
+            futures.append(client.submit(_isolated, names, quick, out, resume, pure=False))
+            owner[futures[-1].key] = (k, names)
+    for n, fut in enumerate(as_completed(futures), start=1):
+        k, names = owner[fut.key]
+        try:
+            done[k] = fut.result()
+        except Exception as e:  # noqa: BLE001 (a worker lost too often: KilledWorker)
+            done[k] = [PanelRun(p, f"failed: {type(e).__name__}: {e}", 0.0) for p in names]
+        print(f"[reproduce] {n}/{len(futures)} computations: {', '.join(names)}", file=sys.stderr)
+    runs = [r for k in range(len(groups)) for r in done[k]]
+    bad = [r for r in runs if r.status.startswith("failed")]
+    if raise_failed and bad:
+        raise RuntimeError(f"reproduce {bad[0].name}: {bad[0].status}")
     return runs
 
 

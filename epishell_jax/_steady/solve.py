@@ -12,6 +12,9 @@ import numpy as np
 from .._discretisation.mesh import MultipleShooting
 from .._discretisation.segment_rule import MAX_SEGMENTS, segments_for_shape
 from .._discretisation.shooting import ShootingProblem
+from .._distributed.chunks import check_chunk_size
+from .._distributed.client import check_client
+from .._distributed.steady import solve_chunked
 from .._model.equations import Layout
 from .._model.scene import ACTIVITY_FIELDS, Scene
 from .._options import positive, positive_int
@@ -35,6 +38,8 @@ def solve_steady(
     max_steps_per_segment: int = 256,
     extrapolate: bool | str = True,
     throw: bool = True,
+    client=None,
+    chunk_size: int | None = None,
 ) -> SteadyState:
     """Steady shape of `scene` by multiple shooting and damped Newton.
 
@@ -70,6 +75,14 @@ def solve_steady(
       `False`: the RK4 solution and its step-halving estimate (three integrations
       fewer a solve, ~4x more steps for the same error). `"full"` is the same as True.
     - `throw`: raise `SolverError` on failure (single, untraced solves only).
+    - `client`: a `dask.distributed.Client` (stacked batches only): the lanes are cut
+      into chunks of `chunk_size` lanes (default: two chunks per worker thread, at most
+      16), each solved as one vmapped batch on a worker, and joined in order into one
+      batched `SteadyState` on the finest mesh any chunk needed (the chunks on coarser
+      meshes are solved again on it, as the whole batch would be). `chunk_size` without
+      a client runs the chunks one after the other in this process. Equal to the
+      unchunked batch to Newton's convergence, except for smooth profiles, whose node
+      density follows each chunk's mean la.
 
     Under tracing (e.g. `jax.grad`) no refinement happens: pass `guess=` a solution
     from a concrete solve so that its (adequate) mesh is reused; `error_estimate` is then
@@ -88,9 +101,16 @@ def solve_steady(
     positive_int("max_newton_steps", max_newton_steps)
     if not (isinstance(extrapolate, bool | np.bool_) or extrapolate == "full"):
         raise ValueError(f'extrapolate must be True, False or "full", got {extrapolate!r}')
+    check_client(client)
+    check_chunk_size(chunk_size)
+    chunked = client is not None or chunk_size is not None
+    if chunked and not scene.batched:
+        raise ValueError("client, chunk_size: only for a stacked batch of scenes (stack_scenes)")
     kind = scene.kind
     batch = scene.batch_size
     traced = scene.is_traced()
+    if chunked and traced:
+        raise ValueError("client, chunk_size: not under tracing (jax.grad, jit)")
     sv = scene.values()
     sv_np = None if traced else np.asarray(sv)
     # a warm start takes its segments from the guess's shape (segment length against
@@ -118,6 +138,18 @@ def solve_steady(
             if sv_np is not None
             else 16
         )
+    if chunked:
+        # the chunks start from the whole batch's mesh
+        same = dict(
+            rtol=rtol,
+            segments=segments,
+            steps=steps,
+            eps=eps,
+            max_newton_steps=max_newton_steps,
+            max_steps_per_segment=max_steps_per_segment,
+            extrapolate=extrapolate,
+        )
+        return solve_chunked(scene, guess, same, client=client, chunk_size=chunk_size)
     mcfg = MultipleShooting(segments=segments, steps=steps, eps=eps)
     newton_tol = newton_tolerance(rtol)
     if traced and guess is None:

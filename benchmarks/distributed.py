@@ -1,0 +1,160 @@
+"""A shape diagram on a local Dask cluster against one process, same run.
+
+    python benchmarks/distributed.py [--n-la 32] [--workers 2] [--to 15] [--quick]
+
+Isotropic bending, step profile, fixed volume, la spread over (0, 1), defaults otherwise.
+Rows:
+
+- one process: `phase_diagram` as today (all lanes one vmapped batch), warm;
+- the same lanes on a LocalCluster of `--workers` processes (one thread each), warm
+  (each worker has compiled or loaded its kernel in a first, untimed run), for the
+  default chunking (two chunks a worker), one chunk a worker ("naive": the lanes
+  split in `workers` contiguous halves) and chunks of 1, 2 and 4 lanes;
+- one process again with the default chunks run one after the other (the work a
+  chunking saves: a vmapped chunk costs its slowest lane times its width);
+- the task overhead per chunk (empty tasks, and a chunk's pickled size);
+- the distribution of per-chunk wall times, and from it a model of a 100 x 100 diagram
+  on 100 workers;
+- peak memory of a fresh process computing one chunk, against lanes per chunk.
+
+Ratios are against the one-process row of the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pickle
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import epishell_jax as es
+
+
+def _diagram(la, to, **kw):
+    return es.phase_diagram(
+        es.Scene(volume="fixed"), "zeta_c", la, to, progress=False, resume=False, **kw
+    )
+
+
+def _rows(d) -> int:
+    return sum(len(b) for b in d.branches)
+
+
+def _max_diff(a, b) -> float:
+    out = 0.0
+    for x, y in zip(a.branches, b.branches, strict=True):
+        n = min(len(x), len(y))
+        if n:
+            out = max(out, float(np.max(np.abs(np.asarray(x.L)[:n] - np.asarray(y.L)[:n]))))
+    return out
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+MEMORY_CHILD = """
+import resource, sys, numpy as np, epishell_jax as es
+width = int(sys.argv[1]); to = float(sys.argv[2])
+la = np.linspace(0.3, 0.45, width)
+es.phase_diagram(es.Scene(volume="fixed"), "zeta_c", la, to, progress=False)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+"""
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n-la", type=int, default=32)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--to", type=float, default=15.0)
+    ap.add_argument("--quick", action="store_true", help="8 la, zeta_c to 6")
+    a = ap.parse_args()
+    n_la, to = (8, 6.0) if a.quick else (a.n_la, a.to)
+    la = np.linspace(0.05, 0.95, n_la)
+    from distributed import Client, LocalCluster
+
+    print(
+        f"# {n_la}-lane diagram (isotropic bending, fixed V, zeta_c to {to}), "
+        f"{os.cpu_count()} cores, epishell_jax {es.__version__}"
+    )
+    _, t_cold = _timed(lambda: _diagram(la, to))
+    one, t_one = _timed(lambda: _diagram(la, to))
+    print(
+        f"one process, one batch: {t_one:.2f} s warm ({t_cold:.2f} s first call), {_rows(one)} rows"
+    )
+    with (
+        LocalCluster(
+            n_workers=a.workers, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        # empty tasks: the scheduler's round trip per chunk
+        client.submit(int, 0).result()
+        t0 = time.perf_counter()
+        client.gather(client.map(lambda i: i, range(200), pure=False))
+        per_task = (time.perf_counter() - t0) / 200
+        print(f"task overhead: {1e3 * per_task:.2f} ms per empty task (200 mapped)")
+        plans = {
+            "default (two chunks a worker)": None,
+            f"naive ({a.workers} chunks, one a worker)": int(np.ceil(n_la / a.workers)),
+            "chunks of 4": 4,
+            "chunks of 2": 2,
+            "chunks of 1": 1,
+        }
+        if a.quick:
+            plans = dict(list(plans.items())[:2])
+        for label, size in plans.items():
+            _, t_first = _timed(lambda s=size: _diagram(la, to, client=client, chunk_size=s))
+            d, t = _timed(lambda s=size: _diagram(la, to, client=client, chunk_size=s))
+            walls = np.array([c["wall_s"] for c in d.chunks])
+            print(
+                f"{a.workers} workers, {label}: {len(d.chunks)} chunks of "
+                f"{len(d.chunks[0]['lanes'])}, {t:.2f} s warm ({t_first:.2f} s first), "
+                f"ratio {t_one / t:.2f}x, {_rows(d)} rows, max |L - one batch| "
+                f"{_max_diff(d, one):.1e}; chunk wall s min/median/max "
+                f"{walls.min():.2f}/{np.median(walls):.2f}/{walls.max():.2f}"
+            )
+            if size is None:
+                default = d
+    # the same default chunks in one process: what a chunking saves without a cluster
+    size = len(default.chunks[0]["lanes"])
+    _diagram(la, to, chunk_size=size)
+    here, t_here = _timed(lambda: _diagram(la, to, chunk_size=size))
+    print(
+        f"one process, the default chunks one after the other: {t_here:.2f} s, "
+        f"ratio {t_one / t_here:.2f}x; max |L - on the cluster| {_max_diff(here, default):.1e}"
+    )
+    task = len(pickle.dumps((es.Scene(volume="fixed"),) * size))
+    print(f"a chunk's task arguments: ~{task / 1024:.1f} KiB pickled")
+    # a 100 x 100 diagram on 100 workers, from the measured chunk times (one lane a
+    # chunk: its wall time is the lane's cost here)
+    walls = np.array([c["wall_s"] for c in default.chunks]) / size
+    rng = np.random.default_rng(0)
+    lanes = rng.choice(walls, size=100 * 100)
+    total = lanes.sum()
+    print(
+        f"model, 100 x 100 diagram, 100 workers: {total:.0f} s of lane time; "
+        f"ideal {total / 100:.0f} s, slowest lane {lanes.max():.1f} s, "
+        f"per-chunk overhead {1e3 * per_task:.1f} ms x 10^4 / 100 = {100 * per_task:.1f} s"
+    )
+    print("peak memory (fresh process, one chunk of n lanes):")
+    for width in (1, 4, 16) if not a.quick else (1, 4):
+        out = subprocess.run(
+            [sys.executable, "-c", MEMORY_CHILD, str(width), str(min(to, 6.0))],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        print(f"  {width:>3} lanes: {float(out.stdout.split()[-1]):.0f} MiB")
+    print(f"this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()
