@@ -30,9 +30,13 @@ import subprocess
 import sys
 import time
 
-import numpy as np
+# this file's name is the Dask package's: take its folder off the import path first
+sys.path = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
 
-import epishell_jax as es
+import numpy as np  # noqa: E402
+from distributed import Client, LocalCluster  # noqa: E402
+
+import epishell_jax as es  # noqa: E402
 
 
 def _diagram(la, to, **kw):
@@ -60,12 +64,14 @@ def _timed(fn):
     return out, time.perf_counter() - t0
 
 
+# the child's own peak (VmHWM starts afresh at exec; ru_maxrss would carry the parent's)
 MEMORY_CHILD = """
-import resource, sys, numpy as np, epishell_jax as es
+import sys, numpy as np, epishell_jax as es
 width = int(sys.argv[1]); to = float(sys.argv[2])
 la = np.linspace(0.3, 0.45, width)
 es.phase_diagram(es.Scene(volume="fixed"), "zeta_c", la, to, progress=False)
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM")][0]
+print(float(hwm.split()[1]) / 1024)
 """
 
 
@@ -78,8 +84,6 @@ def main():
     a = ap.parse_args()
     n_la, to = (8, 6.0) if a.quick else (a.n_la, a.to)
     la = np.linspace(0.05, 0.95, n_la)
-    from distributed import Client, LocalCluster
-
     print(
         f"# {n_la}-lane diagram (isotropic bending, fixed V, zeta_c to {to}), "
         f"{os.cpu_count()} cores, epishell_jax {es.__version__}"
