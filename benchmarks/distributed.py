@@ -1,15 +1,18 @@
 """A shape diagram on a local Dask cluster against one process, same run.
 
-    python benchmarks/distributed.py [--n-la 32] [--workers 2] [--to 15] [--quick]
+    python benchmarks/distributed.py [--n-la 32] [--workers 2] [--to 15] [--volume fixed]
+                                     [--max-steps 200] [--quick]
 
-Isotropic bending, step profile, fixed volume, la spread over (0, 1), defaults otherwise.
+Isotropic bending, step profile, la spread over (0, 1), defaults otherwise.
 Rows:
 
 - one process: `phase_diagram` as today (all lanes one vmapped batch), warm;
-- the same lanes on a LocalCluster of `--workers` processes (one thread each), warm
+- the same lanes on the local cluster of `epishell diagram --workers N` (N processes, one
+  thread and one core each), warm
   (each worker has compiled or loaded its kernel in a first, untimed run), for the
   default chunking (two chunks a worker), one chunk a worker ("naive": the lanes
   split in `workers` contiguous halves) and chunks of 1, 2 and 4 lanes;
+- (extra) Dask's own LocalCluster, workers not pinned to cores;
 - one process again with the default chunks run one after the other (the work a
   chunking saves: a vmapped chunk costs its slowest lane times its width);
 - the task overhead per chunk (empty tasks, and a chunk's pickled size);
@@ -37,11 +40,21 @@ import numpy as np  # noqa: E402
 from distributed import Client, LocalCluster  # noqa: E402
 
 import epishell_jax as es  # noqa: E402
+from epishell_jax._distributed.client import cluster as cluster_of  # noqa: E402
+
+SETTINGS = {}  # volume and max_steps of the command line
 
 
 def _diagram(la, to, **kw):
     return es.phase_diagram(
-        es.Scene(volume="fixed"), "zeta_c", la, to, progress=False, resume=False, **kw
+        es.Scene(volume=SETTINGS["volume"]),
+        "zeta_c",
+        la,
+        to,
+        progress=False,
+        resume=False,
+        max_steps=SETTINGS["max_steps"],
+        **kw,
     )
 
 
@@ -80,12 +93,16 @@ def main():
     ap.add_argument("--n-la", type=int, default=32)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--to", type=float, default=15.0)
+    ap.add_argument("--volume", default="fixed")
+    ap.add_argument("--max-steps", type=int, default=200)
     ap.add_argument("--quick", action="store_true", help="8 la, zeta_c to 6")
     a = ap.parse_args()
+    SETTINGS.update(volume=a.volume, max_steps=a.max_steps)
     n_la, to = (8, 6.0) if a.quick else (a.n_la, a.to)
     la = np.linspace(0.05, 0.95, n_la)
     print(
-        f"# {n_la}-lane diagram (isotropic bending, fixed V, zeta_c to {to}), "
+        f"# {n_la}-lane diagram (isotropic bending, {a.volume} V, zeta_c to {to}, "
+        f"max_steps {a.max_steps}), "
         f"{os.cpu_count()} cores, epishell_jax {es.__version__}"
     )
     _, t_cold = _timed(lambda: _diagram(la, to))
@@ -93,12 +110,21 @@ def main():
     print(
         f"one process, one batch: {t_one:.2f} s warm ({t_cold:.2f} s first call), {_rows(one)} rows"
     )
+    # Dask's own LocalCluster (workers unpinned): an extra row
     with (
         LocalCluster(
             n_workers=a.workers, threads_per_worker=1, processes=True, dashboard_address=None
         ) as cluster,
         Client(cluster) as client,
     ):
+        _diagram(la, to, client=client)
+        d, t = _timed(lambda: _diagram(la, to, client=client))
+        print(
+            f"(extra) Dask's LocalCluster, workers unpinned, default chunks: {t:.2f} s warm, "
+            f"ratio {t_one / t:.2f}x"
+        )
+    # the local cluster of `epishell ... --workers N`: one core a worker
+    with cluster_of(workers=a.workers) as client:
         # empty tasks: the scheduler's round trip per chunk
         client.submit(int, 0).result()
         t0 = time.perf_counter()
@@ -126,7 +152,7 @@ def main():
                 f"{walls.min():.2f}/{np.median(walls):.2f}/{walls.max():.2f}"
             )
             if size is None:
-                default = d
+                default, t_default, t_first_default = d, t, t_first
     # the same default chunks in one process: what a chunking saves without a cluster
     size = len(default.chunks[0]["lanes"])
     _diagram(la, to, chunk_size=size)
@@ -137,16 +163,23 @@ def main():
     )
     task = len(pickle.dumps((es.Scene(volume="fixed"),) * size))
     print(f"a chunk's task arguments: ~{task / 1024:.1f} KiB pickled")
-    # a 100 x 100 diagram on 100 workers, from the measured chunk times (one lane a
-    # chunk: its wall time is the lane's cost here)
-    walls = np.array([c["wall_s"] for c in default.chunks]) / size
-    rng = np.random.default_rng(0)
-    lanes = rng.choice(walls, size=100 * 100)
-    total = lanes.sum()
+    # a 100 x 100 diagram (10^4 lanes) on 100 one-core workers, from this run: chunks of
+    # the default width drawn from the measured chunk wall times, handed out greedily
+    # (Dask gives a free worker the next task); plus each worker's first call (its
+    # kernel load) and the scheduler's serial overhead per task
+    walls = np.array([c["wall_s"] for c in default.chunks])
+    n_chunks = int(np.ceil(100 * 100 / size))
+    costs = np.random.default_rng(0).choice(walls, size=n_chunks)
+    free = np.full(100, t_first_default - t_default)  # kernel load, measured above
+    for c in costs:
+        free[np.argmin(free)] += c
+    sched = n_chunks * per_task
     print(
-        f"model, 100 x 100 diagram, 100 workers: {total:.0f} s of lane time; "
-        f"ideal {total / 100:.0f} s, slowest lane {lanes.max():.1f} s, "
-        f"per-chunk overhead {1e3 * per_task:.1f} ms x 10^4 / 100 = {100 * per_task:.1f} s"
+        f"model, 100 x 100 diagram on 100 workers ({n_chunks} chunks of {size}): "
+        f"{costs.sum():.0f} s of chunk time; makespan {free.max():.1f} s (ideal "
+        f"{costs.sum() / 100:.1f} s + kernel load {t_first_default - t_default:.1f} s), "
+        f"scheduler {sched:.1f} s serial; limits: the kernel load per worker and "
+        f"{'the scheduler' if sched > free.max() else 'the chunk time per worker'}"
     )
     print("peak memory (fresh process, one chunk of n lanes):")
     for width in (1, 4, 16) if not a.quick else (1, 4):

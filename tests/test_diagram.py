@@ -231,3 +231,39 @@ def test_figures(diagram, tmp_path):
     assert len(ax.get_lines()) >= 2
     plot.save(ax, tmp_path / "b.png")
     assert (tmp_path / "d.png").stat().st_size > 5000
+
+
+def test_kernel_calls_narrow_as_the_lanes_of_a_wide_batch_finish():
+    """A call costs about its width: once at most half of a batch of >= 8 lanes is
+    live, calls take the next power of two >= the live lanes (at least 2); narrow
+    batches and sharded ones keep their width."""
+    from types import SimpleNamespace
+
+    from epishell_jax._continuation.driver import Driver
+
+    width = lambda pad_to, live, place=None: Driver._width(
+        SimpleNamespace(pad_to=pad_to, place=place), live
+    )
+    assert [width(16, n) for n in (16, 9, 8, 5, 4, 3, 2, 1)] == [16, 16, 8, 8, 4, 4, 2, 2]
+    assert [width(4, n) for n in (4, 2, 1)] == [4, 4, 4]  # below SHRINK_MIN
+    assert width(16, 1, place=print) == 16  # sharded: fixed shards
+
+
+@pytest.mark.slow
+def test_narrowed_calls_give_the_rows_of_full_width_calls(monkeypatch):
+    """16 free-volume lanes, some of which end long before the others: the same rows
+    with and without narrowing (measured: 42.2 s -> 21.0 s at 60 steps a lane)."""
+    from epishell_jax._continuation import driver
+
+    la = np.linspace(0.05, 0.95, 16)
+    run = lambda: es.phase_diagram(
+        es.Scene(volume="free"), "zeta_c", la, 15.0, max_steps=30, progress=False
+    )
+    narrow = run()
+    monkeypatch.setattr(driver, "SHRINK_MIN", 10**9)
+    full = run()
+    assert len({len(b) for b in full.branches}) > 1  # the lanes end at different steps
+    assert narrow.stop_reasons == full.stop_reasons
+    for a, b in zip(narrow.branches, full.branches, strict=True):
+        np.testing.assert_allclose(np.asarray(a.L), np.asarray(b.L), rtol=0, atol=1e-13)
+        np.testing.assert_allclose(np.asarray(a.control), np.asarray(b.control), rtol=0, atol=1e-13)

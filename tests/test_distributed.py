@@ -11,7 +11,7 @@ from distributed import Client, LocalCluster
 
 import epishell_jax as es
 from epishell_jax._distributed import diagram as chunked_diagram
-from epishell_jax._distributed.client import connect
+from epishell_jax._distributed.client import cluster, connect
 from epishell_jax._distributed.store import ChunkStore
 
 LA = [0.3, 0.35, 0.4, 0.45]
@@ -149,17 +149,24 @@ def test_bad_input_is_refused_before_anything_is_computed(tmp_path):
 
 @pytest.fixture(scope="module")
 def processes():
-    with (
-        LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-        ) as cluster,
-        Client(cluster) as client,
-    ):
+    """The local cluster of `--workers 2`: two processes, each on its own core."""
+    with cluster(workers=2) as client:
         yield client
+
+
+def _cores(client) -> list:
+    return sorted(tuple(c) for c in client.run(os.sched_getaffinity, 0).values())
+
+
+def _one_core_each() -> list:
+    """What `_cores` gives for two workers pinned to this machine's first two cores."""
+    return [(c,) for c in sorted(os.sched_getaffinity(0))[:2]]
 
 
 @pytest.mark.slow
 def test_two_worker_processes_give_the_diagram_of_this_process(processes, tmp_path):
+    if len(os.sched_getaffinity(0)) >= 2:
+        assert _cores(processes) == _one_core_each()
     la = np.linspace(0.3, 0.65, 8)
     one = es.phase_diagram(SCENE, "zeta_c", la, 15.0, chunk_size=2, **KW)
     two = es.phase_diagram(SCENE, "zeta_c", la, 15.0, chunk_size=2, client=processes, **KW)
@@ -188,6 +195,9 @@ def test_a_worker_killed_mid_diagram_costs_only_its_chunk(processes, tmp_path, m
     assert killed and killed[0]  # a worker was running a chunk when it was killed
     _same_lanes(two, one)
     assert all(c["error"] is None for c in two.chunks)
+    processes.wait_for_workers(2, timeout=60)
+    if len(os.sched_getaffinity(0)) >= 2:  # the restarted worker is pinned again
+        assert _cores(processes) == _one_core_each()
 
 
 @pytest.mark.slow

@@ -38,6 +38,9 @@ from .rows import RowAssembly
 
 log = logging.getLogger("epishell_jax.continuation")
 
+#: batches of at least this many lanes narrow their kernel calls as lanes finish
+SHRINK_MIN = 8
+
 
 class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
     """State and loop of a batch of branches (the state is plain numpy, so it pickles)."""
@@ -211,7 +214,7 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
         for b in live:
             groups.setdefault(self.lanes[b].steps, []).append(b)
         for steps, group in sorted(groups.items()):
-            fill = [group[k % len(group)] for k in range(self.pad_to - len(group))]
+            fill = [group[k % len(group)] for k in range(self._width(len(group)) - len(group))]
             rows = group + fill
 
             # padding lanes repeat a live lane's request; their outputs are dropped
@@ -247,6 +250,17 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
                 else:
                     self._step_done(lane, ob, meta[1])
         self.iterations += 1
+
+    def _width(self, live: int) -> int:
+        """Lanes of a kernel call for `live` live lanes: the full batch, or once at most
+        half of a batch of >= SHRINK_MIN lanes is live, the power of two >= `live` (at
+        least 2). A call costs about its width (on this CPU 3.5 ms + 4 ms a lane), and
+        without this the lanes that outlive the others carry the finished ones' idle
+        copies to the end: 16 free-volume bending lanes to zeta_c 15, 60 steps, 42.2 s
+        -> 21.0 s, the same rows. Never with sharding (fixed shards)."""
+        if self.place is not None or self.pad_to < SHRINK_MIN or 2 * live > self.pad_to:
+            return self.pad_to
+        return max(SHRINK_MIN // 4, 1 << (live - 1).bit_length())
 
     # ---- segments -----------------------------------------------------------------------
     def _init_done(self, b, lane, ob) -> None:

@@ -3,6 +3,8 @@ and the clusters the command line starts or reaches (`--workers`, `--scheduler`)
 
 from __future__ import annotations
 
+import os
+
 from .._options import positive_int
 
 INSTALL = "pip install 'epishell_jax[distributed]'"
@@ -60,13 +62,24 @@ def connect(scheduler: str | None = None, workers: int | None = None, timeout: f
             return Client(scheduler, timeout=timeout)
         except (OSError, TimeoutError) as e:
             raise ValueError(f"scheduler: cannot reach {scheduler!r} ({e})") from e
-    from distributed import LocalCluster
+    return local_client(workers)
+
+
+def local_client(workers: int):
+    """A client of a new local cluster of `workers` processes, one thread each, each
+    process pinned to its own core (round robin over this process's cores)."""
+    from distributed import Client, LocalCluster
 
     local = LocalCluster(
         n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
     )
     client = Client(local)
     client.started_cluster = local  # closed with the client by `cluster`
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if len(cores) > 1 and os.path.isdir("/proc/self/task"):
+        from .pinning import OneCore
+
+        client.register_plugin(OneCore(cores))
     return client
 
 
