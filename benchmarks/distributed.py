@@ -10,7 +10,7 @@ Rows:
 - the same lanes on the local cluster of `epishell diagram --workers N` (N processes, one
   thread and one core each), warm
   (each worker has compiled or loaded its kernel in a first, untimed run), for the
-  default chunking (two chunks a worker), one chunk a worker ("naive": the lanes
+  default chunking (four chunks a worker), one chunk a worker ("naive": the lanes
   split in `workers` contiguous halves) and chunks of 1, 2 and 4 lanes;
 - (extra) Dask's own LocalCluster, workers not pinned to cores;
 - one process again with the default chunks run one after the other (the work a
@@ -62,13 +62,18 @@ def _rows(d) -> int:
     return sum(len(b) for b in d.branches)
 
 
-def _max_diff(a, b) -> float:
-    out = 0.0
-    for x, y in zip(a.branches, b.branches, strict=True):
-        n = min(len(x), len(y))
-        if n:
-            out = max(out, float(np.max(np.abs(np.asarray(x.L)[:n] - np.asarray(y.L)[:n]))))
-    return out
+def _max_diff(a, b) -> str:
+    """How far two diagrams of the same lanes are apart: the largest difference of their
+    event lines (fold, neck, self-contact; control values) and the lanes whose rows
+    differ in number. (Where a chunk's lanes refine to another mesh than in the whole
+    batch, their steps, and so their rows, are not the same: the lines compare.)"""
+    diff = 0.0
+    for k in ("fold", "neck", "self_contact"):
+        x, y = a.line(k), b.line(k)
+        both = np.isfinite(x) & np.isfinite(y)
+        diff = max(diff, float(np.max(np.abs(x[both] - y[both]), initial=0.0)))
+    rows = sum(len(x) != len(y) for x, y in zip(a.branches, b.branches, strict=True))
+    return f"lines {diff:.1e}, {rows} lanes with other rows"
 
 
 def _timed(fn):
@@ -132,7 +137,7 @@ def main():
         per_task = (time.perf_counter() - t0) / 200
         print(f"task overhead: {1e3 * per_task:.2f} ms per empty task (200 mapped)")
         plans = {
-            "default (two chunks a worker)": None,
+            "default (four chunks a worker)": None,
             f"naive ({a.workers} chunks, one a worker)": int(np.ceil(n_la / a.workers)),
             "chunks of 4": 4,
             "chunks of 2": 2,
@@ -147,8 +152,8 @@ def main():
             print(
                 f"{a.workers} workers, {label}: {len(d.chunks)} chunks of "
                 f"{len(d.chunks[0]['lanes'])}, {t:.2f} s warm ({t_first:.2f} s first), "
-                f"ratio {t_one / t:.2f}x, {_rows(d)} rows, max |L - one batch| "
-                f"{_max_diff(d, one):.1e}; chunk wall s min/median/max "
+                f"ratio {t_one / t:.2f}x, {_rows(d)} rows, against one batch: "
+                f"{_max_diff(d, one)}; chunk wall s min/median/max "
                 f"{walls.min():.2f}/{np.median(walls):.2f}/{walls.max():.2f}"
             )
             if size is None:
@@ -159,7 +164,7 @@ def main():
     here, t_here = _timed(lambda: _diagram(la, to, chunk_size=size))
     print(
         f"one process, the default chunks one after the other: {t_here:.2f} s, "
-        f"ratio {t_one / t_here:.2f}x; max |L - on the cluster| {_max_diff(here, default):.1e}"
+        f"ratio {t_one / t_here:.2f}x; against the cluster: {_max_diff(here, default)}"
     )
     task = len(pickle.dumps((es.Scene(volume="fixed"),) * size))
     print(f"a chunk's task arguments: ~{task / 1024:.1f} KiB pickled")

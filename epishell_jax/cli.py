@@ -380,7 +380,7 @@ def diagram(
     scheduler: Annotated[str | None, typer.Option(help=SCHEDULER_HELP)] = None,
     workers: Annotated[int | None, typer.Option(help=WORKERS_HELP)] = None,
     chunk_size: Annotated[
-        int | None, typer.Option(help="lanes per chunk (default: two chunks a worker, <= 16)")
+        int | None, typer.Option(help="lanes per chunk (default: four chunks a worker, <= 16)")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the diagram")] = None,

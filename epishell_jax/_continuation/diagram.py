@@ -166,7 +166,7 @@ def phase_diagram(
       (Dask reruns it elsewhere); a chunk whose computation raises is not retried: its
       lanes come back failed (stop reason "chunk_failed", the error in
       `Diagram.chunks`). Not with `callback`.
-    - `chunk_size`: lanes per chunk (default with a client: two chunks per worker
+    - `chunk_size`: lanes per chunk (default with a client: four chunks per worker
       thread, at most 16 lanes). Given without a client, the chunks run one after the
       other in this process: the same numbers as on a cluster (the lanes of a chunk
       share its meshes, so chunked and unchunked diagrams agree to about `rtol`).

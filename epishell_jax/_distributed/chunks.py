@@ -19,10 +19,13 @@ def check_chunk_size(chunk_size) -> None:
 
 
 def default_chunk_size(n_lanes: int, slots: int) -> int:
-    """Lanes per chunk when none is given: about two chunks per task slot of the cluster
-    (so that a slot that finishes early takes another), at most 16 lanes (on a CPU a
-    chunk's cost grows with its lanes; more lanes a chunk only pay on an accelerator)."""
-    return max(1, min(16, math.ceil(n_lanes / (2 * max(1, slots)))))
+    """Lanes per chunk when none is given: about four chunks per task slot of the cluster,
+    at most 16 lanes. More chunks than slots balance the slots (a slot that finishes
+    early takes the next chunk) and keep slow lanes from holding fast ones: on 2 workers
+    a 16-lane free-volume diagram took 22.2 s in 2 chunks, 11.0 s in 4 and 7.0 s in 8;
+    a balanced 32-lane one 1.94 s in 2, 1.95 s in 4 and 2.25 s in 8 (a kernel call costs
+    ~3.5 ms + 4 ms a lane here, so narrow chunks pay the fixed part more often)."""
+    return max(1, min(16, math.ceil(n_lanes / (4 * max(1, slots)))))
 
 
 def chunk_lanes(n_lanes: int, chunk_size: int) -> list[np.ndarray]:

@@ -193,7 +193,7 @@ def evolve(
     - `progress`: show a tqdm progress bar over the saved states (with `client`: over
       the finished lanes).
     - `client`: a `dask.distributed.Client` (stacked batches only): the lanes are cut
-      into chunks of `chunk_size` lanes (default: two chunks per worker thread, at most
+      into chunks of `chunk_size` lanes (default: four chunks per worker thread, at most
       16), each run as one vmapped batch on a worker; the trajectories are joined in
       order (a chunk that stopped earlier repeats its last state, `saved` False). The
       lanes of a batch are independent, so this is the whole batch's trajectory.

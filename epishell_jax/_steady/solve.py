@@ -76,7 +76,7 @@ def solve_steady(
       fewer a solve, ~4x more steps for the same error). `"full"` is the same as True.
     - `throw`: raise `SolverError` on failure (single, untraced solves only).
     - `client`: a `dask.distributed.Client` (stacked batches only): the lanes are cut
-      into chunks of `chunk_size` lanes (default: two chunks per worker thread, at most
+      into chunks of `chunk_size` lanes (default: four chunks per worker thread, at most
       16), each solved as one vmapped batch on a worker, and joined in order into one
       batched `SteadyState` on the finest mesh any chunk needed (the chunks on coarser
       meshes are solved again on it, as the whole batch would be). `chunk_size` without
