@@ -263,3 +263,10 @@ def test_the_command_line_and_reproduce_on_worker_processes(processes, tmp_path)
     runs = es.reproduce("rescalingtension-a", quick=True, out=tmp_path / "r", client=processes)
     assert [(r.name, r.status) for r in runs] == [("rescalingtension-a", "done")]
     assert (tmp_path / "r" / "rescalingtension-a.png").exists()
+    # a shape diagram panel: its task's child process sends the lanes out in chunks
+    (run,) = es.reproduce("bending-a", quick=True, out=tmp_path / "r", client=processes)
+    assert run.status == "done", run.status
+    d = es.load(run.netcdf)
+    assert len(d.la) == 3 and not any(d.failed) and "chunk_failed" not in d.stop_reasons
+    stores = list((tmp_path / "r" / "work").rglob("*.chunks"))
+    assert stores and any(f.name.startswith("chunk-") for f in stores[0].iterdir())

@@ -9,7 +9,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..plot import PASSIVE
-from .common import checkpoint_path, diagram_data, diagram_from, save_png, with_provenance
+from .common import (
+    checkpoint_path,
+    diagram_cluster,
+    diagram_data,
+    diagram_from,
+    save_png,
+    with_provenance,
+)
 from .registry import Panel
 
 #: the paper does not give the diagrams' la grid or the top of the activity axis; these
@@ -47,6 +54,7 @@ def _diagram(volume: str, la, to: float, max_steps, work: str, quick: bool):
         checkpoint=checkpoint_path(work, "diagram", {"la": list(map(float, la)), "to": to, **kw}),
         resume=True,
         progress=not quick,
+        **diagram_cluster(),
         **kw,
     )
     settings = {"param": "zeta_c", "la": list(map(float, la)), "to": to, **kw}

@@ -7,6 +7,20 @@ import json
 
 import xarray as xr
 
+#: the Dask client the panels' shape diagrams send their lanes to (None: this process);
+#: set by `reproduce(client=)`, or in a child process from its scheduler's address
+_CLIENT = [None]
+
+
+def diagram_cluster():
+    """`dict(client=..., chunk_size=None)` for a panel's `phase_diagram` when a cluster
+    is in use, else {}."""
+    return {} if _CLIENT[0] is None else {"client": _CLIENT[0]}
+
+
+def use_cluster(client) -> None:
+    _CLIENT[0] = client
+
 
 def checkpoint_path(work: str, name: str, settings: dict) -> str:
     """A checkpoint file in `work` for one computation: named by a hash of its settings,
@@ -15,7 +29,8 @@ def checkpoint_path(work: str, name: str, settings: dict) -> str:
     import hashlib
 
     key = hashlib.sha1(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()
-    return f"{work}/{name}-{key[:12]}.ckpt"
+    # on a cluster the checkpoint is a folder of chunks (`phase_diagram(client=)`)
+    return f"{work}/{name}-{key[:12]}" + (".chunks" if _CLIENT[0] is not None else ".ckpt")
 
 
 def with_provenance(ds: xr.Dataset, scenes, settings: dict, checks: dict | None = None):

@@ -26,6 +26,7 @@ import xarray as xr
 from .._atomic import atomic_write
 from .._distributed.client import check_client
 from .._io import write_netcdf_atomic
+from .common import use_cluster
 from .registry import Panel, panels
 
 
@@ -123,9 +124,11 @@ def reproduce(
     the others still run; a single panel's failure raises.
 
     - `client`: a `dask.distributed.Client`: each computation (with `all`, each group of
-      panels sharing its data) is a task, in a process of its own on a worker, and the
-      table is gathered in the paper's order; `out` must then be a folder the workers
-      can write (a shared file system). A lost worker's task is rerun by Dask.
+      panels sharing its data) is a task, in a process of its own on a worker, whose
+      shape diagrams send their lanes to the cluster in chunks (`phase_diagram(client=)`,
+      checkpoints as chunk folders in `out/work`); the table is gathered in the paper's
+      order. `out` must be a folder the workers can write (a shared file system). A lost
+      worker's task is rerun by Dask.
     """
     table = panels()
     if not isinstance(name, str) or (name != "all" and name not in table):
@@ -169,7 +172,9 @@ def _on_cluster(client, groups, quick, out, resume, raise_failed) -> list[PanelR
         if all(p.status != "ready" for p in group):
             done[k] = [_one(p, quick, out, resume, {}) for p in group]
         else:
-            futures.append(client.submit(_isolated, names, quick, out, resume, pure=False))
+            address = client.scheduler.address
+            task = client.submit(_group_task, names, quick, out, resume, address, pure=False)
+            futures.append(task)
             owner[futures[-1].key] = (k, names)
     for n, fut in enumerate(as_completed(futures), start=1):
         k, names = owner[fut.key]
@@ -185,6 +190,18 @@ def _on_cluster(client, groups, quick, out, resume, raise_failed) -> list[PanelR
     return runs
 
 
+def _group_task(names, quick, out, resume, address) -> list[PanelRun]:
+    """A group of panels as a Dask task: `_isolated` on the worker, its child process
+    connected to the scheduler at `address`, so that its shape diagrams send their lanes
+    out in chunks. The task secedes from the worker's thread pool first: it only waits
+    for its child, and the slot goes to the chunks (else two such tasks on two slots
+    would wait for chunks that never get a slot)."""
+    from distributed import secede
+
+    secede()
+    return _isolated(names, quick, out, resume, scheduler=address)
+
+
 def _groups(table: dict) -> list[list[Panel]]:
     """The panels in the paper's order, those sharing a computation together."""
     groups: dict = {}
@@ -193,12 +210,15 @@ def _groups(table: dict) -> list[list[Panel]]:
     return list(groups.values())
 
 
-def _isolated(names: list[str], quick: bool, out: str, resume: bool) -> list[PanelRun]:
-    """Run `names` (one data group) in a child process; its table comes back as JSON."""
+def _isolated(
+    names: list[str], quick: bool, out: str, resume: bool, scheduler: str | None = None
+) -> list[PanelRun]:
+    """Run `names` (one data group) in a child process; its table comes back as JSON.
+    `scheduler`: the address of a Dask scheduler the child's diagrams send lanes to."""
     fd, result = tempfile.mkstemp(suffix=".json", dir=out)
     os.close(fd)
     cmd = [sys.executable, "-m", "epishell_jax._reproduce.run", result, out, str(int(quick))]
-    cmd += [str(int(resume)), *names]
+    cmd += [str(int(resume)), scheduler or "-", *names]
     try:
         code = subprocess.run(cmd).returncode
         with open(result) as f:
@@ -211,8 +231,13 @@ def _isolated(names: list[str], quick: bool, out: str, resume: bool) -> list[Pan
     return runs + [PanelRun(n, why, 0.0) for n in names if n not in done]
 
 
-def _child(result: str, out: str, quick: bool, resume: bool, names: list[str]) -> None:
-    """The child process of `_isolated`: the group's panels with one shared memo."""
+def _child(result: str, out: str, quick: bool, resume: bool, scheduler, names) -> None:
+    """The child process of `_isolated`: the group's panels with one shared memo (the
+    diagrams on the cluster of `scheduler` when it is not "-")."""
+    if scheduler != "-":
+        from distributed import Client
+
+        use_cluster(Client(scheduler))
     table, memo, runs = panels(), {}, []
     for n in names:
         try:
@@ -234,4 +259,5 @@ def format_table(runs: list[PanelRun]) -> str:
 
 
 if __name__ == "__main__":  # the child process of `_isolated`
-    _child(sys.argv[1], sys.argv[2], bool(int(sys.argv[3])), bool(int(sys.argv[4])), sys.argv[5:])
+    a = sys.argv
+    _child(a[1], a[2], bool(int(a[3])), bool(int(a[4])), a[5], a[6:])

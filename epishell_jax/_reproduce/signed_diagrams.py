@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .bending import DIAGRAM_LA, MAX_FOLDS
-from .common import checkpoint_path, diagram_from, save_png, with_provenance
+from .common import checkpoint_path, diagram_cluster, diagram_from, save_png, with_provenance
 from .registry import Panel
 
 #: the paper gives neither the la grid nor the ends of the activity axes: these reach the
@@ -69,6 +69,7 @@ def _signed(param: str, volume: str, pole_curvature: bool = False):
                 ),
                 resume=True,
                 progress=not quick,
+                **diagram_cluster(),
                 **kw,
             )
             groups[name] = d.to_xarray()
