@@ -103,7 +103,8 @@ def test_a_chunk_that_raises_is_marked_failed_and_the_others_are_unaffected(
         return real(scenes, opts, la, *rest)
 
     monkeypatch.setattr(chunked_diagram, "diagram_chunk", breaks_at_04)
-    d = _diagram(client=threads)
+    store = tmp_path / "store"
+    d = _diagram(client=threads, checkpoint=store)
     assert d.stop_reasons[2:] == ["chunk_failed", "chunk_failed"]
     assert list(d.failed) == [False, False, True, True]
     assert "injected" in d.chunks[1]["error"] and d.chunks[0]["error"] is None
@@ -111,6 +112,18 @@ def test_a_chunk_that_raises_is_marked_failed_and_the_others_are_unaffected(
     assert [c["attempts"] for c in d.chunks] == [1, 1]
     _same_lanes(d, local, lanes=[0, 1])
     assert d.line("fold").shape == (4,)
+    # the failed chunk is not stored: a resume (its cause gone) computes it, only it
+    assert len(os.listdir(store)) == 1
+    monkeypatch.setattr(chunked_diagram, "diagram_chunk", real)
+    again = _diagram(client=threads, checkpoint=store)
+    assert [c["attempts"] for c in again.chunks] == [0, 1]
+    _same_lanes(again, local)
+
+
+def test_reproduce_refuses_an_in_process_cluster(threads, tmp_path):
+    with pytest.raises(ValueError, match="in-process"):
+        es.reproduce("bending-a", quick=True, out=tmp_path / "r", client=threads)
+    assert not (tmp_path / "r").exists()
 
 
 def test_bad_input_is_refused_before_anything_is_computed(tmp_path):

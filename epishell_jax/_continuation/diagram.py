@@ -34,8 +34,9 @@ class Diagram:
     `fold_line`, `neck_line`, `self_contact_line` (dim la; NaN where the lane has no such
     event; the first fold of each lane). `failed` marks the lanes without a branch.
     `chunks`: for a diagram computed in chunks (`client=` or `chunk_size=`), one dict
-    per chunk: `lanes`, `wall_s`, `attempts` (0: loaded from the checkpoint store) and
-    `error` (None, or why its lanes failed: stop reason "chunk_failed").
+    per chunk: `lanes`, `wall_s`, `attempts` (0: loaded from the checkpoint store),
+    `resumed` (the same, as a flag) and `error` (None, or why its lanes failed: stop
+    reason "chunk_failed").
     """
 
     la: np.ndarray
@@ -249,6 +250,11 @@ def run_lanes(
     `lanes_per_call`: pad every kernel call to at least this many lanes (idle copies), so
     that chunks of unequal sizes share one compiled kernel."""
 
+    if checkpoint is not None and os.path.isdir(checkpoint):
+        raise ValueError(
+            f"checkpoint: {os.fspath(checkpoint)!r} is a folder (a chunked run's store); "
+            "pass client= or chunk_size=, or another file"
+        )
     place, padded = lane_sharding(max(len(scenes), lanes_per_call or 0))
     drv = Driver(scenes, opts, place=place, pad_to=padded)
     if checkpoint is not None and resume and os.path.exists(checkpoint):

@@ -197,8 +197,9 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
 
     # ---- one iteration ------------------------------------------------------------------
     def iterate(self) -> None:
-        """One kernel call per mesh in use: the lanes on that mesh, padded to the full
-        batch with idle copies (fixed shapes, so one compiled kernel per mesh)."""
+        """One kernel call per mesh in use: the lanes on that mesh, padded with idle
+        copies to the full batch, or to `_width` once most lanes have finished (fixed
+        shapes: one compiled kernel per mesh and width)."""
         self._maybe_regrid()
         reqs = [self._request(lane) for lane in self.lanes]
         live = [b for b in range(self.B) if reqs[b][5][0] != "idle"]

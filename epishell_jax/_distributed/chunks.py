@@ -29,8 +29,9 @@ def default_chunk_size(n_lanes: int, slots: int) -> int:
 
 
 def chunk_lanes(n_lanes: int, chunk_size: int) -> list[np.ndarray]:
-    """The lane indices of each chunk: contiguous runs of `chunk_size` lanes (the last one
-    shorter), sizes as equal as the count allows."""
+    """The lane indices of each chunk: ceil(n_lanes / chunk_size) contiguous runs of at
+    most `chunk_size` lanes, their sizes as equal as the count allows (17 lanes in chunks
+    of 16: 9 and 8)."""
     n_chunks = math.ceil(n_lanes / chunk_size)
     return [np.asarray(c) for c in np.array_split(np.arange(n_lanes), n_chunks)]
 

@@ -36,8 +36,7 @@ def check_client(client):
 
 def slots(client) -> int:
     """Tasks the cluster runs at once: the workers' threads, summed (at least 1)."""
-    workers = client.scheduler_info(n_workers=-1).get("workers", {})
-    return max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+    return max(1, sum(int(n) for n in client.nthreads().values()))
 
 
 def connect(scheduler: str | None = None, workers: int | None = None, timeout: float = 10.0):
@@ -73,13 +72,17 @@ def local_client(workers: int):
     local = LocalCluster(
         n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
     )
-    client = Client(local)
-    client.started_cluster = local  # closed with the client by `cluster`
-    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-    if len(cores) > 1 and os.path.isdir("/proc/self/task"):
-        from .pinning import OneCore
+    try:
+        client = Client(local)
+        client.started_cluster = local  # closed with the client by `cluster`
+        cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        if len(cores) > 1 and os.path.isdir("/proc/self/task"):
+            from .pinning import OneCore
 
-        client.register_plugin(OneCore(cores))
+            client.register_plugin(OneCore(cores))
+    except BaseException:
+        local.close()
+        raise
     return client
 
 

@@ -3,10 +3,10 @@ on a Dask cluster, gathered as they finish, each stored as it arrives (`ChunkSto
 
 A chunk's task returns its result or, when the chunk's computation raised, the error as
 text: such a chunk is marked failed (its lanes come back as failed lanes) and is not
-retried, since the same inputs fail the same way. A chunk whose worker was lost is
-rerun by Dask on another worker; when that keeps happening (Dask's KilledWorker) it is
-submitted again at most `retries` times, then marked failed without being stored, so
-that a later resume tries it again.
+retried in this run, since the same inputs fail the same way. A chunk whose worker was
+lost is rerun by Dask on another worker; when that keeps happening (Dask's
+KilledWorker) it is submitted again at most `retries` times, then marked failed.
+Failed chunks are not stored, so a later resume tries them again.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import sys
 import time
 import traceback
+import uuid
 from dataclasses import dataclass, field
 
 from tqdm.auto import tqdm
@@ -73,7 +74,9 @@ def run_chunks(
 
     def finish(c: Chunk, result: dict) -> None:
         c.result = result
-        if not result.get("lost"):
+        # a failed chunk is not stored: a later run tries it once more (its cause may be
+        # gone, e.g. a worker's memory), and within a run it is not retried
+        if result.get("error") is None:
             store.save(c.first, c.key, result)
             c.stored = True
         if bar is not None:
@@ -98,9 +101,8 @@ def _on_cluster(client, todo: list[Chunk], finish, retries: int) -> None:
 
     def submit(c: Chunk):
         c.attempts += 1
-        fut = client.submit(
-            guarded, c.fn, *c.args, pure=False, key=f"epishell-{c.key}-{c.attempts}"
-        )
+        # a fresh key a submission: keys are shared by every client of a scheduler
+        fut = client.submit(guarded, c.fn, *c.args, pure=False, key=f"epishell-{uuid.uuid4().hex}")
         owner[fut.key] = c
         return fut
 

@@ -58,7 +58,8 @@ def solve_chunked(scene, guess, kwargs, *, client, chunk_size, progress=False):
     chunks = []
     for idx in plan:
         sub = padded_scenes(lanes, idx, width)
-        g = None if guess is None else take(guess, pad(idx))
+        # a single guess serves every lane, as in the unchunked batch
+        g = take(guess, pad(idx)) if guess is not None and guess.batched else guess
         key = digest("steady", list(idx))
         chunks.append(Chunk(list(idx), key, steady_chunk, (sub, g, kwargs, len(idx))))
     run_chunks(chunks, ChunkStore(None), client=client, progress=progress, desc="steady")
@@ -87,5 +88,9 @@ def solve_chunked(scene, guess, kwargs, *, client, chunk_size, progress=False):
         ]
         run_chunks(redo, ChunkStore(None), client=client, progress=False)
         for k, c in zip(again, redo, strict=True):
+            if c.result.get("error") is not None:
+                raise RuntimeError(f"solve_steady: lanes {c.lanes} raised {c.result['error']}")
             states[k] = c.result["state"]
+    if any(s.mesh != finest for s in states):
+        raise RuntimeError("solve_steady: the chunks did not end on one mesh")
     return join(states, scene)

@@ -46,8 +46,8 @@ class ChunkStore:
         try:
             with open(f, "rb") as fh:
                 got = pickle.load(fh)
-        except (OSError, EOFError, pickle.UnpicklingError):
-            return None  # unreadable (e.g. a foreign file): computed again
+        except Exception:  # noqa: BLE001 (unreadable, foreign or stale: computed again)
+            return None
         return got if isinstance(got, dict) and got.get("version") == VERSION else None
 
     def save(self, first: int, key: str, result: dict) -> None:

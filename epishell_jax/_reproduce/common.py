@@ -8,13 +8,12 @@ import json
 import xarray as xr
 
 #: the Dask client the panels' shape diagrams send their lanes to (None: this process);
-#: set by `reproduce(client=)`, or in a child process from its scheduler's address
+#: set in the child process of a `reproduce(client=)` task, from its scheduler's address
 _CLIENT = [None]
 
 
 def diagram_cluster():
-    """`dict(client=..., chunk_size=None)` for a panel's `phase_diagram` when a cluster
-    is in use, else {}."""
+    """`dict(client=...)` for a panel's `phase_diagram` when a cluster is in use, else {}."""
     return {} if _CLIENT[0] is None else {"client": _CLIENT[0]}
 
 

@@ -139,7 +139,12 @@ def reproduce(
     if not isinstance(quick, bool):
         raise ValueError(f"quick must be True or False, got {quick!r}")
     check_client(client)
-    out = os.fspath(out)
+    if client is not None and str(client.scheduler.address).startswith("inproc"):
+        raise ValueError(
+            "client: an in-process cluster (processes=False) cannot serve the panels' "
+            "child processes; use worker processes"
+        )
+    out = os.path.abspath(os.fspath(out))  # the same folder for every worker
     os.makedirs(out, exist_ok=True)
     if client is not None:
         groups = _groups(table) if name == "all" else [[table[name]]]
@@ -162,27 +167,40 @@ def reproduce(
 
 
 def _on_cluster(client, groups, quick, out, resume, raise_failed) -> list[PanelRun]:
-    """Each group that computes something as a task (`_isolated` on a worker), the
-    others here; the table in the groups' order, progress on stderr."""
+    """Each group that computes something as a task (`_group_task` on a worker), at most
+    as many at once as the cluster has threads (the tasks secede from their pools, so
+    the scheduler alone would start them all), the others here; the table in the
+    groups' order, progress on stderr."""
     from distributed import as_completed
 
-    done, futures, owner = {}, [], {}
+    from .._distributed.client import slots
+
+    done, todo, owner = {}, [], {}
     for k, group in enumerate(groups):
         names = [p.name for p in group]
         if all(p.status != "ready" for p in group):
             done[k] = [_one(p, quick, out, resume, {}) for p in group]
         else:
-            address = client.scheduler.address
-            task = client.submit(_group_task, names, quick, out, resume, address, pure=False)
-            futures.append(task)
-            owner[futures[-1].key] = (k, names)
-    for n, fut in enumerate(as_completed(futures), start=1):
-        k, names = owner[fut.key]
+            todo.append((k, names))
+    todo.reverse()
+
+    def submit():
+        k, names = todo.pop()
+        fut = client.submit(_group_task, names, quick, out, resume, pure=False)
+        owner[fut.key] = (k, names)
+        return fut
+
+    n_tasks = len(todo)
+    pending = as_completed([submit() for _ in range(min(slots(client), len(todo)))])
+    for n, fut in enumerate(pending, start=1):
+        k, names = owner.pop(fut.key)
         try:
             done[k] = fut.result()
         except Exception as e:  # noqa: BLE001 (a worker lost too often: KilledWorker)
             done[k] = [PanelRun(p, f"failed: {type(e).__name__}: {e}", 0.0) for p in names]
-        print(f"[reproduce] {n}/{len(futures)} computations: {', '.join(names)}", file=sys.stderr)
+        print(f"[reproduce] {n}/{n_tasks} computations: {', '.join(names)}", file=sys.stderr)
+        if todo:
+            pending.add(submit())
     runs = [r for k in range(len(groups)) for r in done[k]]
     bad = [r for r in runs if r.status.startswith("failed")]
     if raise_failed and bad:
@@ -190,14 +208,15 @@ def _on_cluster(client, groups, quick, out, resume, raise_failed) -> list[PanelR
     return runs
 
 
-def _group_task(names, quick, out, resume, address) -> list[PanelRun]:
+def _group_task(names, quick, out, resume) -> list[PanelRun]:
     """A group of panels as a Dask task: `_isolated` on the worker, its child process
-    connected to the scheduler at `address`, so that its shape diagrams send their lanes
-    out in chunks. The task secedes from the worker's thread pool first: it only waits
-    for its child, and the slot goes to the chunks (else two such tasks on two slots
-    would wait for chunks that never get a slot)."""
-    from distributed import secede
+    connected to the scheduler (at the address this worker uses), so that its shape
+    diagrams send their lanes out in chunks. The task secedes from the worker's thread
+    pool first: it only waits for its child, and the slot goes to the chunks (else two
+    such tasks on two slots would wait for chunks that never get a slot)."""
+    from distributed import get_worker, secede
 
+    address = get_worker().scheduler.address
     secede()
     return _isolated(names, quick, out, resume, scheduler=address)
 
@@ -234,11 +253,17 @@ def _isolated(
 def _child(result: str, out: str, quick: bool, resume: bool, scheduler, names) -> None:
     """The child process of `_isolated`: the group's panels with one shared memo (the
     diagrams on the cluster of `scheduler` when it is not "-")."""
+    table, memo, runs = panels(), {}, []
     if scheduler != "-":
         from distributed import Client
 
-        use_cluster(Client(scheduler))
-    table, memo, runs = panels(), {}, []
+        try:
+            use_cluster(Client(scheduler, timeout=30))
+        except (OSError, TimeoutError) as e:  # every panel of the group, reported
+            runs = [PanelRun(n, f"failed: scheduler {scheduler}: {e}", 0.0) for n in names]
+            with open(result, "w") as f:
+                json.dump([dataclasses.asdict(r) for r in runs], f)
+            return
     for n in names:
         try:
             runs.append(_one(table[n], quick, out, resume, memo))

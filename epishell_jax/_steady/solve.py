@@ -79,10 +79,11 @@ def solve_steady(
       into chunks of `chunk_size` lanes (default: four chunks per worker thread, at most
       16), each solved as one vmapped batch on a worker, and joined in order into one
       batched `SteadyState` on the finest mesh any chunk needed (the chunks on coarser
-      meshes are solved again on it, as the whole batch would be). `chunk_size` without
-      a client runs the chunks one after the other in this process. Equal to the
-      unchunked batch to Newton's convergence, except for smooth profiles, whose node
-      density follows each chunk's mean la.
+      meshes are solved again on it; a chunk's refinement can stop short of where the
+      whole batch's would go, so the mesh can be coarser than the whole batch's).
+      `chunk_size` without a client runs the chunks one after the other in this
+      process. On the same mesh equal to the unchunked batch to Newton's convergence,
+      except for smooth profiles, whose node density follows each chunk's mean la.
 
     Under tracing (e.g. `jax.grad`) no refinement happens: pass `guess=` a solution
     from a concrete solve so that its (adequate) mesh is reused; `error_estimate` is then
@@ -111,6 +112,11 @@ def solve_steady(
     traced = scene.is_traced()
     if chunked and traced:
         raise ValueError("client, chunk_size: not under tracing (jax.grad, jit)")
+    if chunked and guess is not None:
+        if not isinstance(guess, SteadyState) or guess.kind != scene.kind:
+            raise ValueError("guess must be a SteadyState of the scene's kind")
+        if guess.batched and len(guess) != scene.batch_size:
+            raise ValueError(f"guess: {len(guess)} lanes for a batch of {scene.batch_size}")
     sv = scene.values()
     sv_np = None if traced else np.asarray(sv)
     # a warm start takes its segments from the guess's shape (segment length against
