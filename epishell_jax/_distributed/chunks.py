@@ -36,6 +36,17 @@ def chunk_lanes(n_lanes: int, chunk_size: int) -> list[np.ndarray]:
     return [np.asarray(c) for c in np.array_split(np.arange(n_lanes), n_chunks)]
 
 
+def plan_chunks(n_lanes: int, chunk_size: int | None, client) -> tuple[list[np.ndarray], int]:
+    """The chunks' lane indices (`chunk_lanes`, `chunk_size` by default
+    `default_chunk_size` for the client's task slots) and their common padded width."""
+    from .client import slots
+
+    if chunk_size is None:
+        chunk_size = default_chunk_size(n_lanes, slots(client) if client else 1)
+    plan = chunk_lanes(n_lanes, chunk_size)
+    return plan, max(len(idx) for idx in plan)
+
+
 def padded_scenes(scenes, idx, width: int):
     """The stacked batch of `scenes[idx]`, padded with copies of its last lane to `width`
     lanes (every chunk one shape: one compiled kernel); the copies are cut off after."""

@@ -12,8 +12,7 @@ import numpy as np
 
 from .._continuation.branch import empty_branch
 from .._results import CHUNK_STOPS
-from .chunks import chunk_lanes, default_chunk_size
-from .client import slots
+from .chunks import plan_chunks
 from .run import Chunk, run_chunks
 from .store import ChunkStore, digest
 
@@ -35,13 +34,10 @@ def run_diagram(scenes, opts, la, *, client, chunk_size, checkpoint, resume, pro
     `Diagram.chunks`)."""
     from .._continuation.diagram import Diagram
 
-    if chunk_size is None:
-        chunk_size = default_chunk_size(len(scenes), slots(client) if client else 1)
     store = ChunkStore(checkpoint, resume=resume)
     sv = np.stack([np.asarray(s.values()) for s in scenes])
     chunks = []
-    plan = chunk_lanes(len(scenes), chunk_size)
-    width = max(len(idx) for idx in plan)
+    plan, width = plan_chunks(len(scenes), chunk_size, client)
     for idx in plan:
         sub = [scenes[i] for i in idx]
         key = digest("diagram", str(scenes[0].kind), opts, sv[idx], la[idx], stability)

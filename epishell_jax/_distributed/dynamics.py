@@ -11,9 +11,8 @@ import dataclasses
 
 import numpy as np
 
-from .chunks import chunk_lanes, default_chunk_size, padded_scenes
-from .client import slots
-from .run import Chunk, run_chunks
+from .chunks import padded_scenes, plan_chunks
+from .run import Chunk, raise_failed, run_chunks
 from .store import ChunkStore, digest
 
 
@@ -88,12 +87,8 @@ def join(trajs, scene):
 
 def evolve_chunked(scene, t_end, options, *, client, chunk_size, progress=False):
     """The stacked batch `scene` evolved chunk by chunk (see the module docstring)."""
-    B = scene.batch_size
-    if chunk_size is None:
-        chunk_size = default_chunk_size(B, slots(client) if client else 1)
-    lanes = [scene[i] for i in range(B)]
-    plan = chunk_lanes(B, chunk_size)
-    width = max(len(idx) for idx in plan)
+    lanes = [scene[i] for i in range(scene.batch_size)]
+    plan, width = plan_chunks(len(lanes), chunk_size, client)
     chunks = [
         Chunk(
             list(idx),
@@ -104,7 +99,5 @@ def evolve_chunked(scene, t_end, options, *, client, chunk_size, progress=False)
         for idx in plan
     ]
     run_chunks(chunks, ChunkStore(None), client=client, progress=progress, desc="evolve")
-    for c in chunks:
-        if c.result.get("error") is not None:
-            raise RuntimeError(f"evolve: the chunk of lanes {c.lanes} raised {c.result['error']}")
+    raise_failed(chunks, "evolve")
     return join([c.result["trajectory"] for c in chunks], scene)

@@ -15,7 +15,7 @@ import sys
 import time
 import traceback
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from tqdm.auto import tqdm
 
@@ -31,7 +31,6 @@ class Chunk:
     args: tuple
     result: dict | None = None
     attempts: int = 0
-    stored: bool = field(default=False)
 
     @property
     def first(self) -> int:
@@ -58,7 +57,6 @@ def run_chunks(
     todo = []
     for c in chunks:
         c.result = store.load(c.first, c.key)
-        c.stored = c.result is not None
         if c.result is None:
             todo.append(c)
     n_lanes = sum(len(c.lanes) for c in chunks)
@@ -78,7 +76,6 @@ def run_chunks(
         # gone, e.g. a worker's memory), and within a run it is not retried
         if result.get("error") is None:
             store.save(c.first, c.key, result)
-            c.stored = True
         if bar is not None:
             bar.update(len(c.lanes))
 
@@ -117,3 +114,11 @@ def _on_cluster(client, todo: list[Chunk], finish, retries: int) -> None:
                 continue
             result = dict(error=f"{type(e).__name__}: {e}", lost=True, wall_s=0.0)
         finish(c, result)
+
+
+def raise_failed(chunks: list[Chunk], what: str) -> None:
+    """A RuntimeError naming the first chunk that failed (for the stacked batches, whose
+    failed lanes are result codes: a chunk that raised is no lane's failure)."""
+    for c in chunks:
+        if c.result.get("error") is not None:
+            raise RuntimeError(f"{what}: the chunk of lanes {c.lanes} raised {c.result['error']}")

@@ -13,9 +13,8 @@ import jax
 import numpy as np
 
 from .._model.scene import stack_scenes
-from .chunks import chunk_lanes, default_chunk_size, padded_scenes
-from .client import slots
-from .run import Chunk, run_chunks
+from .chunks import padded_scenes, plan_chunks
+from .run import Chunk, raise_failed, run_chunks
 from .store import ChunkStore, digest
 
 
@@ -48,12 +47,8 @@ def steady_chunk(scene, guess, kwargs, n: int) -> dict:
 
 def solve_chunked(scene, guess, kwargs, *, client, chunk_size, progress=False):
     """The stacked batch `scene` solved chunk by chunk (see the module docstring)."""
-    B = scene.batch_size
-    if chunk_size is None:
-        chunk_size = default_chunk_size(B, slots(client) if client else 1)
-    lanes = [scene[i] for i in range(B)]
-    plan = chunk_lanes(B, chunk_size)
-    width = max(len(idx) for idx in plan)
+    lanes = [scene[i] for i in range(scene.batch_size)]
+    plan, width = plan_chunks(len(lanes), chunk_size, client)
     pad = lambda idx: np.concatenate([idx, np.repeat(idx[-1:], width - len(idx))])
     chunks = []
     for idx in plan:
@@ -63,11 +58,7 @@ def solve_chunked(scene, guess, kwargs, *, client, chunk_size, progress=False):
         key = digest("steady", list(idx))
         chunks.append(Chunk(list(idx), key, steady_chunk, (sub, g, kwargs, len(idx))))
     run_chunks(chunks, ChunkStore(None), client=client, progress=progress, desc="steady")
-    for c in chunks:
-        if c.result.get("error") is not None:
-            raise RuntimeError(
-                f"solve_steady: the chunk of lanes {c.lanes} raised {c.result['error']}"
-            )
+    raise_failed(chunks, "solve_steady")
     states = [c.result["state"] for c in chunks]
     finest = max(states, key=lambda s: s.mesh.steps).mesh
     again = [k for k, s in enumerate(states) if s.mesh != finest]
@@ -87,9 +78,8 @@ def solve_chunked(scene, guess, kwargs, *, client, chunk_size, progress=False):
             for k in again
         ]
         run_chunks(redo, ChunkStore(None), client=client, progress=False)
+        raise_failed(redo, "solve_steady")
         for k, c in zip(again, redo, strict=True):
-            if c.result.get("error") is not None:
-                raise RuntimeError(f"solve_steady: lanes {c.lanes} raised {c.result['error']}")
             states[k] = c.result["state"]
     if any(s.mesh != finest for s in states):
         raise RuntimeError("solve_steady: the chunks did not end on one mesh")

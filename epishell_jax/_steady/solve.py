@@ -144,17 +144,17 @@ def solve_steady(
             if sv_np is not None
             else 16
         )
+    # the settings a chunk or the nematic pre-solve starts from: this batch's mesh
+    same = dict(
+        rtol=rtol,
+        segments=segments,
+        steps=steps,
+        eps=eps,
+        max_newton_steps=max_newton_steps,
+        max_steps_per_segment=max_steps_per_segment,
+        extrapolate=extrapolate,
+    )
     if chunked:
-        # the chunks start from the whole batch's mesh
-        same = dict(
-            rtol=rtol,
-            segments=segments,
-            steps=steps,
-            eps=eps,
-            max_newton_steps=max_newton_steps,
-            max_steps_per_segment=max_steps_per_segment,
-            extrapolate=extrapolate,
-        )
         return solve_chunked(scene, guess, same, client=client, chunk_size=chunk_size)
     mcfg = MultipleShooting(segments=segments, steps=steps, eps=eps)
     newton_tol = newton_tolerance(rtol)
@@ -171,17 +171,7 @@ def solve_steady(
         quiet = {
             f: np.zeros_like(np.asarray(getattr(scene, f), dtype=float)) for f in ACTIVITY_FIELDS
         }
-        pre = solve_steady(
-            scene.replace(**quiet, nematic=True),
-            rtol=rtol,
-            segments=segments,
-            steps=steps,
-            eps=eps,
-            max_newton_steps=max_newton_steps,
-            max_steps_per_segment=max_steps_per_segment,
-            extrapolate=extrapolate,
-            throw=False,
-        )
+        pre = solve_steady(scene.replace(**quiet, nematic=True), throw=False, **same)
         if bool(np.all(np.asarray(pre.success))):
             cur_guess = pre
             mcfg = pre.mesh
