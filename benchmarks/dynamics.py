@@ -361,13 +361,11 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
     print("\nFig. Bending h to relaxation: evolve against the numpy/scipy scheme")
     st = _steady_reference(sc) if with_steady else None
     runs = (
-        ("evolve, defaults (129 nodes, tol_t 1e-3, extrapolated)", {}),
-        ("extra: defaults on 65 nodes", dict(nodes=65)),
-        (
-            "extra: previous defaults (129, Euler, tol_t 1e-4)",
-            dict(nodes=129, tol_t=1e-4, extrapolate=False),
-        ),
-        ("extra: Euler at tol_t 1e-3", dict(extrapolate=False)),
+        ("evolve, defaults (RKC, 129 nodes, tol_t 1e-3)", {}),
+        ("extra: RKC at tol_t 1e-4", dict(tol_t=1e-4)),
+        ("extra: the Euler pair, extrapolated, tol_t 1e-3", dict(scheme="doubling")),
+        ("extra: the Euler pair at tol_t 1e-3", dict(scheme="doubling", extrapolate=False)),
+        ("extra: RKC on 65 nodes", dict(nodes=65)),
     )
     for label, kw in runs:
         t0 = time.perf_counter()
@@ -378,7 +376,7 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
         t0 = time.perf_counter()
         tr = es.evolve(sc, t_end=1.0, **kw)
         w = time.perf_counter() - t0
-        n = int(tr.steps + tr.rejected)
+        n = int(tr.solves)
         d = delta_shape(tr.final, st) if st is not None else float("nan")
         rows.append(
             (
@@ -401,12 +399,12 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
         res["steps"],
         res["rejected"],
         res["wall"],
-        1e3 * res["wall"] / (res["steps"] + res["rejected"]),
+        1e3 * res["wall"] / (2 * (res["steps"] + res["rejected"])),
         d,
     )
     print(
         f"{'run':>56} {'stop':>8} {'t':>7} {'steps':>6} {'rej':>5} {'wall s':>7} "
-        f"{'ms/step':>8} {'Delta_shape':>12} {'vs scipy':>9}"
+        f"{'ms/solve':>8} {'Delta_shape':>12} {'vs scipy':>9}"
     )
     for r in rows + [base]:
         print(
@@ -419,7 +417,8 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
 def profile_step(nodes=129, reps=200):
     """The parts of one explicit step on the sphere of Fig. Bending h (129 nodes), each
     jitted alone (so each includes one dispatch, ~20 us), against 200 steps of
-    `_dynamics.stepping.advance` with and without the remesh check (no stop events)."""
+    `_dynamics.stepping.advance` by either scheme with and without the remesh check (no
+    stop events)."""
     from epishell_jax._dynamics import nodes as N
     from epishell_jax._dynamics import stepping as S
     from epishell_jax._dynamics import update as U
@@ -466,32 +465,21 @@ def profile_step(nodes=129, reps=200):
         lambda su: self_intersects_of(su.y[:, 0], su.y[:, 1], su.y[-1, 1] - su.y[0, 1]),
         surf,
     )
-    st = S.StepState(
-        surf=surf,
-        t=jnp.zeros(()),
-        dt=jnp.asarray(1e-4),
-        steps=jnp.zeros((), jnp.int64),
-        rejected=jnp.zeros((), jnp.int64),
-        stop=jnp.zeros((), jnp.int64),
-        max_vn=jnp.asarray(jnp.inf),
-        V0=V0,
-        remeshes=jnp.zeros((), jnp.int64),
-        vel=vel,  # reused after a rejected step, as in evolve
-        vel_ok=jnp.asarray(False),
-    )
-    for remesh in (0.0, math.log(1.5)):
-        opts = S.StepOptions(tol_t=1e-3, max_steps=200, remesh=remesh, stops=())
-        f = jax.jit(lambda s_, v, o=opts: S.advance(s_, 1.0, kind, v, o))
-        jax.block_until_ready(f(st, sv).t)
-        t = time.perf_counter()
-        r = f(st, sv)
-        jax.block_until_ready(r.t)
-        w = time.perf_counter() - t
-        print(
-            f"{'advance, remesh ' + ('on' if remesh else 'off'):>36}: "
-            f"{1e3 * w / int(r.steps + r.rejected):7.3f} a step "
-            f"({int(r.steps)} accepted, {int(r.rejected)} rejected)"
-        )
+    st = S.StepState.start(surf, 1e-4, V0=V0)
+    for scheme in ("rkc", "doubling"):
+        for remesh in (0.0, math.log(1.5)):
+            opts = S.StepOptions(scheme=scheme, tol_t=1e-3, max_steps=200, remesh=remesh, stops=())
+            f = jax.jit(lambda s_, v, o=opts: S.advance(s_, 1.0, kind, v, o))
+            jax.block_until_ready(f(st, sv).t)
+            t = time.perf_counter()
+            r = f(st, sv)
+            jax.block_until_ready(r.t)
+            w = time.perf_counter() - t
+            print(
+                f"{scheme + ', remesh ' + ('on' if remesh else 'off'):>36}: "
+                f"{1e3 * w / int(r.solves):7.3f} a solve, {int(r.solves)} solves "
+                f"({int(r.steps)} accepted, {int(r.rejected)} rejected steps)"
+            )
 
 
 if __name__ == "__main__":

@@ -439,7 +439,11 @@ def evolve(
     scene_args: dict,
     scene_file: str | None,
     t_end: Annotated[float, typer.Option(help="final time (tau_a)")] = 1.0,
-    tol_t: Annotated[float, typer.Option(help="step-doubling tolerance")] = _EVOLVE.tol_t,
+    scheme: Annotated[
+        str,
+        typer.Option(help="time stepping: rkc (Runge-Kutta-Chebyshev) or doubling (Euler pair)"),
+    ] = _EVOLVE.scheme,
+    tol_t: Annotated[float, typer.Option(help="tolerance on the step error eps_t")] = _EVOLVE.tol_t,
     save_every: Annotated[float | None, typer.Option(help="interval of saved states")] = None,
     nodes: Annotated[int, typer.Option(help="number of nodes")] = _EVOLVE.nodes,
     remesh: Annotated[
@@ -469,6 +473,7 @@ def evolve(
         tr = es.evolve(
             sc,
             t_end=t_end,
+            scheme=scheme,
             tol_t=tol_t,
             save_every=save_every,
             nodes=nodes,

@@ -1,9 +1,9 @@
 """The paper's dynamic outcomes (Figs. Bending d, h; Nematic c; NematicBending f), each
 classified by `Trajectory.stop_reason` from the undeformed sphere (slow: paper-scale runs).
 
-Every run uses `evolve`'s defaults (129 nodes with redistribution, step doubling at
-tol_t = 1e-3 with the pair extrapolated), except the convergence study, which sets its
-node count and tolerances. The times in the docstrings were measured with the paper's
+Every run uses `evolve`'s defaults (129 nodes with redistribution, RKC steps at
+tol_t = 1e-3), except the convergence study, which sets its node count, tolerances and
+the paper's Euler pair. The times in the docstrings were measured with the paper's
 Euler pair (extrapolate=False) at the node counts given (session 6, 2026-12-13, shared
 2-core CPU, compilation from a warm persistent cache); at the defaults every case gives
 the same classification (session 15).
@@ -234,7 +234,15 @@ def test_convergence_case_relaxes_to_the_steady_state_on_257_nodes():
     dshape, fcP = {}, {}
     for tol in (1e-3, 1e-4):
         # the paper's Euler pair: the study is of its convergence in tol_t
-        tr = es.evolve(sc, t_end=1.0, save_every=0.05, nodes=257, tol_t=tol, extrapolate=False)
+        tr = es.evolve(
+            sc,
+            t_end=1.0,
+            save_every=0.05,
+            nodes=257,
+            tol_t=tol,
+            scheme="doubling",
+            extrapolate=False,
+        )
         assert tr.stop_reason == "relaxed"
         dshape[tol] = es.delta_shape(tr.final, st)
         P = tr.observables["P"][-1]

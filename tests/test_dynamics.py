@@ -144,10 +144,16 @@ def test_velocity_converges_at_fourth_order():
 
 @pytest.fixture(scope="module")
 def tension_run():
-    # the paper's Euler scheme (not the default extrapolated one): the stored reference
-    # below is of that scheme
+    # the paper's Euler scheme (not the default RKC one): the stored reference below is
+    # of that scheme
     return es.evolve(
-        es.Scene(zeta=50.0), t_end=0.2, save_every=0.02, nodes=33, tol_t=1e-4, extrapolate=False
+        es.Scene(zeta=50.0),
+        t_end=0.2,
+        save_every=0.02,
+        nodes=33,
+        tol_t=1e-4,
+        scheme="doubling",
+        extrapolate=False,
     )
 
 
@@ -223,7 +229,7 @@ def bending_run():
     scene = es.Scene(la=0.3, zeta_c=10.0, profile="sigmoid", volume="fixed")
     # given as EvolveOptions (the other runs use the keywords): the stored-reference test
     # below checks that both paths give the same trajectory
-    opts = es.EvolveOptions(save_every=0.025, nodes=33, extrapolate=False)
+    opts = es.EvolveOptions(save_every=0.025, nodes=33, scheme="doubling", extrapolate=False)
     return es.evolve(scene, t_end=0.05, options=opts, tol_t=1e-4)
 
 
@@ -266,7 +272,15 @@ def test_trajectory_round_trip(tension_run, tmp_path):
 
 def test_batched_lane_equals_single(tension_run, tmp_path):
     batch = es.stack_scenes([es.Scene(zeta=50.0), es.Scene(zeta=20.0)])
-    tb = es.evolve(batch, t_end=0.2, save_every=0.02, nodes=33, tol_t=1e-4, extrapolate=False)
+    tb = es.evolve(
+        batch,
+        t_end=0.2,
+        save_every=0.02,
+        nodes=33,
+        tol_t=1e-4,
+        scheme="doubling",
+        extrapolate=False,
+    )
     tb.to_netcdf(tmp_path / "batch.nc")
     back = es.load(tmp_path / "batch.nc")
     assert back.batched and back.stop_reason == tb.stop_reason

@@ -85,7 +85,7 @@ def test_nematic_bending_run_approaches_the_steady_shape(nematic_bending_steady)
 @pytest.mark.slow
 def test_nematic_bending_run_relaxes_to_the_steady_shape(nematic_bending_steady):
     """la = 1, zeta_cn = -2, free volume, 65 nodes, to relaxation (max |v_n| < 1e-4),
-    with the default extrapolated pair at tol_t = 1e-3 and with the paper's Euler at
+    with the default scheme (RKC) at tol_t = 1e-3 and with the paper's Euler pair at
     tol_t = 1e-4; Delta_shape falls at every saved state in both.
 
     Measured (Euler, session 6): relaxed at t = 3.89 with Delta_shape 1.57e-4 (tol_t =
@@ -94,14 +94,15 @@ def test_nematic_bending_run_relaxes_to_the_steady_shape(nematic_bending_steady)
     O(h^4) error of the 65-node surface, not the time error."""
     st = nematic_bending_steady
     final = {}
-    for extrapolate, tol in ((True, 1e-3), (False, 1e-4)):
-        tr = es.evolve(
-            st.scene, t_end=6.0, save_every=0.25, nodes=65, tol_t=tol, extrapolate=extrapolate
-        )
+    for default, kw in (
+        (True, dict(tol_t=1e-3)),
+        (False, dict(tol_t=1e-4, scheme="doubling", extrapolate=False)),
+    ):
+        tr = es.evolve(st.scene, t_end=6.0, save_every=0.25, nodes=65, **kw)
         assert tr.stop_reason == "relaxed"
         d = _deltas(tr, st)
         assert np.all(np.diff(d) < 0), d
-        final[extrapolate] = d[-1]
+        final[default] = d[-1]
     assert final[False] < 1.2e-4
     assert final[True] < 5e-5
     # the default scheme at a 10x looser tolerance is closer than the paper's

@@ -44,6 +44,7 @@ def _first(tr, n: int):
         steps=cut(tr.steps),
         rejected=cut(tr.rejected),
         remeshes=cut(tr.remeshes),
+        solves=cut(tr.solves),
     )
 
 
@@ -81,6 +82,7 @@ def join(trajs, scene):
         steps=flat(lambda tr: tr.steps),
         rejected=flat(lambda tr: tr.rejected),
         remeshes=flat(lambda tr: tr.remeshes),
+        solves=flat(lambda tr: tr.solves),
         options=first.options,
     )
 

@@ -102,6 +102,7 @@ def kernel_options(o: EvolveOptions) -> StepOptions:
     """The static options of the stepping kernels for the run options `o`. tol_t enters
     the kernels traced (0 here): one compilation serves every tolerance."""
     return StepOptions(
+        scheme=o.scheme,
         tol_t=0.0,
         mu_t=float(o.mu_t),
         sigma_t=float(o.sigma_t),
@@ -140,6 +141,7 @@ def evolve(
     *,
     t_end: float,
     options: EvolveOptions | None = None,
+    scheme: str = UNSET,
     tol_t: float = UNSET,
     save_every: float | None = UNSET,
     stop: tuple[str, ...] = UNSET,
@@ -171,7 +173,9 @@ def evolve(
     - `t_end`: final time (units tau_a).
     - `options`: an `EvolveOptions` (its fields are the keywords below, which override
       them; defaults: those of `EvolveOptions()`).
-    - `tol_t`: step-doubling tolerance on eps_t.
+    - `scheme`: "rkc" (default; Runge-Kutta-Chebyshev steps, stable far beyond the
+      Euler limit) or "doubling" (the paper's Euler pair with step doubling).
+    - `tol_t`: tolerance on the step error eps_t (see `EvolveOptions`).
     - `save_every`: interval between saved states (default t_end / 50).
     - `stop`: which events end a lane: "relaxed" (max |v_n| < relax_tol after the
       activity ramp), "neck" (neck radius < neck_threshold), "self_contact" (poles
@@ -183,7 +187,7 @@ def evolve(
     - `curvature`: "geometric" (default: C_k^k, d_s C_k^k, C_phi^phi re-derived from
       psi after each step, see `update.curvature_from_shape`) or "carried" (the
       paper's separate updates of C_k^k and d_s C_k^k).
-    - `extrapolate`: Richardson-extrapolate the two half steps (second order).
+    - `extrapolate`: ("doubling") Richardson-extrapolate the two half steps (second order).
     - `remesh`: a factor > 1 (default 1.5), or None for material nodes throughout.
       After an accepted step, when some interval holds more than `remesh` times (or
       less than 1 / `remesh` of) its share of int rho ds, the nodes are redistributed
@@ -216,6 +220,7 @@ def evolve(
     o = merge(
         EvolveOptions,
         options,
+        scheme=scheme,
         tol_t=tol_t,
         save_every=save_every,
         stop=stop,
@@ -332,6 +337,7 @@ def evolve(
         steps=np.asarray(state.steps),
         rejected=np.asarray(state.rejected),
         remeshes=np.asarray(state.remeshes),
+        solves=np.asarray(state.solves),
         options=o.replace(save_every=save_every),
     )
 

@@ -10,17 +10,25 @@ from .._options import positive, positive_int
 
 #: the events that may end a run
 STOP_EVENTS = ("relaxed", "neck", "self_contact")
+#: the time-stepping schemes
+SCHEMES = ("rkc", "doubling")
 
 
 @dataclasses.dataclass(frozen=True)
 class EvolveOptions:
     """Options of `evolve` (`evolve(scene, t_end=..., options=...)`).
 
-    - `tol_t`: step-doubling tolerance on eps_t (the paper's error of the Euler pair; with
-      `extrapolate` the returned state is second order and more accurate than that:
-      Fig. Bending h relaxes to Delta_shape 4e-6 at the default 1e-3, against 4.5e-5 for
-      Euler at the paper's 1e-4, in half the steps). `save_every`: interval between
-      saved states (None: t_end / 50).
+    - `scheme`: "rkc" (default: second-order Runge-Kutta-Chebyshev steps, `rkc.py`,
+      whose stages lift the explicit stability limit dt < 2 / lambda that holds the
+      Euler pair at ~4.5e-4 through most of a relaxation; Fig. Bending h relaxes in ~800
+      velocity solves against ~2600) or "doubling" (the paper's Euler pair with step
+      doubling, `doubling.py`).
+    - `tol_t`: tolerance on the paper's step error eps_t (relative, in x, z and
+      d_s C_k^k): of the step's RKC error estimate, or, for "doubling", of the Euler
+      pair (with `extrapolate` the returned state is second order and more accurate
+      than that: Fig. Bending h relaxes to Delta_shape 4e-6 at 1e-3, against 4.5e-5
+      for Euler at the paper's 1e-4; RKC at 1e-3: 1.7e-5). `save_every`: interval
+      between saved states (None: t_end / 50).
     - `stop`: the events that end a lane: "relaxed" (max |v_n| < `relax_tol` after the
       activity ramp), "neck" (neck radius < `neck_threshold`), "self_contact".
     - `nodes`: material nodes (collocation intervals + 1). The default 129, redistributed
@@ -33,13 +41,14 @@ class EvolveOptions:
     - `project_volume`: for fixed volume, restore V = V0 after each step.
     - `curvature`: "geometric" (C_k^k, d_s C_k^k, C_phi^phi re-derived from psi after
       each step) or "carried" (the paper's separate updates).
-    - `extrapolate`: Richardson-extrapolate the two half steps (second order, at no
-      extra cost; the same stability interval as Euler).
+    - `extrapolate`: ("doubling") Richardson-extrapolate the two half steps (second
+      order, at no extra cost; the same stability interval as Euler).
     - `remesh`: a factor > 1 (redistribute the nodes when an interval holds more than
       `remesh` times, or less than 1 / `remesh` of, its share of the monitor), or None
       for material nodes throughout.
     """
 
+    scheme: str = "rkc"
     tol_t: float = 1e-3
     save_every: float | None = None
     stop: tuple[str, ...] = STOP_EVENTS
@@ -75,6 +84,8 @@ class EvolveOptions:
             isinstance(r, bool) or not isinstance(r, int | float) or not math.isfinite(r) or r <= 1
         ):
             raise ValueError(f"remesh must be None or a finite factor > 1, got {r!r}")
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
         if self.curvature not in ("geometric", "carried"):
             raise ValueError(f"curvature must be 'geometric' or 'carried', got {self.curvature!r}")
 

@@ -1,6 +1,8 @@
-"""The step loop of the dynamics: step doubling on dt with the explicit update of
-`update.py`, the stability cap, node redistribution and the stop events, one velocity
-solve an iteration (`advance`)."""
+"""What the step loops of the dynamics share: their options and carried state, the
+stability cap of the explicit update, the processing of a new shape (volume projection,
+curvature reset), and what happens once a step is accepted (node redistribution, stop
+events). The loops: `doubling.py` (the paper's Euler pair) and `rkc.py` (the default);
+`advance` runs either."""
 
 from __future__ import annotations
 
@@ -10,22 +12,15 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._collocation.nematic import NematicField, nematic_on_nodes
+from .._collocation.nematic import NematicField
 from .._collocation.surface import SF, Surface
-from .._collocation.velocity import VF, Velocity, solve_velocity
+from .._collocation.velocity import Velocity
 from .._model.equations import IDX, KAPPA
 from .._model.observables import neck_radius_of, self_intersects_of
 from .._model.scene import Kind
-from .._results import RESULTS, TRAJECTORY_STOPS
+from .._results import TRAJECTORY_STOPS
 from .nodes import equidistributed, mesh_imbalance, mesh_weights, redistribute
-from .update import (
-    curvature_from_shape,
-    euler_update,
-    project_volume,
-    ramp,
-    step_error,
-    volume_area,
-)
+from .update import curvature_from_shape, project_volume, volume_area
 
 #: stop codes of a lane inside the kernels (index into STOP_CODES; `_results.STOP_REASONS`
 #: says what each means)
@@ -36,6 +31,8 @@ STOP = {k: i for i, k in enumerate(STOP_CODES)}
 class StepOptions(eqx.Module):
     """Run options of the time stepping (static under jit)."""
 
+    #: "rkc" (Runge-Kutta-Chebyshev, `rkc.py`) or "doubling" (the paper's Euler pair)
+    scheme: str = eqx.field(static=True, default="rkc")
     tol_t: float = eqx.field(static=True, default=1e-3)
     mu_t: float = eqx.field(static=True, default=0.01)
     sigma_t: float = eqx.field(static=True, default=0.002)
@@ -50,6 +47,34 @@ class StepOptions(eqx.Module):
     extrapolate: bool = eqx.field(static=True, default=True)
     #: redistribute the nodes when `mesh_imbalance` exceeds this (0: material nodes only)
     remesh: float = eqx.field(static=True, default=0.0)
+
+
+class Stages(eqx.Module):
+    """The step in progress of the RKC scheme (`rkc.py`): `rate` F_0, the rate of change
+    of the accepted shape; `stage` Y_j, the stage whose velocity the next solve gives
+    (j >= 1), and `prev` Y_{j-1}; `ns` stages in a step of size `h`; `j` = 0 while no
+    step is in progress. `ok`: no stage of this step lost the nematic solution."""
+
+    rate: Surface
+    stage: Surface
+    prev: Surface
+    j: jax.Array
+    ns: jax.Array
+    h: jax.Array
+    ok: jax.Array
+
+    @classmethod
+    def idle(cls, surf: Surface, dt) -> Stages:
+        zero = Surface(s=jnp.zeros_like(surf.s), y=jnp.zeros_like(surf.y))
+        return cls(
+            rate=zero,
+            stage=surf,
+            prev=surf,
+            j=jnp.zeros((), jnp.int32),
+            ns=jnp.full((), 2, jnp.int32),
+            h=jnp.asarray(float(dt)),
+            ok=jnp.asarray(True),
+        )
 
 
 class StepState(eqx.Module):
@@ -69,6 +94,9 @@ class StepState(eqx.Module):
     #: q on `surf` (nematic scenes), valid while `vel_ok`
     nem_field: NematicField | None = None
     remeshes: jax.Array | None = None  # number of node redistributions so far
+    solves: jax.Array | None = None  # velocity solves so far
+    #: the step in progress of the RKC scheme (unused by the Euler pair)
+    stages: Stages | None = None
 
     @classmethod
     def start(cls, surf: Surface, dt, t=0.0, V0=None, nem=None, nem_field=None) -> StepState:
@@ -86,6 +114,8 @@ class StepState(eqx.Module):
             stop=jnp.zeros((), jnp.int64),
             max_vn=jnp.asarray(jnp.inf),
             remeshes=jnp.zeros((), jnp.int64),
+            solves=jnp.zeros((), jnp.int64),
+            stages=Stages.idle(surf, dt),
             V0=volume_area(surf)[0] if V0 is None else V0,
             vel=Velocity.zeros(n),
             vel_ok=jnp.asarray(False),
@@ -93,20 +123,90 @@ class StepState(eqx.Module):
         )
 
 
+def fastest_rate(sv):
+    """lambda, the fastest relaxation rate of the shape: the area mode (2K / eta_b, from
+    t_s^s = 2K u + 2 eta_b v_n and Du/Dt = 2 v_n on a sphere) plus bending
+    (2 kappa / eta_cb). (`es.stability` of Fig. Bending h: its fastest mode -2064
+    against lambda = 2200.)"""
+    return 2 * sv[IDX["K"]] / sv[IDX["eta_b"]] + 2 * KAPPA / sv[IDX["eta_cb"]]
+
+
 def dt_cap(sv, dt_max):
     """The largest step of a scene's values `sv`.
 
-    Explicit Euler is stable only for dt * lambda < 2, lambda the fastest relaxation
-    rate: the area mode (2K / eta_b, from t_s^s = 2K u + 2 eta_b v_n and Du/Dt = 2 v_n on
-    a sphere) plus bending (2 kappa / eta_cb). The step-doubling error does not see an
-    instability until it has grown (roundoff grows x|1 - dt lambda| per step), so dt is
-    capped at 1 / lambda (and at `dt_max`)."""
-    lam = 2 * sv[IDX["K"]] / sv[IDX["eta_b"]] + 2 * KAPPA / sv[IDX["eta_cb"]]
-    return jnp.minimum(dt_max, 1.0 / lam)
+    Explicit Euler is stable only for dt * lambda < 2 (`fastest_rate`). The
+    step-doubling error does not see an instability until it has grown (roundoff grows
+    x|1 - dt lambda| per step), so dt is capped at 1 / lambda (and at `dt_max`)."""
+    return jnp.minimum(dt_max, 1.0 / fastest_rate(sv))
 
 
-def _where(c, a, b):
+def where_tree(c, a, b):
+    """`a` where `c`, else `b`, leaf by leaf."""
     return jax.tree.map(lambda x, y: jnp.where(c, x, y), a, b)
+
+
+def new_shape(surf: Surface, V0, kind: Kind, opts: StepOptions) -> Surface:
+    """A shape the update produced, made consistent: V = V0 restored (conserved volume)
+    and the curvatures re-derived from psi (`curvature="geometric"`)."""
+    if kind.fixed_volume and opts.project_volume:
+        surf = project_volume(surf, V0)
+    if opts.curvature == "geometric":
+        surf = curvature_from_shape(surf)
+    return surf
+
+
+def finish_step(st: StepState, nxt: Surface, ok, dt, dt_new, max_vn, nem_n, kind, sv, opts):
+    """What follows a step of size `dt` to `nxt` (already a `new_shape`), accepted where
+    `ok`: the node redistribution and the stop events on the accepted shape.
+
+    Returns (a dict of the StepState fields it sets, `moved`: the nodes were
+    redistributed, so a velocity solved on `nxt` is not the new shape's)."""
+    surf_n = where_tree(ok, nxt, st.surf)
+    finite = jnp.all(jnp.isfinite(surf_n.y)) & jnp.all(jnp.isfinite(surf_n.s))
+    remeshes = st.remeshes
+    moved = jnp.asarray(False)
+    if opts.remesh > 0:
+        # the nodes stop being material where the shape concentrates curvature (a
+        # neck, a tube): move them back to an equidistribution of `node_density`
+        sf, W = mesh_weights(kind, sv, surf_n)
+        moved = ok & finite & (mesh_imbalance(W, surf_n.s.shape[0] - 1) > opts.remesh)
+
+        def move(args):
+            sn, nm = args
+            sn, nm = redistribute(sn, equidistributed(sf, W, sn.s.shape[0]), nm)
+            return new_shape(sn, st.V0, kind, opts), nm
+
+        surf_n, nem_n = jax.lax.cond(moved, move, lambda a: a, (surf_n, nem_n))
+        remeshes = remeshes + moved.astype(remeshes.dtype)
+    # the stop events, on the accepted state
+    x, z, psi = surf_n.y[:, SF["x"]], surf_n.y[:, SF["z"]], surf_n.y[:, SF["psi"]]
+    stop = jnp.where(finite, STOP["running"], STOP["failed"])
+    stop = jnp.where(dt_new < opts.dt_min, STOP["failed"], stop)
+    ramp_done = st.t > opts.mu_t + 10 * opts.sigma_t
+    if "relaxed" in opts.stops:
+        stop = jnp.where(
+            (stop == 0) & ok & ramp_done & (max_vn < opts.relax_tol), STOP["relaxed"], stop
+        )
+    if "neck" in opts.stops:
+        neck = neck_radius_of(surf_n.s, x, psi)
+        stop = jnp.where((stop == 0) & (neck < opts.neck_threshold), STOP["neck"], stop)
+    if "self_contact" in opts.stops:
+        inter = self_intersects_of(x, z, z[-1] - z[0])
+        stop = jnp.where((stop == 0) & inter, STOP["self_contact"], stop)
+    steps = st.steps + ok.astype(st.steps.dtype)
+    stop = jnp.where((stop == 0) & (steps >= opts.max_steps), STOP["max_steps"], stop)
+    fields = dict(
+        surf=surf_n,
+        t=jnp.where(ok, st.t + dt, st.t),
+        dt=dt_new,
+        steps=steps,
+        rejected=st.rejected + (~ok).astype(st.rejected.dtype),
+        stop=stop,
+        max_vn=max_vn,
+        nem=nem_n,
+        remeshes=remeshes,
+    )
+    return fields, moved
 
 
 def advance(
@@ -120,170 +220,22 @@ def advance(
     batched: bool = False,
 ) -> StepState:
     """Step until t reaches `t_target` or a stop event (then freeze the lane), and return
-    the state with its velocity (and q) solved (`vel_ok`).
+    the state with its velocity (and q) solved (`vel_ok`), by the scheme of
+    `opts.scheme`. Each iteration of a loop makes one velocity solve (written once in
+    the kernel: each costs seconds of compilation).
 
-    Each iteration of the loop makes exactly one velocity solve (and, for nematic
-    scenes, one nematic solve): on the state itself when its velocity is not known yet
-    (the first solve of a step, or the velocity of the state a step produced), else on
-    the half step, which completes the step (full step against two half steps). The
-    solves are thus written once in the kernel (each costs seconds of compilation), the
-    velocity of a rejected step's unchanged state is never solved again, and the final
-    state's velocity is what `evolve` records.
-
-    `batched`: `state` and `sv` are stacked lanes (a leading axis). Each iteration then
-    makes the solves of one kind for the lanes that need that kind (the kind most lanes
-    need), so the choice between completing a step and keeping a velocity stays a real
-    branch instead of both being computed for every lane (what `vmap` of the single-lane
-    loop does).
-
-    `tol_t` (a traced scalar, so that one compiled kernel serves every tolerance)
-    overrides `opts.tol_t`.
-
-    One function (long by design): the nested functions are the traced body of one
-    `lax.while_loop` and share its loop invariants (the scene values, options, volume);
-    split apart they would pass a dozen of them explicitly.
+    `batched`: `state` and `sv` are stacked lanes (a leading axis). `tol_t` (a traced
+    scalar, so that one compiled kernel serves every tolerance) overrides `opts.tol_t`.
     """
+    from . import doubling, rkc  # the loops import this module's shared parts
+
     tol = opts.tol_t if tol_t is None else tol_t
+    loop = rkc.advance_rkc if opts.scheme == "rkc" else doubling.advance_doubling
+    return loop(strongly_typed(state), t_target, kind, sv, opts, tol, batched)
 
-    def post(surf, V0):
-        if kind.fixed_volume and opts.project_volume:
-            surf = project_volume(surf, V0)
-        if opts.curvature == "geometric":
-            surf = curvature_from_shape(surf)
-        return surf
 
-    def lane_cond(st):
-        return ((st.stop == STOP["running"]) & (st.t < t_target)) | ~st.vel_ok
-
-    def settle(st, sv, dt, half, vel, nem):
-        # the solve was on the state: keep its velocity (and q) for the step
-        stop = st.stop
-        nem_guess = st.nem
-        if nem is not None:
-            # a nematic Newton that did not converge (lost the q ~ 1 branch) ends the lane
-            bad = nem.result != RESULTS.successful
-            stop = jnp.where((stop == STOP["running"]) & bad, STOP["failed"], stop)
-            nem_guess = jnp.stack([nem.q, nem.w], -1)
-        return dataclasses.replace(
-            st, vel=vel, vel_ok=jnp.asarray(True), nem=nem_guess, nem_field=nem, stop=stop
-        )
-
-    def complete(st, sv, dt, half, vh, nemh):
-        # the solve was on the half step: compare the full step with the two half steps
-        surf, t, v0, nem0 = st.surf, st.t, st.vel, st.nem_field
-        amp0 = ramp(t, opts.mu_t, opts.sigma_t)
-        full = euler_update(surf, v0, kind, sv, amp0, dt, nem0)
-        two = euler_update(
-            half, vh, kind, sv, ramp(t + 0.5 * dt, opts.mu_t, opts.sigma_t), 0.5 * dt, nemh
-        )
-        err = step_error(full, two)
-        if nemh is not None:
-            # no converged q on the half-step shape: reject, as for a too large error
-            err = jnp.where(nemh.result == RESULTS.successful, err, jnp.inf)
-        ok = err <= tol
-        fac = 0.9 * jnp.sqrt(tol / jnp.maximum(err, 1e-300))
-        dt_new = jnp.where(ok, dt * jnp.clip(fac, 0.3, 2.0), dt * jnp.clip(fac, 0.1, 0.7))
-        # a step shortened to land on t_target does not shrink the next one
-        dt_new = jnp.where(ok & (dt < st.dt), jnp.maximum(dt_new, st.dt), dt_new)
-        dt_new = jnp.minimum(dt_new, dt_cap(sv, opts.dt_max))
-        if opts.extrapolate:
-            nxt = Surface(s=2 * two.s - full.s, y=2 * two.y - full.y)
-        else:
-            nxt = two
-        nxt = post(nxt, st.V0)
-        surf_n = _where(ok, nxt, surf)
-        t_n = jnp.where(ok, t + dt, t)
-        max_vn = jnp.max(jnp.abs(v0.y[:, VF["vn"]]))
-        finite = jnp.all(jnp.isfinite(surf_n.y)) & jnp.all(jnp.isfinite(surf_n.s))
-        nem_n = None
-        if nemh is not None:
-            nem_n = jnp.where(ok, jnp.stack([nemh.q, nemh.w], -1), st.nem)
-        remeshes = st.remeshes
-        if opts.remesh > 0:
-            # the nodes stop being material where the shape concentrates curvature (a
-            # neck, a tube): move them back to an equidistribution of `node_density`
-            sf, W = mesh_weights(kind, sv, surf_n)
-            need = ok & finite & (mesh_imbalance(W, surf_n.s.shape[0] - 1) > opts.remesh)
-
-            def move(args):
-                sn, nm = args
-                sn, nm = redistribute(sn, equidistributed(sf, W, sn.s.shape[0]), nm)
-                return post(sn, st.V0), nm
-
-            surf_n, nem_n = jax.lax.cond(need, move, lambda a: a, (surf_n, nem_n))
-            remeshes = remeshes + need.astype(remeshes.dtype)
-        # the stop events, on the accepted state
-        x, z, psi = surf_n.y[:, SF["x"]], surf_n.y[:, SF["z"]], surf_n.y[:, SF["psi"]]
-        stop = jnp.where(finite, STOP["running"], STOP["failed"])
-        stop = jnp.where(dt_new < opts.dt_min, STOP["failed"], stop)
-        ramp_done = t > opts.mu_t + 10 * opts.sigma_t
-        if "relaxed" in opts.stops:
-            stop = jnp.where(
-                (stop == 0) & ok & ramp_done & (max_vn < opts.relax_tol), STOP["relaxed"], stop
-            )
-        if "neck" in opts.stops:
-            neck = neck_radius_of(surf_n.s, x, psi)
-            stop = jnp.where((stop == 0) & (neck < opts.neck_threshold), STOP["neck"], stop)
-        if "self_contact" in opts.stops:
-            inter = self_intersects_of(x, z, z[-1] - z[0])
-            stop = jnp.where((stop == 0) & inter, STOP["self_contact"], stop)
-        steps = st.steps + ok.astype(st.steps.dtype)
-        stop = jnp.where((stop == 0) & (steps >= opts.max_steps), STOP["max_steps"], stop)
-        return dataclasses.replace(
-            st,
-            surf=surf_n,
-            t=t_n,
-            dt=dt_new,
-            steps=steps,
-            rejected=st.rejected + (~ok).astype(st.rejected.dtype),
-            stop=stop,
-            max_vn=max_vn,
-            nem=nem_n,
-            remeshes=remeshes,
-            vel_ok=~ok,
-        )
-
-    def lane_body(st, sv, on_half):
-        surf, t = st.surf, st.t
-        dt = jnp.minimum(jnp.minimum(st.dt, dt_cap(sv, opts.dt_max)), t_target - t)
-        # the half step (meaningless, and not used, while the state's velocity is unknown)
-        amp0 = ramp(t, opts.mu_t, opts.sigma_t)
-        half = euler_update(surf, st.vel, kind, sv, amp0, 0.5 * dt, st.nem_field)
-        at = _where(on_half, half, surf)
-        t_at = jnp.where(on_half, t + 0.5 * dt, t)
-        nem = None
-        if kind.nematic:
-            # q is re-solved on every shape (quasi-static, App. "Force and torque balance
-            # equations"), warm-started from the last one: the nodes are material, so the
-            # previous nodal q is within O(dt) of the new one and Newton takes 2-3 steps
-            q_last = jnp.stack([st.nem_field.q, st.nem_field.w], -1)
-            guess = jnp.where(on_half, q_last, st.nem)
-            nem = nematic_on_nodes(
-                at.s, at.y[:, SF["x"]], at.y[:, SF["psi"]], sv[IDX["lc"]], guess[:, 0], guess[:, 1]
-            )
-        vel = solve_velocity(at, kind, sv, ramp(t_at, opts.mu_t, opts.sigma_t), nematic=nem)
-        args = (st, sv, dt, half, vel, nem)
-        return jax.lax.cond(on_half, like(complete, st), like(settle, st), *args)
-
-    state = strongly_typed(state)
-    if not batched:
-        return jax.lax.while_loop(lane_cond, lambda st: lane_body(st, sv, st.vel_ok), state)
-
-    lanes_cond = jax.vmap(lane_cond)
-    # on_half not mapped: one branch for all lanes (those needing the other kind wait)
-    lanes_body = jax.vmap(lane_body, in_axes=(0, 0, None))
-
-    def body(st):
-        active = lanes_cond(st)
-        n_half = jnp.sum(active & st.vel_ok)
-        on_half = n_half >= jnp.sum(active & ~st.vel_ok)
-        new = lanes_body(st, sv, on_half)
-        take = active & (st.vel_ok == on_half)
-        return jax.tree.map(
-            lambda a, b: jnp.where(take.reshape(take.shape + (1,) * (a.ndim - 1)), a, b), new, st
-        )
-
-    return jax.lax.while_loop(lambda st: jnp.any(lanes_cond(st)), body, state)
+def count_solve(st: StepState) -> StepState:
+    return dataclasses.replace(st, solves=st.solves + 1)
 
 
 def like(branch, st):

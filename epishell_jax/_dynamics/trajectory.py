@@ -29,7 +29,8 @@ class Trajectory:
       max_vn.
     - `stop_reason`: one of "t_end", "relaxed", "neck", "self_contact", "max_steps",
       "failed" (a list for a batch); `t_stop`, `steps`, `rejected`, `remeshes` (node
-      redistributions; 0 with `evolve(remesh=None)`).
+      redistributions; 0 with `evolve(remesh=None)`), `solves` (velocity solves: the
+      cost of the run).
     - `options`: the run's `EvolveOptions` (`save_every` resolved).
     """
 
@@ -45,6 +46,7 @@ class Trajectory:
     steps: np.ndarray
     rejected: np.ndarray
     remeshes: np.ndarray | None = None
+    solves: np.ndarray | None = None
     options: EvolveOptions = field(repr=False, default=None)
 
     @property
@@ -67,6 +69,7 @@ class Trajectory:
             steps=self.steps[i],
             rejected=self.rejected[i],
             remeshes=None if self.remeshes is None else self.remeshes[i],
+            solves=None if self.solves is None else self.solves[i],
             options=self.options,
         )
 
@@ -92,6 +95,7 @@ class Trajectory:
             "steps": int(self.steps),
             "rejected": int(self.rejected),
             "remeshes": int(self.remeshes if self.remeshes is not None else 0),
+            "solves": None if self.solves is None else int(self.solves),
             "saved": int(np.sum(self.saved)),
             **{k: (None if math.isnan(v) else v) for k, v in last.items()},
         }
@@ -113,8 +117,9 @@ class Trajectory:
             steps=(lead, np.asarray(self.steps)),
             rejected=(lead, np.asarray(self.rejected)),
         )
-        if self.remeshes is not None:
-            data["remeshes"] = (lead, np.asarray(self.remeshes))
+        for name in ("remeshes", "solves"):
+            if getattr(self, name) is not None:
+                data[name] = (lead, np.asarray(getattr(self, name)))
         ds = xr.Dataset(data)
         o = self.options
         opts = None if o is None else {f.name: getattr(o, f.name) for f in dataclasses.fields(o)}
@@ -136,6 +141,8 @@ class Trajectory:
         v = lambda k: np.asarray(ds[k].values)
         opts = meta["options"]
         names = {f.name for f in dataclasses.fields(EvolveOptions)}
+        if opts is not None and set(opts) == names - {"scheme"}:
+            opts = {**opts, "scheme": "doubling"}  # written before there was a choice
         if opts is not None and set(opts) == names:
             opts = EvolveOptions(
                 **{k: tuple(x) if isinstance(x, list) else x for k, x in opts.items()}
@@ -157,5 +164,6 @@ class Trajectory:
             steps=v("steps"),
             rejected=v("rejected"),
             remeshes=v("remeshes") if "remeshes" in ds else None,
+            solves=v("solves") if "solves" in ds else None,
             options=opts,
         )

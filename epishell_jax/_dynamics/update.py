@@ -51,19 +51,14 @@ def node_activity(kind: Kind, sv, surf: Surface, amp):
     return out
 
 
-def euler_update(surf: Surface, vel: Velocity, kind: Kind, sv, amp, dt, nem=None) -> Surface:
-    """One explicit Euler step of the surface fields at the material nodes, then the
-    arclength reparametrisation s' = s + dt r_s and d_s' C = (ds/ds') d_s C.
-
-    `nem`: the `NematicField` on `surf` (nematic scenes): eq:bending_constitutive gives
-    eta_cb D C_k^k / Dt = mbar_s^s - 2 kappa C_k^k - zeta_c + zeta_cn q, and its s-derivative
-    (with d_s mbar_s^s = t_n^s + 2 zeta_cn q cos psi / x, eq:dyneq_mss) the update of
-    d_s C_k^k (both only matter for curvature="carried")."""
+def _rates(surf: Surface, vel: Velocity, kind: Kind, sv, amp, nem=None):
+    """The rates of change of the fields at the material nodes (a dict), and the rate of
+    the arclength element, d_t ln(ds) = v_n C_s^s + d_s v^s."""
     g = _node_geometry(surf)
     a = node_activity(kind, sv, surf, amp)
     v = {k: vel.y[:, i] for k, i in VF.items()}
     ecb = sv[IDX["eta_cb"]]
-    x, psi, C, dC, Cp, u = g["x"], g["psi"], g["C"], g["dC"], g["Cp"], g["u"]
+    psi, C, dC, Cp, u = g["psi"], g["C"], g["dC"], g["Cp"], g["u"]
     sinp, cosp = jnp.sin(psi), jnp.cos(psi)
     Css = C - Cp
     cot, pole = g["cot"], g["pole"]
@@ -76,25 +71,54 @@ def euler_update(surf: Surface, vel: Velocity, kind: Kind, sv, amp, dt, nem=None
         dm_n = 2 * a["zeta_cn"] * q * cot + a["dzeta_cn"] * q + a["zeta_cn"] * w
     else:
         m_n = dm_n = 0.0
-    new = {
-        "x": x + dt * (vn * sinp + vs * cosp),
-        "z": g["z"] + dt * (vs * sinp - vn * cosp),
-        "psi": psi + dt * (-dvn + vs * Css),
-        "C": C + dt * (mss - 2 * KAPPA * C - a["zeta_c"] + m_n) / ecb,
-        "dC": dC + dt * (tns - 2 * KAPPA * dC - a["dzeta_c"] + dm_n) / ecb,
-        "Cp": Cp + dt * (-dvn * cot - vn * Cp**2 + vs * cot * (Css - Cp)),
-        "u": u + dt * (1.0 + u) * (dvs + cot_vs + C * vn),
-        "s0": g["s0"],
+    rate = {
+        "x": vn * sinp + vs * cosp,
+        "z": vs * sinp - vn * cosp,
+        "psi": -dvn + vs * Css,
+        "C": (mss - 2 * KAPPA * C - a["zeta_c"] + m_n) / ecb,
+        "dC": (tns - 2 * KAPPA * dC - a["dzeta_c"] + dm_n) / ecb,
+        "Cp": -dvn * cot - vn * Cp**2 + vs * cot * (Css - Cp),
+        "u": (1.0 + u) * (dvs + cot_vs + C * vn),
     }
-    stretch = 1.0 + dt * (vn * Css + dvs)
+    return g, rate, vn * Css + dvs
+
+
+def euler_update(surf: Surface, vel: Velocity, kind: Kind, sv, amp, dt, nem=None) -> Surface:
+    """One explicit Euler step of the surface fields at the material nodes, then the
+    arclength reparametrisation s' = s + dt r_s and d_s' C = (ds/ds') d_s C.
+
+    `nem`: the `NematicField` on `surf` (nematic scenes): eq:bending_constitutive gives
+    eta_cb D C_k^k / Dt = mbar_s^s - 2 kappa C_k^k - zeta_c + zeta_cn q, and its s-derivative
+    (with d_s mbar_s^s = t_n^s + 2 zeta_cn q cos psi / x, eq:dyneq_mss) the update of
+    d_s C_k^k (both only matter for curvature="carried")."""
+    g, rate, stretch_rate = _rates(surf, vel, kind, sv, amp, nem)
+    new = {k: g[k] + dt * r for k, r in rate.items()}
+    new["s0"] = g["s0"]
+    stretch = 1.0 + dt * stretch_rate
     new["dC"] = new["dC"] / stretch
     # exact pole values: on the axis, normal along -+e_z, isotropic curvature
+    pole = g["pole"]
     new["x"] = jnp.where(pole, 0.0, new["x"])
     new["psi"] = new["psi"].at[0].set(0.0).at[-1].set(jnp.pi)
     new["Cp"] = jnp.where(pole, 0.5 * new["C"], new["Cp"])
     y = jnp.stack([new[k] for k in SF], axis=-1)
     s = surf.s + dt * vel.rs
     return Surface(s=s, y=y)
+
+
+def surface_rates(surf: Surface, vel: Velocity, kind: Kind, sv, amp, nem=None) -> Surface:
+    """d/dt of the surface at its material nodes (a Surface of rates: s holds r_s): the
+    limit dt -> 0 of (euler_update(dt) - surf) / dt, the right-hand side F of the
+    Runge-Kutta-Chebyshev scheme."""
+    g, rate, stretch_rate = _rates(surf, vel, kind, sv, amp, nem)
+    pole = g["pole"]
+    rate["dC"] = rate["dC"] - g["dC"] * stretch_rate
+    rate["x"] = jnp.where(pole, 0.0, rate["x"])
+    rate["psi"] = jnp.where(pole, 0.0, rate["psi"])
+    rate["Cp"] = jnp.where(pole, 0.5 * rate["C"], rate["Cp"])
+    rate["s0"] = jnp.zeros_like(g["s0"])
+    y = jnp.stack([rate[k] for k in SF], axis=-1)
+    return Surface(s=vel.rs, y=y)
 
 
 def curvature_from_shape(surf: Surface) -> Surface:

@@ -141,6 +141,7 @@ CONVERGENCE_TOL = (1e-2, 1e-3, 1e-4)
 def _convergence(quick: bool, work: str):
     from .._continuation.continue_branch import continue_branch
     from .._dynamics.evolve import delta_shape, evolve
+    from .._dynamics.options import EvolveOptions
     from .._model.scene import Scene
 
     target = dict(CONVERGENCE, zeta_c=20.0) if quick else CONVERGENCE
@@ -177,7 +178,12 @@ def _convergence(quick: bool, work: str):
         coords={"tol_t": list(tols)},
     )
     checks = {"delta_shape at the smallest tol_t": float(a[-1, 0]), "paper": "< 2e-4"}
-    settings = {"nodes": nodes, "tol_t": list(tols), "steady_P": P}
+    settings = {
+        "nodes": nodes,
+        "tol_t": list(tols),
+        "scheme": EvolveOptions().scheme,
+        "steady_P": P,
+    }
     return with_provenance(ds, [scene], settings, checks), {}
 
 
