@@ -361,10 +361,17 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
     print("\nFig. Bending h to relaxation: evolve against the numpy/scipy scheme")
     st = _steady_reference(sc) if with_steady else None
     runs = (
-        ("evolve, defaults (RKC, 129 nodes, tol_t 1e-3)", {}),
+        ("evolve, defaults (RKC, 129 nodes, tol_t 3e-4)", {}),
+        ("extra: RKC at tol_t 1e-3", dict(tol_t=1e-3)),
         ("extra: RKC at tol_t 1e-4", dict(tol_t=1e-4)),
-        ("extra: the Euler pair, extrapolated, tol_t 1e-3", dict(scheme="doubling")),
-        ("extra: the Euler pair at tol_t 1e-3", dict(scheme="doubling", extrapolate=False)),
+        (
+            "extra: the Euler pair, extrapolated, tol_t 1e-3",
+            dict(scheme="doubling", tol_t=1e-3),
+        ),
+        (
+            "extra: the Euler pair at tol_t 1e-3",
+            dict(scheme="doubling", tol_t=1e-3, extrapolate=False),
+        ),
         ("extra: RKC on 65 nodes", dict(nodes=65)),
     )
     for label, kw in runs:
@@ -373,9 +380,11 @@ def against_scipy_scheme(with_steady=True, scipy_nodes=400):
         print(f"compile ({label}): {time.perf_counter() - t0:.1f} s", flush=True)
     rows = []
     for label, kw in runs:
-        t0 = time.perf_counter()
-        tr = es.evolve(sc, t_end=1.0, **kw)
-        w = time.perf_counter() - t0
+        w = math.inf
+        for _ in range(2):  # the faster of two runs (the first after a compile can lag)
+            t0 = time.perf_counter()
+            tr = es.evolve(sc, t_end=1.0, **kw)
+            w = min(w, time.perf_counter() - t0)
         n = int(tr.solves)
         d = delta_shape(tr.final, st) if st is not None else float("nan")
         rows.append(

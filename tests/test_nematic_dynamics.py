@@ -95,7 +95,7 @@ def test_nematic_bending_run_relaxes_to_the_steady_shape(nematic_bending_steady)
     st = nematic_bending_steady
     final = {}
     for default, kw in (
-        (True, dict(tol_t=1e-3)),
+        (True, dict()),
         (False, dict(tol_t=1e-4, scheme="doubling", extrapolate=False)),
     ):
         tr = es.evolve(st.scene, t_end=6.0, save_every=0.25, nodes=65, **kw)
@@ -105,7 +105,7 @@ def test_nematic_bending_run_relaxes_to_the_steady_shape(nematic_bending_steady)
         final[default] = d[-1]
     assert final[False] < 1.2e-4
     assert final[True] < 5e-5
-    # the default scheme at a 10x looser tolerance is closer than the paper's
+    # the default scheme is closer than the paper's
     assert final[True] < 0.5 * final[False]
 
 

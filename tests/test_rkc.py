@@ -58,9 +58,10 @@ RUN = dict(t_end=0.03, save_every=0.03, nodes=33)
 
 @pytest.fixture(scope="module")
 def transients():
-    """The activity ramp (to t = 0.03) by RKC at two tolerances and by the extrapolated
-    Euler pair at tol_t 1e-3 and (the reference) 1e-5."""
-    runs = {("rkc", tol): es.evolve(SCENE, tol_t=tol, **RUN) for tol in (1e-3, 1e-4)}
+    """The activity ramp (to t = 0.03) by RKC at the default tolerance (3e-4) and at
+    3e-5, and by the extrapolated Euler pair at tol_t 1e-3 and (the reference) 1e-5."""
+    runs = {("rkc", "default"): es.evolve(SCENE, **RUN)}
+    runs["rkc", 3e-5] = es.evolve(SCENE, tol_t=3e-5, **RUN)
     for tol in (1e-3, 1e-5):
         runs["doubling", tol] = es.evolve(SCENE, tol_t=tol, scheme="doubling", **RUN)
     return runs
@@ -71,23 +72,26 @@ def _distance(a, b):
 
 
 def test_rkc_transient_converges_to_the_euler_pair(transients):
-    """Measured (2026-12-18): against RKC at tol_t 1e-7, RKC 8.8e-6 (1e-3, 253 solves)
-    and 1.9e-6 (1e-4; ~ tol^(2/3), second order with steps ~ tol^(1/3)); the Euler pair
-    6.0e-6 (1e-3, 519 solves) and 6.2e-7 (1e-5, the reference here)."""
+    """Measured (2026-12-18), max |dx|, |dz| against RKC at tol_t 1e-7: RKC 1.25e-5 (1e-3,
+    163 solves), 2.2e-6 (1e-4, 353) and 4.8e-7 (1e-5, 753): ~ tol^(2/3), second order
+    with steps ~ tol^(1/3); the Euler pair 6.0e-6 (1e-3, 519 solves; the previous
+    default) and 6.2e-7 (1e-5, the reference here). Against that reference: RKC at the
+    default 3e-4 4.8e-6 (243 solves), at 3e-5 1.4e-6."""
     ref = transients["doubling", 1e-5]
     assert all(tr.stop_reason == "t_end" for tr in transients.values())
-    e3, e4 = _distance(transients["rkc", 1e-3], ref), _distance(transients["rkc", 1e-4], ref)
-    assert e3 < 2e-5 and e4 < 0.4 * e3, (e3, e4)
-    # the error of the default pair's run at the same tolerance, in fewer solves
+    default = transients["rkc", "default"]
+    e_def, e_fine = _distance(default, ref), _distance(transients["rkc", 3e-5], ref)
+    assert e_def < 1.5e-5 and e_fine < 0.4 * e_def, (e_def, e_fine)
+    # about the error of the previous default (the pair at 1e-3), in fewer solves
     pair = transients["doubling", 1e-3]
-    assert e3 < 2.0 * _distance(pair, ref)
-    assert int(transients["rkc", 1e-3].solves) < 0.7 * int(pair.solves)
+    assert e_def < 2.0 * _distance(pair, ref), (e_def, _distance(pair, ref))
+    assert int(default.solves) < 0.7 * int(pair.solves)
 
 
 def test_rkc_batched_lane_equals_its_single_run(transients):
-    single = transients["rkc", 1e-3]
+    single = transients["rkc", "default"]
     batch = es.stack_scenes([SCENE, SCENE.replace(zeta_c=5.0)])
-    tb = es.evolve(batch, tol_t=1e-3, **RUN)
+    tb = es.evolve(batch, **RUN)
     lane = tb[0]
     # the same steps; the vmapped kernel's operations are ordered differently by XLA,
     # so the fields agree to roundoff accumulated over the steps (3e-12 measured)

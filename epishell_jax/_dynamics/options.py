@@ -20,15 +20,17 @@ class EvolveOptions:
 
     - `scheme`: "rkc" (default: second-order Runge-Kutta-Chebyshev steps, `rkc.py`,
       whose stages lift the explicit stability limit dt < 2 / lambda that holds the
-      Euler pair at ~4.5e-4 through most of a relaxation; Fig. Bending h relaxes in ~800
-      velocity solves against ~2600) or "doubling" (the paper's Euler pair with step
+      Euler pair at ~4.5e-4 through most of a relaxation; Fig. Bending h relaxes in 817
+      velocity solves against 2425) or "doubling" (the paper's Euler pair with step
       doubling, `doubling.py`).
     - `tol_t`: tolerance on the paper's step error eps_t (relative, in x, z and
       d_s C_k^k): of the step's RKC error estimate, or, for "doubling", of the Euler
       pair (with `extrapolate` the returned state is second order and more accurate
-      than that: Fig. Bending h relaxes to Delta_shape 4e-6 at 1e-3, against 4.5e-5
-      for Euler at the paper's 1e-4; RKC at 1e-3: 1.7e-5). `save_every`: interval
-      between saved states (None: t_end / 50).
+      than that). Fig. Bending h relaxes to Delta_shape 1.0e-5 at the default 3e-4
+      (RKC), 4e-6 for the extrapolated pair at 1e-3 and 4.5e-5 for the paper's Euler at
+      1e-4. RKC at 1e-3 is ~1.4x cheaper still, but relaxes to 1.9e-5 and misses the
+      paper's nematic bending relaxation to 2e-4 (3.1e-4; tests/test_dynamic_outcomes.py).
+      `save_every`: interval between saved states (None: t_end / 50).
     - `stop`: the events that end a lane: "relaxed" (max |v_n| < `relax_tol` after the
       activity ramp), "neck" (neck radius < `neck_threshold`), "self_contact".
     - `nodes`: material nodes (collocation intervals + 1). The default 129, redistributed
@@ -49,7 +51,7 @@ class EvolveOptions:
     """
 
     scheme: str = "rkc"
-    tol_t: float = 1e-3
+    tol_t: float = 3e-4
     save_every: float | None = None
     stop: tuple[str, ...] = STOP_EVENTS
     nodes: int = 129

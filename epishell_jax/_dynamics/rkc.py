@@ -96,8 +96,9 @@ BETA = np.array(
 
 
 def stage_count(h, rho):
-    """The stages of a step of size h for the fastest rate rho (at least 2)."""
-    s = jnp.ceil(1.0 + jnp.sqrt(1.0 + 1.54 * h * RHO_SAFETY * rho))
+    """The stages of a step of size h for the fastest rate rho: 1 + floor(sqrt(1 +
+    1.54 h rho)) (the RKC paper's rule; 2 for a step well inside the Euler limit)."""
+    s = 1.0 + jnp.floor(jnp.sqrt(1.0 + 1.54 * h * RHO_SAFETY * rho))
     return jnp.clip(s, 2, S_MAX).astype(jnp.int32)
 
 

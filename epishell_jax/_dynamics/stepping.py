@@ -33,7 +33,7 @@ class StepOptions(eqx.Module):
 
     #: "rkc" (Runge-Kutta-Chebyshev, `rkc.py`) or "doubling" (the paper's Euler pair)
     scheme: str = eqx.field(static=True, default="rkc")
-    tol_t: float = eqx.field(static=True, default=1e-3)
+    tol_t: float = eqx.field(static=True, default=3e-4)
     mu_t: float = eqx.field(static=True, default=0.01)
     sigma_t: float = eqx.field(static=True, default=0.002)
     relax_tol: float = eqx.field(static=True, default=1e-4)
