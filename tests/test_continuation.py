@@ -122,13 +122,17 @@ def test_ideal_neck_law_cheap():
     assert abs(zc - ideal_neck(0.85, True)) < 1e-2 * ideal_neck(0.85, True)
 
 
+@pytest.mark.slow
 def test_a_closing_neck_keeps_its_point_when_the_segments_double():
     """la = 0.8, free volume, at the defaults: the neck closes to neck_stop = 1e-3 after
     the segments double (16 -> 32) next to it, at the ideal neck within 0.1 % (measured
     8.73602 against 8.73844, 43 rows, 1.5 s warm). The doubled mesh's re-converged point
     used to be refused (its tangent compared on the interpolated node part: cos 0.38
     for a point converged in 2 iterations), ending the branch `newton_failed` at neck
-    radius 1.4e-3."""
+    radius 1.4e-3. Slow since session 22 (101-125 s from an empty cache, the default
+    run at 20:29 on a slow day); the ideal-neck law stays in the default run
+    (`test_ideal_neck_law_cheap`), and the mid-branch doubling of the segments
+    (tests/test_segments.py)."""
     br = es.continue_branch(es.Scene(la=0.8, volume="free"), "zeta_c", 40.0)
     assert br.stop_reason == "neck"
     assert int(br.mesh_segments[-1]) > int(br.mesh_segments[0])

@@ -169,12 +169,15 @@ def test_bad_states_raise(sphere):
 
 def _relax_rate(state, spectrum, mode: int = 0, amplitude: float = 1e-3, t_span: float = 0.3):
     """Time-step the nonlinear dynamics (`evolve`'s own kernel) from the steady shape
-    displaced by `amplitude` x a mode; the rate of change of log max |v_n| over the
-    second half of `t_span` (the faster modes the displacement also excites have
-    decayed by then). The amplitude keeps the mode's velocity well above the steady
-    shape's own residual velocity on the dynamics' nodes (~3e-5 here)."""
+    displaced by +amplitude and by -amplitude x a mode; the rate of change of
+    log max |v_n(+) - v_n(-)| over the second half of `t_span` (the faster modes the
+    displacement also excites have decayed by then). The symmetric difference removes
+    what is even in the amplitude: the steady shape's own residual velocity on the
+    dynamics' nodes (~3e-5 here) and the quadratic part of the growth (a one-sided run
+    grew 5 % slower than the linear rate over its e^2 of growth)."""
     import jax.numpy as jnp
 
+    from epishell_jax._collocation.velocity import VF
     from epishell_jax._dynamics.evolve import _kernels, surface_from_steady
     from epishell_jax._dynamics.stepping import StepOptions, StepState, strongly_typed
     from epishell_jax._dynamics.update import curvature_from_shape, euler_update, volume_area
@@ -183,27 +186,30 @@ def _relax_rate(state, spectrum, mode: int = 0, amplitude: float = 1e-3, t_span:
     kind, sv = state.kind, jnp.asarray(state.scene.values())
     surf = surface_from_steady(state, spectrum.nodes)
     h, w = jnp.asarray(spectrum.h[mode]), jnp.asarray(spectrum.w[mode])
-    moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, amplitude)
-    moved = curvature_from_shape(moved)
-    # t starts at 1: the activity ramp (mu_t = 0.01) is fully on; the volume held is
-    # the steady shape's
-    st = StepState.start(moved, 1e-4, t=1.0, V0=volume_area(surf)[0])
     adv, observe = _kernels(kind, StepOptions(tol_t=1e-4, stops=()), False)
-    st = strongly_typed(st)
     tol = jnp.asarray(1e-4)
-    times, vn = [], []
+    runs = []
+    for a in (amplitude, -amplitude):
+        moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, a)
+        moved = curvature_from_shape(moved)
+        # t starts at 1: the activity ramp (mu_t = 0.01) is fully on; the volume held
+        # is the steady shape's
+        runs.append(strongly_typed(StepState.start(moved, 1e-4, t=1.0, V0=volume_area(surf)[0])))
+    times, dv = [], []
     for t in 1.0 + np.linspace(0.5, 1.0, 6) * t_span:
-        st = adv(st, jnp.asarray(t), sv, tol)
-        times.append(float(st.t))
-        vn.append(float(observe(st)["max_vn"]))
-    return np.polyfit(times, np.log(vn), 1)[0]
+        runs = [adv(st, jnp.asarray(t), sv, tol) for st in runs]
+        vn = [np.asarray(observe(st)["velocity"][:, VF["vn"]]) for st in runs]
+        times.append(float(runs[0].t))
+        dv.append(float(np.max(np.abs(vn[0] - vn[1]))))
+    return np.polyfit(times, np.log(dv), 1)[0]
 
 
 @pytest.mark.slow
 def test_perturbations_decay_and_grow_at_the_predicted_rates():
     """The dynamics from a steady shape plus a small multiple of its leading mode: the
     perturbation decays (stable row before the fold) or grows (unstable row after it) at
-    the spectrum's leading rate, within 5 %."""
+    the spectrum's leading rate, within 5 % (measured: -12.66 against -12.87, 1.6 %;
+    13.34 against 13.08, 1.9 %; a one-sided run grew at 12.42, 5.0 %)."""
     sc = es.Scene(la=0.35, zeta_c=0.0, volume="free", profile="sigmoid")
     br = es.continue_branch(sc, "zeta_c", 40.0, max_steps=300)
     fold = br.event("fold")
