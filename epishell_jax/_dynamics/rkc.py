@@ -17,7 +17,9 @@ A step from Y_0 = y(t) of size h:
           + gt_j h F_0                                         (j = 2 .. s),
 F_j = F(t + c_j h, Y_j), and y(t + h) = Y_s. Its local error estimate (the same paper)
 is 0.8 (Y_0 - Y_s) + 0.4 h (F_0 + F_s), with F_s the first evaluation of the next step,
-so a step of s stages costs s velocity solves.
+so a step of s stages costs s velocity solves. Every stage is made a consistent shape
+(`stepping.new_shape`: the conserved volume restored, the curvatures re-derived from psi)
+before its velocity is solved, as every step's result is in the Euler pair.
 """
 
 from __future__ import annotations
