@@ -150,6 +150,7 @@ def diagram(
     xlim: tuple[float, float] | None = None,
     start_shape: bool = True,
     fold_lines=None,
+    lane_width: float | None = None,
 ):
     """The shape diagram: small shapes placed at (la, control), the fold / neck /
     self-contact lines, (isotropic bending, free volume) the ideal-neck curve, and for a
@@ -160,7 +161,9 @@ def diagram(
     aspect, so that several diagrams drawn on one axis (both signs of an activity) share
     it. `start_shape=False` leaves out each lane's first shape (the sphere, when another
     diagram on the axis draws it already). `fold_lines`: `FoldLine`s along la
-    (`es.fold_line`) drawn over the lanes' fold points."""
+    (`es.fold_line`) drawn over the lanes' fold points. `lane_width`: the spacing in la
+    that sizes the shapes (default: the diagram's smallest; a diagram of one lane drawn
+    beside others takes theirs)."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -169,7 +172,10 @@ def diagram(
     ctrl = [np.asarray(b.control) for b in diagram.branches if b is not None]
     ymax = max([float(np.max(c)) for c in ctrl] or [1.0])
     ymin = min([float(np.min(c)) for c in ctrl] or [0.0])
-    dla = float(np.min(np.diff(la))) if len(la) > 1 else 0.1
+    if lane_width is not None:
+        dla = float(lane_width)
+    else:
+        dla = float(np.min(np.diff(la))) if len(la) > 1 else 0.1
     if ylim is None:
         yr = max(ymax - ymin, 1e-9)
         ylim = (ymin - 0.1 * yr, ymax + 0.1 * yr)

@@ -128,10 +128,19 @@ def _draw_signed(ds, groups, path):
     lo, hi = min([0.0, *map(np.min, ctrl)]), max([0.0, *map(np.max, ctrl)])
     pad = 0.08 * (hi - lo)
     ylim, xlim = (lo - pad, hi + pad), (0.0, 1.06)
+    # one shape size for all parts: the la = 1 parts are diagrams of one lane
+    la = np.unique(np.concatenate([np.asarray(d.la, dtype=float) for _, d in parts]))
+    width = float(np.min(np.diff(la))) if la.size > 1 else None
     for name, d in parts:
         # the sphere once: the negative parts leave out their first shape
         plot.diagram(
-            d, ax=ax, shapes_per_lane=4, ylim=ylim, xlim=xlim, start_shape=name.startswith("pos")
+            d,
+            ax=ax,
+            shapes_per_lane=4,
+            ylim=ylim,
+            xlim=xlim,
+            start_shape=name.startswith("pos"),
+            lane_width=width,
         )
     handles, labels = ax.get_legend_handles_labels()
     if handles:
