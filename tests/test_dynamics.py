@@ -142,19 +142,16 @@ def test_velocity_converges_at_fourth_order():
 # evolve
 
 
+#: the paper's Euler scheme (not the default RKC one): the stored reference below is of
+#: that scheme; the batched test runs the same settings
+TENSION_RUN = dict(
+    t_end=0.2, save_every=0.02, nodes=33, tol_t=1e-4, scheme="doubling", extrapolate=False
+)
+
+
 @pytest.fixture(scope="module")
 def tension_run():
-    # the paper's Euler scheme (not the default RKC one): the stored reference below is
-    # of that scheme
-    return es.evolve(
-        es.Scene(zeta=50.0),
-        t_end=0.2,
-        save_every=0.02,
-        nodes=33,
-        tol_t=1e-4,
-        scheme="doubling",
-        extrapolate=False,
-    )
+    return es.evolve(es.Scene(zeta=50.0), **TENSION_RUN)
 
 
 def test_homogeneous_tension_relaxes_to_the_predicted_radius(tension_run):
@@ -272,15 +269,7 @@ def test_trajectory_round_trip(tension_run, tmp_path):
 
 def test_batched_lane_equals_single(tension_run, tmp_path):
     batch = es.stack_scenes([es.Scene(zeta=50.0), es.Scene(zeta=20.0)])
-    tb = es.evolve(
-        batch,
-        t_end=0.2,
-        save_every=0.02,
-        nodes=33,
-        tol_t=1e-4,
-        scheme="doubling",
-        extrapolate=False,
-    )
+    tb = es.evolve(batch, **TENSION_RUN)
     tb.to_netcdf(tmp_path / "batch.nc")
     back = es.load(tmp_path / "batch.nc")
     assert back.batched and back.stop_reason == tb.stop_reason

@@ -10,21 +10,22 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from .._collocation.nematic import nematic_on_nodes
-from .._collocation.surface import SF, Surface
+from .._collocation.surface import Surface
 from .._collocation.velocity import VF, solve_velocity
-from .._model.equations import IDX
 from .._model.scene import Kind
 from .._results import RESULTS
 from .stepping import (
-    STOP,
     StepOptions,
     StepState,
     count_solve,
     dt_cap,
     finish_step,
     like,
+    nematic_at,
     new_shape,
+    nodal_q,
+    settled,
+    still_stepping,
     where_tree,
 )
 from .update import euler_update, ramp, step_error
@@ -53,20 +54,11 @@ def advance_doubling(
     """
 
     def lane_cond(st):
-        return ((st.stop == STOP["running"]) & (st.t < t_target)) | ~st.vel_ok
+        return still_stepping(st, t_target)
 
     def settle(st, sv, dt, half, vel, nem):
         # the solve was on the state: keep its velocity (and q) for the step
-        stop = st.stop
-        nem_guess = st.nem
-        if nem is not None:
-            # a nematic Newton that did not converge (lost the q ~ 1 branch) ends the lane
-            bad = nem.result != RESULTS.successful
-            stop = jnp.where((stop == STOP["running"]) & bad, STOP["failed"], stop)
-            nem_guess = jnp.stack([nem.q, nem.w], -1)
-        return dataclasses.replace(
-            st, vel=vel, vel_ok=jnp.asarray(True), nem=nem_guess, nem_field=nem, stop=stop
-        )
+        return settled(st, vel, nem)
 
     def complete(st, sv, dt, half, vh, nemh):
         # the solve was on the half step: compare the full step with the two half steps
@@ -94,7 +86,7 @@ def advance_doubling(
         max_vn = jnp.max(jnp.abs(v0.y[:, VF["vn"]]))
         nem_n = None
         if nemh is not None:
-            nem_n = jnp.where(ok, jnp.stack([nemh.q, nemh.w], -1), st.nem)
+            nem_n = jnp.where(ok, nodal_q(nemh), st.nem)
         fields, _ = finish_step(st, nxt, ok, dt, dt_new, max_vn, nem_n, kind, sv, opts)
         # an accepted step's new state has no velocity yet
         return dataclasses.replace(st, **fields, vel_ok=~ok)
@@ -109,14 +101,8 @@ def advance_doubling(
         t_at = jnp.where(on_half, t + 0.5 * dt, t)
         nem = None
         if kind.nematic:
-            # q is re-solved on every shape (quasi-static, App. "Force and torque balance
-            # equations"), warm-started from the last one: the nodes are material, so the
-            # previous nodal q is within O(dt) of the new one and Newton takes 2-3 steps
-            q_last = jnp.stack([st.nem_field.q, st.nem_field.w], -1)
-            guess = jnp.where(on_half, q_last, st.nem)
-            nem = nematic_on_nodes(
-                at.s, at.y[:, SF["x"]], at.y[:, SF["psi"]], sv[IDX["lc"]], guess[:, 0], guess[:, 1]
-            )
+            # q on every shape, from the last solved one
+            nem = nematic_at(at, sv, jnp.where(on_half, nodal_q(st.nem_field), st.nem))
         vel = solve_velocity(at, kind, sv, ramp(t_at, opts.mu_t, opts.sigma_t), nematic=nem)
         args = (count_solve(st), sv, dt, half, vel, nem)
         return jax.lax.cond(on_half, like(complete, st), like(settle, st), *args)

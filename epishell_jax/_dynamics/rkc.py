@@ -30,21 +30,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._collocation.nematic import nematic_on_nodes
-from .._collocation.surface import SF, Surface
+from .._collocation.surface import Surface
 from .._collocation.velocity import VF, solve_velocity
-from .._model.equations import IDX
 from .._model.scene import Kind
 from .._results import RESULTS
 from .stepping import (
-    STOP,
     StepOptions,
     StepState,
     count_solve,
     fastest_rate,
     finish_step,
     like,
+    nematic_at,
     new_shape,
+    nodal_q,
+    settled,
+    still_stepping,
     where_tree,
 )
 from .update import curvature_from_shape, ramp, step_error, surface_rates
@@ -158,7 +159,7 @@ def advance_rkc(
         return coefficient(name, r.ns, j)
 
     def lane_cond(st):
-        return ((st.stop == STOP["running"]) & (st.t < t_target)) | ~st.vel_ok
+        return still_stepping(st, t_target)
 
     def start(st, sv):
         # a new step from the accepted shape, whose rate F_0 is known
@@ -173,15 +174,8 @@ def advance_rkc(
 
     def settle(st, sv, vel, nem, rate):
         # the solve was on the state: its velocity, q and rate F_0
-        stop, nem_guess = st.stop, st.nem
-        if nem is not None:
-            bad = nem.result != RESULTS.successful
-            stop = jnp.where((stop == STOP["running"]) & bad, STOP["failed"], stop)
-            nem_guess = jnp.stack([nem.q, nem.w], -1)
         r = dataclasses.replace(st.stages, rate=rate, j=jnp.zeros_like(st.stages.j))
-        return dataclasses.replace(
-            st, vel=vel, vel_ok=jnp.asarray(True), nem=nem_guess, nem_field=nem, stop=stop, stages=r
-        )
+        return dataclasses.replace(settled(st, vel, nem), stages=r)
 
     def next_stage(st, sv, vel, nem, rate):
         # the solve was on Y_j (j < s): form Y_{j+1}
@@ -200,7 +194,7 @@ def advance_rkc(
         ok, nem_guess = r.ok, st.nem
         if nem is not None:
             ok = ok & (nem.result == RESULTS.successful)
-            nem_guess = jnp.stack([nem.q, nem.w], -1)
+            nem_guess = nodal_q(nem)
         r = dataclasses.replace(r, stage=new_shape(y, st.V0, kind, opts), prev=r.stage, j=j1, ok=ok)
         return dataclasses.replace(st, stages=r, nem=nem_guess)
 
@@ -226,9 +220,7 @@ def advance_rkc(
         max_vn = jnp.max(jnp.abs(vel.y[:, VF["vn"]]))
         nem_n = None
         if nem is not None:
-            q_s = jnp.stack([nem.q, nem.w], -1)
-            q_0 = jnp.stack([st.nem_field.q, st.nem_field.w], -1)
-            nem_n = jnp.where(ok, q_s, q_0)
+            nem_n = jnp.where(ok, nodal_q(nem), nodal_q(st.nem_field))
         fields, moved = finish_step(st, ys, ok, h, dt_new, max_vn, nem_n, kind, sv, opts)
         # Y_s's velocity (and q) is the new state's unless the nodes were moved
         keep = ok & ~moved
@@ -256,14 +248,10 @@ def advance_rkc(
         amp = ramp(t_at, opts.mu_t, opts.sigma_t)
         nem = None
         if kind.nematic:
-            # q is re-solved on every shape (quasi-static), warm-started from the last
-            # solved q (the nodes are material, so it is within O(dt) of the new one),
-            # and a step's first stage from the state's own q
-            q_state = jnp.stack([st.nem_field.q, st.nem_field.w], -1)
-            guess = jnp.where(st.vel_ok & (r.j == 1), q_state, st.nem)
-            nem = nematic_on_nodes(
-                at.s, at.y[:, SF["x"]], at.y[:, SF["psi"]], sv[IDX["lc"]], guess[:, 0], guess[:, 1]
-            )
+            # q on every shape, from the last solved one; a step's first stage from
+            # the state's own q
+            first = st.vel_ok & (r.j == 1)
+            nem = nematic_at(at, sv, jnp.where(first, nodal_q(st.nem_field), st.nem))
         vel = solve_velocity(at, kind, sv, amp, nematic=nem)
         rate = surface_rates(at, vel, kind, sv, amp, nem)
         branch = jnp.where(~st.vel_ok, 0, jnp.where(r.j < r.ns, 1, 2))

@@ -12,13 +12,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._collocation.nematic import NematicField
+from .._collocation.nematic import NematicField, nematic_on_nodes
 from .._collocation.surface import SF, Surface
 from .._collocation.velocity import Velocity
 from .._model.equations import IDX, KAPPA
 from .._model.observables import neck_radius_of, self_intersects_of
 from .._model.scene import Kind
-from .._results import TRAJECTORY_STOPS
+from .._results import RESULTS, TRAJECTORY_STOPS
 from .nodes import equidistributed, mesh_imbalance, mesh_weights, redistribute
 from .update import curvature_from_shape, project_volume, volume_area
 
@@ -236,6 +236,38 @@ def advance(
 
 def count_solve(st: StepState) -> StepState:
     return dataclasses.replace(st, solves=st.solves + 1)
+
+
+def still_stepping(st: StepState, t_target):
+    """A lane goes on while it runs short of t_target, or its state's velocity is
+    unknown (every state `advance` returns has it)."""
+    return ((st.stop == STOP["running"]) & (st.t < t_target)) | ~st.vel_ok
+
+
+def nodal_q(nem: NematicField):
+    """(N+1, 2) nodal (q, w): the start of the next nematic solve."""
+    return jnp.stack([nem.q, nem.w], -1)
+
+
+def nematic_at(surf: Surface, sv, guess) -> NematicField:
+    """q re-solved on `surf` (quasi-static, App. "Force and torque balance equations"),
+    from the nodal `guess`: the nodes are material, so the last solved q is within
+    O(dt) of the new one and Newton takes 2-3 steps."""
+    x, psi = surf.y[:, SF["x"]], surf.y[:, SF["psi"]]
+    return nematic_on_nodes(surf.s, x, psi, sv[IDX["lc"]], guess[:, 0], guess[:, 1])
+
+
+def settled(st: StepState, vel: Velocity, nem) -> StepState:
+    """`st` with its solved velocity (and q) kept. A nematic Newton that did not
+    converge (lost the q ~ 1 branch) ends the lane."""
+    stop, nem_guess = st.stop, st.nem
+    if nem is not None:
+        bad = nem.result != RESULTS.successful
+        stop = jnp.where((stop == STOP["running"]) & bad, STOP["failed"], stop)
+        nem_guess = nodal_q(nem)
+    return dataclasses.replace(
+        st, vel=vel, vel_ok=jnp.asarray(True), nem=nem_guess, nem_field=nem, stop=stop
+    )
 
 
 def like(branch, st):
