@@ -1,4 +1,5 @@
-"""JAX configuration: float64, the persistent compilation cache, and one XLA:CPU flag.
+"""JAX configuration: float64, the persistent compilation cache, one XLA:CPU flag, and
+one CPU device per core.
 
 The only module that reads or sets environment variables. `configure()` runs when the
 package is imported and does not import JAX: it sets the variables JAX reads when it is
@@ -77,6 +78,61 @@ def _single_threaded_scipy_blas() -> None:
                     pass
 
 
+# A CPU program runs on one core (the small factorisations of every kernel here run
+# inline on its thread), so a stacked batch of `evolve` uses the other cores only as
+# further CPU devices, each running its share of the lanes. JAX makes one CPU device
+# unless told otherwise; the package asks for one a core (at most 8) when neither
+# JAX_NUM_CPU_DEVICES nor XLA_FLAGS' device count says otherwise. Only `evolve` places
+# lanes on the extra devices by itself, and only when its kernel cannot hit the LAPACK
+# deadlock (`_solver/lapack_guard.py`); every other computation stays on the first
+# device unless the user chose the device count (`cpu_devices_chosen_by_user`).
+MAX_AUTO_CPU_DEVICES = 8
+_auto_cpu_devices = False
+
+
+#: marks JAX_NUM_CPU_DEVICES as the package's own choice, for the processes it starts
+_AUTO_MARK = "EPISHELL_JAX_AUTO_CPU_DEVICES"
+_DEVICE_FLAG = "xla_force_host_platform_device_count"
+
+
+def _one_cpu_device_a_core() -> None:
+    global _auto_cpu_devices
+    n_set = os.environ.get("JAX_NUM_CPU_DEVICES")
+    if n_set is not None and os.environ.get(_AUTO_MARK) == n_set:
+        # inherited from a parent process where the package set it: still the package's
+        # choice, unless this process's XLA_FLAGS name a device count (JAX would take
+        # JAX_NUM_CPU_DEVICES over them)
+        if _DEVICE_FLAG in os.environ.get("XLA_FLAGS", ""):
+            del os.environ["JAX_NUM_CPU_DEVICES"]
+        else:
+            _auto_cpu_devices = True
+        return
+    if n_set is not None or _DEVICE_FLAG in os.environ.get("XLA_FLAGS", ""):
+        return  # the user chose
+    bridge = sys.modules.get("jax._src.xla_bridge")
+    if getattr(bridge, "_backends", None):
+        return  # too late: JAX made its devices already
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS
+        cores = os.cpu_count() or 1
+    n = min(cores, MAX_AUTO_CPU_DEVICES)
+    if n < 2:
+        return
+    jax = sys.modules.get("jax")
+    if jax is not None:
+        jax.config.update("jax_num_cpu_devices", n)
+    else:
+        os.environ["JAX_NUM_CPU_DEVICES"] = os.environ[_AUTO_MARK] = str(n)
+    _auto_cpu_devices = True
+
+
+def cpu_devices_chosen_by_user() -> bool:
+    """Whether the CPU devices JAX sees are the user's choice (not the package's one a
+    core): only then do the steady batches and diagrams shard their lanes over them."""
+    return not _auto_cpu_devices
+
+
 def default_cache_dir() -> str:
     """The persistent compilation cache: EPISHELL_JAX_CACHE, else
     ~/.cache/epishell_jax/jax."""
@@ -97,9 +153,10 @@ def xla_flags() -> str:
 def configure(cache_dir: str | None = None) -> None:
     """Enable float64 and JAX's persistent compilation cache (`default_cache_dir()`); set the
     XLA:CPU flag above unless XLA_FLAGS names it; run scipy's OpenBLAS single-threaded
-    unless OPENBLAS_NUM_THREADS is set."""
+    unless OPENBLAS_NUM_THREADS is set; one CPU device a core (`_one_cpu_device_a_core`)."""
     _avoid_cpu_lapack_deadlock()
     _single_threaded_scipy_blas()
+    _one_cpu_device_a_core()
     d = cache_dir or default_cache_dir()
     settings = {"jax_enable_x64": True}
     try:

@@ -178,7 +178,7 @@ def test_the_stepping_kernel_compiles_once_per_run(tension_run):
     # mismatch recompiled it on the second interval (~11 s of a kind's first run)
     from epishell_jax._dynamics import evolve as ev
 
-    adv, _ = ev._kernels(tension_run.scene.kind, ev.kernel_options(tension_run.options), False)
+    adv, _ = ev._kernels(tension_run.scene.kind, ev.kernel_options(tension_run.options), None, 1)
     assert adv._cache_size() == 1
 
 

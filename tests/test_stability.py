@@ -186,7 +186,7 @@ def _relax_rate(state, spectrum, mode: int = 0, amplitude: float = 1e-3, t_span:
     kind, sv = state.kind, jnp.asarray(state.scene.values())
     surf = surface_from_steady(state, spectrum.nodes)
     h, w = jnp.asarray(spectrum.h[mode]), jnp.asarray(spectrum.w[mode])
-    adv, observe = _kernels(kind, StepOptions(tol_t=1e-4, stops=()), False)
+    adv, observe = _kernels(kind, StepOptions(tol_t=1e-4, stops=()), None, 1)
     tol = jnp.asarray(1e-4)
     runs = []
     for a in (amplitude, -amplitude):

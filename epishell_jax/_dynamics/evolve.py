@@ -1,5 +1,6 @@
 """`evolve`: dynamics of an active shell from the sphere (App. "Numerical method for the
-dynamics of active shells"), one scene or a stacked batch in one vmapped run."""
+dynamics of active shells"), one scene or a stacked batch (on a CPU each lane's own loop,
+the lanes spread over the CPU devices; on a GPU one vmapped loop)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 from scipy.interpolate import CubicSpline
 from tqdm import tqdm
 
@@ -23,6 +26,7 @@ from .._model.equations import IDX, L0, strain
 from .._model.observables import neck_radius_of
 from .._model.scene import Kind, Scene
 from .._options import UNSET, merge, positive
+from .._solver.lapack_guard import runs_inline
 from .._solver.sharding import lane_sharding
 from .nodes import equidistributed, mesh_weights
 from .options import EvolveOptions
@@ -66,12 +70,19 @@ def _sphere_equidistribution(kind: Kind, n_nodes: int):
 
 
 @functools.lru_cache(maxsize=16)
-def _kernels(kind: Kind, opts: StepOptions, batched: bool):
-    def adv(state, t_target, sv, tol_t):
-        # the conserved volume (state.V0) is the discrete volume of the initial sphere
-        return advance(state, t_target, kind, sv, opts, tol_t=tol_t, batched=batched)
+def _kernels(kind: Kind, opts: StepOptions, lanes: str | None, n_devices: int):
+    """The jitted (advance, observe) of a run. `lanes`: None for one scene; for a stacked
+    batch "vmap" (all lanes in one vmapped loop, each iteration a solve in every running
+    lane: what a GPU wants) or "map" (each lane's own loop, the lanes one after the
+    other, `n_devices` devices side by side each on its share of the lanes: what a CPU
+    wants, where a batched small factorisation costs what the lanes' single ones cost,
+    and a vmapped loop would also compute the branches a lane does not take)."""
 
-    def observe(st):
+    def one(state, t_target, sv, tol_t):
+        # the conserved volume (state.V0) is the discrete volume of the initial sphere
+        return advance(state, t_target, kind, sv, opts, tol_t=tol_t, batched=lanes == "vmap")
+
+    def observe_one(st):
         # the state carries its velocity (and q): `advance` solved them on it
         surf, v = st.surf, st.vel
         extra = {} if st.nem_field is None else dict(q=st.nem_field.q, w=st.nem_field.w)
@@ -93,9 +104,59 @@ def _kernels(kind: Kind, opts: StepOptions, batched: bool):
             **extra,
         )
 
-    if batched:
-        observe = jax.vmap(observe)
+    adv, observe = one, observe_one
+    if lanes == "vmap":
+        observe = jax.vmap(observe_one)
+    elif lanes == "map":
+
+        def adv(state, t_target, sv, tol_t):
+            return jax.lax.map(lambda a: one(a[0], t_target, a[1], tol_t), (state, sv))
+
+        def observe(st):
+            return jax.lax.map(observe_one, st)
+
+        if n_devices > 1:
+            mesh = Mesh(np.array(jax.devices()[:n_devices]), ("lanes",))
+            adv = jax.shard_map(
+                adv,
+                mesh=mesh,
+                in_specs=(P("lanes"), P(), P("lanes"), P()),
+                out_specs=P("lanes"),
+                check_vma=False,
+            )
+            observe = jax.shard_map(
+                observe, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"), check_vma=False
+            )
     return jax.jit(adv, compiler_options=_compiler_options()), jax.jit(observe)
+
+
+@functools.lru_cache(maxsize=16)
+def _devices_are_safe(kind: Kind, opts: StepOptions, n_devices: int, shapes) -> bool:
+    """Whether the "map" kernel on n_devices devices keeps every LAPACK call inline
+    (`lapack_guard`: else two devices could deadlock), for the lane arrays' `shapes`."""
+    adv, observe = _kernels(kind, opts, "map", n_devices)
+    state, sv = jax.tree.unflatten(shapes[0], [jax.ShapeDtypeStruct(*a) for a in shapes[1]])
+    scalar = jax.ShapeDtypeStruct((), jnp.float64)
+    text = adv.lower(state, scalar, sv, scalar).as_text() + observe.lower(state).as_text()
+    return runs_inline(text)
+
+
+def _lane_devices(kind: Kind, opts: StepOptions, state, sv) -> int:
+    """How many CPU devices a stacked batch's "map" kernel runs on: all that JAX sees (up
+    to one a lane), when the kernel is safe on them (`_devices_are_safe`), else one."""
+    n = min(len(jax.devices()), int(sv.shape[0]))
+    if n < 2:
+        return 1
+    padded = jax.tree.map(lambda a: _pad_lanes(np.asarray(a), n), (state, sv))
+    leaves, tree = jax.tree.flatten(padded)
+    shapes = (tree, tuple((a.shape, a.dtype) for a in leaves))
+    return n if _devices_are_safe(kind, opts, n, shapes) else 1
+
+
+def _pad_lanes(a: np.ndarray, n_devices: int) -> np.ndarray:
+    """`a` with copies of its lane 0 appended up to a multiple of n_devices lanes."""
+    extra = -a.shape[0] % n_devices
+    return np.concatenate([a, np.repeat(a[:1], extra, 0)]) if extra else a
 
 
 def kernel_options(o: EvolveOptions) -> StepOptions:
@@ -168,8 +229,10 @@ def evolve(
     - `scene`: a `Scene` with a smooth profile ("sigmoid" or "gaussian"), or "step" with
       la = 1 (homogeneous). Nematic scenes (zeta_n, zeta_cn) re-solve q on every shape
       (`solve_nematic`'s collocation on the material nodes, warm-started from the last
-      q; from the sphere profile at t = 0); or a stacked batch (`stack_scenes`), run as one vmapped
-      computation with a stop per lane.
+      q; from the sphere profile at t = 0); or a stacked batch (`stack_scenes`), run as one
+      computation with a stop per lane (on a CPU each lane's own step loop, the lanes
+      shared out over the CPU devices when its kernel is safe there, see
+      `_solver/lapack_guard.py`; on a GPU one vmapped loop).
     - `t_end`: final time (units tau_a).
     - `options`: an `EvolveOptions` (its fields are the keywords below, which override
       them; defaults: those of `EvolveOptions()`).
@@ -257,7 +320,8 @@ def evolve(
             chunk_size=chunk_size,
             progress=progress,
         )
-    adv, observe = _kernels(kind, kernel_options(o), batch is not None)
+    kopts = kernel_options(o)
+    lanes = None if batch is None else ("map" if jax.default_backend() == "cpu" else "vmap")
 
     def init(svb):
         s0 = initial_nodes(kind, svb, nodes)
@@ -269,16 +333,27 @@ def evolve(
         return StepState.start(surf, dt0, nem=nem, nem_field=nem_field)
 
     svj = jnp.asarray(sv)
+    n_devices = 1
     if batch is None:
         state = strongly_typed(init(sv))
     else:
         states = [init(sv[b]) for b in range(batch)]
         state = strongly_typed(jax.tree.map(lambda *a: jnp.stack(a), *states))
-        place, _ = lane_sharding(batch)
+        if lanes == "vmap":
+            place, _ = lane_sharding(batch)
+        else:
+            n_devices = _lane_devices(kind, kopts, state, sv)
+            place = None
+            if n_devices > 1:
+                sharding = NamedSharding(
+                    Mesh(np.array(jax.devices()[:n_devices]), ("lanes",)), P("lanes")
+                )
+                place = lambda a: jax.device_put(_pad_lanes(np.asarray(a), n_devices), sharding)
         if place is not None:
             # several devices: the lanes are sharded over them (padded to a multiple of
             # their number; the padding is cut off below)
             state, svj = jax.tree.map(place, state), place(sv)
+    adv, observe = _kernels(kind, kopts, lanes, n_devices)
     n_save = int(math.ceil(t_end / save_every - 1e-9))
     targets = [min(t_end, (k + 1) * save_every) for k in range(n_save)]
     tol = jnp.asarray(float(o.tol_t))
