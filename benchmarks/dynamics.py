@@ -323,11 +323,13 @@ def convergence_case():
 
 
 def batch_bending(n=16, t_end=0.05):
-    """n Fig. Bending h-type scenes (zeta_c 25..40) as one vmapped run vs n runs."""
+    """n Fig. Bending h-type scenes (zeta_c 25..40) as one batched `evolve` (defaults: on
+    a CPU each lane's own loop, the lanes spread over the CPU devices the package makes,
+    one a core; `JAX_NUM_CPU_DEVICES=1` for one device) against n single runs."""
     zs = np.linspace(25.0, 40.0, n)
     scenes = [es.Scene(la=0.1, zeta_c=float(z), profile="sigmoid", volume="fixed") for z in zs]
     batch = es.stack_scenes(scenes)
-    kw = dict(t_end=t_end, save_every=t_end)  # defaults: 129 nodes, tol_t 1e-3, extrapolated
+    kw = dict(t_end=t_end, save_every=t_end)  # defaults: RKC, 129 nodes, tol_t 3e-4
     es.evolve(batch, **kw)
     es.evolve(scenes[0], **kw)
     t0 = time.perf_counter()
@@ -339,7 +341,8 @@ def batch_bending(n=16, t_end=0.05):
         steps.append(int(es.evolve(sc, **kw).steps))
     t_s = time.perf_counter() - t0
     print(
-        f"\n{n} scenes la = 0.1, zeta_c = 25..40, fixed volume, defaults, t_end {t_end}: "
+        f"\n{n} scenes la = 0.1, zeta_c = 25..40, fixed volume, defaults, t_end {t_end}, "
+        f"{jax.device_count()} {jax.default_backend()} device(s): "
         f"batch {t_b:.1f} s, sequential {t_s:.1f} s (ratio {t_s / t_b:.2f}); steps per "
         f"lane {int(np.min(tb.steps))}..{int(np.max(tb.steps))} (sequential "
         f"{min(steps)}..{max(steps)})"

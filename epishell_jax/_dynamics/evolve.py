@@ -10,7 +10,6 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 from scipy.interpolate import CubicSpline
 from tqdm import tqdm
@@ -26,8 +25,12 @@ from .._model.equations import IDX, L0, strain
 from .._model.observables import neck_radius_of
 from .._model.scene import Kind, Scene
 from .._options import UNSET, merge, positive
-from .._solver.lapack_guard import runs_inline
-from .._solver.sharding import lane_sharding
+from .._solver.sharding import (
+    inline_everywhere,
+    lane_sharding,
+    lanes_mesh,
+    put_lanes,
+)
 from .nodes import equidistributed, mesh_weights
 from .options import EvolveOptions
 from .stepping import (
@@ -116,47 +119,32 @@ def _kernels(kind: Kind, opts: StepOptions, lanes: str | None, n_devices: int):
             return jax.lax.map(observe_one, st)
 
         if n_devices > 1:
-            mesh = Mesh(np.array(jax.devices()[:n_devices]), ("lanes",))
+            mesh, lane = lanes_mesh(n_devices), P("devices")
             adv = jax.shard_map(
                 adv,
                 mesh=mesh,
-                in_specs=(P("lanes"), P(), P("lanes"), P()),
-                out_specs=P("lanes"),
+                in_specs=(lane, P(), lane, P()),
+                out_specs=lane,
                 check_vma=False,
             )
             observe = jax.shard_map(
-                observe, mesh=mesh, in_specs=P("lanes"), out_specs=P("lanes"), check_vma=False
+                observe, mesh=mesh, in_specs=lane, out_specs=lane, check_vma=False
             )
     return jax.jit(adv, compiler_options=_compiler_options()), jax.jit(observe)
 
 
-@functools.lru_cache(maxsize=16)
-def _devices_are_safe(kind: Kind, opts: StepOptions, n_devices: int, shapes) -> bool:
-    """Whether the "map" kernel on n_devices devices keeps every LAPACK call inline
-    (`lapack_guard`: else two devices could deadlock), for the lane arrays' `shapes`."""
-    adv, observe = _kernels(kind, opts, "map", n_devices)
-    state, sv = jax.tree.unflatten(shapes[0], [jax.ShapeDtypeStruct(*a) for a in shapes[1]])
-    scalar = jax.ShapeDtypeStruct((), jnp.float64)
-    text = adv.lower(state, scalar, sv, scalar).as_text() + observe.lower(state).as_text()
-    return runs_inline(text)
-
-
 def _lane_devices(kind: Kind, opts: StepOptions, state, sv) -> int:
-    """How many CPU devices a stacked batch's "map" kernel runs on: all that JAX sees (up
-    to one a lane), when the kernel is safe on them (`_devices_are_safe`), else one."""
+    """How many CPU devices a stacked batch's "map" kernel runs on: all JAX sees (the
+    package makes one a core; up to one a lane) when the kernel and its observables keep
+    every LAPACK call inline there (else two devices could deadlock), else one."""
     n = min(len(jax.devices()), int(sv.shape[0]))
     if n < 2:
         return 1
-    padded = jax.tree.map(lambda a: _pad_lanes(np.asarray(a), n), (state, sv))
-    leaves, tree = jax.tree.flatten(padded)
-    shapes = (tree, tuple((a.shape, a.dtype) for a in leaves))
-    return n if _devices_are_safe(kind, opts, n, shapes) else 1
-
-
-def _pad_lanes(a: np.ndarray, n_devices: int) -> np.ndarray:
-    """`a` with copies of its lane 0 appended up to a multiple of n_devices lanes."""
-    extra = -a.shape[0] % n_devices
-    return np.concatenate([a, np.repeat(a[:1], extra, 0)]) if extra else a
+    padded = -(-int(sv.shape[0]) // n) * n
+    state, sv = jax.tree.map(lambda a: np.zeros((padded, *np.shape(a)[1:]), a.dtype), (state, sv))
+    adv, observe = _kernels(kind, opts, "map", n)
+    t = np.zeros(())
+    return n if inline_everywhere(adv, (state, t, sv, t), observe, (state,)) else 1
 
 
 def kernel_options(o: EvolveOptions) -> StepOptions:
@@ -345,10 +333,8 @@ def evolve(
             n_devices = _lane_devices(kind, kopts, state, sv)
             place = None
             if n_devices > 1:
-                sharding = NamedSharding(
-                    Mesh(np.array(jax.devices()[:n_devices]), ("lanes",)), P("lanes")
-                )
-                place = lambda a: jax.device_put(_pad_lanes(np.asarray(a), n_devices), sharding)
+                padded = -(-batch // n_devices) * n_devices
+                place = lambda a: put_lanes(a, n_devices, padded)
         if place is not None:
             # several devices: the lanes are sharded over them (padded to a multiple of
             # their number; the padding is cut off below)

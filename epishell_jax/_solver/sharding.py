@@ -1,7 +1,11 @@
-"""Sharding of stacked lanes over the devices JAX sees (several host devices, or GPUs)."""
+"""Sharding of stacked lanes over the devices JAX sees (several host devices, or GPUs):
+`lane_sharding` over devices the user asked for (or GPUs); `package_devices`,
+`put_lanes` and `inline_everywhere` for the shard-mapped kernels on the CPU devices the
+package makes, which run only where no LAPACK call can hit jaxlib's deadlock."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -9,6 +13,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .. import _config
+from .lapack_guard import runs_inline
 
 
 def lane_sharding(n_lanes: int):
@@ -33,3 +38,53 @@ def lane_sharding(n_lanes: int):
         return jax.device_put(a, sharding)
 
     return place, padded
+
+
+def package_devices(n_lanes: int) -> int:
+    """How many of the CPU devices the package made (one a core, `_config`) a batch of
+    `n_lanes` lanes may be shared over by shard-mapped kernels: min(devices, lanes), or 1
+    when the devices are the user's choice (see `lane_sharding`), not CPUs, or one."""
+    devices = jax.devices()
+    if devices[0].platform != "cpu" or _config.cpu_devices_chosen_by_user():
+        return 1
+    return max(1, min(len(devices), n_lanes))
+
+
+@functools.lru_cache(maxsize=8)
+def lanes_mesh(n_devices: int) -> Mesh:
+    """The mesh of the first `n_devices` devices, its axis named "devices"."""
+    return Mesh(np.array(jax.devices()[:n_devices]), ("devices",))
+
+
+def put_lanes(a, n_devices: int, padded: int | None = None):
+    """`a` (lanes first) padded with copies of its lane 0 to `padded` lanes and sharded
+    along its first axis over `lanes_mesh(n_devices)`."""
+    a = np.asarray(a)
+    if padded is not None and padded > a.shape[0]:
+        a = np.concatenate([a, np.repeat(a[:1], padded - a.shape[0], 0)])
+    return jax.device_put(a, NamedSharding(lanes_mesh(n_devices), PartitionSpec("devices")))
+
+
+def inline_everywhere(*kernels_and_args) -> bool:
+    """Whether jitted kernels, each lowered for its arguments (pairs `kernel, args`; the
+    arguments' shapes and dtypes count), keep every LAPACK call inline (`lapack_guard`),
+    so that they can run on several CPU devices at once without the jaxlib deadlock.
+    Cached by kernel and shapes: a kernel is lowered once for the check."""
+    key = []
+    for kern, args in zip(kernels_and_args[::2], kernels_and_args[1::2], strict=True):
+        leaves, tree = jax.tree.flatten(args)
+        key.append((kern, tree, tuple((np.shape(a), _dtype(a).str) for a in leaves)))
+    return _inline(tuple(key))
+
+
+def _dtype(a) -> np.dtype:
+    return np.dtype(a.dtype) if hasattr(a, "dtype") else np.asarray(a).dtype
+
+
+@functools.lru_cache(maxsize=64)
+def _inline(key) -> bool:
+    text = ""
+    for kern, tree, shapes in key:
+        args = jax.tree.unflatten(tree, [jax.ShapeDtypeStruct(s, np.dtype(d)) for s, d in shapes])
+        text += kern.lower(*args).as_text()
+    return runs_inline(text)

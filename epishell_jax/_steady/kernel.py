@@ -8,6 +8,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import PartitionSpec as P
 
 from .._discretisation.shooting import ASYMPTOTIC_ESTIMATE, ShootingProblem
 from .._model.equations import Layout
@@ -17,7 +18,13 @@ from .._results import RESULTS
 from .._solver import exported as _exported
 from .._solver.blocksolve import factor
 from .._solver.newton import last_factor, newton_solve
-from .._solver.sharding import lane_sharding
+from .._solver.sharding import (
+    inline_everywhere,
+    lane_sharding,
+    lanes_mesh,
+    package_devices,
+    put_lanes,
+)
 
 
 @functools.lru_cache(maxsize=64)
@@ -30,9 +37,11 @@ def _kernel(
     batched: bool,
     estimate: bool = True,
     full: bool = False,
+    n_devices: int = 1,
 ):
     """The compiled steady solve of one kind on one mesh (`single`, vmapped over lanes when
-    `batched`): the unknowns, result code, Newton steps, factored Jacobian and observables.
+    `batched`, the lanes shard-mapped over `n_devices` devices when more than one): the
+    unknowns, result code, Newton steps, factored Jacobian and observables.
 
     `full` (static: it adds three integrations, h/4 the longest): return the Richardson
     extrapolation (unknowns, dense shape, area, volume) with its own three-level error
@@ -133,7 +142,39 @@ def _kernel(
         if batched
         else single
     )
+    if batched and n_devices > 1:
+        # each device its share of the lanes; Newton's whole-batch choice of a chord step
+        # (the pmax over "lanes") is then made per device
+        lanes = P("devices")
+        fn = jax.shard_map(
+            fn,
+            mesh=lanes_mesh(n_devices),
+            in_specs=(lanes, lanes, P(), P(), P(), P()),
+            out_specs=lanes,
+            check_vma=False,
+        )
     return jax.jit(fn)
+
+
+#: the fewest lanes a device gets when a stacked batch is shared over the package's CPU
+#: devices
+LANES_PER_DEVICE = 4
+
+
+def _auto_sharded(kind, M, n, newton_tol, max_steps, estimate, full, batch, args):
+    """(kernel, devices, padded lanes) for a stacked batch shared over the CPU devices
+    the package made (one a core), when that lane-sharded kernel keeps every LAPACK call
+    inline there (`sharding.inline_everywhere`); None otherwise."""
+    # at least LANES_PER_DEVICE lanes a device: for fewer, the one-device kernel's stored
+    # export (no tracing in a fresh process) is worth more than the second core
+    n_dev = package_devices(batch // LANES_PER_DEVICE)
+    if n_dev < 2:
+        return None
+    kern = _kernel(kind, M, n, newton_tol, max_steps, True, estimate, full, n_dev)
+    padded = -(-batch // n_dev) * n_dev
+    z0, sv, *rest = args
+    shaped = [np.zeros((padded, *np.shape(a)[1:])) for a in (z0, sv)]
+    return (kern, n_dev, padded) if inline_everywhere(kern, [*shaped, *rest]) else None
 
 
 @functools.lru_cache(maxsize=64)
@@ -268,6 +309,25 @@ def run_kernel(
     traced = any(isinstance(a, jax.core.Tracer) for a in (z0, sv))
     extrap = np.asarray(bool(extrapolate))
     if batch is not None and not traced:
+        factors0 = _zero_factors(kind, M, n, sv.shape[-1])
+        auto = _auto_sharded(
+            kind,
+            M,
+            n,
+            newton_tol,
+            max_steps,
+            estimate,
+            full,
+            batch,
+            (z0, sv, mesh, factors0, np.asarray(False), extrap),
+        )
+        if auto is not None:
+            # the CPU devices the package made, one a core: jit (the stored export is
+            # for one device)
+            kern, n_dev, padded = auto
+            z0, sv = (put_lanes(a, n_dev, padded) for a in (z0, sv))
+            out = kern(z0, sv, mesh, factors0, np.asarray(False), extrap)
+            return jax.tree.map(lambda a: a[:batch], out)
         place, padded = lane_sharding(batch)
         if place is not None:
             # several devices (e.g. XLA_FLAGS=--xla_force_host_platform_device_count=2 on
