@@ -199,3 +199,39 @@ def test_continue_in_K_matches_direct_solve():
     assert abs(float(br.L[-1]) - float(ref.L)) < 5e-6
     assert abs(float(br.P[-1]) - float(ref.P)) < 5e-6 * (1 + abs(float(ref.P)))
     np.testing.assert_allclose(np.asarray(br.volume), 4 * np.pi / 3, rtol=0, atol=1e-8)
+
+
+def test_a_branch_whose_corrector_crosses_the_end_value_stops_on_it(monkeypatch):
+    # the step test looks ahead from each point (does p + ds dp/ds pass `to`?); when the
+    # predictor stops short of `to` but the corrector lands past it, the branch must end
+    # on `to` (it ran on to max_steps: Fig. Nematic f, la 0.76, passed -20 at -20.000005)
+    from epishell_jax._continuation import driver as D
+
+    # nematic tension, conserved volume: arclength steps (|d zeta_n / ds| < 1/2) from
+    # zeta_n ~ -0.6 on, whose correctors overshoot their predictors by ~1e-2
+    sc = es.Scene(la=0.76, profile="step", volume="fixed")
+    steps = []
+    request, step_done = D.Driver._request, D.Driver._step_done
+
+    def spy_request(self, lane):
+        out = request(self, lane)
+        if out[5][0] == "step":
+            lane._pred = float(out[0][-1])
+        return out
+
+    def spy_done(self, lane, ob, ds):
+        steps.append((float(lane.u[-1]), getattr(lane, "_pred", np.nan), float(ob["u"][-1])))
+        step_done(self, lane, ob, ds)
+
+    monkeypatch.setattr(D.Driver, "_request", spy_request)
+    monkeypatch.setattr(D.Driver, "_step_done", spy_done)
+    es.continue_branch(sc, "zeta_n", to=-4.0, max_steps=40)
+    # the first step whose corrector moved the control further down than its predictor
+    p0, pred, new = next(s for s in steps if s[1] - s[2] > 1e-7 and s[1] < s[0])
+    to = 0.5 * (pred + new)
+    steps.clear()
+    br = es.continue_branch(sc, "zeta_n", to=to, max_steps=40)
+    assert any(s[2] < to < s[1] for s in steps)  # the crossing happened
+    assert br.stop_reason == "reached"
+    assert abs(float(br.control[-1]) - to) < 1e-12
+    assert np.all(np.asarray(br.control) >= to - 1e-12)

@@ -187,7 +187,8 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
         ds = lane.ds
         p, tp = u[-1], tau[-1]
         lane.final = False
-        if tp != 0 and (p + ds * tp - o.to) * (p - o.to) < 0:
+        land, lane.land = getattr(lane, "land", False), False
+        if tp != 0 and (land or (p + ds * tp - o.to) * (p - o.to) < 0):
             lane.final = True
             dp = o.to - p
             return u + tau * (dp / tp), u, tau, ep, dp, ("step", ds)
@@ -375,6 +376,13 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
                 (0.0, f0, prev),
                 (sig, neck - o.neck_stop, self._row(lane, ob, ds)),
             )
+            return
+        p_new = float(ob["u"][-1])
+        if not lane.final and (float(u0[-1]) - o.to) * (p_new - o.to) < 0:
+            # the corrector crossed the end value (the predictor stopped short of it):
+            # take the last step onto it from the last accepted point instead; else the
+            # branch would run on past `to` (the step test looks ahead from each point)
+            lane.land = True
             return
         # accept
         lane.u, lane.tau = ob["u"].copy(), ob["tau"].copy()

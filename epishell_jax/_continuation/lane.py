@@ -35,7 +35,9 @@ class Lane:
     - `steps`, `nodes`: this lane's RK4 steps per segment and shooting node positions;
       `dense`: the dense states of the last point (for moving nodes), `saved`: the point
       to return to if a remesh fails; `moves`: node moves since the last step.
-    - `final`: the end value was reached and the last step is being taken; `fallback`:
+    - `final`: the end value was reached and the last step is being taken; `land`: the
+      corrector crossed the end value that its predictor stopped short of, so the next
+      step goes onto it from the last accepted point; `fallback`:
       a failed init retried from `solve_steady`; `small_failures`: corrector failures
       at the smallest steps (they trigger more segments); `rejected`: rejected attempts
       by cause.
@@ -53,6 +55,7 @@ class Lane:
     events: list = dataclasses.field(default_factory=list)
     search: dict | None = None
     final: bool = False
+    land: bool = False
     fallback: bool = False
     dense: np.ndarray | None = None
     saved: dict | None = None
