@@ -82,10 +82,11 @@ def _single_threaded_scipy_blas() -> None:
 # inline on its thread), so a stacked batch of `evolve` uses the other cores only as
 # further CPU devices, each running its share of the lanes. JAX makes one CPU device
 # unless told otherwise; the package asks for one a core (at most 8) when neither
-# JAX_NUM_CPU_DEVICES nor XLA_FLAGS' device count says otherwise. Only `evolve` places
-# lanes on the extra devices by itself, and only when its kernel cannot hit the LAPACK
-# deadlock (`_solver/lapack_guard.py`); every other computation stays on the first
-# device unless the user chose the device count (`cpu_devices_chosen_by_user`).
+# JAX_NUM_CPU_DEVICES nor XLA_FLAGS' device count says otherwise. Only batched `evolve`
+# runs and stacked steady batches (>= 8 lanes) place lanes on the extra devices by
+# themselves, and only when their kernel cannot hit the LAPACK deadlock
+# (`_solver/lapack_guard.py`); every other computation stays on the first device unless
+# the user chose the device count (`cpu_devices_chosen_by_user`).
 MAX_AUTO_CPU_DEVICES = 8
 _auto_cpu_devices = False
 
@@ -129,7 +130,8 @@ def _one_cpu_device_a_core() -> None:
 
 def cpu_devices_chosen_by_user() -> bool:
     """Whether the CPU devices JAX sees are the user's choice (not the package's one a
-    core): only then do the steady batches and diagrams shard their lanes over them."""
+    core): only then do steady batches and diagrams shard their lanes over them without
+    the LAPACK guard (`sharding.lane_sharding`)."""
     return not _auto_cpu_devices
 
 

@@ -29,6 +29,7 @@ from .._solver.sharding import (
     inline_everywhere,
     lane_sharding,
     lanes_mesh,
+    padded_lanes,
     put_lanes,
 )
 from .nodes import equidistributed, mesh_weights
@@ -140,7 +141,7 @@ def _lane_devices(kind: Kind, opts: StepOptions, state, sv) -> int:
     n = min(len(jax.devices()), int(sv.shape[0]))
     if n < 2:
         return 1
-    padded = -(-int(sv.shape[0]) // n) * n
+    padded = padded_lanes(int(sv.shape[0]), n)
     state, sv = jax.tree.map(lambda a: np.zeros((padded, *np.shape(a)[1:]), a.dtype), (state, sv))
     adv, observe = _kernels(kind, opts, "map", n)
     t = np.zeros(())
@@ -333,7 +334,7 @@ def evolve(
             n_devices = _lane_devices(kind, kopts, state, sv)
             place = None
             if n_devices > 1:
-                padded = -(-batch // n_devices) * n_devices
+                padded = padded_lanes(batch, n_devices)
                 place = lambda a: put_lanes(a, n_devices, padded)
         if place is not None:
             # several devices: the lanes are sharded over them (padded to a multiple of

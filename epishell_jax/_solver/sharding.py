@@ -6,7 +6,6 @@ package makes, which run only where no LAPACK call can hit jaxlib's deadlock."""
 from __future__ import annotations
 
 import functools
-import math
 
 import jax
 import numpy as np
@@ -20,24 +19,22 @@ def lane_sharding(n_lanes: int):
     """(place, padded): `place` puts a lane-stacked array on all devices, sharded along
     its first axis, after padding it with copies of its lane 0 to `padded` lanes (n_lanes
     rounded up to a multiple of the device count); (None, n_lanes) with a single device,
-    and with the CPU devices the package made (one a core, for `evolve`'s batches: a
-    vmapped batch of factorisations on two CPU devices at once can deadlock, see
-    `lapack_guard`)."""
+    and with the CPU devices the package made (one a core: unguarded, a vmapped batch of
+    factorisations on two CPU devices at once can deadlock; the shard-mapped kernels use
+    them where `inline_everywhere` allows)."""
     devices = jax.devices()
     if devices[0].platform == "cpu" and not _config.cpu_devices_chosen_by_user():
         return None, n_lanes
     if len(devices) < 2:
         return None, n_lanes
+    n_dev = len(devices)
+    padded = padded_lanes(n_lanes, n_dev)
+    return (lambda a: put_lanes(a, n_dev, padded)), padded
 
-    sharding = NamedSharding(Mesh(np.array(devices), ("lanes",)), PartitionSpec("lanes"))
-    padded = int(math.ceil(n_lanes / len(devices)) * len(devices))
 
-    def place(a):
-        a = np.asarray(a)
-        a = np.concatenate([a, np.repeat(a[:1], padded - a.shape[0], 0)])
-        return jax.device_put(a, sharding)
-
-    return place, padded
+def padded_lanes(n_lanes: int, n_devices: int) -> int:
+    """n_lanes rounded up to a multiple of n_devices."""
+    return -(-n_lanes // n_devices) * n_devices
 
 
 def package_devices(n_lanes: int) -> int:

@@ -23,6 +23,7 @@ from .._solver.sharding import (
     lane_sharding,
     lanes_mesh,
     package_devices,
+    padded_lanes,
     put_lanes,
 )
 
@@ -171,7 +172,7 @@ def _auto_sharded(kind, M, n, newton_tol, max_steps, estimate, full, batch, args
     if n_dev < 2:
         return None
     kern = _kernel(kind, M, n, newton_tol, max_steps, True, estimate, full, n_dev)
-    padded = -(-batch // n_dev) * n_dev
+    padded = padded_lanes(batch, n_dev)
     z0, sv, *rest = args
     shaped = [np.zeros((padded, *np.shape(a)[1:])) for a in (z0, sv)]
     return (kern, n_dev, padded) if inline_everywhere(kern, [*shaped, *rest]) else None
@@ -335,9 +336,7 @@ def run_kernel(
             # to a multiple of their number; jit, not the stored export (which is for one
             # device)
             z0, sv = place(z0), place(sv)
-            out = kern(
-                z0, sv, mesh, _zero_factors(kind, M, n, sv.shape[-1]), np.asarray(False), extrap
-            )
+            out = kern(z0, sv, mesh, factors0, np.asarray(False), extrap)
             return jax.tree.map(lambda a: a[:batch], out)
     entry = None
     if not traced:
