@@ -52,6 +52,7 @@ def main():
         action="store_true",
         help="RK4 rows (the session 8 solver) instead of extrapolated ones",
     )
+    ap.add_argument("--repeat", type=int, default=3, help="warm runs (the median counts)")
     ap.add_argument(
         "--host-devices",
         type=int,
@@ -67,9 +68,12 @@ def main():
     t = time.perf_counter()
     d = es.phase_diagram(scene, "zeta_c", la, to, **kw)
     t_cold = time.perf_counter() - t
-    t = time.perf_counter()
-    d = es.phase_diagram(scene, "zeta_c", la, to, **kw)
-    t_warm = time.perf_counter() - t
+    warm = []
+    for _ in range(a.repeat):
+        t = time.perf_counter()
+        d = es.phase_diagram(scene, "zeta_c", la, to, **kw)
+        warm.append(time.perf_counter() - t)
+    t_warm = float(np.median(warm))
     rows = sum(len(b) for b in d.branches if b is not None)
     import jax
 
@@ -85,7 +89,8 @@ def main():
     )
     print(
         f"  accepted points {rows}; cold {t_cold:.1f} s (compile {t_cold - t_warm:.1f} s), "
-        f"warm {t_warm:.1f} s = {rows / t_warm:.2f} points/s"
+        f"warm {t_warm:.2f} s = {rows / t_warm:.2f} points/s (median of {a.repeat} runs: "
+        f"{', '.join(f'{w:.2f}' for w in warm)} s)"
     )
     print(f"  stop reasons: {dict(zip(la.tolist(), d.stop_reasons, strict=True))}")
     for k in ("fold", "neck", "self_contact"):

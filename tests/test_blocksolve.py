@@ -106,6 +106,22 @@ def test_blocks_are_the_jacobian_and_solve_like_dense(name, M):
     assert ratios[0] == ratios[1] == ratios[2] and abs(ratios[0]) == 1.0
 
 
+def test_det_sign_is_the_sign_of_the_determinant():
+    """The LAPACK-free sign of det (of the orthogonal node factors, for the branch-point
+    test function) against numpy, on orthogonal, general and permutation matrices."""
+    from epishell_jax._solver.blocksolve import det_sign
+
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((64, 17, 17))
+    q = np.linalg.qr(a)[0]
+    q[::2, 0] *= -1  # half of them reflected: both signs
+    perm = np.stack([np.eye(6)[rng.permutation(6)] for _ in range(20)])
+    for m in (a, q, perm, -perm):
+        got = np.asarray(det_sign(jnp.asarray(m)))
+        np.testing.assert_array_equal(got, np.sign(np.linalg.det(m)))
+    assert set(np.sign(np.linalg.det(q)).tolist()) == {-1.0, 1.0}
+
+
 def test_bad_method():
     with pytest.raises(ValueError, match="method"):
         factor(None, "qr")

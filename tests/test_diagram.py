@@ -233,6 +233,34 @@ def test_figures(diagram, tmp_path):
     assert (tmp_path / "d.png").stat().st_size > 5000
 
 
+def test_lanes_shared_over_the_packages_cpu_devices_give_the_vmapped_rows(diagram, monkeypatch):
+    """With the package's CPU devices (one a core) the diagram's calls are shard-mapped,
+    one lane after the other on each device (their LU factorisations stay inline, see
+    lapack_guard); the rows are those of the one-device vmapped call."""
+    from epishell_jax._continuation import driver
+    from epishell_jax._solver.sharding import package_devices
+
+    if package_devices(2) < 2:
+        pytest.skip("one CPU device")
+    sharded = []
+    orig = driver.Driver._sharded
+    monkeypatch.setattr(
+        driver.Driver, "_sharded", lambda *a: sharded.append(orig(*a)) or sharded[-1]
+    )
+    again = es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False, **KW)
+    assert sharded and all(m is not None for m in sharded)
+    monkeypatch.setattr(driver, "package_devices", lambda n: 1)
+    vmapped = es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False, **KW)
+    for d in (again, diagram):
+        assert d.stop_reasons == vmapped.stop_reasons
+        for a, b in zip(d.branches, vmapped.branches, strict=True):
+            assert len(a) == len(b)
+            for f in ("control", "L", "volume"):
+                np.testing.assert_allclose(
+                    np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), rtol=0, atol=1e-12
+                )
+
+
 def test_kernel_calls_narrow_as_the_lanes_of_a_wide_batch_finish():
     """A call costs about its width: once at most half of a batch of >= 8 lanes is
     live, calls take the next power of two >= the live lanes (at least 2); narrow

@@ -140,14 +140,15 @@ def test_batch_equals_singles_and_failed_lane_is_isolated(tmp_path, monkeypatch)
     # an isotropic tension beyond 2K contracts the active region past a point: no solution
     bad = es.Scene(la=0.3, zeta_c=1.0, zeta=2500.0, volume="fixed")
     batch = es.stack_scenes([*scenes[:3], bad, *scenes[3:]])
-    shared = []
-    auto = kernel._auto_sharded
+    shared, devices = [], []
+    auto, put = kernel._auto_sharded, kernel.put_lanes
     monkeypatch.setattr(kernel, "_auto_sharded", lambda *a: shared.append(auto(*a)) or shared[-1])
+    monkeypatch.setattr(kernel, "put_lanes", lambda a, n, p: devices.append(n) or put(a, n, p))
     sols = es.solve_steady(batch, steps=32, rtol=1e-6)
     # with the package's CPU devices (one a core) the 8 lanes are shared over two of
     # them, 4 a device (their kernel's LAPACK calls are small enough, see lapack_guard)
     if package_devices(2) >= 2:
-        assert shared and shared[0] is not None and shared[0][1] == 2
+        assert shared and shared[0] is not None and devices[0] == 2
     assert len(sols) == 8
     ok = np.asarray(sols.success)
     assert not ok[3] and ok[[0, 1, 2, 4, 5, 6, 7]].all()

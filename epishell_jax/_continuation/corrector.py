@@ -28,6 +28,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import PartitionSpec
 
 from .._discretisation.shooting import ASYMPTOTIC_ESTIMATE, ShootingProblem
 from .._model import equations as eq
@@ -35,6 +36,7 @@ from .._model.equations import Layout
 from .._model.scene import Kind
 from .._results import RESULTS
 from .._solver.blocksolve import factor
+from .._solver.sharding import lanes_mesh
 from .._steady.kernel import rel_max, shape_observables
 
 
@@ -55,6 +57,34 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
     a leading lane axis, but `extrap`, a boolean for all lanes):
     (u_pred, u0, tau0, c, g, sv, mesh, extrap) -> dict. With `extrap` the returned row
     values (`ux`, the observables, `error_estimate`) are the Richardson extrapolation's.
+    """
+    attempt = _attempt(kind, M, n, param_index, newton_tol, max_iter)
+    return jax.jit(jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None)))
+
+
+@functools.lru_cache(maxsize=32)
+def sharded_step_kernel(
+    kind: Kind, M: int, n: int, param_index: int, newton_tol: float, max_iter: int, n_devices: int
+):
+    """`step_kernel` with its lanes (a multiple of `n_devices`) shared over the package's
+    CPU devices by `shard_map`, each device's lanes vmapped. Use it only where the
+    kernel's LAPACK calls stay inline (`sharding.inline_everywhere`)."""
+    attempt = _attempt(kind, M, n, param_index, newton_tol, max_iter)
+    lane = PartitionSpec("devices")
+    return jax.jit(
+        jax.shard_map(
+            jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None)),
+            mesh=lanes_mesh(n_devices),
+            in_specs=(lane, lane, lane, lane, lane, lane, lane, PartitionSpec()),
+            out_specs=lane,
+            check_vma=False,
+        )
+    )
+
+
+@functools.lru_cache(maxsize=32)
+def _attempt(kind: Kind, M: int, n: int, param_index: int, newton_tol: float, max_iter: int):
+    """One lane's attempt (u_pred, u0, tau0, c, g, sv, mesh, extrap) -> dict.
 
     Long by design: its body is the one compiled attempt (Newton, tangent, error
     estimate, extrapolated row), whose parts share the factored Jacobian; one closure
@@ -162,7 +192,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float,
             **obs,
         )
 
-    return jax.jit(jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None)))
+    return attempt
 
 
 def linearise_augmented(prob: ShootingProblem, param_index: int, u, sv, mesh):

@@ -2,11 +2,13 @@
 
 Each iteration builds one request per lane (an attempted step, a point of an event
 search, or an idle repeat for a finished lane), makes one call of the vmapped attempt
-kernel for all lanes, and then updates every lane in numpy: accept or reject the step,
-adapt its length, detect and locate events, stop. A lane whose point misses `rtol`
-first moves its nodes (equidistributing the error, when it is unevenly spread) and
-then doubles its RK4 steps per segment; the live lanes share the finest such mesh (one
-kernel call per iteration), and the unknowns carry over unchanged.
+kernel for all lanes (shard-mapped over the package's CPU devices, one a core, where its
+LAPACK calls are small enough to run there at once), and then updates every lane in
+numpy: accept or reject the step, adapt its length, detect and locate events, stop. A
+lane whose point misses `rtol` first moves its nodes (equidistributing the error, when
+it is unevenly spread) and then doubles its RK4 steps per segment; the live lanes share
+the finest such mesh (one kernel call per iteration), and the unknowns carry over
+unchanged.
 """
 
 from __future__ import annotations
@@ -25,11 +27,12 @@ from .._discretisation.shooting import ShootingProblem
 from .._model.equations import Layout
 from .._solver import exported as _exported
 from .._solver.newton import newton_tolerance
+from .._solver.sharding import inline_everywhere, package_devices, padded_lanes, put_lanes
 from .._steady.defaults import default_density
 from .._steady.guesses import sphere_guess
 from .._steady.solve import solve_steady
 from .checkpoint import Checkpointing
-from .corrector import param_index, secant_point, step_kernel, weights
+from .corrector import param_index, secant_point, sharded_step_kernel, step_kernel, weights
 from .events import EventSearch, bp_value
 from .lane import INVALID, OK, Lane
 from .meshing import LaneMeshing
@@ -136,16 +139,55 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
             self.kind, self.M, steps, self.pidx, self._newton_tol, self.opts.max_iter
         )
 
-    def _call(self, steps, args):
-        """One kernel call; through its stored export (no tracing in a fresh process)
-        unless the lanes are sharded over several devices."""
-        kern = self._kernel(steps)
+    def _call(self, steps, args, mesh):
+        """One kernel call on the lane-stacked numpy `args` and `mesh`: over the
+        package's CPU devices where that is safe (`_sharded`), else on one device, or
+        on the user's sharding. Through the kernel's stored export where there is one
+        (no tracing in a fresh process)."""
+        extrap = np.asarray(self.opts.extrapolate)
         if self.place is not None:
-            return kern(*args)
+            put = self.place
+            kern = self._kernel(steps)
+            return kern(*[put(a) for a in args], {k: put(v) for k, v in mesh.items()}, extrap)
+        sharded = self._sharded(steps, args, mesh, extrap)
+        if sharded is not None:
+            return sharded
+        call = [*[jnp.asarray(a) for a in args], {k: jnp.asarray(v) for k, v in mesh.items()}]
+        return self._stored(steps, self._kernel(steps), [*call, extrap])()
+
+    def _stored(self, steps, kern, call, n_devices: int = 1):
+        """A thunk running `kern(*call)` through its stored export, or None (for
+        `n_devices` > 1) where that module's LAPACK calls could block two devices."""
         o = self.opts
         tag = f"step|{self.kind}|{self.M}|{steps}|{self.pidx}|{self._newton_tol!r}|{o.max_iter}"
-        entry = _exported.load(tag, (args[0], args[5], args[6]), lambda: (kern, args))
-        return (entry.call if entry is not None else kern)(*args)
+        if n_devices > 1:
+            tag += f"|devices{n_devices}"
+        entry = _exported.load(tag, (call[0], call[5], call[6]), lambda: (kern, call))
+        if entry is None:  # exports off
+            if n_devices > 1 and not inline_everywhere(kern, call):
+                return None
+            return lambda: kern(*call)
+        if n_devices > 1 and not entry.runs_inline:
+            return None
+        return lambda: entry.call(*call)
+
+    def _sharded(self, steps, args, mesh, extrap):
+        """The call through `sharded_step_kernel` over the package's CPU devices (the
+        lanes padded to a multiple of their count, the padding dropped again), or None
+        where there is one device or a LAPACK call of it could block (`lapack_guard`)."""
+        width = len(args[0])
+        n_dev = package_devices(width)
+        if n_dev < 2:
+            return None
+        o = self.opts
+        kern = sharded_step_kernel(
+            self.kind, self.M, steps, self.pidx, self._newton_tol, o.max_iter, n_dev
+        )
+        call = [*put_lanes([*args, mesh], n_dev, padded_lanes(width, n_dev)), extrap]
+        run = self._stored(steps, kern, call, n_dev)
+        if run is None:
+            return None
+        return {k: np.asarray(v)[:width] for k, v in run().items()}
 
     @property
     def done(self) -> bool:
@@ -227,16 +269,7 @@ class Driver(LaneMeshing, EventSearch, RowAssembly, Checkpointing):
             meshes = [self._mesh_np(b, steps) for b in rows]
             mesh = {k: np.stack([m[k] for m in meshes]) for k in meshes[0]}
             args = [stack(0), stack(1), stack(2), stack(3), g, self.sv[rows]]
-            put = self.place or jnp.asarray
-            out = self._call(
-                steps,
-                [
-                    *[put(a) for a in args],
-                    {k: put(v) for k, v in mesh.items()},
-                    np.asarray(self.opts.extrapolate),
-                ],
-            )
-            out = {k: np.asarray(v) for k, v in out.items()}
+            out = {k: np.asarray(v) for k, v in self._call(steps, args, mesh).items()}
             for j, b in enumerate(group):
                 lane = self.lanes[b]
                 ob = {k: v[j] for k, v in out.items()}

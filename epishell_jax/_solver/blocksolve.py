@@ -30,6 +30,8 @@ transposes it for reverse mode).
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -160,8 +162,8 @@ class BlockFactors(eqx.Module):
             [jnp.diagonal(self.R0), jnp.diagonal(self.R, axis1=-2, axis2=-1).reshape(-1)]
         )
         diag = jnp.concatenate([diag, jnp.diagonal(Rf)])
-        s_q = jnp.linalg.slogdet(self.Q0T)[0] * jnp.prod(jnp.linalg.slogdet(self.QT)[0])
-        sign = s_q * jnp.linalg.slogdet(Qf)[0] * jnp.prod(jnp.sign(diag)) * jnp.sign(cx)
+        s_q = det_sign(self.Q0T) * jnp.prod(det_sign(self.QT)) * det_sign(Qf)
+        sign = s_q * jnp.prod(jnp.sign(diag)) * jnp.sign(cx)
         return sign, jnp.sum(jnp.log(jnp.abs(diag))) + jnp.log(jnp.abs(cx))
 
 
@@ -255,6 +257,28 @@ def _block_factor(bs: BlockSystem) -> BlockFactors:
         p=bs.p,
         split=split,
     )
+
+
+@functools.partial(jnp.vectorize, signature="(m,m)->()")
+def det_sign(a):
+    """The sign of det a (a stack of square matrices) by Gaussian elimination with
+    partial pivoting in plain jnp, for the orthogonal factors, whose pivots stay away
+    from zero. Not `jnp.linalg.slogdet`: its LAPACK LU of a diagram's 14 node blocks a
+    lane is too large a batch to run inline on two CPU devices at once (`lapack_guard`)."""
+    m = a.shape[0]
+    rows = jnp.arange(m)
+
+    def step(k, carry):
+        a, sign = carry
+        p = jnp.argmax(jnp.where(rows >= k, jnp.abs(a[:, k]), -1.0))
+        ak, ap = a[k], a[p]
+        a = a.at[k].set(ap).at[p].set(ak)
+        pivot = a[k, k]
+        sign = jnp.where(p != k, -sign, sign) * jnp.sign(pivot)
+        f = jnp.where(rows > k, a[:, k] / jnp.where(pivot == 0, 1.0, pivot), 0.0)
+        return a - f[:, None] * a[k][None, :], sign
+
+    return jax.lax.fori_loop(0, m, step, (a, jnp.ones((), a.dtype)))[1]
 
 
 def dense(bs: BlockSystem):

@@ -38,6 +38,7 @@ import numpy as np
 
 from .. import _config
 from .._atomic import atomic_write
+from .lapack_guard import runs_inline
 
 _loaded: dict[str, object] = {}
 MAX_AGE_DAYS = 7.0
@@ -113,6 +114,13 @@ class Entry:
         self.ex = ex
         self.call = jax.jit(ex.call)
         self._zeros = {}
+
+    @functools.cached_property
+    def runs_inline(self) -> bool:
+        """Whether every LAPACK call of the module stays inline, so that it can run on
+        several CPU devices at once (`lapack_guard`; read from the stored module, so a
+        fresh process does not trace the kernel to know)."""
+        return runs_inline(self.ex.mlir_module())
 
     def zeros(self, i: int):
         """Zeros shaped like positional argument i of the export (numpy)."""

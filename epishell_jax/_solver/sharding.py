@@ -54,12 +54,18 @@ def lanes_mesh(n_devices: int) -> Mesh:
 
 
 def put_lanes(a, n_devices: int, padded: int | None = None):
-    """`a` (lanes first) padded with copies of its lane 0 to `padded` lanes and sharded
-    along its first axis over `lanes_mesh(n_devices)`."""
-    a = np.asarray(a)
-    if padded is not None and padded > a.shape[0]:
-        a = np.concatenate([a, np.repeat(a[:1], padded - a.shape[0], 0)])
-    return jax.device_put(a, NamedSharding(lanes_mesh(n_devices), PartitionSpec("devices")))
+    """`a` (an array or a pytree of arrays, lanes first) padded with copies of its lane 0
+    to `padded` lanes and sharded along its first axis over `lanes_mesh(n_devices)`, in
+    one transfer."""
+
+    def pad(x):
+        x = np.asarray(x)
+        if padded is not None and padded > x.shape[0]:
+            x = np.concatenate([x, np.repeat(x[:1], padded - x.shape[0], 0)])
+        return x
+
+    sharding = NamedSharding(lanes_mesh(n_devices), PartitionSpec("devices"))
+    return jax.device_put(jax.tree.map(pad, a), sharding)
 
 
 def inline_everywhere(*kernels_and_args) -> bool:

@@ -162,20 +162,35 @@ def _kernel(
 LANES_PER_DEVICE = 4
 
 
-def _auto_sharded(kind, M, n, newton_tol, max_steps, estimate, full, batch, args):
-    """(kernel, devices, padded lanes) for a stacked batch shared over the CPU devices
-    the package made (one a core), when that lane-sharded kernel keeps every LAPACK call
-    inline there (`sharding.inline_everywhere`); None otherwise."""
-    # at least LANES_PER_DEVICE lanes a device: for fewer, the one-device kernel's stored
-    # export (no tracing in a fresh process) is worth more than the second core
+def _auto_sharded(kind, M, n, newton_tol, max_steps, estimate, full, batch, z0, sv, rest):
+    """The outputs of a stacked batch shared over the CPU devices the package made (one
+    a core), through the lane-sharded kernel's stored export, when that kernel keeps
+    every LAPACK call inline there (read from the stored module, `Entry.runs_inline`);
+    None otherwise."""
+    # at least LANES_PER_DEVICE lanes a device: for fewer, the one-device kernel is as
+    # fast and one kernel less to compile
     n_dev = package_devices(batch // LANES_PER_DEVICE)
     if n_dev < 2:
         return None
     kern = _kernel(kind, M, n, newton_tol, max_steps, True, estimate, full, n_dev)
-    padded = padded_lanes(batch, n_dev)
-    z0, sv, *rest = args
-    shaped = [np.zeros((padded, *np.shape(a)[1:])) for a in (z0, sv)]
-    return (kern, n_dev, padded) if inline_everywhere(kern, [*shaped, *rest]) else None
+    z0, sv = put_lanes([z0, sv], n_dev, padded_lanes(batch, n_dev))
+    args = (z0, sv, *rest)
+    tag = _tag(kind, M, n, newton_tol, max_steps, True, estimate, full) + f"|devices{n_dev}"
+    entry = _exported.load(tag, (z0, sv, rest[0]), lambda: (kern, args))
+    if entry is None:  # exports off
+        if not inline_everywhere(kern, args):
+            return None
+        call = kern
+    elif not entry.runs_inline:
+        return None
+    else:
+        call = entry.call
+    return jax.tree.map(lambda a: a[:batch], call(*args))
+
+
+def _tag(kind, M, n, newton_tol, max_steps, batched, estimate, full) -> str:
+    """The stored export's tag of a solve kernel."""
+    return f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batched}|{estimate}|{full}"
 
 
 @functools.lru_cache(maxsize=64)
@@ -311,24 +326,10 @@ def run_kernel(
     extrap = np.asarray(bool(extrapolate))
     if batch is not None and not traced:
         factors0 = _zero_factors(kind, M, n, sv.shape[-1])
-        auto = _auto_sharded(
-            kind,
-            M,
-            n,
-            newton_tol,
-            max_steps,
-            estimate,
-            full,
-            batch,
-            (z0, sv, mesh, factors0, np.asarray(False), extrap),
-        )
-        if auto is not None:
-            # the CPU devices the package made, one a core: jit (the stored export is
-            # for one device)
-            kern, n_dev, padded = auto
-            z0, sv = (put_lanes(a, n_dev, padded) for a in (z0, sv))
-            out = kern(z0, sv, mesh, factors0, np.asarray(False), extrap)
-            return jax.tree.map(lambda a: a[:batch], out)
+        rest = (mesh, factors0, np.asarray(False), extrap)
+        out = _auto_sharded(kind, M, n, newton_tol, max_steps, estimate, full, batch, z0, sv, rest)
+        if out is not None:
+            return out
         place, padded = lane_sharding(batch)
         if place is not None:
             # several devices (e.g. XLA_FLAGS=--xla_force_host_platform_device_count=2 on
@@ -340,10 +341,7 @@ def run_kernel(
             return jax.tree.map(lambda a: a[:batch], out)
     entry = None
     if not traced:
-        tag = (
-            f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batch is not None}|"
-            f"{estimate}|{full}"
-        )
+        tag = _tag(kind, M, n, newton_tol, max_steps, batch is not None, estimate, full)
         entry = _exported.load(
             tag,
             (z0, sv, mesh),
