@@ -33,7 +33,7 @@ _PUBLIC = {
     "continue_branch": "._continuation.continue_branch",
     "switch_branch": "._continuation.switch",
     "fold_line": "._continuation.fold_line",
-    "FoldLine": "._continuation.fold_line",
+    "FoldLine": "._continuation.fold_line_result",
     "ContinuationOptions": "._continuation.options",
     "Diagram": "._continuation.diagram",
     "phase_diagram": "._continuation.diagram",
@@ -81,8 +81,8 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from ._continuation.continue_branch import continue_branch as continue_branch
     from ._continuation.diagram import Diagram as Diagram
     from ._continuation.diagram import phase_diagram as phase_diagram
-    from ._continuation.fold_line import FoldLine as FoldLine
     from ._continuation.fold_line import fold_line as fold_line
+    from ._continuation.fold_line_result import FoldLine as FoldLine
     from ._continuation.options import ContinuationOptions as ContinuationOptions
     from ._continuation.switch import switch_branch as switch_branch
     from ._design.design import LevenbergMarquardt as LevenbergMarquardt

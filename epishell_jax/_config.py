@@ -128,6 +128,26 @@ def _one_cpu_device_a_core() -> None:
     _auto_cpu_devices = True
 
 
+def fit_cpu_devices_to_cores() -> None:
+    """For a process pinned to fewer cores after the package chose its CPU devices (a
+    local cluster's worker, `_distributed.pinning`): one device a core it may run on,
+    while JAX has not made its devices yet (afterwards they stay)."""
+    if not _auto_cpu_devices:
+        return
+    bridge = sys.modules.get("jax._src.xla_bridge")
+    if getattr(bridge, "_backends", None):
+        return
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS: no pinning either
+        return
+    n = max(1, min(cores, MAX_AUTO_CPU_DEVICES))
+    os.environ["JAX_NUM_CPU_DEVICES"] = os.environ[_AUTO_MARK] = str(n)
+    jax = sys.modules.get("jax")
+    if jax is not None:
+        jax.config.update("jax_num_cpu_devices", n)
+
+
 def cpu_devices_chosen_by_user() -> bool:
     """Whether the CPU devices JAX sees are the user's choice (not the package's one a
     core): only then do steady batches and diagrams shard their lanes over them without

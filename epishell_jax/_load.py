@@ -6,7 +6,7 @@ import os
 
 from ._continuation.branch import Branch
 from ._continuation.diagram import Diagram
-from ._continuation.fold_line import FoldLine
+from ._continuation.fold_line_result import FoldLine
 from ._design.result import DesignResult
 from ._dynamics.trajectory import Trajectory
 from ._io import TYPE_ATTR, group_names, read_netcdf

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from typing import Annotated
 
-import tomllib
 import typer
+
+from ._cli.continuation_flags import continuation_kwargs, parse_la
+from ._cli.report import echo_summary, fail
+from ._cli.scene_flags import DEFAULT_SCENE, scene_from, scene_options, title
 
 # the defaults of `evolve` (a dataclass of plain numbers: importing it loads no JAX)
 from ._distributed.client import SCHEDULER_HELP, WORKERS_HELP, cluster
@@ -22,133 +24,10 @@ app = typer.Typer(
     help="Mechanics of active epithelial shells.",
 )
 
-DEFAULT_SCENE = {"la": 0.3, "zeta_c": 4.0, "volume": "fixed"}
-
 
 @app.callback()
 def _main() -> None:
     """epishell_jax command line."""
-
-
-#: every Scene field as a flag (name -> help); kept here rather than read from `Scene` so
-#: that `epishell --help` does not import JAX (tests/test_cli.py checks it against Scene)
-SCENE_FIELDS = {
-    "la": "active fraction la/L0 in (0, 1]",
-    "zeta": "isotropic tension jump",
-    "zeta_c": "isotropic bending jump",
-    "zeta_n": "nematic tension jump",
-    "zeta_cn": "nematic bending jump",
-    "zeta0": "background isotropic tension",
-    "zeta_c0": "background isotropic bending",
-    "zeta_n0": "background nematic tension",
-    "zeta_cn0": "background nematic bending",
-    "width": "sigmoid width / L0",
-    "K": "area modulus",
-    "lc": "nematic length",
-    "eta_b": "bulk viscosity (dynamics)",
-    "eta_cb": "bending viscosity (dynamics)",
-    "eta_V": "volume viscosity (dynamics)",
-    "profile": "step | sigmoid | gaussian | sigmoids",
-    "volume": "free | fixed",
-    "coefficients": "comma-separated coefficients of a sigmoids profile",
-    "nematic": "force (--nematic) or forbid (--no-nematic) the nematic field",
-}
-_TEXT_FIELDS = ("profile", "volume", "coefficients")
-
-
-def _scene_from(args: dict, scene_file: str | None, default: dict | None = None):
-    """The Scene of a command's flags over its TOML file (ValueError naming what is wrong)."""
-    import epishell_jax as es
-
-    fields: dict = {}
-    if scene_file is not None:
-        try:
-            with open(scene_file, "rb") as f:
-                data = tomllib.load(f)
-        except OSError as e:
-            raise ValueError(f"--scene: cannot read {scene_file!r} ({e.strerror})") from e
-        except tomllib.TOMLDecodeError as e:
-            raise ValueError(f"--scene: {scene_file!r} is not valid TOML ({e})") from e
-        data = data.get("scene", data)
-        unknown = sorted(set(data) - set(SCENE_FIELDS))
-        if unknown:
-            raise ValueError(
-                f"--scene: {scene_file!r} has unknown fields {unknown} (Scene fields: "
-                f"{', '.join(SCENE_FIELDS)})"
-            )
-        fields.update(data)
-    given = {k: v for k, v in args.items() if v is not None}
-    if isinstance(given.get("coefficients"), str):
-        try:
-            given["coefficients"] = [float(v) for v in given["coefficients"].split(",")]
-        except ValueError as e:
-            raise ValueError(f"--coefficients must be comma-separated numbers: {e}") from e
-    if not fields and not given:
-        fields = dict(DEFAULT_SCENE if default is None else default)
-    fields.update(given)
-    return es.Scene(**fields)
-
-
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
-
-
-def scene_options(fn):
-    """Give a command every Scene field as a flag (the same names everywhere: `--zeta-c`,
-    `--K`, `--eta-V`, ...) and `--scene FILE.toml`; they arrive as `scene_args` (a dict,
-    None where not given) and `scene_file`."""
-    import functools
-    import inspect
-    import typing
-
-    params = []
-    for name, help in SCENE_FIELDS.items():
-        if name == "nematic":
-            ann = Annotated[bool | None, typer.Option("--nematic/--no-nematic", help=help)]
-        else:
-            typ = str if name in _TEXT_FIELDS else float
-            ann = Annotated[typ | None, typer.Option(_flag(name), help=help)]
-        params.append(
-            inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=None, annotation=ann)
-        )
-    params.append(
-        inspect.Parameter(
-            "scene",
-            inspect.Parameter.KEYWORD_ONLY,
-            default=None,
-            annotation=Annotated[str | None, typer.Option("--scene", help="TOML scene file")],
-        )
-    )
-    hints = typing.get_type_hints(fn, include_extras=True)
-    own = [
-        p.replace(annotation=hints.get(k, p.annotation), kind=inspect.Parameter.KEYWORD_ONLY)
-        for k, p in inspect.signature(fn).parameters.items()
-        if k not in ("scene_args", "scene_file")
-    ]
-
-    @functools.wraps(fn)
-    def wrapper(**kw):
-        scene_args = {k: kw.pop(k) for k in SCENE_FIELDS}
-        return fn(scene_args=scene_args, scene_file=kw.pop("scene"), **kw)
-
-    wrapper.__signature__ = inspect.Signature(own + params)
-    return wrapper
-
-
-def _echo_summary(summary: dict, as_json: bool) -> None:
-    """A result's summary: one JSON line, or one aligned `key: value` line a field."""
-    if as_json:
-        typer.echo(json.dumps(summary))
-        return
-    width = max(len(k) for k in summary)
-    for k, v in summary.items():
-        typer.echo(f"{k:>{width}}: {v}")
-
-
-def _fail(e: Exception) -> typer.Exit:
-    """A usage error: one line on stderr, exit status 2."""
-    typer.echo(f"error: {e}", err=True)
-    return typer.Exit(2)
 
 
 @app.command()
@@ -166,15 +45,15 @@ def steady(
     import epishell_jax as es
 
     try:
-        sc = _scene_from(scene_args, scene_file)
+        sc = scene_from(scene_args, scene_file)
         sol = es.solve_steady(sc, rtol=rtol, throw=False)
     except ValueError as e:
-        raise _fail(e) from e
-    _echo_summary(sol.summary(), as_json)
+        raise fail(e) from e
+    echo_summary(sol.summary(), as_json)
     if out:
         sol.to_netcdf(out)
     if plot:
-        es.plot.save_meridian(sol, plot, title=_title(sc))
+        es.plot.save_meridian(sol, plot, title=title(sc))
     if not sol.success:
         typer.echo(f"solver failed: {sol.message}", err=True)
         raise typer.Exit(1)
@@ -199,31 +78,19 @@ def stability(
 
     try:
         check_resolution(n, nodes)  # before the solve compiles anything
-        sc = _scene_from(scene_args, scene_file, default={**DEFAULT_SCENE, "profile": "sigmoid"})
+        sc = scene_from(scene_args, scene_file, default={**DEFAULT_SCENE, "profile": "sigmoid"})
         sol = es.solve_steady(sc, rtol=rtol, throw=False)
         if not sol.success:
             typer.echo(f"solver failed: {sol.message}", err=True)
             raise typer.Exit(1)
         spec = es.stability(sol, n=n, nodes=nodes)
     except ValueError as e:
-        raise _fail(e) from e
-    _echo_summary(spec.summary(), as_json)
+        raise fail(e) from e
+    echo_summary(spec.summary(), as_json)
     if out:
         spec.to_netcdf(out)
     if plot:
         es.plot.save(spec.plot(), plot)
-
-
-def _continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds=None):
-    return dict(
-        ds=ds,
-        ds_min=ds_min,
-        ds_max=ds_max,
-        max_steps=max_steps,
-        neck_stop=neck_stop,
-        rtol=rtol,
-        max_folds=max_folds,
-    )
 
 
 @app.command()
@@ -260,7 +127,7 @@ def branch(
     import epishell_jax as es
 
     try:
-        sc = _scene_from(scene_args, scene_file, default={"la": 0.3, "volume": "fixed"})
+        sc = scene_from(scene_args, scene_file, default={"la": 0.3, "volume": "fixed"})
         br = es.continue_branch(
             sc,
             param,
@@ -268,14 +135,14 @@ def branch(
             progress=True,
             throw=False,
             stability=stability,
-            **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds),
+            **continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds),
         )
     except ValueError as e:
-        raise _fail(e) from e
+        raise fail(e) from e
     if len(br) == 0:
         typer.echo(f"no point of the branch converged ({br.stop_reason})", err=True)
         raise typer.Exit(1)
-    _echo_summary(br.summary(), as_json)
+    echo_summary(br.summary(), as_json)
     if out:
         br.to_netcdf(out)
     if plot:
@@ -308,7 +175,7 @@ def fold_line(
     from epishell_jax._continuation.fold_line import check_along
 
     try:
-        sc = _scene_from(scene_args, scene_file, default={"la": 0.5, "volume": "free"})
+        sc = scene_from(scene_args, scene_file, default={"la": 0.5, "volume": "free"})
         if isinstance(fold, bool) or fold < 0:
             raise ValueError(f"--fold must be >= 0, got {fold}")
         check_along(sc, param, along, along_to)  # before the branch compiles anything
@@ -323,25 +190,14 @@ def fold_line(
             br, fold, along, along_to, max_steps=max_steps, progress=True, throw=False
         )
     except ValueError as e:
-        raise _fail(e) from e
-    _echo_summary(fl.summary(), as_json)
+        raise fail(e) from e
+    echo_summary(fl.summary(), as_json)
     if out:
         fl.to_netcdf(out)
     if plot:
         es.plot.save(es.plot.fold_lines([fl]), plot)
     if fl.stop_reason == "newton_failed":
         raise typer.Exit(1)
-
-
-def _la_values(la: str | None, la_min: float, la_max: float, n_la: int):
-    if la is not None:
-        try:
-            return [float(v) for v in la.split(",") if v.strip()]
-        except ValueError as e:
-            raise typer.BadParameter(f"--la must be comma-separated numbers: {la}") from e
-    import numpy as np
-
-    return list(np.linspace(la_min, la_max, n_la))
 
 
 @app.command()
@@ -395,8 +251,8 @@ def diagram(
         )
         raise typer.Exit(2)
     try:
-        sc = _scene_from(scene_args, scene_file, default={"volume": "fixed"})
-        la = _la_values(la_values, la_min, la_max, n_la)
+        sc = scene_from(scene_args, scene_file, default={"volume": "fixed"})
+        la = parse_la(la_values, la_min, la_max, n_la)
         with cluster(scheduler, workers) as client:
             d = es.phase_diagram(
                 sc,
@@ -409,10 +265,10 @@ def diagram(
                 stability=stability,
                 client=client,
                 chunk_size=chunk_size,
-                **_continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds),
+                **continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_folds),
             )
     except ValueError as e:
-        raise _fail(e) from e
+        raise fail(e) from e
     summary = {
         "param": param,
         "la": [float(v) for v in d.la],
@@ -426,7 +282,7 @@ def diagram(
         summary["unstable_rows"] = [
             None if b.n_unstable is None else int((b.n_unstable > 0).sum()) for b in d.branches
         ]
-    _echo_summary(summary, as_json)
+    echo_summary(summary, as_json)
     if out:
         d.to_netcdf(out)
     if plot:
@@ -469,7 +325,7 @@ def evolve(
     if scene_args["profile"] is None and scene_file is None:
         scene_args["profile"] = "sigmoid" if (la is None or la < 1) else "step"
     try:
-        sc = _scene_from(scene_args, scene_file)
+        sc = scene_from(scene_args, scene_file)
         tr = es.evolve(
             sc,
             t_end=t_end,
@@ -481,8 +337,8 @@ def evolve(
             progress=progress and not as_json,
         )
     except ValueError as e:
-        raise _fail(e) from e
-    _echo_summary(tr.summary(), as_json)
+        raise fail(e) from e
+    echo_summary(tr.summary(), as_json)
     if out:
         tr.to_netcdf(out)
     if plot:
@@ -491,16 +347,6 @@ def evolve(
         es.plot.movie(tr, movie)
     if tr.stop_reason == "failed":
         raise typer.Exit(1)
-
-
-def _title(sc) -> str:
-    parts = [f"la={float(sc.la):g}"]
-    for f in ("zeta", "zeta_c", "zeta_n", "zeta_cn"):
-        v = float(getattr(sc, f))
-        if v:
-            parts.append(f"{f}={v:g}")
-    parts.append(f"{sc.volume} volume")
-    return ", ".join(parts)
 
 
 app.command(name="reproduce")(reproduce_command)

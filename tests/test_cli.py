@@ -141,7 +141,8 @@ def test_every_command_takes_every_scene_field_as_the_same_flag():
     import inspect
 
     import epishell_jax as es
-    from epishell_jax.cli import SCENE_FIELDS, branch, diagram, evolve, stability, steady
+    from epishell_jax._cli.scene_flags import SCENE_FIELDS
+    from epishell_jax.cli import branch, diagram, evolve, stability, steady
 
     fields = {f.name for f in dataclasses.fields(es.Scene)} - {"batched"}
     assert set(SCENE_FIELDS) == fields

@@ -36,3 +36,33 @@ def test_scipy_openblas_runs_single_threaded_unless_the_user_chose():
     assert got == "1"
     if (os.cpu_count() or 1) > 1:
         assert _threads({**env, "OPENBLAS_NUM_THREADS": "2"}) == "2"
+
+
+PINNED = """
+import os, sys
+import epishell_jax
+from epishell_jax._distributed.pinning import pin_process
+before = int(os.environ["JAX_NUM_CPU_DEVICES"])
+pin_process(sorted(os.sched_getaffinity(0))[0])
+import jax
+print(before, jax.device_count())
+"""
+
+
+@pytest.mark.skipif(
+    not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="pinning needs Linux and two cores",
+)
+def test_a_process_pinned_to_one_core_gets_one_cpu_device():
+    # a local cluster's worker inherits the parent's one device a core, then is pinned:
+    # two devices on its one core would only take turns
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("JAX_NUM_CPU_DEVICES", "EPISHELL_JAX_AUTO_CPU_DEVICES", "XLA_FLAGS")
+    }
+    out = subprocess.run(
+        [sys.executable, "-c", PINNED], env=env, capture_output=True, text=True, check=True
+    )
+    cores = min(len(os.sched_getaffinity(0)), 8)
+    assert out.stdout.split() == [str(cores), "1"]

@@ -237,7 +237,7 @@ def test_lanes_shared_over_the_packages_cpu_devices_give_the_vmapped_rows(diagra
     """With the package's CPU devices (one a core) the diagram's calls are shard-mapped,
     one lane after the other on each device (their LU factorisations stay inline, see
     lapack_guard); the rows are those of the one-device vmapped call."""
-    from epishell_jax._continuation import driver
+    from epishell_jax._continuation import calls, driver
     from epishell_jax._solver.sharding import package_devices
 
     if package_devices(2) < 2:
@@ -249,7 +249,7 @@ def test_lanes_shared_over_the_packages_cpu_devices_give_the_vmapped_rows(diagra
     )
     again = es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False, **KW)
     assert sharded and all(m is not None for m in sharded)
-    monkeypatch.setattr(driver, "package_devices", lambda n: 1)
+    monkeypatch.setattr(calls, "package_devices", lambda n: 1)
     vmapped = es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False, **KW)
     for d in (again, diagram):
         assert d.stop_reasons == vmapped.stop_reasons

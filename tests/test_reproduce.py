@@ -45,26 +45,26 @@ def test_director_lines_are_the_surface_order_seen_from_the_side():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from epishell_jax.plot import _directors
+    from epishell_jax._plot.shapes import directors
 
     s = np.linspace(0.0, np.pi, 201)
     x, z = np.sin(s), 1.0 - np.cos(s)
     q = np.where(s < 0.1, 0.05, 1.0)  # a defect core at the south pole
     fig, ax = plt.subplots()
-    rings = _directors(ax, x, z, q, n=12)
+    rings = directors(ax, x, z, q, n=12)
     assert len(rings) == 10
     for line in rings:
         xs, zs = line.get_xdata(), line.get_ydata()
         assert zs[0] == zs[1] and -xs[0] == xs[1] > 0
         i = int(np.argmin(np.abs(z - zs[0])))
         assert xs[1] == pytest.approx(x[i])
-    meridians = _directors(ax, x, z, -q)
+    meridians = directors(ax, x, z, -q)
     assert len(meridians) == 5
     cos_phi = sorted(float(np.nanmax(m.get_xdata() / x)) for m in meridians)
     assert cos_phi == pytest.approx(sorted(np.cos(np.linspace(0, np.pi, 7)[1:-1])))
     for m in meridians:  # not drawn in the defect core
         assert np.all(np.isnan(m.get_xdata()[s < 0.1]))
-    assert _directors(ax, x, z, np.full_like(s, 0.1)) == []
+    assert directors(ax, x, z, np.full_like(s, 0.1)) == []
     plt.close(fig)
 
 

@@ -6,14 +6,18 @@ import os
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from .. import _config
+
 
 def pin_process(core: int) -> None:
-    """Pin every thread of this process (and so the threads it starts later) to `core`."""
+    """Pin every thread of this process (and so the threads it starts later) to `core`,
+    and give it one CPU device (the package's one a core, for the core it has now)."""
     for tid in os.listdir("/proc/self/task"):
         try:
             os.sched_setaffinity(int(tid), {core})
         except OSError:  # a thread that ended meanwhile
             pass
+    _config.fit_cpu_devices_to_cores()
 
 
 class OneCore(WorkerPlugin):

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from .._plot.style import LABELS
 from ..analytic import rescaled_active_fraction
-from ..plot import LABELS
 from .common import save_png, with_provenance
 from .registry import Panel
 
@@ -114,7 +114,7 @@ def _rescaled_shapes(quick: bool, work: str):
 def _draw_rescaled_shapes(ds, groups, path):
     import matplotlib.pyplot as plt
 
-    from ..plot import ACTIVE, PASSIVE
+    from .._plot.style import ACTIVE, PASSIVE
 
     fig, axes = plt.subplots(1, ds.sizes["dzeta"], figsize=(3 * ds.sizes["dzeta"], 3.2))
     for ax, k in zip(axes, range(ds.sizes["dzeta"]), strict=True):

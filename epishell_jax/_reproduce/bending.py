@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..plot import PASSIVE
+from .._plot.style import PASSIVE
 from .common import (
     checkpoint_path,
     diagram_cluster,

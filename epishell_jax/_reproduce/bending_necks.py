@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..plot import ACTIVE, PASSIVE
+from .._plot.style import ACTIVE, PASSIVE
 from .common import save_png, with_provenance
 from .registry import Panel
 

@@ -138,7 +138,7 @@ def _draw_details(in_time: bool):
     def draw(ds, groups, path):
         import matplotlib.pyplot as plt
 
-        from ..plot import ACTIVE, PASSIVE
+        from .._plot.style import ACTIVE, PASSIVE
 
         (tr,) = _trajectories(ds, groups)[:1]
         k = int(np.flatnonzero(tr.saved)[-1])

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from .._plot.style import ACTIVE, LABELS, PASSIVE
 from ..analytic import cylinder_length, cylinder_radius
-from ..plot import ACTIVE, LABELS, PASSIVE
 from .common import save_png, with_provenance
 from .registry import Panel
 

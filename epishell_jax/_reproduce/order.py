@@ -13,7 +13,7 @@ import json
 import numpy as np
 import xarray as xr
 
-from ..plot import ACTIVE
+from .._plot.style import ACTIVE
 from .common import save_png, with_provenance
 from .registry import Panel
 

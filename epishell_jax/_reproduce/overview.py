@@ -38,7 +38,7 @@ def _compute(quick: bool, work: str):
 
     from .._continuation.continue_branch import continue_branch
     from .._model.scene import Scene
-    from ..plot import _director_sign
+    from .._plot.shapes import director_sign
 
     profiles, scenes, reached, stops = [], [], [], []
     for _, fields, param, to in SHAPES:
@@ -63,7 +63,7 @@ def _compute(quick: bool, work: str):
     ds["value"] = ("shape", reached)
     ds["la"] = ("shape", [float(s[1]["la"]) for s in SHAPES])
     ds["stop_reason"] = ("shape", stops)
-    ds["director_sign"] = ("shape", [_director_sign(s) for s in scenes])
+    ds["director_sign"] = ("shape", [director_sign(s) for s in scenes])
     settings = {
         "shapes": [dict(label=s[0], param=s[2], to=s[3], **s[1]) for s in SHAPES],
         "quick_fraction": QUICK_FRACTION if quick else 1.0,
@@ -75,7 +75,8 @@ def _compute(quick: bool, work: str):
 def _draw(ds, groups, path):
     import matplotlib.pyplot as plt
 
-    from ..plot import ACTIVE, LABELS, PASSIVE, _directors
+    from .._plot.shapes import directors
+    from .._plot.style import ACTIVE, LABELS, PASSIVE
 
     n = ds.sizes["shape"]
     fig, axes = plt.subplots(2, n // 2, figsize=(2.2 * (n // 2), 5.0), squeeze=False)
@@ -87,7 +88,7 @@ def _draw(ds, groups, path):
             ax.plot(sign * np.where(act, g["x"], np.nan), np.where(act, z, np.nan), color=ACTIVE)
             ax.plot(sign * np.where(~act, g["x"], np.nan), np.where(~act, z, np.nan), color=PASSIVE)
         if np.any(g["q"] != 0):
-            _directors(ax, g["x"], z, float(ds["director_sign"][k]) * g["q"], n=16)
+            directors(ax, g["x"], z, float(ds["director_sign"][k]) * g["q"], n=16)
         param = str(ds["param"][k].values)
         ax.set_title(
             f"{ds['label'][k].values}\n{LABELS.get(param, param)} = {float(ds['value'][k]):.3g}",

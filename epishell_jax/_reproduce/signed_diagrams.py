@@ -179,7 +179,7 @@ def _draw_pole_curvature(ds, groups, path):
     active region flattens); every third lane, coloured by la."""
     import matplotlib.pyplot as plt
 
-    from ..plot import LABELS
+    from .._plot.style import LABELS
 
     g = groups["neg_pole"]
     fig, ax = plt.subplots(figsize=(5, 3.8))

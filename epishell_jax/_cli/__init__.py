@@ -1,0 +1,1 @@
+"""The command line's pieces: Scene flags, summaries and errors (`epishell_jax.cli`)."""

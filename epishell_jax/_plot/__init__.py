@@ -1,0 +1,1 @@
+"""The modules of `epishell_jax.plot` (one kind of figure each)."""
