@@ -31,7 +31,7 @@ from .._steady.solve import solve_steady
 from .calls import KernelCalls
 from .checkpoint import Checkpointing
 from .corrector import param_index, secant_point, weights
-from .events import EventSearch, bp_value
+from .events import EventSearch, bp_value, probe_across
 from .lane import INVALID, OK, Lane
 from .meshing import LaneMeshing
 from .options import Options, initial_steps
@@ -161,12 +161,13 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
             if sr["kind"] == "self_contact":
                 sig = 0.5 * (sr["lo"][0] + sr["hi"][0])
             elif sr["kind"] == "branch_point":
-                # secant and bisection by turns (no Illinois: the bracket's values stay
-                # exact), or the point `_bp_search_done` asked for after a failure
+                # a secant point and a probe just across its zero by turns (no
+                # Illinois: the bracket's values stay exact), or the point
+                # `_bp_search_done` asked for after a failure
                 if sr.get("next") is not None:
                     sig = sr["next"]
                 elif sr["n"] % 2:
-                    sig = 0.5 * (sr["lo"][0] + sr["hi"][0])
+                    sig = probe_across(sr["lo"][:2], sr["hi"][:2])
             u0, t0 = sr["u0"], sr["tau0"]
             return u0 + sig * t0, u0, t0, W * t0, sig, ("search", sig)
         ds = lane.ds

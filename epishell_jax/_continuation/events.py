@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from .branch import Event
+from .corrector import secant_point
 from .lane import OK
 
 
@@ -19,6 +20,47 @@ def bp_value(row, ref: float) -> float:
     exp(-ref) (its magnitude spans many decades along a branch; the secant needs only
     its values near the zero)."""
     return row["bp_sign"] * math.exp(max(-700.0, min(700.0, row["bp_logdet"] - ref)))
+
+
+#: a branch-point search ends once its bracket is this narrow in the control: the zero
+#: of the straight line through its ends is then within (width^2 / 8) |f'' / f'| ~ 1e-8
+#: of the test function's (the issue asks for 1e-6)
+BP_BRACKET = 2e-4
+#: the nearest a probe comes to the secant zero: the corrector fails within ~2e-5 of a
+#: branch point (both branches cross every plane through it)
+BP_PROBE = 5e-5
+
+
+def probe_across(lo, hi) -> float:
+    """The next point of a branch-point search after a secant point: just across the
+    secant zero of the bracket (sigma, f) ends, on the side of the end farther from it,
+    twice the nearer end's distance away (at least `BP_PROBE`, at most halfway to the
+    far end). The secant point before it lands next to the zero on one side (the test
+    function is smooth there); this one brackets the zero from the other side, so two
+    points shrink the bracket from a step's length to a few 1e-4."""
+    (s0, _), (s1, _) = lo, hi
+    est = secant_point(lo, hi)
+    near, far = (s0, s1) if abs(est - s0) <= abs(est - s1) else (s1, s0)
+    step = min(max(2.0 * abs(est - near), BP_PROBE), 0.5 * abs(far - est))
+    return est + math.copysign(step, far - near)
+
+
+def _zero_of(p_lo, f_lo, p_hi, f_hi, points) -> float:
+    """The zero of the branch-point test function: inverse quadratic interpolation
+    through the three evaluated points nearest to the bracket's secant zero (the test
+    function's curvature moves the secant's zero by up to ~1e-6 on a 2e-4 bracket), or
+    that secant zero when fewer points or a repeated value leave no parabola."""
+    lin = p_lo + (p_hi - p_lo) * f_lo / (f_lo - f_hi)
+    near = sorted(points, key=lambda pf: abs(pf[0] - lin))[:3]
+    fs = [f for _, f in near]
+    if len(near) < 3 or len(set(fs)) < 3:
+        return lin
+    value = 0.0
+    for i, (p, f) in enumerate(near):
+        others = [g for j, g in enumerate(fs) if j != i]
+        value += p * np.prod([g / (g - f) for g in others])
+    lo, hi = min(p_lo, p_hi), max(p_lo, p_hi)
+    return float(value) if lo <= value <= hi else lin
 
 
 class EventSearch:
@@ -48,10 +90,12 @@ class EventSearch:
         lands on the crossing branch (its tangent then turns away from the old one):
         such a point has no test-function value, and the next one goes halfway towards
         the far end of the bracket. The zero is interpolated on the bracket left after
-        `max_search` points or once it is below 1e-8 in the control."""
+        `max_search` points or once it is below `BP_BRACKET` in the control."""
         sr = lane.search
         sr["n"] += 1
         o = self.opts
+        # every evaluated point (control, f), the bracket's first ends included
+        sr.setdefault("points", [(sr[e][2]["control"], sr[e][1]) for e in ("lo", "hi")])
         # on the branch being followed: its tangent near the one where the search began
         # (the crossing branch's, at a pitchfork, is orthogonal to it)
         along = float(np.sum(self.W * ob["tau"] * sr["tau_ref"]))
@@ -61,6 +105,7 @@ class EventSearch:
             f = bp_value(row, sr["ref"])
             side = "lo" if f * sr["lo"][1] > 0 else "hi"
             sr[side] = (sig, f, row)
+            sr["points"].append((row["control"], f))
             sr["next"] = None
             # the next points start from this one (a predictor error ~ their distance
             # squared, small enough for Newton beside the singular point)
@@ -77,9 +122,9 @@ class EventSearch:
         widths = sr.setdefault("widths", [])
         widths.append(abs(p_hi - p_lo))
         stalled = len(widths) > 4 and widths[-1] >= 0.9 * widths[-5]
-        if abs(p_hi - p_lo) >= 1e-8 and sr["n"] < o.max_search and not stalled:
+        if abs(p_hi - p_lo) >= BP_BRACKET and sr["n"] < o.max_search and not stalled:
             return
-        value = p_lo + (p_hi - p_lo) * f_lo / (f_lo - f_hi)
+        value = _zero_of(p_lo, f_lo, p_hi, f_hi, sr["points"])
         # the located point becomes a row (before the far point): the bracket end
         # nearer the zero
         best = r_lo if abs(p_lo - value) <= abs(p_hi - value) else r_hi
