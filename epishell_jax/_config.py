@@ -29,8 +29,7 @@ def _avoid_cpu_lapack_deadlock() -> None:
     if "xla_cpu_enable_concurrency_optimized_scheduler" in flags:
         return  # the user chose
 
-    bridge = sys.modules.get("jax._src.xla_bridge")
-    if getattr(bridge, "_backends", None):
+    if _jax_devices_made():
         warnings.warn(
             "epishell_jax was imported after JAX initialised its backends, so it could not "
             f"set XLA_FLAGS={CPU_DEADLOCK_FLAG}; batched solves on CPU may deadlock. Import "
@@ -110,9 +109,8 @@ def _one_cpu_device_a_core() -> None:
         return
     if n_set is not None or _DEVICE_FLAG in os.environ.get("XLA_FLAGS", ""):
         return  # the user chose
-    bridge = sys.modules.get("jax._src.xla_bridge")
-    if getattr(bridge, "_backends", None):
-        return  # too late: JAX made its devices already
+    if _jax_devices_made():
+        return  # too late
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # macOS
@@ -128,20 +126,24 @@ def _one_cpu_device_a_core() -> None:
     _auto_cpu_devices = True
 
 
+def _jax_devices_made() -> bool:
+    """Whether JAX has made its devices (their number is then fixed)."""
+    return bool(getattr(sys.modules.get("jax._src.xla_bridge"), "_backends", None))
+
+
 def fit_cpu_devices_to_cores() -> None:
     """For a process pinned to fewer cores after the package chose its CPU devices (a
     local cluster's worker, `_distributed.pinning`): one device a core it may run on,
     while JAX has not made its devices yet (afterwards they stay)."""
-    if not _auto_cpu_devices:
-        return
-    bridge = sys.modules.get("jax._src.xla_bridge")
-    if getattr(bridge, "_backends", None):
+    if not _auto_cpu_devices or _jax_devices_made():
         return
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # macOS: no pinning either
         return
     n = max(1, min(cores, MAX_AUTO_CPU_DEVICES))
+    # in the environment too, marked as the package's: the worker's child processes
+    # (a panel's computation) are pinned like it
     os.environ["JAX_NUM_CPU_DEVICES"] = os.environ[_AUTO_MARK] = str(n)
     jax = sys.modules.get("jax")
     if jax is not None:

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._solver import exported as _exported
-from .._solver.sharding import inline_everywhere, package_devices, padded_lanes, put_lanes
+from .._solver.sharding import guarded_call, package_devices, padded_lanes, put_lanes
 from .corrector import sharded_step_kernel, step_kernel
 
 
@@ -34,24 +34,16 @@ class KernelCalls:
         sharded = self._sharded(steps, args, mesh, extrap)
         if sharded is not None:
             return sharded
+        kern = self._kernel(steps)
         call = [*[jnp.asarray(a) for a in args], {k: jnp.asarray(v) for k, v in mesh.items()}]
-        return self._stored(steps, self._kernel(steps), [*call, extrap])()
+        call.append(extrap)
+        entry = _exported.load(self._tag(steps), (call[0], call[5], call[6]), lambda: (kern, call))
+        return (entry.call if entry is not None else kern)(*call)
 
-    def _stored(self, steps, kern, call, n_devices: int = 1):
-        """A thunk running `kern(*call)` through its stored export, or None (for
-        `n_devices` > 1) where that module's LAPACK calls could block two devices."""
+    def _tag(self, steps) -> str:
+        """The stored export's tag of the one-device attempt kernel."""
         o = self.opts
-        tag = f"step|{self.kind}|{self.M}|{steps}|{self.pidx}|{self._newton_tol!r}|{o.max_iter}"
-        if n_devices > 1:
-            tag += f"|devices{n_devices}"
-        entry = _exported.load(tag, (call[0], call[5], call[6]), lambda: (kern, call))
-        if entry is None:  # exports off
-            if n_devices > 1 and not inline_everywhere(kern, call):
-                return None
-            return lambda: kern(*call)
-        if n_devices > 1 and not entry.runs_inline:
-            return None
-        return lambda: entry.call(*call)
+        return f"step|{self.kind}|{self.M}|{steps}|{self.pidx}|{self._newton_tol!r}|{o.max_iter}"
 
     def _sharded(self, steps, args, mesh, extrap):
         """The call through `sharded_step_kernel` over the package's CPU devices (the
@@ -66,7 +58,8 @@ class KernelCalls:
             self.kind, self.M, steps, self.pidx, self._newton_tol, o.max_iter, n_dev
         )
         call = [*put_lanes([*args, mesh], n_dev, padded_lanes(width, n_dev)), extrap]
-        run = self._stored(steps, kern, call, n_dev)
+        tag = f"{self._tag(steps)}|devices{n_dev}"
+        run = guarded_call(tag, (call[0], call[5], call[6]), kern, call)
         if run is None:
             return None
         return {k: np.asarray(v)[:width] for k, v in run().items()}

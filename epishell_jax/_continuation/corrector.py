@@ -36,7 +36,7 @@ from .._model.equations import Layout
 from .._model.scene import Kind
 from .._results import RESULTS
 from .._solver.blocksolve import factor
-from .._solver.sharding import lanes_mesh
+from .._solver.sharding import LANES, shard_lanes
 from .._steady.kernel import rel_max, shape_observables
 
 
@@ -70,16 +70,8 @@ def sharded_step_kernel(
     CPU devices by `shard_map`, each device's lanes vmapped. Use it only where the
     kernel's LAPACK calls stay inline (`sharding.inline_everywhere`)."""
     attempt = _attempt(kind, M, n, param_index, newton_tol, max_iter)
-    lane = PartitionSpec("devices")
-    return jax.jit(
-        jax.shard_map(
-            jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None)),
-            mesh=lanes_mesh(n_devices),
-            in_specs=(lane, lane, lane, lane, lane, lane, lane, PartitionSpec()),
-            out_specs=lane,
-            check_vma=False,
-        )
-    )
+    lanes = jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None))
+    return jax.jit(shard_lanes(lanes, n_devices, (LANES,) * 7 + (PartitionSpec(),)))
 
 
 @functools.lru_cache(maxsize=32)

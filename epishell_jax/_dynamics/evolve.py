@@ -26,11 +26,12 @@ from .._model.observables import neck_radius_of
 from .._model.scene import Kind, Scene
 from .._options import UNSET, merge, positive
 from .._solver.sharding import (
+    LANES,
     inline_everywhere,
     lane_sharding,
-    lanes_mesh,
     padded_lanes,
     put_lanes,
+    shard_lanes,
 )
 from .nodes import equidistributed, mesh_weights
 from .options import EvolveOptions
@@ -120,17 +121,8 @@ def _kernels(kind: Kind, opts: StepOptions, lanes: str | None, n_devices: int):
             return jax.lax.map(observe_one, st)
 
         if n_devices > 1:
-            mesh, lane = lanes_mesh(n_devices), P("devices")
-            adv = jax.shard_map(
-                adv,
-                mesh=mesh,
-                in_specs=(lane, P(), lane, P()),
-                out_specs=lane,
-                check_vma=False,
-            )
-            observe = jax.shard_map(
-                observe, mesh=mesh, in_specs=lane, out_specs=lane, check_vma=False
-            )
+            adv = shard_lanes(adv, n_devices, (LANES, P(), LANES, P()))
+            observe = shard_lanes(observe, n_devices, LANES)
     return jax.jit(adv, compiler_options=_compiler_options()), jax.jit(observe)
 
 

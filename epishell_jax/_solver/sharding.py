@@ -12,7 +12,11 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .. import _config
+from . import exported as _exported
 from .lapack_guard import runs_inline
+
+#: the partition of a lane-stacked array (lanes first) over `lanes_mesh`
+LANES = PartitionSpec("devices")
 
 
 def lane_sharding(n_lanes: int):
@@ -53,6 +57,28 @@ def lanes_mesh(n_devices: int) -> Mesh:
     return Mesh(np.array(jax.devices()[:n_devices]), ("devices",))
 
 
+def shard_lanes(fn, n_devices: int, in_specs):
+    """`fn` shard-mapped over `lanes_mesh(n_devices)`: each device runs it on its share
+    of the lanes. `in_specs`: per argument `LANES` (lane-stacked) or `PartitionSpec()`
+    (the same on every device); the outputs are lane-stacked. The lanes are independent,
+    so nothing is checked across devices (`check_vma=False`)."""
+    return jax.shard_map(
+        fn, mesh=lanes_mesh(n_devices), in_specs=in_specs, out_specs=LANES, check_vma=False
+    )
+
+
+def guarded_call(tag: str, key_args, kern, args):
+    """A thunk running the shard-mapped `kern(*args)` through its stored export
+    (`exported.load`, `tag` naming the device count), or None where a LAPACK call of it
+    could block two CPU devices: read from the stored module (`Entry.runs_inline`, no
+    tracing in a fresh process), or, with exports off, from a lowering
+    (`inline_everywhere`)."""
+    entry = _exported.load(tag, key_args, lambda: (kern, args))
+    if entry is None:
+        return (lambda: kern(*args)) if inline_everywhere(kern, args) else None
+    return (lambda: entry.call(*args)) if entry.runs_inline else None
+
+
 def put_lanes(a, n_devices: int, padded: int | None = None):
     """`a` (an array or a pytree of arrays, lanes first) padded with copies of its lane 0
     to `padded` lanes and sharded along its first axis over `lanes_mesh(n_devices)`, in
@@ -64,7 +90,7 @@ def put_lanes(a, n_devices: int, padded: int | None = None):
             x = np.concatenate([x, np.repeat(x[:1], padded - x.shape[0], 0)])
         return x
 
-    sharding = NamedSharding(lanes_mesh(n_devices), PartitionSpec("devices"))
+    sharding = NamedSharding(lanes_mesh(n_devices), LANES)
     return jax.device_put(jax.tree.map(pad, a), sharding)
 
 

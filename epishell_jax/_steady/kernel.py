@@ -19,12 +19,13 @@ from .._solver import exported as _exported
 from .._solver.blocksolve import factor
 from .._solver.newton import last_factor, newton_solve
 from .._solver.sharding import (
-    inline_everywhere,
+    LANES,
+    guarded_call,
     lane_sharding,
-    lanes_mesh,
     package_devices,
     padded_lanes,
     put_lanes,
+    shard_lanes,
 )
 
 
@@ -146,14 +147,7 @@ def _kernel(
     if batched and n_devices > 1:
         # each device its share of the lanes; Newton's whole-batch choice of a chord step
         # (the pmax over "lanes") is then made per device
-        lanes = P("devices")
-        fn = jax.shard_map(
-            fn,
-            mesh=lanes_mesh(n_devices),
-            in_specs=(lanes, lanes, P(), P(), P(), P()),
-            out_specs=lanes,
-            check_vma=False,
-        )
+        fn = shard_lanes(fn, n_devices, (LANES, LANES, P(), P(), P(), P()))
     return jax.jit(fn)
 
 
@@ -176,16 +170,8 @@ def _auto_sharded(kind, M, n, newton_tol, max_steps, estimate, full, batch, z0, 
     z0, sv = put_lanes([z0, sv], n_dev, padded_lanes(batch, n_dev))
     args = (z0, sv, *rest)
     tag = _tag(kind, M, n, newton_tol, max_steps, True, estimate, full) + f"|devices{n_dev}"
-    entry = _exported.load(tag, (z0, sv, rest[0]), lambda: (kern, args))
-    if entry is None:  # exports off
-        if not inline_everywhere(kern, args):
-            return None
-        call = kern
-    elif not entry.runs_inline:
-        return None
-    else:
-        call = entry.call
-    return jax.tree.map(lambda a: a[:batch], call(*args))
+    run = guarded_call(tag, (z0, sv, rest[0]), kern, args)
+    return None if run is None else jax.tree.map(lambda a: a[:batch], run())
 
 
 def _tag(kind, M, n, newton_tol, max_steps, batched, estimate, full) -> str:
