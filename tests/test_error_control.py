@@ -97,23 +97,8 @@ def test_default_bending_solve_is_one_kernel_on_8_steps():
     assert sol.mesh.steps == 8 and float(sol.error_estimate) <= 1e-6
 
 
-# Scene 3 (sigmoid bending, zeta_c = 8, free volume) is outside the estimate's
-# asymptotic range (measured, open): at 8 steps the estimate is 16x the true error (the
-# safeguard of `ShootingProblem.richardson` acting), and at 32 steps, which rtol 1e-10
-# picks, it is 9.3e-11 against a true error of 7.3e-10 (8x below; the reference at 128
-# and 256 steps agrees to 2e-14). Strict: a fix makes these xfails fail.
-_MISS = "scene 3: the extrapolation's estimate is outside its asymptotic range (open)"
-
-
-def _cases(miss):
-    return [
-        pytest.param(c, marks=pytest.mark.xfail(reason=miss, strict=True)) if i == 3 else c
-        for i, c in enumerate(SCENES)
-    ]
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("case", _cases(_MISS), ids=[str(i) for i in range(len(SCENES))])
+@pytest.mark.parametrize("case", SCENES, ids=[str(i) for i in range(len(SCENES))])
 def test_estimate_bounds_the_true_error_on_every_kind(case):
     # at 16 steps only where its error stays well above the rounding floor that the
     # 128-step reference reaches (estimates of 0.5-3e-12 measured): an 8-step error
@@ -123,7 +108,7 @@ def test_estimate_bounds_the_true_error_on_every_kind(case):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", _cases(_MISS), ids=[str(i) for i in range(len(SCENES))])
+@pytest.mark.parametrize("case", SCENES, ids=[str(i) for i in range(len(SCENES))])
 def test_rtol_is_met_on_every_kind(case):
     steps = []
     for rtol in (1e-4, 1e-6, 1e-8, 1e-10):

@@ -163,7 +163,11 @@ def _attempt(kind: Kind, M: int, n: int, param_index: int, newton_tol: float, ma
         obs = shape_observables(prob, zx, svx, R["s"], pick("y"))
         obs.update(area=pick("area"), volume=pick("volume"))
         obs.pop("s")
-        obs["error_estimate"] = jnp.where(use, rel_max(dux, ux), err)
+        # with the iteration error left on the extrapolated system (the next chord
+        # correction, twice for a bound; ~rounding after the chord step above, since
+        # `fac` is the converged point's own)
+        d_left = fac.solve_bordered(R["F"], c, 0.0)
+        obs["error_estimate"] = jnp.where(use, rel_max(jnp.abs(dux) + 2 * jnp.abs(d_left), ux), err)
         obs["seg_error"] = jnp.where(use, jnp.max(jnp.abs(R["local"]), axis=-1), seg)
         obs["ux"] = ux
         valid = obs.pop("valid") & jnp.all(jnp.isfinite(t))

@@ -314,7 +314,8 @@ class ShootingProblem:
 
         Dense states, area and volume from h and h/2 combined at the segment grid's points
         as y_h/2 + (y_h/2 - y_h) / 15 (keys `s`, `y`, `area`, `volume`); the RK4 values at
-        h alongside (`y_h`, `area_h`, `volume_h`) and the end states `E` = E_h; `local`:
+        h alongside (`y_h`, `area_h`, `volume_h`), the end states `E` = E_h, the residual
+        `F` of the extrapolated shooting system at z (as `residual_x`); `local`:
         the flow error of the extrapolated flows E^x_h = E_h/2 + (E_h/2 - E_h) / 15,
         estimated with the third level as E^x_h - E^x_h/2 (M, n). The extrapolated
         flows' leading error is O(h^5), so the third level is 32x more accurate and the
@@ -350,6 +351,7 @@ class ShootingProblem:
             area_h=a1,
             volume_h=v1,
             E=E1,
+            F=self.algebraic(z, rich(E1, E2), sv),
             local=ESTIMATE_SAFETY * local,
         )
 

@@ -97,8 +97,9 @@ def _kernel(
             mesh,
             with_error=estimate,
             op=op,
-            refine=1,
+            refine=1 if not full else CHORD_MAX,
             extrap=extrap if estimate and full else None,
+            chord_tol=newton_tol,
         )
         obs.pop("ends")
         if estimate and full:
@@ -203,13 +204,15 @@ def observe(
     op=None,
     refine: int = 0,
     extrap=None,
+    chord_tol: float = 0.0,
 ) -> dict:
     """Everything a converged z gives (inside jit, vmappable): the error estimate, area,
     volume, the dense meridian, pole states, neck radius, self-intersection, max |C_k^k|
     and whether the shape is valid (x > 0 inside, 0 <= s0 <= pi, all finite). `op`: Newton's last
     factored Jacobian, reused for the error estimates (else one is assembled at z);
     `refine`: chord iterations on the extrapolated system (see
-    `ShootingProblem.error_estimate`).
+    `ShootingProblem.error_estimate`; with `extrap`, at most that many, until a
+    correction is below `chord_tol`).
 
     `extrap` (None: off; else a boolean, traced or not): return everything for the
     Richardson-extrapolated solution `z` = z + dz instead of the RK4 solution: the
@@ -240,22 +243,52 @@ def observe(
         if extrap is not None:
             use = jnp.asarray(extrap) & ok & (err <= ASYMPTOTIC_ESTIMATE)
             z = jnp.where(use, z + jnp.where(ok, dz, 0.0), z)
-            # the extrapolated system is nonlinear in z through the flows: one chord
-            # iteration from z + dz took a measured error from 1.4e-9 to 1.0e-10 (the
-            # three-level estimate's value) on the tension scene at 8 steps
-            for _ in range(refine):
-                d = -op.solve(jax.lax.stop_gradient(prob.residual_x(z, sv, mesh)[0]))
-                z = jnp.where(use & jnp.all(jnp.isfinite(d)), z + d, z)
+            # the extrapolated system is nonlinear in z through the flows, and `op` is
+            # Newton's last chord Jacobian, a few per cent off the one at z: its chord
+            # iterations contract by ~0.06 each (measured, sigmoid bending). One was not
+            # enough at 32 steps (the iteration error 8x the extrapolated estimate), so
+            # they run to Newton's tolerance (the value z carries no derivative of them)
+            zs = jax.lax.stop_gradient(z)
+            res_x = lambda u: prob.residual_x(u, sv, mesh)[0]
+            zc = _chord(res_x, op, zs, err, use, chord_tol, refine)
+            z = z + jax.lax.stop_gradient(zc - zs)
             R = prob.richardson(z, sv, mesh)
             pick = lambda k: jnp.where(use, R[k], R[k + "_h"])
             s, ys, area, volume, E = R["s"], pick("y"), pick("area"), pick("volume"), R["E"]
             dzx = jax.lax.stop_gradient(op.solve(prob.propagate_local(z, E, sv, R["local"])))
-            err = jnp.where(use, rel_max(dzx, jax.lax.stop_gradient(z)), err)
+            # the iteration error left: the next chord correction (the extrapolated
+            # residual at z comes with the integrations just made), twice for a bound
+            d_left = jax.lax.stop_gradient(op.solve(R["F"]))
+            errx = rel_max(jnp.abs(dzx) + 2.0 * jnp.abs(d_left), jax.lax.stop_gradient(z))
+            err = jnp.where(use, errx, err)
             seg = jnp.where(use, jnp.max(jnp.abs(R["local"]), axis=-1), seg)
         out = dict(error_estimate=err, seg_error=seg, z=z, dz=jnp.where(ok, dz, 0.0))
     else:
         s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
     return dict(out, **shape_observables(prob, z, sv, s, ys), area=area, volume=volume, ends=E)
+
+
+#: the most chord iterations on the extrapolated system after a solve
+CHORD_MAX = 6
+
+
+def _chord(residual, op, z, first, use, tol, max_iter):
+    """Chord iterations z <- z - op^-1 residual(z) while `use`, at most `max_iter`, until
+    a correction is below `tol` (in `rel_max`) or stops shrinking by half (`first`: the
+    size of the correction that gave z)."""
+
+    def cond(c):
+        i, _, prev, cur = c
+        return use & (i < max_iter) & (cur > tol) & (cur < 0.5 * prev)
+
+    def body(c):
+        i, z, _, cur = c
+        d = -op.solve(residual(z))
+        good = jnp.all(jnp.isfinite(d))
+        return i + 1, jnp.where(good, z + d, z), cur, jnp.where(good, rel_max(d, z), 0.0)
+
+    init = (jnp.array(0), z, jnp.array(jnp.inf), first)
+    return jax.lax.while_loop(cond, body, init)[1]
 
 
 def rel_max(dz, z):
