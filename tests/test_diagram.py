@@ -261,34 +261,64 @@ def test_lanes_shared_over_the_packages_cpu_devices_give_the_vmapped_rows(diagra
                 )
 
 
-def test_kernel_calls_narrow_as_the_lanes_of_a_wide_batch_finish():
-    """A call costs about its width: once at most half of a batch of >= 8 lanes is
-    live, calls take the next power of two >= the live lanes (at least 2); narrow
-    batches and sharded ones keep their width."""
+def _widths(monkeypatch, stored: bool):
+    """`KernelCalls._width` on a stand-in driver whose narrower kernels are stored
+    exports (or not), with empty records of calls and padding costs."""
     from types import SimpleNamespace
 
-    from epishell_jax._continuation.driver import Driver
+    from epishell_jax._continuation import calls
 
-    width = lambda pad_to, live, place=None: Driver._width(
-        SimpleNamespace(pad_to=pad_to, place=place), live
+    monkeypatch.setattr(calls, "_called", set())
+    monkeypatch.setattr(calls, "_padding_cost", {})
+    drv = lambda pad_to, place: SimpleNamespace(
+        pad_to=pad_to, place=place, _tag=lambda steps: f"t{steps}", _stored=lambda *a: stored
     )
-    assert [width(16, n) for n in (16, 9, 8, 5, 4, 3, 2, 1)] == [16, 16, 8, 8, 4, 4, 2, 2]
-    assert [width(4, n) for n in (4, 2, 1)] == [4, 4, 4]  # below SHRINK_MIN
-    assert width(16, 1, place=print) == 16  # sharded: fixed shards
+    width = lambda pad_to, live, place=None: calls.KernelCalls._width(
+        drv(pad_to, place), live, 8, 0
+    )
+    charge = lambda *a: calls.KernelCalls._charge_padding(drv(16, None), 8, *a)
+    return width, charge, calls.COMPILE_COST_S
+
+
+def test_kernel_calls_narrow_as_the_lanes_of_a_wide_batch_finish(monkeypatch):
+    """A call costs about its width: once at most half of a batch of >= 8 lanes is
+    live, calls take the next power of two >= the live lanes (at least 2) when that
+    kernel is compiled; narrow batches and sharded ones keep their width."""
+    width, _, _ = _widths(monkeypatch, stored=True)
+    got = [width(16, n)[0] for n in (16, 9, 8, 5, 4, 3, 2, 1)]
+    assert got == [16, 16, 8, 8, 4, 4, 2, 2]
+    assert [width(4, n)[0] for n in (4, 2, 1)] == [4, 4, 4]  # below SHRINK_MIN
+    assert width(16, 1, place=print)[0] == 16  # sharded: fixed shards
+
+
+def test_a_narrower_kernel_is_compiled_once_padding_has_cost_its_compilation(monkeypatch):
+    """Rent, then buy: with no compiled kernel for the narrower width, calls keep the
+    full width until their padding lanes have cost COMPILE_COST_S, then narrow."""
+    width, charge, cost = _widths(monkeypatch, stored=False)
+    assert width(16, 3) == (16, 4)
+    # 3 of 4 lanes of each 16-lane call would be saved: 0.75 of its time
+    charge(16, 4, 0.5 * cost / 0.75)
+    assert width(16, 3) == (16, 4)
+    charge(16, 4, 0.5 * cost / 0.75 + 1e-9)
+    assert width(16, 3) == (4, 4)
+    charge(4, 4, 0.01)  # a call of the narrow width: it is compiled now
+    assert width(16, 4) == (4, 4)
+    assert width(16, 2) == (16, 2)  # the next narrower width is not
 
 
 @pytest.mark.slow
 def test_narrowed_calls_give_the_rows_of_full_width_calls(monkeypatch):
     """16 free-volume lanes, some of which end long before the others: the same rows
     with and without narrowing (measured: 42.2 s -> 21.0 s at 60 steps a lane)."""
-    from epishell_jax._continuation import driver
+    from epishell_jax._continuation import calls
 
     la = np.linspace(0.05, 0.95, 16)
     run = lambda: es.phase_diagram(
         es.Scene(volume="free"), "zeta_c", la, 15.0, max_steps=30, progress=False
     )
+    monkeypatch.setattr(calls, "COMPILE_COST_S", 0.0)  # narrow at once
     narrow = run()
-    monkeypatch.setattr(driver, "SHRINK_MIN", 10**9)
+    monkeypatch.setattr(calls, "SHRINK_MIN", 10**9)
     full = run()
     assert len({len(b) for b in full.branches}) > 1  # the lanes end at different steps
     assert narrow.stop_reasons == full.stop_reasons

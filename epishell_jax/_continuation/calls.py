@@ -1,15 +1,28 @@
 """The kernel calls of the continuation driver (a mixin of `Driver`): one attempt for
 a stack of lanes, on the package's CPU devices where that is safe, else on one device
-or the user's sharding, through the kernels' stored exports."""
+or the user's sharding, through the kernels' stored exports; and how many lanes a call
+carries once most lanes have finished."""
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._solver import exported as _exported
 from .._solver.sharding import guarded_call, package_devices, padded_lanes, put_lanes
 from .corrector import sharded_step_kernel, step_kernel
+
+#: batches of at least this many lanes narrow their kernel calls as lanes finish
+SHRINK_MIN = 8
+#: what compiling the attempt kernel for one more call width costs, s (its first call
+#: from an empty cache on a 2-core CPU: 22.6 s for 2 lanes, 23.1 s for 4, isotropic
+#: bending on 8 steps)
+COMPILE_COST_S = 22.0
+#: the widths (tag, lanes) called in this process, and the seconds that the padding
+#: lanes of wider calls cost while a narrower one was not compiled
+_called: set = set()
+_padding_cost: dict = {}
 
 
 class KernelCalls:
@@ -39,6 +52,58 @@ class KernelCalls:
         call.append(extrap)
         entry = _exported.load(self._tag(steps), (call[0], call[5], call[6]), lambda: (kern, call))
         return (entry.call if entry is not None else kern)(*call)
+
+    def _width(self, live: int, steps: int, b: int) -> tuple[int, int]:
+        """(lanes of the next call, the narrower width it would take) for `live` live
+        lanes on `steps`, one of them lane `b`.
+
+        The full batch, or once at most half of a batch of >= SHRINK_MIN lanes is live,
+        the power of two >= `live` (at least 2): a call costs about its width (on this
+        CPU 3.5 ms + 4 ms a lane), and without it the lanes that outlive the others
+        carry the finished ones' idle copies to the end (16 free-volume bending lanes to
+        zeta_c 15, 60 steps: 42.2 s -> 21.0 s, the same rows). Never with sharding
+        (fixed shards). A width not yet compiled is taken only once the padding lanes
+        have cost as much as its compilation (COMPILE_COST_S; the rule of renting
+        until the rent paid equals the price, which never costs more than twice the
+        better choice made in hindsight): a short tail keeps the full width, and a
+        first diagram compiles one kernel instead of one a width."""
+        full = self.pad_to
+        if self.place is not None or full < SHRINK_MIN or 2 * live > full:
+            return full, full
+        narrow = max(SHRINK_MIN // 4, 1 << (live - 1).bit_length())
+        key = (self._tag(steps), narrow)
+        if key in _called or _padding_cost.get(key, 0.0) >= COMPILE_COST_S:
+            return narrow, narrow
+        if self._stored(steps, narrow, b):
+            _called.add(key)
+            return narrow, narrow
+        return full, narrow
+
+    def _charge_padding(self, steps, width, narrow, seconds) -> None:
+        """Record a call of `width` lanes that took `seconds` (`narrow`: the width it
+        would have taken had that kernel been compiled)."""
+        _called.add((self._tag(steps), width))
+        if narrow < width:
+            key = (self._tag(steps), narrow)
+            _padding_cost[key] = _padding_cost.get(key, 0.0) + seconds * (1 - narrow / width)
+
+    def _stored(self, steps, width, b) -> bool:
+        """Whether the kernel for calls of `width` lanes on `steps` is a stored export
+        (compiled into the persistent cache when it was stored), for the devices such
+        a call would use."""
+
+        def key_args(rows):
+            lanes = lambda a: jax.ShapeDtypeStruct((rows, *np.shape(a)), np.asarray(a).dtype)
+            mesh = self._mesh_np(b, steps)
+            u = np.asarray(self.lanes[b].u, dtype=float)
+            return (lanes(u), lanes(self.sv[b]), {k: lanes(v) for k, v in mesh.items()})
+
+        n_dev = package_devices(width)
+        if n_dev > 1:
+            tag = f"{self._tag(steps)}|devices{n_dev}"
+            if _exported.stored(tag, key_args(padded_lanes(width, n_dev))):
+                return True
+        return _exported.stored(self._tag(steps), key_args(width))
 
     def _tag(self, steps) -> str:
         """The stored export's tag of the one-device attempt kernel."""

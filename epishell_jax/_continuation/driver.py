@@ -39,9 +39,6 @@ from .rows import RowAssembly
 
 log = logging.getLogger("epishell_jax.continuation")
 
-#: batches of at least this many lanes narrow their kernel calls as lanes finish
-SHRINK_MIN = 8
-
 
 class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
     """State and loop of a batch of branches (the state is plain numpy, so it pickles)."""
@@ -202,8 +199,8 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
         for b in live:
             groups.setdefault(self.lanes[b].steps, []).append(b)
         for steps, group in sorted(groups.items()):
-            fill = [group[k % len(group)] for k in range(self._width(len(group)) - len(group))]
-            rows = group + fill
+            width, narrow = self._width(len(group), steps, group[0])
+            rows = group + [group[k % len(group)] for k in range(width - len(group))]
 
             # padding lanes repeat a live lane's request; their outputs are dropped
             def stack(k, rows=rows):
@@ -213,7 +210,9 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
             meshes = [self._mesh_np(b, steps) for b in rows]
             mesh = {k: np.stack([m[k] for m in meshes]) for k in meshes[0]}
             args = [stack(0), stack(1), stack(2), stack(3), g, self.sv[rows]]
+            t_call = time.perf_counter()
             out = {k: np.asarray(v) for k, v in self._call(steps, args, mesh).items()}
+            self._charge_padding(steps, width, narrow, time.perf_counter() - t_call)
             for j, b in enumerate(group):
                 lane = self.lanes[b]
                 ob = {k: v[j] for k, v in out.items()}
@@ -229,17 +228,6 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
                 else:
                     self._step_done(lane, ob, meta[1])
         self.iterations += 1
-
-    def _width(self, live: int) -> int:
-        """Lanes of a kernel call for `live` live lanes: the full batch, or once at most
-        half of a batch of >= SHRINK_MIN lanes is live, the power of two >= `live` (at
-        least 2). A call costs about its width (on this CPU 3.5 ms + 4 ms a lane), and
-        without this the lanes that outlive the others carry the finished ones' idle
-        copies to the end: 16 free-volume bending lanes to zeta_c 15, 60 steps, 42.2 s
-        -> 21.0 s, the same rows. Never with sharding (fixed shards)."""
-        if self.place is not None or self.pad_to < SHRINK_MIN or 2 * live > self.pad_to:
-            return self.pad_to
-        return max(SHRINK_MIN // 4, 1 << (live - 1).bit_length())
 
     # ---- segments -----------------------------------------------------------------------
     def _init_done(self, b, lane, ob) -> None:

@@ -39,6 +39,7 @@ import numpy as np
 from .. import _config
 from .._atomic import atomic_write
 from .lapack_guard import runs_inline
+from .map_limit import release_if_near_limit
 
 _loaded: dict[str, object] = {}
 MAX_AGE_DAYS = 7.0
@@ -143,6 +144,7 @@ def load(tag: str, key_args, build) -> Entry | None:
     got = _loaded.get(key)
     if got is not None:
         return got
+    release_if_near_limit()  # a kernel new to this process: room for its mappings
     path = os.path.join(folder, f"{_fingerprint()[:12]}-{key}.jaxexport")
     ex = None
     if os.path.exists(path):
@@ -168,6 +170,18 @@ def load(tag: str, key_args, build) -> Entry | None:
     got = Entry(ex)
     _loaded[key] = got
     return got
+
+
+def stored(tag: str, key_args) -> bool:
+    """Whether the kernel `tag` for arguments shaped like `key_args` (arrays or
+    `jax.ShapeDtypeStruct`s) is loaded in this process or stored on disk."""
+    folder = _folder()
+    if folder is None:
+        return False
+    key = _key(tag, key_args)
+    return key in _loaded or os.path.exists(
+        os.path.join(folder, f"{_fingerprint()[:12]}-{key}.jaxexport")
+    )
 
 
 def _prune(folder: str) -> None:
