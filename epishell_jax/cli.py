@@ -17,6 +17,8 @@ from ._dynamics.options import EvolveOptions
 from ._reproduce.command import reproduce_command
 
 _EVOLVE = EvolveOptions()
+#: ContinuationOptions().max_steps (that module loads JAX; a test keeps them equal)
+BRANCH_MAX_STEPS = 400
 
 app = typer.Typer(
     add_completion=False,
@@ -108,7 +110,7 @@ def branch(
     ds: Annotated[float, typer.Option(help="initial step (arclength)")] = 0.2,
     ds_min: Annotated[float, typer.Option(help="smallest step")] = 1e-5,
     ds_max: Annotated[float, typer.Option(help="largest step")] = 1.0,
-    max_steps: Annotated[int, typer.Option(help="most accepted steps")] = 400,
+    max_steps: Annotated[int, typer.Option(help="most accepted steps")] = BRANCH_MAX_STEPS,
     neck_stop: Annotated[float, typer.Option(help="neck radius that ends the branch")] = 1e-3,
     rtol: Annotated[float, typer.Option(help="target error estimate")] = 1e-6,
     max_folds: Annotated[
@@ -219,7 +221,7 @@ def diagram(
     ds: Annotated[float, typer.Option(help="initial step (arclength)")] = 0.2,
     ds_min: Annotated[float, typer.Option(help="smallest step")] = 1e-5,
     ds_max: Annotated[float, typer.Option(help="largest step")] = 1.0,
-    max_steps: Annotated[int, typer.Option(help="most accepted steps per lane")] = 200,
+    max_steps: Annotated[int, typer.Option(help="most accepted steps per lane")] = BRANCH_MAX_STEPS,
     neck_stop: Annotated[float, typer.Option(help="neck radius that ends a branch")] = 1e-3,
     rtol: Annotated[float, typer.Option(help="target error estimate")] = 1e-6,
     max_folds: Annotated[

@@ -205,3 +205,17 @@ def test_stability_cli_json_netcdf_png(tmp_path):
 def test_stability_cli_usage_error():
     res = runner.invoke(app, ["stability", "--la", "1", "--zeta", "1", "--n", "1"])
     assert res.exit_code == 2 and "n must be" in res.output
+
+
+def test_branch_and_diagram_commands_default_to_the_library_step_budget():
+    """`epishell branch` and `epishell diagram` take `continue_branch` and
+    `phase_diagram`'s default budget (ContinuationOptions().max_steps), so a diagram
+    does not stop short of a range a branch reaches."""
+    import inspect
+
+    from epishell_jax import cli
+    from epishell_jax._continuation.options import ContinuationOptions
+
+    budget = ContinuationOptions().max_steps
+    for command in (cli.branch, cli.diagram):
+        assert inspect.signature(command).parameters["max_steps"].default == budget

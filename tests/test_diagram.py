@@ -261,6 +261,23 @@ def test_lanes_shared_over_the_packages_cpu_devices_give_the_vmapped_rows(diagra
                 )
 
 
+def test_a_diagram_has_the_step_budget_of_a_branch():
+    """Without options, a diagram's lanes get `continue_branch`'s budget
+    (ContinuationOptions().max_steps): a diagram does not stop short of a range that a
+    branch reaches (Fig. NematicBending d ended 31 of 50 lanes at a budget of 200)."""
+    from epishell_jax._continuation.options import ContinuationOptions
+
+    class Seen(Exception):
+        pass
+
+    def look(driver):
+        raise Seen(driver.opts.max_steps)
+
+    with pytest.raises(Seen) as got:
+        es.phase_diagram(es.Scene(volume="free"), "zeta_c", LA, 15.0, progress=False, callback=look)
+    assert got.value.args == (ContinuationOptions().max_steps,)
+
+
 def _widths(monkeypatch, stored: bool):
     """`KernelCalls._width` on a stand-in driver whose narrower kernels are stored
     exports (or not), with empty records of calls and padding costs."""

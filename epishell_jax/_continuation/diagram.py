@@ -146,8 +146,8 @@ def phase_diagram(
     is its own branch (its own steps, events, mesh); a lane that fails is marked and the
     others are unaffected (`throw=False` semantics).
 
-    **Arguments:** as `continue_branch` (`options` and its keywords; without `options`
-    the default `max_steps` is 200 per lane), plus
+    **Arguments:** as `continue_branch` (`options` and its keywords, with the same
+    defaults), plus
 
     - `la`: strictly increasing values in (0, 1] (all < 1, or all = 1, for step profiles:
       the active/passive split is a different kind of scene).
@@ -190,7 +190,6 @@ def phase_diagram(
     copts = merge(
         ContinuationOptions,
         options,
-        base=ContinuationOptions(max_steps=200),
         ds=ds,
         ds_min=ds_min,
         ds_max=ds_max,
