@@ -33,9 +33,6 @@ QUICK_STEPS = 20
 #: a lane that folds again and again (near la = 1/2 a chain of bubbles forms) ends at its
 #: third fold: the figure shows the first fold and the turn after it
 MAX_FOLDS = 3
-#: steps a lane may take (phase_diagram's default, 200, ends the conserved-volume la = 0.3
-#: branch between its fold at 97.1 and its self-contact; a lone branch needs ~270)
-BRANCH_STEPS = 600
 
 
 def _diagram(volume: str, la, to: float, max_steps, work: str, quick: bool):
@@ -66,7 +63,9 @@ def _shape_diagram(volume):
     def compute(quick: bool, work: str):
         if quick:
             return _diagram(volume, QUICK_LA, QUICK_TO, QUICK_STEPS, work, quick)
-        return _diagram(volume, DIAGRAM_LA, DIAGRAM_TO[volume], BRANCH_STEPS, work, quick)
+        # the default budget (400 steps): the conserved-volume la = 0.3 lane, the longest,
+        # needs ~270 to its self-contact
+        return _diagram(volume, DIAGRAM_LA, DIAGRAM_TO[volume], None, work, quick)
 
     return compute
 
@@ -134,7 +133,7 @@ def _branches(volume: str, la_full):
         la = la_full[:1] + la_full[-1:] if quick else la_full
         if quick:
             return _diagram(volume, la, QUICK_TO, QUICK_STEPS, work, quick)
-        return _diagram(volume, la, DIAGRAM_TO[volume], BRANCH_STEPS, work, quick)
+        return _diagram(volume, la, DIAGRAM_TO[volume], None, work, quick)
 
     return compute
 
