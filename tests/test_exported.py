@@ -45,6 +45,19 @@ def test_stored_then_loaded_without_building(folder):
     assert z["a"].shape == () and float(z["a"]) == 0.0
 
 
+def test_stored_says_whether_a_kernel_is_on_disk_for_these_shapes(folder):
+    """`stored` (the diagram's narrowing asks it) finds a stored kernel from shapes
+    alone, in this process or on disk, and not for other shapes or tags."""
+    x, d = jnp.linspace(0.0, 1.0, 5), {"a": jnp.asarray(3.0)}
+    like = lambda n: (jax.ShapeDtypeStruct((n,), x.dtype),)
+    assert not _exported.stored("toy", like(5))
+    _exported.load("toy", (x,), lambda: (_fn(), (x, d)))
+    assert _exported.stored("toy", like(5))
+    _exported._loaded.clear()
+    assert _exported.stored("toy", like(5))  # on disk
+    assert not _exported.stored("toy", like(6)) and not _exported.stored("other", like(5))
+
+
 def test_key_changes_with_tag_shape_and_source(folder, monkeypatch):
     x = jnp.zeros(5)
     k = _exported._key("toy", (x,))
