@@ -100,8 +100,9 @@ class KernelCalls:
 
         n_dev = package_devices(width)
         if n_dev > 1:
-            tag = f"{self._tag(steps)}|devices{n_dev}"
-            if _exported.stored(tag, key_args(padded_lanes(width, n_dev))):
+            if _exported.stored(
+                self._sharded_tag(steps, n_dev), key_args(padded_lanes(width, n_dev))
+            ):
                 return True
         return _exported.stored(self._tag(steps), key_args(width))
 
@@ -109,6 +110,10 @@ class KernelCalls:
         """The stored export's tag of the one-device attempt kernel."""
         o = self.opts
         return f"step|{self.kind}|{self.M}|{steps}|{self.pidx}|{self._newton_tol!r}|{o.max_iter}"
+
+    def _sharded_tag(self, steps, n_dev) -> str:
+        """The stored export's tag of the attempt kernel shard-mapped over `n_dev`."""
+        return f"{self._tag(steps)}|devices{n_dev}"
 
     def _sharded(self, steps, args, mesh, extrap):
         """The call through `sharded_step_kernel` over the package's CPU devices (the
@@ -123,8 +128,7 @@ class KernelCalls:
             self.kind, self.M, steps, self.pidx, self._newton_tol, o.max_iter, n_dev
         )
         call = [*put_lanes([*args, mesh], n_dev, padded_lanes(width, n_dev)), extrap]
-        tag = f"{self._tag(steps)}|devices{n_dev}"
-        run = guarded_call(tag, (call[0], call[5], call[6]), kern, call)
+        run = guarded_call(self._sharded_tag(steps, n_dev), (call[0], call[5], call[6]), kern, call)
         if run is None:
             return None
         return {k: np.asarray(v)[:width] for k, v in run().items()}

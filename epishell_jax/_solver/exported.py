@@ -145,7 +145,7 @@ def load(tag: str, key_args, build) -> Entry | None:
     if got is not None:
         return got
     release_if_near_limit()  # a kernel new to this process: room for its mappings
-    path = os.path.join(folder, f"{_fingerprint()[:12]}-{key}.jaxexport")
+    path = _path(folder, key)
     ex = None
     if os.path.exists(path):
         try:
@@ -179,9 +179,12 @@ def stored(tag: str, key_args) -> bool:
     if folder is None:
         return False
     key = _key(tag, key_args)
-    return key in _loaded or os.path.exists(
-        os.path.join(folder, f"{_fingerprint()[:12]}-{key}.jaxexport")
-    )
+    return key in _loaded or os.path.exists(_path(folder, key))
+
+
+def _path(folder: str, key: str) -> str:
+    """The file of the stored module `key` (named by the fingerprint, see above)."""
+    return os.path.join(folder, f"{_fingerprint()[:12]}-{key}.jaxexport")
 
 
 def _prune(folder: str) -> None:
