@@ -30,14 +30,15 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import PartitionSpec
 
-from .._discretisation.shooting import ASYMPTOTIC_ESTIMATE, ShootingProblem
+from .._discretisation.extrapolation import CHORD_MAX, extrapolated_root
+from .._discretisation.shooting import ShootingProblem
 from .._model import equations as eq
 from .._model.equations import Layout
 from .._model.scene import Kind
 from .._results import RESULTS
 from .._solver.blocksolve import factor
 from .._solver.sharding import LANES, shard_lanes
-from .._steady.kernel import rel_max, shape_observables
+from .._steady.kernel import shape_observables
 
 
 def weights(prob: ShootingProblem) -> np.ndarray:
@@ -139,37 +140,31 @@ def _attempt(kind: Kind, M: int, n: int, param_index: int, newton_tol: float, ma
         # the branch-point test function: det [dR/du; (W t)^T], whose sign changes at a
         # simple branch point and not at a fold (`BlockFactors.bordered_slogdet`)
         bp_sign, bp_logdet = fac.bordered_slogdet(W * t)
-        z, p = u[:N], u[N]
-        svp = with_param(sv, p)
-        # error estimate through the augmented system: at a fold dR/dz is singular, but
-        # the branch point is well determined by [dR/dz, dR/dp; c]
-        Fx, local = prob.residual_x(z, svp, mesh)
-        du = -fac.solve_bordered(Fx, c, 0.0)
-        err = rel_max(du, u)
-        seg = jnp.max(jnp.abs(local), axis=-1)
-        # the row: the Richardson extrapolation u + du (on the same constraint plane), its
-        # dense shape, area, volume and its own error estimate (a third level of steps);
-        # the branch itself (u, tau) stays on the RK4 discretisation, where the corrector
-        # and the tangent live. Only in the asymptotic range (RK4 estimate <= 1e-3).
-        use = extrap & jnp.all(jnp.isfinite(du)) & (err <= ASYMPTOTIC_ESTIMATE)
-        ux = jnp.where(use, u + jnp.where(jnp.isfinite(du), du, 0.0), u)
-        # one chord iteration more on the (nonlinear) extrapolated system
-        d = -fac.solve_bordered(prob.residual_x(ux[:N], with_param(sv, ux[N]), mesh)[0], c, 0.0)
-        ux = jnp.where(use & jnp.all(jnp.isfinite(d)), ux + d, ux)
-        zx, svx = ux[:N], with_param(sv, ux[N])
-        R = prob.richardson(zx, svx, mesh)
-        pick = lambda k: jnp.where(use, R[k], R[k + "_h"])
-        dux = fac.solve_bordered(prob.propagate_local(zx, R["E"], svx, R["local"]), c, 0.0)
-        obs = shape_observables(prob, zx, svx, R["s"], pick("y"))
-        obs.update(area=pick("area"), volume=pick("volume"))
+        # the row: the Richardson extrapolation (on the same constraint plane), its dense
+        # shape, area, volume and its own error estimate; the branch itself (u, tau)
+        # stays on the RK4 discretisation, where the corrector and the tangent live.
+        # `fac` is the converged point's own: the chord iterations contract fast
+        X = extrapolated_root(
+            prob,
+            u,
+            sv,
+            lambda v, s: (v[:N], with_param(s, v[N])),
+            lambda F: fac.solve_bordered(F, c, 0.0),
+            mesh,
+            enabled=extrap,
+            tol=newton_tol,
+            max_iter=CHORD_MAX,
+        )
+        ux = X["u"]
+        obs = shape_observables(prob, ux[:N], with_param(sv, ux[N]), X["s"], X["y"])
         obs.pop("s")
-        # with the iteration error left on the extrapolated system (the next chord
-        # correction, twice for a bound; ~rounding after the chord step above, since
-        # `fac` is the converged point's own)
-        d_left = fac.solve_bordered(R["F"], c, 0.0)
-        obs["error_estimate"] = jnp.where(use, rel_max(jnp.abs(dux) + 2 * jnp.abs(d_left), ux), err)
-        obs["seg_error"] = jnp.where(use, jnp.max(jnp.abs(R["local"]), axis=-1), seg)
-        obs["ux"] = ux
+        obs.update(
+            area=X["area"],
+            volume=X["volume"],
+            error_estimate=X["error_estimate"],
+            seg_error=X["seg_error"],
+            ux=ux,
+        )
         valid = obs.pop("valid") & jnp.all(jnp.isfinite(t))
         result = RESULTS.where(
             converged,
@@ -197,9 +192,8 @@ def linearise_augmented(prob: ShootingProblem, param_index: int, u, sv, mesh):
     N = prob.size
     z, p = u[:N], u[N]
     svp = sv.at[param_index].set(p)
-    e = jnp.zeros_like(sv).at[param_index].set(1.0)
-    _, Jp = jax.jvp(lambda s: prob.residual(z, s, mesh), (svp,), (e,))
-    F, bs, _ = prob.linearise_blocks(z, svp, mesh, extra=Jp[:, None])
+    e = jnp.zeros((1, sv.shape[0])).at[0, param_index].set(1.0)
+    F, bs, _ = prob.linearise_blocks(z, svp, mesh, sv_dirs=e)
     return F, factor(bs)
 
 

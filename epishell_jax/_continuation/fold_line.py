@@ -69,12 +69,8 @@ def _kernel(kind: Kind, M: int, n: int, pidx: int, qidx: int):
     def run(X, tref, row, h, ref, sv, mesh):
         z, s = X[:N], scene_vector(sv, X)
 
-        def d_param(i):
-            e = jnp.zeros_like(sv).at[i].set(1.0)
-            return jax.jvp(lambda t: prob.residual(z, t, mesh), (s,), (e,))[1]
-
-        extra = jnp.stack([d_param(pidx), d_param(qidx)], axis=1)
-        F, bs, _ = prob.linearise_blocks(z, s, mesh, extra=extra)
+        dirs = jnp.zeros((2, sv.shape[0])).at[0, pidx].set(1.0).at[1, qidx].set(1.0)
+        F, bs, _ = prob.linearise_blocks(z, s, mesh, sv_dirs=dirs)
         A = dense(bs)
         Bm = jnp.concatenate([A[:, : N + 1], (W * tref)[None]], axis=0)
         lu = jsl.lu_factor(Bm)

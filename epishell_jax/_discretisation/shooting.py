@@ -23,11 +23,6 @@ from .._model import equations as eq
 from .._model.equations import IDX, L0, Layout
 from .._solver.blocksolve import BlockSystem, factor
 
-ESTIMATE_SAFETY = 2.0  # factor on the three-level error estimate (see `richardson`)
-#: the RK4 error estimate below which Richardson extrapolation is used (its asymptotic
-#: range): above it the h and h/2 solutions are too far apart for the h^4 model
-ASYMPTOTIC_ESTIMATE = 1e-3
-
 
 def rk4_path(rhs, y0, grid):
     """Classical RK4 on the fixed points `grid` (n+1,); returns the states (n+1, dim)."""
@@ -177,15 +172,22 @@ class ShootingProblem:
         E = self.ends(self.starts(z, sv, mesh), theta, sv, mesh)
         return self.algebraic(z, E, sv)
 
-    def segment_flows(self, S, theta, sv, mesh):
+    def segment_flows(self, S, theta, sv, mesh, sv_dirs=None):
         """Every segment's end state E (M, n) and its derivatives with respect to the
-        segment's own start, A (M, n, n), and to theta, B (M, n, p)."""
+        segment's own start, A (M, n, n), and to theta, B (M, n, p); with `sv_dirs`
+        (e, len(sv)), also to the scene vector along those directions, Bs (M, n, e).
+        One forward-mode pass a segment: E is its primal."""
+        e = 0 if sv_dirs is None else sv_dirs.shape[0]
 
         def flow_jac(y0, grid, half):
-            f = lambda a, b: self.flow_end(a, b, grid, half, sv)
-            E = f(y0, theta)
-            A, B = jax.jacfwd(f, argnums=(0, 1))(y0, theta)
-            return E, A, B
+            def f(a, b, c):
+                end = self.flow_end(a, b, grid, half, sv if e == 0 else sv + c @ sv_dirs)
+                return end, end
+
+            c0 = jnp.zeros(e)
+            argnums = (0, 1, 2) if e else (0, 1)
+            jac, E = jax.jacfwd(f, argnums=argnums, has_aux=True)(y0, theta, c0)
+            return (E, *jac)
 
         return self.map_segments(flow_jac, S, mesh)
 
@@ -203,19 +205,26 @@ class ShootingProblem:
         J = Gz + jnp.einsum("rki,kiN->rN", GE, dE)
         return F, J, GE
 
-    def linearise_blocks(self, z, sv, mesh, extra=None):
+    def linearise_blocks(self, z, sv, mesh, sv_dirs=None):
         """Residual, the Jacobian as a `BlockSystem` and the segment end states.
 
-        `extra` (rows, e): further columns of the Jacobian (derivatives with respect to
-        parameters outside z, e.g. the continuation parameter), appended to theta's.
-        Every segment's flow is differentiated with respect to its own start state and
-        theta only; the pole series and the C jump are differentiated apart.
+        `sv_dirs` (e, len(sv)): directions of the scene vector (e.g. the continuation
+        parameter's unit vector) whose derivatives of the residual are further columns
+        of the Jacobian, appended to theta's; they come with the segments' own
+        derivatives, in the same forward-mode pass. Every segment's flow is
+        differentiated with respect to its own start state and theta only; the pole
+        series and the C jump are differentiated apart.
         """
         theta, south, north, Y = self.unpack(z)
         M, n, p = self.segments, self.n, self.p
         S = self.starts(z, sv, mesh)
 
-        E, A, B = self.segment_flows(S, theta, sv, mesh)
+        if sv_dirs is None:
+            E, A, B = self.segment_flows(S, theta, sv, mesh)
+            extra = None
+        else:
+            E, A, B, Bs = self.segment_flows(S, theta, sv, mesh, sv_dirs)
+            extra = self._scene_columns(z, sv, mesh, sv_dirs, E, A, Bs)
         Ss_u, Ss_t = jax.jacfwd(self.start_south, argnums=(0, 1))(south, theta, sv, mesh)
         Sn_u, Sn_t = jax.jacfwd(self.start_north, argnums=(0, 1))(north, theta, sv, mesh)
         # d E_k / d theta, with the pole segments' starts depending on theta
@@ -255,6 +264,18 @@ class ShootingProblem:
             p=p,
         )
         return F, bs, E
+
+    def _scene_columns(self, z, sv, mesh, sv_dirs, E, A, Bs):
+        """dR/dsv along `sv_dirs` (rows, e), from the flows' derivatives: the starts'
+        and the algebraic rows' own dependence on sv (no integration) added."""
+        e = sv_dirs.shape[0]
+        at = lambda c: sv + c @ sv_dirs
+        c0 = jnp.zeros(e)
+        dS = jax.jacfwd(lambda c: self.starts(z, at(c), mesh))(c0)  # (M, n, e)
+        dE = jnp.einsum("kij,kje->kie", A, dS) + Bs
+        alg = lambda E_, c: self.algebraic(z, E_, at(c))
+        col = lambda dE_j, dc: jax.jvp(alg, (E, c0), (dE_j, dc))[1]
+        return jax.vmap(col, in_axes=(2, 0), out_axes=1)(dE, jnp.eye(e))
 
     def propagate_local(self, z, E, sv, local):
         """The residual change from the segment end-state changes `local` (M, n)."""
@@ -296,64 +317,6 @@ class ShootingProblem:
             E = self.ends(S, theta, sv, mesh)
         E_r = self.ends(S, theta, sv, mesh, refined=True)
         return (E - E_r) * (16.0 / 15.0), E
-
-    def residual_x(self, z, sv, mesh):
-        """The residual of the extrapolated shooting system, whose flows are the
-        Richardson extrapolations E_h/2 + (E_h/2 - E_h) / 15 (two integrations, h and
-        h/2), and the RK4 flow error at h, (16/15)(E_h - E_h/2) (M, n). At the RK4 root
-        -J^-1 of it is `error_estimate`'s delta z (to first order)."""
-        S = self.starts(z, sv, mesh)
-        theta = z[: self.p]
-        E1 = self.ends(S, theta, sv, mesh)
-        E2 = self.ends(S, theta, sv, mesh, refined=1)
-        return self.algebraic(z, E2 + (E2 - E1) / 15.0, sv), (E1 - E2) * (16.0 / 15.0)
-
-    def richardson(self, z, sv, mesh) -> dict:
-        """The Richardson-extrapolated integration at z (three integrations: steps h, h/2,
-        h/4).
-
-        Dense states, area and volume from h and h/2 combined at the segment grid's points
-        as y_h/2 + (y_h/2 - y_h) / 15 (keys `s`, `y`, `area`, `volume`); the RK4 values at
-        h alongside (`y_h`, `area_h`, `volume_h`), the end states `E` = E_h, the residual
-        `F` of the extrapolated shooting system at z (as `residual_x`); `local`:
-        the flow error of the extrapolated flows E^x_h = E_h/2 + (E_h/2 - E_h) / 15,
-        estimated with the third level as E^x_h - E^x_h/2 (M, n). The extrapolated
-        flows' leading error is O(h^5), so the third level is 32x more accurate and the
-        estimate is 31/32 of the error it estimates."""
-        s, y1, a1, v1, E1 = self.dense_pass(z, sv, mesh)
-        _, y2, a2, v2, E2 = self.dense_pass(z, sv, mesh, refined=1)
-        E4 = self.ends(self.starts(z, sv, mesh), z[: self.p], sv, mesh, refined=2)
-        rich = lambda a, b: b + (b - a) / 15.0
-        local = rich(E1, E2) - rich(E2, E4)
-        # Asymptotic range check, per segment and component (a safeguard): RK4's
-        # differences must shrink by ~16 from h to h/2 (accepted: 8 to 32, an observed
-        # order 3 to 5, or already at rounding); where they do not, the three-level
-        # estimate is not trusted and is at least the RK4 error at h/2. On the test
-        # scenes it does not act: there the flow estimate matched the true flow error of
-        # every segment to 3 % (the one 12x miss seen was the unknowns', mended by the
-        # chord iteration on the extrapolated system, see `_steady.observe`).
-        d1, d2 = jnp.abs(E1 - E2), jnp.abs(E2 - E4)
-        asym = (d1 <= 1e-13 * (1.0 + jnp.abs(E1))) | ((d1 >= 8 * d2) & (d1 <= 32 * d2))
-        local = jnp.where(
-            asym,
-            local,
-            jnp.where(local < 0, -1.0, 1.0) * jnp.maximum(jnp.abs(local), d2 * (16.0 / 15.0)),
-        )
-        # x2: the leading-order estimate alone was measured at 0.8-1.0 of the true error
-        # of the extrapolated unknowns (tests/test_error_control.py): higher-order terms
-        # of either sign remain. Doubled, it bounds the error and stays within ~2x of it.
-        return dict(
-            s=s,
-            y=rich(y1, y2),
-            area=rich(a1, a2),
-            volume=rich(v1, v2),
-            y_h=y1,
-            area_h=a1,
-            volume_h=v1,
-            E=E1,
-            F=self.algebraic(z, rich(E1, E2), sv),
-            local=ESTIMATE_SAFETY * local,
-        )
 
     # ---- dense output -------------------------------------------------------------------
     def dense_pass(self, z, sv, mesh, refined: int = 0):

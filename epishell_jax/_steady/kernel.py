@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import PartitionSpec as P
 
-from .._discretisation.shooting import ASYMPTOTIC_ESTIMATE, ShootingProblem
+from .._discretisation.extrapolation import CHORD_MAX, extrapolated_root, rel_max
+from .._discretisation.shooting import ShootingProblem
 from .._model.equations import Layout
 from .._model.observables import neck_radius_of, self_intersects_of
 from .._model.scene import Kind
@@ -88,8 +89,8 @@ def _kernel(
         )
         z = sol.value
         op = last_factor(sol)
-        # the extrapolation is refined once: after chord steps the last factors may be
-        # a few per cent off the Jacobian at z (a warm start's)
+        # after chord steps the last factors may be a few per cent off the Jacobian at
+        # z (a warm start's): the estimate's chord iterations remove that error
         obs = observe(
             prob,
             z,
@@ -101,14 +102,12 @@ def _kernel(
             extrap=extrap if estimate and full else None,
             chord_tol=newton_tol,
         )
-        obs.pop("ends")
         if estimate and full:
             z = obs.pop("z")
         elif estimate:
             obs.pop("z")
         else:
             obs.update(error_estimate=jnp.array(jnp.nan), seg_error=jnp.full((M,), jnp.nan))
-        obs.pop("dz", None)
         nres = RESULTS.promote(sol.result)
         nres = RESULTS.where(
             (nres == RESULTS.nonlinear_divergence) & (sol.stats["lam"] == 0),
@@ -208,93 +207,48 @@ def observe(
 ) -> dict:
     """Everything a converged z gives (inside jit, vmappable): the error estimate, area,
     volume, the dense meridian, pole states, neck radius, self-intersection, max |C_k^k|
-    and whether the shape is valid (x > 0 inside, 0 <= s0 <= pi, all finite). `op`: Newton's last
-    factored Jacobian, reused for the error estimates (else one is assembled at z);
-    `refine`: chord iterations on the extrapolated system (see
-    `ShootingProblem.error_estimate`; with `extrap`, at most that many, until a
-    correction is below `chord_tol`).
+    and whether the shape is valid (x > 0 inside, 0 <= s0 <= pi, all finite). `op`:
+    Newton's last factored Jacobian, reused for the error estimates (else one is
+    assembled at z).
 
-    `extrap` (None: off; else a boolean, traced or not): return everything for the
-    Richardson-extrapolated solution `z` = z + dz instead of the RK4 solution: the
-    unknowns, the dense states, area and volume extrapolated (`ShootingProblem.richardson`
-    at z + dz) and `error_estimate` the extrapolated solution's own, from a third level
-    of steps. Only in the asymptotic range: where the RK4 estimate exceeds 1e-3 (the
-    extrapolation can then be worse than the RK4 solution) everything stays RK4's.
-    Without `extrap` the estimate is the RK4 solution's."""
-    out = {}
-    if with_error:
-        if op is None:
-            op = factor(prob.linearise_blocks(z, sv, mesh)[1])
-        zs = jax.lax.stop_gradient(z)
-        if extrap is None:
-            s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
-            dz, local = jax.lax.stop_gradient(
-                prob.error_estimate(z, sv, mesh, op=op, E=E, refine=refine)
-            )
-        else:
-            # chord iterations on the extrapolated system from the RK4 root: the first
-            # correction is the RK4 solution's error estimate
-            Fx, local = jax.lax.stop_gradient(prob.residual_x(zs, sv, mesh))
-            dz = -op.solve(Fx)
-        err = rel_max(dz, zs)
-        # a failed extrapolation (non-finite) is no correction, and no estimate
-        ok = jnp.all(jnp.isfinite(dz))
-        seg = jnp.max(jnp.abs(local), axis=-1)
-        if extrap is not None:
-            use = jnp.asarray(extrap) & ok & (err <= ASYMPTOTIC_ESTIMATE)
-            z = jnp.where(use, z + jnp.where(ok, dz, 0.0), z)
-            # the extrapolated system is nonlinear in z through the flows, and `op` is
-            # Newton's last chord Jacobian, a few per cent off the one at z: its chord
-            # iterations contract by ~0.06 each (measured, sigmoid bending). One was not
-            # enough at 32 steps (the iteration error 8x the extrapolated estimate), so
-            # they run to Newton's tolerance (the value z carries no derivative of them)
-            zs = jax.lax.stop_gradient(z)
-            res_x = lambda u: prob.residual_x(u, sv, mesh)[0]
-            zc = _chord(res_x, op, zs, err, use, chord_tol, refine)
-            z = z + jax.lax.stop_gradient(zc - zs)
-            R = prob.richardson(z, sv, mesh)
-            pick = lambda k: jnp.where(use, R[k], R[k + "_h"])
-            s, ys, area, volume, E = R["s"], pick("y"), pick("area"), pick("volume"), R["E"]
-            dzx = jax.lax.stop_gradient(op.solve(prob.propagate_local(z, E, sv, R["local"])))
-            # the iteration error left: the next chord correction (the extrapolated
-            # residual at z comes with the integrations just made), twice for a bound
-            d_left = jax.lax.stop_gradient(op.solve(R["F"]))
-            errx = rel_max(jnp.abs(dzx) + 2.0 * jnp.abs(d_left), jax.lax.stop_gradient(z))
-            err = jnp.where(use, errx, err)
-            seg = jnp.where(use, jnp.max(jnp.abs(R["local"]), axis=-1), seg)
-        out = dict(error_estimate=err, seg_error=seg, z=z, dz=jnp.where(ok, dz, 0.0))
-    else:
+    `extrap` (None: off; else a boolean, traced or not): everything for the
+    Richardson-extrapolated solution instead of the RK4 solution z (the unknowns `z`,
+    dense states, area, volume and its own error estimate; `extrapolated_root`, with at
+    most `refine` chord iterations, until a correction is below `chord_tol`). Without
+    `extrap` the estimate is the RK4 solution's by step halving (`refine` chord
+    iterations on the extrapolated system, `ShootingProblem.error_estimate`)."""
+    if with_error and op is None:
+        op = factor(prob.linearise_blocks(z, sv, mesh)[1])
+    if with_error and extrap is not None:
+        # op is Newton's last chord Jacobian, a few per cent off the one at z: its chord
+        # iterations contract by ~0.06 each (measured, sigmoid bending), so they run to
+        # Newton's tolerance
+        X = extrapolated_root(
+            prob,
+            z,
+            sv,
+            lambda u, s: (u, s),
+            op.solve,
+            mesh,
+            enabled=jnp.asarray(extrap),
+            tol=chord_tol,
+            max_iter=refine,
+        )
+        z = X["u"]
+        s, ys, area, volume = X["s"], X["y"], X["area"], X["volume"]
+        out = dict(error_estimate=X["error_estimate"], seg_error=X["seg_error"], z=z)
+    elif with_error:
         s, ys, area, volume, E = prob.dense_pass(z, sv, mesh)
-    return dict(out, **shape_observables(prob, z, sv, s, ys), area=area, volume=volume, ends=E)
-
-
-#: the most chord iterations on the extrapolated system after a solve
-CHORD_MAX = 6
-
-
-def _chord(residual, op, z, first, use, tol, max_iter):
-    """Chord iterations z <- z - op^-1 residual(z) while `use`, at most `max_iter`, until
-    a correction is below `tol` (in `rel_max`) or stops shrinking by half (`first`: the
-    size of the correction that gave z)."""
-
-    def cond(c):
-        i, _, prev, cur = c
-        return use & (i < max_iter) & (cur > tol) & (cur < 0.5 * prev)
-
-    def body(c):
-        i, z, _, cur = c
-        d = -op.solve(residual(z))
-        good = jnp.all(jnp.isfinite(d))
-        return i + 1, jnp.where(good, z + d, z), cur, jnp.where(good, rel_max(d, z), 0.0)
-
-    init = (jnp.array(0), z, jnp.array(jnp.inf), first)
-    return jax.lax.while_loop(cond, body, init)[1]
-
-
-def rel_max(dz, z):
-    """max |dz| / (1 + |z|), inf where not finite."""
-    err = jnp.max(jnp.abs(dz) / (1.0 + jnp.abs(z)))
-    return jnp.where(jnp.isfinite(err), err, jnp.inf)
+        dz, local = jax.lax.stop_gradient(
+            prob.error_estimate(z, sv, mesh, op=op, E=E, refine=refine)
+        )
+        err = rel_max(dz, jax.lax.stop_gradient(z))
+        seg = jnp.max(jnp.abs(local), axis=-1)
+        out = dict(error_estimate=err, seg_error=seg, z=z)
+    else:
+        s, ys, area, volume, _ = prob.dense_pass(z, sv, mesh)
+        out = {}
+    return dict(out, **shape_observables(prob, z, sv, s, ys), area=area, volume=volume)
 
 
 def shape_observables(prob: ShootingProblem, z, sv, s, ys) -> dict:
