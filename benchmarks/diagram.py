@@ -39,7 +39,9 @@ def main():
     ap.add_argument("--n-la", type=int, default=16)
     ap.add_argument("--to", type=float, default=15.0)
     ap.add_argument("--volume", default="fixed")
-    ap.add_argument("--max-steps", type=int, default=200)
+    ap.add_argument(
+        "--max-steps", type=int, default=None, help="steps a lane (default: the package's)"
+    )
     ap.add_argument("--quick", action="store_true", help="4 la, zeta_c to 6")
     ap.add_argument(
         "--rtol",
@@ -64,7 +66,9 @@ def main():
     la = np.round(np.linspace(0.05, 0.95, n_la), 4)
     scene = es.Scene(volume=a.volume)
 
-    kw = dict(max_steps=a.max_steps, progress=False, rtol=a.rtol, extrapolate=not a.no_extrapolate)
+    kw = dict(progress=False, rtol=a.rtol, extrapolate=not a.no_extrapolate)
+    if a.max_steps is not None:
+        kw["max_steps"] = a.max_steps
     t = time.perf_counter()
     d = es.phase_diagram(scene, "zeta_c", la, to, **kw)
     t_cold = time.perf_counter() - t

@@ -30,9 +30,7 @@ class KernelCalls:
     pidx, opts, place)."""
 
     def _kernel(self, steps):
-        return step_kernel(
-            self.kind, self.M, steps, self.pidx, self._newton_tol, self.opts.max_iter
-        )
+        return step_kernel(self.kind, self.M, steps, self.pidx, self.opts.max_iter)
 
     def _call(self, steps, args, mesh):
         """One kernel call on the lane-stacked numpy `args` and `mesh`: over the
@@ -40,16 +38,18 @@ class KernelCalls:
         on the user's sharding. Through the kernel's stored export where there is one
         (no tracing in a fresh process)."""
         extrap = np.asarray(self.opts.extrapolate)
+        tol = np.asarray(self._newton_tol, dtype=np.float64)
         if self.place is not None:
             put = self.place
             kern = self._kernel(steps)
-            return kern(*[put(a) for a in args], {k: put(v) for k, v in mesh.items()}, extrap)
-        sharded = self._sharded(steps, args, mesh, extrap)
+            mesh_put = {k: put(v) for k, v in mesh.items()}
+            return kern(*[put(a) for a in args], mesh_put, extrap, tol)
+        sharded = self._sharded(steps, args, mesh, extrap, tol)
         if sharded is not None:
             return sharded
         kern = self._kernel(steps)
         call = [*[jnp.asarray(a) for a in args], {k: jnp.asarray(v) for k, v in mesh.items()}]
-        call.append(extrap)
+        call += [extrap, tol]
         entry = _exported.load(self._tag(steps), (call[0], call[5], call[6]), lambda: (kern, call))
         return (entry.call if entry is not None else kern)(*call)
 
@@ -107,15 +107,15 @@ class KernelCalls:
         return _exported.stored(self._tag(steps), key_args(width))
 
     def _tag(self, steps) -> str:
-        """The stored export's tag of the one-device attempt kernel."""
-        o = self.opts
-        return f"step|{self.kind}|{self.M}|{steps}|{self.pidx}|{self._newton_tol!r}|{o.max_iter}"
+        """The stored export's tag of the one-device attempt kernel (one for every
+        Newton tolerance: it is an argument)."""
+        return f"step|{self.kind}|{self.M}|{steps}|{self.pidx}|{self.opts.max_iter}"
 
     def _sharded_tag(self, steps, n_dev) -> str:
         """The stored export's tag of the attempt kernel shard-mapped over `n_dev`."""
         return f"{self._tag(steps)}|devices{n_dev}"
 
-    def _sharded(self, steps, args, mesh, extrap):
+    def _sharded(self, steps, args, mesh, extrap, tol):
         """The call through `sharded_step_kernel` over the package's CPU devices (the
         lanes padded to a multiple of their count, the padding dropped again), or None
         where there is one device or a LAPACK call of it could block (`lapack_guard`)."""
@@ -124,10 +124,8 @@ class KernelCalls:
         if n_dev < 2:
             return None
         o = self.opts
-        kern = sharded_step_kernel(
-            self.kind, self.M, steps, self.pidx, self._newton_tol, o.max_iter, n_dev
-        )
-        call = [*put_lanes([*args, mesh], n_dev, padded_lanes(width, n_dev)), extrap]
+        kern = sharded_step_kernel(self.kind, self.M, steps, self.pidx, o.max_iter, n_dev)
+        call = [*put_lanes([*args, mesh], n_dev, padded_lanes(width, n_dev)), extrap, tol]
         run = guarded_call(self._sharded_tag(steps, n_dev), (call[0], call[5], call[6]), kern, call)
         if run is None:
             return None

@@ -53,31 +53,32 @@ def weights(prob: ShootingProblem) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=32)
-def step_kernel(kind: Kind, M: int, n: int, param_index: int, newton_tol: float, max_iter: int):
+def step_kernel(kind: Kind, M: int, n: int, param_index: int, max_iter: int):
     """The compiled attempt, vmapped over lanes (every argument, the mesh included, has
-    a leading lane axis, but `extrap`, a boolean for all lanes):
-    (u_pred, u0, tau0, c, g, sv, mesh, extrap) -> dict. With `extrap` the returned row
-    values (`ux`, the observables, `error_estimate`) are the Richardson extrapolation's.
+    a leading lane axis, but `extrap`, a boolean, and `newton_tol`, for all lanes):
+    (u_pred, u0, tau0, c, g, sv, mesh, extrap, newton_tol) -> dict. With `extrap` the
+    returned row values (`ux`, the observables, `error_estimate`) are the Richardson
+    extrapolation's. The tolerance is an argument: one kernel serves every rtol.
     """
-    attempt = _attempt(kind, M, n, param_index, newton_tol, max_iter)
-    return jax.jit(jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None)))
+    attempt = _attempt(kind, M, n, param_index, max_iter)
+    return jax.jit(jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None, None)))
 
 
 @functools.lru_cache(maxsize=32)
 def sharded_step_kernel(
-    kind: Kind, M: int, n: int, param_index: int, newton_tol: float, max_iter: int, n_devices: int
+    kind: Kind, M: int, n: int, param_index: int, max_iter: int, n_devices: int
 ):
     """`step_kernel` with its lanes (a multiple of `n_devices`) shared over the package's
     CPU devices by `shard_map`, each device's lanes vmapped. Use it only where the
     kernel's LAPACK calls stay inline (`sharding.inline_everywhere`)."""
-    attempt = _attempt(kind, M, n, param_index, newton_tol, max_iter)
-    lanes = jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None))
-    return jax.jit(shard_lanes(lanes, n_devices, (LANES,) * 7 + (PartitionSpec(),)))
+    attempt = _attempt(kind, M, n, param_index, max_iter)
+    lanes = jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None, None))
+    return jax.jit(shard_lanes(lanes, n_devices, (LANES,) * 7 + (PartitionSpec(),) * 2))
 
 
 @functools.lru_cache(maxsize=32)
-def _attempt(kind: Kind, M: int, n: int, param_index: int, newton_tol: float, max_iter: int):
-    """One lane's attempt (u_pred, u0, tau0, c, g, sv, mesh, extrap) -> dict.
+def _attempt(kind: Kind, M: int, n: int, param_index: int, max_iter: int):
+    """One lane's attempt (u_pred, u0, tau0, c, g, sv, mesh, extrap, newton_tol) -> dict.
 
     Long by design: its body is the one compiled attempt (Newton, tangent, error
     estimate, extrapolated row), whose parts share the factored Jacobian; one closure
@@ -93,7 +94,7 @@ def _attempt(kind: Kind, M: int, n: int, param_index: int, newton_tol: float, ma
     def lin(u, sv, mesh):
         return linearise_augmented(prob, param_index, u, sv, mesh)
 
-    def attempt(u_pred, u0, tau0, c, g, sv, mesh, extrap):
+    def attempt(u_pred, u0, tau0, c, g, sv, mesh, extrap, newton_tol):
         scale = 1.0 + jnp.abs(u0)
 
         def cond(carry):

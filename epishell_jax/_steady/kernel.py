@@ -35,7 +35,6 @@ def _kernel(
     kind: Kind,
     M: int,
     n: int,
-    newton_tol: float,
     max_steps: int,
     batched: bool,
     estimate: bool = True,
@@ -54,8 +53,10 @@ def _kernel(
     estimate and the extrapolation: two integrations less to compile and to run per
     derivative evaluation. `op0`, `reuse0`: a factored Jacobian to start Newton's chord
     steps with (a warm start's own last one, same mesh), and whether there is one.
-    Batched kernels choose chord steps or a linearisation for the whole batch
-    (DampedNewton's `axis_name`).
+    `newton_tol`: Newton's tolerance, an argument, so that one kernel serves every
+    rtol (a static tolerance compiled a kernel per rtol: ~15 s each). Batched kernels
+    choose chord steps or a linearisation for the whole batch (DampedNewton's
+    `axis_name`).
 
     Long by design: its body is the one compiled solve (Newton, error estimate,
     extrapolated observables), whose parts share the factored Jacobian; one closure
@@ -63,7 +64,7 @@ def _kernel(
     """
     prob = ShootingProblem(Layout(kind), M, n)
 
-    def single(z0, sv, mesh, op0, reuse0, extrap):
+    def single(z0, sv, mesh, op0, reuse0, extrap, newton_tol):
         args = (sv, mesh)
         res = lambda z, a: prob.residual(z, *a)
 
@@ -140,14 +141,14 @@ def _kernel(
         )
 
     fn = (
-        jax.vmap(single, in_axes=(0, 0, None, None, None, None), axis_name="lanes")
+        jax.vmap(single, in_axes=(0, 0, None, None, None, None, None), axis_name="lanes")
         if batched
         else single
     )
     if batched and n_devices > 1:
         # each device its share of the lanes; Newton's whole-batch choice of a chord step
         # (the pmax over "lanes") is then made per device
-        fn = shard_lanes(fn, n_devices, (LANES, LANES, P(), P(), P(), P()))
+        fn = shard_lanes(fn, n_devices, (LANES, LANES, P(), P(), P(), P(), P()))
     return jax.jit(fn)
 
 
@@ -156,7 +157,7 @@ def _kernel(
 LANES_PER_DEVICE = 4
 
 
-def _auto_sharded(kind, M, n, newton_tol, max_steps, estimate, full, batch, z0, sv, rest):
+def _auto_sharded(kind, M, n, max_steps, estimate, full, batch, z0, sv, rest):
     """The outputs of a stacked batch shared over the CPU devices the package made (one
     a core), through the lane-sharded kernel's stored export, when that kernel keeps
     every LAPACK call inline there (read from the stored module, `Entry.runs_inline`);
@@ -166,17 +167,18 @@ def _auto_sharded(kind, M, n, newton_tol, max_steps, estimate, full, batch, z0, 
     n_dev = package_devices(batch // LANES_PER_DEVICE)
     if n_dev < 2:
         return None
-    kern = _kernel(kind, M, n, newton_tol, max_steps, True, estimate, full, n_dev)
+    kern = _kernel(kind, M, n, max_steps, True, estimate, full, n_dev)
     z0, sv = put_lanes([z0, sv], n_dev, padded_lanes(batch, n_dev))
     args = (z0, sv, *rest)
-    tag = _tag(kind, M, n, newton_tol, max_steps, True, estimate, full) + f"|devices{n_dev}"
+    tag = _tag(kind, M, n, max_steps, True, estimate, full) + f"|devices{n_dev}"
     run = guarded_call(tag, (z0, sv, rest[0]), kern, args)
     return None if run is None else jax.tree.map(lambda a: a[:batch], run())
 
 
-def _tag(kind, M, n, newton_tol, max_steps, batched, estimate, full) -> str:
-    """The stored export's tag of a solve kernel."""
-    return f"steady|{kind}|{M}|{n}|{newton_tol!r}|{max_steps}|{batched}|{estimate}|{full}"
+def _tag(kind, M, n, max_steps, batched, estimate, full) -> str:
+    """The stored export's tag of a solve kernel (one for every Newton tolerance: it
+    is an argument)."""
+    return f"steady|{kind}|{M}|{n}|{max_steps}|{batched}|{estimate}|{full}"
 
 
 @functools.lru_cache(maxsize=64)
@@ -294,13 +296,14 @@ def run_kernel(
     M, n = mcfg.total(kind.nematic, kind.split), mcfg.steps
     # True and "full" are the same: the extrapolation with its own estimate
     full = bool(extrapolate)
-    kern = _kernel(kind, M, n, newton_tol, max_steps, batch is not None, estimate, full)
+    kern = _kernel(kind, M, n, max_steps, batch is not None, estimate, full)
     traced = any(isinstance(a, jax.core.Tracer) for a in (z0, sv))
     extrap = np.asarray(bool(extrapolate))
+    tol = np.asarray(newton_tol, dtype=np.float64)
     if batch is not None and not traced:
         factors0 = _zero_factors(kind, M, n, sv.shape[-1])
-        rest = (mesh, factors0, np.asarray(False), extrap)
-        out = _auto_sharded(kind, M, n, newton_tol, max_steps, estimate, full, batch, z0, sv, rest)
+        rest = (mesh, factors0, np.asarray(False), extrap, tol)
+        out = _auto_sharded(kind, M, n, max_steps, estimate, full, batch, z0, sv, rest)
         if out is not None:
             return out
         place, padded = lane_sharding(batch)
@@ -310,11 +313,11 @@ def run_kernel(
             # to a multiple of their number; jit, not the stored export (which is for one
             # device)
             z0, sv = place(z0), place(sv)
-            out = kern(z0, sv, mesh, factors0, np.asarray(False), extrap)
+            out = kern(z0, sv, mesh, factors0, np.asarray(False), extrap, tol)
             return jax.tree.map(lambda a: a[:batch], out)
     entry = None
     if not traced:
-        tag = _tag(kind, M, n, newton_tol, max_steps, batch is not None, estimate, full)
+        tag = _tag(kind, M, n, max_steps, batch is not None, estimate, full)
         entry = _exported.load(
             tag,
             (z0, sv, mesh),
@@ -327,6 +330,7 @@ def run_kernel(
                     _zero_factors(kind, M, n, sv.shape[-1]),
                     np.asarray(False),
                     np.asarray(True),
+                    tol,
                 ),
             ),
         )
@@ -336,7 +340,7 @@ def run_kernel(
     else:
         op0 = entry.zeros(3) if entry is not None else _zero_factors(kind, M, n, sv.shape[-1])
         reuse0 = np.asarray(False)
-    return (entry.call if entry is not None else kern)(z0, sv, mesh, op0, reuse0, extrap)
+    return (entry.call if entry is not None else kern)(z0, sv, mesh, op0, reuse0, extrap, tol)
 
 
 def result_item(value):
