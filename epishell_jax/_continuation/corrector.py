@@ -144,7 +144,9 @@ def _attempt(kind: Kind, M: int, n: int, param_index: int, max_iter: int):
         # the row: the Richardson extrapolation (on the same constraint plane), its dense
         # shape, area, volume and its own error estimate; the branch itself (u, tau)
         # stays on the RK4 discretisation, where the corrector and the tangent live.
-        # `fac` is the converged point's own: the chord iterations contract fast
+        # `fac` is the converged point's own: the chord iterations contract fast. The
+        # corrections solve the augmented system: at a fold dR/dz is singular, but the
+        # point is well determined by [dR/dz, dR/dp; c]
         X = extrapolated_root(
             prob,
             u,
