@@ -33,6 +33,7 @@ from .._discretisation.sampling import half_interpolants
 from .._model.nematic_sphere import sphere_nematic
 from .._model.scene import Scene
 from .._results import RESULTS, SolverError
+from .._solver.compile import kernel_jit
 from .._steady.state import SteadyState
 from .gauss import GAUSS_A, GAUSS_B, GAUSS_C
 from .surface import SF, Surface
@@ -366,7 +367,7 @@ _CACHE: dict = {}
 def _jit_core(tol, max_steps):
     key = ("core", tol, max_steps)
     if key not in _CACHE:
-        _CACHE[key] = jax.jit(
+        _CACHE[key] = kernel_jit(
             lambda s, c, lc, q, w: nematic_collocation(s, c, lc, q, w, tol=tol, max_steps=max_steps)
         )
     return _CACHE[key]
@@ -375,7 +376,7 @@ def _jit_core(tol, max_steps):
 def _jit_nodes(tol, max_steps):
     key = ("nodes", tol, max_steps)
     if key not in _CACHE:
-        _CACHE[key] = jax.jit(
+        _CACHE[key] = kernel_jit(
             lambda s, x, p, lc, q, w: nematic_on_nodes(
                 s, x, p, lc, q, w, tol=tol, max_steps=max_steps
             )

@@ -37,6 +37,7 @@ from .._model.equations import Layout
 from .._model.scene import Kind
 from .._results import RESULTS
 from .._solver.blocksolve import factor
+from .._solver.compile import kernel_jit
 from .._solver.sharding import LANES, shard_lanes
 from .._steady.kernel import shape_observables
 
@@ -61,7 +62,7 @@ def step_kernel(kind: Kind, M: int, n: int, param_index: int, max_iter: int):
     extrapolation's. The tolerance is an argument: one kernel serves every rtol.
     """
     attempt = _attempt(kind, M, n, param_index, max_iter)
-    return jax.jit(jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None, None)))
+    return kernel_jit(jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None, None)))
 
 
 @functools.lru_cache(maxsize=32)
@@ -73,7 +74,7 @@ def sharded_step_kernel(
     kernel's LAPACK calls stay inline (`sharding.inline_everywhere`)."""
     attempt = _attempt(kind, M, n, param_index, max_iter)
     lanes = jax.vmap(attempt, in_axes=(0, 0, 0, 0, 0, 0, 0, None, None))
-    return jax.jit(shard_lanes(lanes, n_devices, (LANES,) * 7 + (PartitionSpec(),) * 2))
+    return kernel_jit(shard_lanes(lanes, n_devices, (LANES,) * 7 + (PartitionSpec(),) * 2))
 
 
 @functools.lru_cache(maxsize=32)

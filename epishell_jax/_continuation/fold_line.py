@@ -40,6 +40,7 @@ from .._model.equations import Layout
 from .._model.scene import Kind, Scene
 from .._results import SolverError
 from .._solver.blocksolve import dense
+from .._solver.compile import kernel_jit
 from .._steady.defaults import default_density
 from .._steady.kernel import mesh_arrays
 from .branch import Branch, Event
@@ -93,7 +94,7 @@ def _kernel(kind: Kind, M: int, n: int, pidx: int, qidx: int):
         tline = jnp.linalg.solve(jnp.concatenate([G, ref[None]], axis=0), e_last)
         return dX, tline, t, t[N], jnp.max(jnp.abs(F))
 
-    return jax.jit(run)
+    return kernel_jit(run)
 
 
 def fold_line(

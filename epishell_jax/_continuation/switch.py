@@ -25,6 +25,7 @@ from .._model.equations import Layout
 from .._model.scene import Kind
 from .._options import UNSET, merge
 from .._results import SolverError
+from .._solver.compile import kernel_jit
 from .._stability.along import check_stability_request, with_stability
 from .branch import Branch, Event
 from .continue_branch import continuation_scene, lane_branch, make_options
@@ -92,7 +93,7 @@ def _direction_kernel(kind: Kind, M: int, n: int, pidx: int):
         jx = jax.jvp(res, (u,), (x0,))[1]
         return u, t, phi, jnp.linalg.norm(jphi) / jnp.linalg.norm(jx)
 
-    return jax.jit(run)
+    return kernel_jit(run)
 
 
 def switch_branch(

@@ -25,6 +25,7 @@ from .._model.equations import IDX, L0, strain
 from .._model.observables import neck_radius_of
 from .._model.scene import Kind, Scene
 from .._options import UNSET, merge, positive
+from .._solver.compile import kernel_jit
 from .._solver.sharding import (
     LANES,
     inline_everywhere,
@@ -71,7 +72,7 @@ def _sphere_equidistribution(kind: Kind, n_nodes: int):
         s, _ = jax.lax.scan(it, jnp.linspace(0.0, L0, n_nodes), None, length=12)
         return s
 
-    return jax.jit(f)
+    return kernel_jit(f)
 
 
 @functools.lru_cache(maxsize=16)
@@ -123,7 +124,9 @@ def _kernels(kind: Kind, opts: StepOptions, lanes: str | None, n_devices: int):
         if n_devices > 1:
             adv = shard_lanes(adv, n_devices, (LANES, P(), LANES, P()))
             observe = shard_lanes(observe, n_devices, LANES)
-    return jax.jit(adv, compiler_options=_compiler_options()), jax.jit(observe)
+    # the step's matrix products are tiny (6 x 6 blocks): on a CPU, single-threaded
+    # Eigen products make a step ~20 % cheaper than waking the other threads for them
+    return kernel_jit(adv, single_threaded=True), kernel_jit(observe)
 
 
 def _lane_devices(kind: Kind, opts: StepOptions, state, sv) -> int:
@@ -158,13 +161,6 @@ def kernel_options(o: EvolveOptions) -> StepOptions:
         extrapolate=bool(o.extrapolate),
         remesh=0.0 if o.remesh is None else math.log(float(o.remesh)),
     )
-
-
-def _compiler_options():
-    """XLA options of the stepping kernel. On a CPU its matrix products are tiny (6 x 6
-    blocks), and a multi-threaded Eigen product costs more in waking the other threads
-    than it computes: single-threaded products make a step ~20 % cheaper."""
-    return {"xla_cpu_multi_thread_eigen": False} if jax.default_backend() == "cpu" else None
 
 
 def check_dynamics_values(kind: Kind, sv: np.ndarray, name: str = "scene") -> None:

@@ -38,6 +38,7 @@ import numpy as np
 
 from .. import _config
 from .._atomic import atomic_write
+from .compile import kernel_jit
 from .lapack_guard import runs_inline
 from .map_limit import release_if_near_limit
 
@@ -113,7 +114,7 @@ class Entry:
 
     def __init__(self, ex):
         self.ex = ex
-        self.call = jax.jit(ex.call)
+        self.call = kernel_jit(ex.call)
         self._zeros = {}
 
     @functools.cached_property

@@ -38,6 +38,7 @@ from .._collocation.velocity import VF, Velocity, solve_velocity
 from .._dynamics.update import curvature_from_shape, euler_update, volume_area
 from .._model.equations import IDX
 from .._model.scene import Kind
+from .._solver.compile import kernel_jit
 
 
 def displacement_velocity(surf: Surface, h, w) -> Velocity:
@@ -126,4 +127,4 @@ def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
         cols = jax.lax.map(along, jnp.eye(m))
         return cols, steady[:3]
 
-    return jax.jit(run)
+    return kernel_jit(run)

@@ -18,6 +18,7 @@ from .._model.scene import Kind
 from .._results import RESULTS
 from .._solver import exported as _exported
 from .._solver.blocksolve import factor
+from .._solver.compile import kernel_jit
 from .._solver.newton import last_factor, newton_solve
 from .._solver.sharding import (
     LANES,
@@ -149,7 +150,7 @@ def _kernel(
         # each device its share of the lanes; Newton's whole-batch choice of a chord step
         # (the pmax over "lanes") is then made per device
         fn = shard_lanes(fn, n_devices, (LANES, LANES, P(), P(), P(), P(), P()))
-    return jax.jit(fn)
+    return kernel_jit(fn)
 
 
 #: the fewest lanes a device gets when a stacked batch is shared over the package's CPU
