@@ -49,7 +49,39 @@ def _known(name: str, value) -> bool:
     return True
 
 
-def kernel_jit(fn, *, single_threaded: bool = False, **jit_kwargs):
-    """`jax.jit(fn, **jit_kwargs)` compiled with `kernel_options` (build kernels lazily,
-    at their first use: the options depend on JAX's backend)."""
-    return jax.jit(fn, compiler_options=kernel_options(single_threaded), **jit_kwargs)
+def kernel_jit(fn, *, single_threaded: bool = False, **jit_kwargs) -> Kernel:
+    """`fn` jitted (`jax.jit(fn, **jit_kwargs)`), compiled with `kernel_options` when it
+    is a program of its own (build kernels lazily, at their first use: the options
+    depend on JAX's backend)."""
+    return Kernel(fn, kernel_options(single_threaded), jit_kwargs)
+
+
+class Kernel:
+    """A jitted kernel. Called on concrete arrays it is a program of its own, compiled
+    with the options; called under a transformation (tracers among its arguments: inside
+    a `jax.jit`, `grad` or `vmap` of the caller's), it is the plain jitted function, as
+    JAX allows compile options only on top-level programs. `jit`: the plain one (for
+    `jax.export`, whose modules carry no compile options)."""
+
+    def __init__(self, fn, options: dict | None, jit_kwargs: dict):
+        self.jit = jax.jit(fn, **jit_kwargs)
+        self._top = jax.jit(fn, compiler_options=options, **jit_kwargs) if options else self.jit
+
+    def __call__(self, *args, **kwargs):
+        leaves = jax.tree.leaves((args, kwargs))
+        if any(isinstance(x, jax.core.Tracer) for x in leaves):
+            return self.jit(*args, **kwargs)
+        return self._top(*args, **kwargs)
+
+    def lower(self, *args, **kwargs):
+        return self._top.lower(*args, **kwargs)
+
+    def _cache_size(self) -> int:
+        """How many compilations both jitted functions hold (as `jax.jit`'s)."""
+        n = self._top._cache_size()
+        return n if self._top is self.jit else n + self.jit._cache_size()
+
+
+def plain_jit(fn):
+    """The jitted function of a `Kernel` (anything else as it is)."""
+    return fn.jit if isinstance(fn, Kernel) else fn

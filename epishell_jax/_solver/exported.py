@@ -38,7 +38,7 @@ import numpy as np
 
 from .. import _config
 from .._atomic import atomic_write
-from .compile import kernel_jit
+from .compile import kernel_jit, plain_jit
 from .lapack_guard import runs_inline
 from .map_limit import release_if_near_limit
 
@@ -161,7 +161,7 @@ def load(tag: str, key_args, build) -> Entry | None:
                 pass
     if ex is None:
         fn, args = build()
-        ex = jax.export.export(fn)(*args)
+        ex = jax.export.export(plain_jit(fn))(*args)
         try:
             _write(path, ex.serialize())
         except OSError:  # read-only cache: keep it in this process only
