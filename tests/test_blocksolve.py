@@ -165,3 +165,18 @@ def test_block_elimination_is_stable_where_condensing_is_not():
     for k in range(1, M - 2):
         u = np.asarray(bs.A[k - 1]) @ u + np.asarray(bs.T[k]) @ x[:p] - F[k * n : (k + 1) * n]
     assert not np.allclose(u, us[-1], rtol=1e-3)
+
+
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_block_shapes_are_those_of_the_linearisation(name):
+    # the kernels take the factors' structure from `block_shapes`, not from a trace
+    prob, z, sv, mesh = _problem(SCENES[name], 6, steps=4)
+    for extra in (0, 1):
+        dirs = None if extra == 0 else jnp.eye(len(sv))[:1]
+        traced = jax.eval_shape(
+            lambda z, sv, m, d=dirs: prob.linearise_blocks(z, sv, m, d)[1], z, sv, mesh
+        )
+        got = prob.block_shapes(extra)
+        assert jax.tree.structure(traced) == jax.tree.structure(got)
+        for a, b in zip(jax.tree.leaves(traced), jax.tree.leaves(got), strict=True):
+            assert (a.shape, a.dtype) == (b.shape, b.dtype)

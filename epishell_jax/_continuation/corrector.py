@@ -123,7 +123,7 @@ def _attempt(kind: Kind, M: int, n: int, param_index: int, max_iter: int):
 
         # the factored Jacobian of the last iteration (at the converged point up to
         # newton_tol) gives the tangent and the error estimate without another one
-        _, fac0 = jax.eval_shape(lin, u_pred, sv, mesh)
+        fac0 = jax.eval_shape(factor, prob.block_shapes(extra=1))
         zeros = lambda t: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), t)
         init = (
             u_pred,

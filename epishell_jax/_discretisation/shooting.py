@@ -205,6 +205,25 @@ class ShootingProblem:
         J = Gz + jnp.einsum("rki,kiN->rN", GE, dE)
         return F, J, GE
 
+    def block_shapes(self, extra: int = 0) -> BlockSystem:
+        """The shapes and dtypes of `linearise_blocks`' Jacobian (`jax.ShapeDtypeStruct`
+        leaves; `extra`: the number of `sv_dirs`), without tracing the integration:
+        what the factors' structure needs."""
+        M, n, p = self.segments, self.n, self.p
+        q = p + extra
+        f = lambda *shape: jax.ShapeDtypeStruct(shape, jnp.float64)
+        split = self.layout.kind.split
+        return BlockSystem(
+            C0=f(n, len(self.layout.south_free)),
+            A=f(M - 2, n, n),
+            D=f(n, len(self.layout.north_free)),
+            T=f(M - 1, n, q),
+            split_u=f(n) if split else None,
+            split_t=f(q) if split else None,
+            ks=self.split_node if split else -1,
+            p=p,
+        )
+
     def linearise_blocks(self, z, sv, mesh, sv_dirs=None):
         """Residual, the Jacobian as a `BlockSystem` and the segment end states.
 

@@ -75,7 +75,7 @@ def _kernel(
 
         # op0 and the returned "jac" are the factors' leaves (no custom pytree crosses
         # the kernel's boundary: it can be exported, see _exported)
-        op_def = jax.tree.structure(jax.eval_shape(lambda: lin(z0, args)[1]))
+        op_def = jax.tree.structure(jax.eval_shape(factor, prob.block_shapes()))
         sol = newton_solve(
             res,
             lin,
@@ -183,17 +183,11 @@ def _tag(kind, M, n, max_steps, batched, estimate, full) -> str:
 
 
 @functools.lru_cache(maxsize=64)
-def _zero_factors(kind: Kind, M: int, n: int, n_sv: int):
+def _zero_factors(kind: Kind, M: int, n: int):
     """Zeros in the structure of the factored Jacobian (the kernels' `op0` when there is
     no Jacobian to reuse)."""
     prob = ShootingProblem(Layout(kind), M, n)
-    mesh = {
-        "grids": jax.ShapeDtypeStruct((M, n + 1), jnp.float64),
-        "half": jax.ShapeDtypeStruct((M,), jnp.int32),
-    }
-    z = jax.ShapeDtypeStruct((prob.size,), jnp.float64)
-    sv = jax.ShapeDtypeStruct((n_sv,), jnp.float64)
-    st = jax.eval_shape(lambda z, sv, m: factor(prob.linearise_blocks(z, sv, m)[1]), z, sv, mesh)
+    st = jax.eval_shape(factor, prob.block_shapes())
     return [np.zeros(a.shape, a.dtype) for a in jax.tree.leaves(st)]
 
 
@@ -302,7 +296,7 @@ def run_kernel(
     extrap = np.asarray(bool(extrapolate))
     tol = np.asarray(newton_tol, dtype=np.float64)
     if batch is not None and not traced:
-        factors0 = _zero_factors(kind, M, n, sv.shape[-1])
+        factors0 = _zero_factors(kind, M, n)
         rest = (mesh, factors0, np.asarray(False), extrap, tol)
         out = _auto_sharded(kind, M, n, max_steps, estimate, full, batch, z0, sv, rest)
         if out is not None:
@@ -328,7 +322,7 @@ def run_kernel(
                     z0,
                     sv,
                     mesh,
-                    _zero_factors(kind, M, n, sv.shape[-1]),
+                    _zero_factors(kind, M, n),
                     np.asarray(False),
                     np.asarray(True),
                     tol,
@@ -339,7 +333,7 @@ def run_kernel(
         # numpy (uncommitted) like the zeros: see guess_vector
         op0, reuse0 = [np.asarray(a) for a in guess.jac], np.asarray(True)
     else:
-        op0 = entry.zeros(3) if entry is not None else _zero_factors(kind, M, n, sv.shape[-1])
+        op0 = entry.zeros(3) if entry is not None else _zero_factors(kind, M, n)
         reuse0 = np.asarray(False)
     return (entry.call if entry is not None else kern)(z0, sv, mesh, op0, reuse0, extrap, tol)
 
