@@ -4,6 +4,7 @@ state, and its result `Spectrum`."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import jax.numpy as jnp
 import numpy as np
@@ -16,6 +17,9 @@ from .._model.equations import IDX
 from .._model.scene import Scene
 from .._results import RESULTS
 from .linearise import linearisation_kernel, series_bases
+
+if TYPE_CHECKING:  # imported at run time inside `stability` (an import cycle)
+    from .._steady.state import SteadyState
 
 #: relative size (against the largest |eigenvalue|) below which a growth rate counts as
 #: zero when counting unstable modes
@@ -139,7 +143,7 @@ def check_resolution(n, nodes) -> int:
     return n
 
 
-def stability(state, *, n: int | None = None, nodes: int = 129) -> Spectrum:
+def stability(state: SteadyState, *, n: int | None = None, nodes: int = 129) -> Spectrum:
     """The spectrum of the axisymmetric (m = 0) linearisation of the shape dynamics at a
     steady state.
 
