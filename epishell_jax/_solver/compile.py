@@ -3,7 +3,7 @@
 On a CPU, XLA:CPU's newer "fusion emitters" (MLIR-generated loop fusions, jaxlib 0.10's
 default) took ~25-30 % longer to compile the steady batch and the dynamics kernels than
 the classic elemental emitters, and ran them no faster (the 16-scene steady batch ran
-faster with the classic ones; measured in benchmarks/README.md, "Session 27"). Our
+faster with the classic ones; the figures are in benchmarks/README.md). Our
 kernels are many small fusions over 6- to 60-wide arrays, where code generation is
 most of the compile time and vectorised loop code has little to gain. So every kernel
 is compiled with the classic emitters, unless XLA_FLAGS already chooses
