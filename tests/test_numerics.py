@@ -153,9 +153,7 @@ def test_batch_equals_singles_and_failed_lane_is_isolated(tmp_path, monkeypatch)
     ok = np.asarray(sols.success)
     assert not ok[3] and ok[[0, 1, 2, 4, 5, 6, 7]].all()
     assert sols[3].result != es.RESULTS.successful
-    # the vmapped lanes choose chord steps or linearisations for the whole batch, a
-    # single solve for itself, so the two stop at different iterates, both within
-    # Newton's tolerance (1e-3 rtol = 1e-9 relative) of the same discrete root
+    # on a CPU each lane is a single solve (`lanes_mode` "map"), in another program
     for i, sc in zip([0, 1, 2, 4, 5, 6, 7], scenes, strict=True):
         single = es.solve_steady(sc, steps=32, rtol=1e-6)
         assert abs(float(sols[i].L) - float(single.L)) < 1e-10
@@ -169,6 +167,27 @@ def test_batch_equals_singles_and_failed_lane_is_isolated(tmp_path, monkeypatch)
     for x, y in zip(jax.tree.leaves(sols), jax.tree.leaves(back), strict=True):
         assert np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
     assert back[3].message == sols[3].message
+
+
+def test_vmapped_lanes_equal_mapped_lanes(monkeypatch):
+    """The vectorised lanes (GPUs) against the mapped ones (CPUs): the vmapped lanes
+    choose chord steps or linearisations for the whole batch, a mapped lane for itself,
+    so the two stop at different iterates, both within Newton's tolerance (1e-3 rtol =
+    1e-9 relative) of the same discrete root; a failed lane fails in both."""
+    from epishell_jax._steady import kernel
+
+    scenes = [es.Scene(la=la, zeta_c=2.0, volume="fixed") for la in (0.2, 0.5)]
+    bad = es.Scene(la=0.3, zeta_c=1.0, zeta=2500.0, volume="fixed")
+    batch = es.stack_scenes([scenes[0], bad, scenes[1]])
+    mapped = es.solve_steady(batch, steps=8, rtol=1e-6)
+    monkeypatch.setattr(kernel, "lanes_mode", lambda: "vmap")
+    vmapped = es.solve_steady(batch, steps=8, rtol=1e-6)
+    assert list(np.asarray(mapped.success)) == list(np.asarray(vmapped.success)) == [1, 0, 1]
+    for i in (0, 2):
+        assert mapped[i].mesh == vmapped[i].mesh
+        assert abs(float(mapped[i].L) - float(vmapped[i].L)) < 1e-10
+        P = float(mapped[i].P)
+        assert abs(P - float(vmapped[i].P)) < 1e-9 * (1 + abs(P))
 
 
 SHARDED = """

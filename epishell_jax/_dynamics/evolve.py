@@ -30,6 +30,7 @@ from .._solver.sharding import (
     LANES,
     inline_everywhere,
     lane_sharding,
+    lanes_mode,
     padded_lanes,
     put_lanes,
     shard_lanes,
@@ -298,7 +299,7 @@ def evolve(
             progress=progress,
         )
     kopts = kernel_options(o)
-    lanes = None if batch is None else ("map" if jax.default_backend() == "cpu" else "vmap")
+    lanes = None if batch is None else lanes_mode()
 
     def init(svb):
         s0 = initial_nodes(kind, svb, nodes)

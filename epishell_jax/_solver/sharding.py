@@ -36,6 +36,19 @@ def lane_sharding(n_lanes: int):
     return (lambda a: put_lanes(a, n_dev, padded)), padded
 
 
+def lanes_mode() -> str:
+    """How the kernels run the lanes of a stacked batch: "map", one after the other in a
+    `lax.map`, on a CPU; "vmap", vectorised, elsewhere (GPUs).
+
+    On a CPU a vmapped batch of small factorisations costs about what its lanes cost one
+    by one, and every lane also runs the branches that only some lanes take (a batched
+    `while_loop` becomes selects). Measured on the 16-scene steady batch (2 cores): the
+    same run time, and 6-10 s less tracing and compilation of a first call, since the
+    mapped program is the single lane's in a loop (the figures are in
+    benchmarks/README.md)."""
+    return "map" if jax.default_backend() == "cpu" else "vmap"
+
+
 def padded_lanes(n_lanes: int, n_devices: int) -> int:
     """n_lanes rounded up to a multiple of n_devices."""
     return -(-n_lanes // n_devices) * n_devices

@@ -24,6 +24,7 @@ from .._solver.sharding import (
     LANES,
     guarded_call,
     lane_sharding,
+    lanes_mode,
     package_devices,
     padded_lanes,
     put_lanes,
@@ -37,14 +38,16 @@ def _kernel(
     M: int,
     n: int,
     max_steps: int,
-    batched: bool,
+    lanes: str | None,
     estimate: bool = True,
     full: bool = False,
     n_devices: int = 1,
 ):
-    """The compiled steady solve of one kind on one mesh (`single`, vmapped over lanes when
-    `batched`, the lanes shard-mapped over `n_devices` devices when more than one): the
-    unknowns, result code, Newton steps, factored Jacobian and observables.
+    """The compiled steady solve of one kind on one mesh: the unknowns, result code,
+    Newton steps, factored Jacobian and observables. `lanes`: None for one scene, else
+    how a stacked batch runs its lanes (`lanes_mode`): "map", one lane after the other,
+    or "vmap", vectorised; the lanes shard-mapped over `n_devices` devices when more
+    than one.
 
     `full` (static: it adds three integrations, h/4 the longest): return the Richardson
     extrapolation (unknowns, dense shape, area, volume) with its own three-level error
@@ -55,9 +58,9 @@ def _kernel(
     derivative evaluation. `op0`, `reuse0`: a factored Jacobian to start Newton's chord
     steps with (a warm start's own last one, same mesh), and whether there is one.
     `newton_tol`: Newton's tolerance, an argument, so that one kernel serves every
-    rtol (a static tolerance compiled a kernel per rtol: ~15 s each). Batched kernels
+    rtol (a static tolerance compiled a kernel per rtol: ~15 s each). Vmapped kernels
     choose chord steps or a linearisation for the whole batch (DampedNewton's
-    `axis_name`).
+    `axis_name`); mapped lanes choose their own.
 
     Long by design: its body is the one compiled solve (Newton, error estimate,
     extrapolated observables), whose parts share the factored Jacobian; one closure
@@ -85,7 +88,7 @@ def _kernel(
             atol=newton_tol,
             max_steps=max_steps,
             chord=True,
-            axis_name="lanes" if batched else None,
+            axis_name="lanes" if lanes == "vmap" else None,
             op0=jax.tree.unflatten(op_def, op0),
             reuse0=reuse0,
         )
@@ -141,12 +144,15 @@ def _kernel(
             **obs,
         )
 
-    fn = (
-        jax.vmap(single, in_axes=(0, 0, None, None, None, None, None), axis_name="lanes")
-        if batched
-        else single
-    )
-    if batched and n_devices > 1:
+    fn = single
+    if lanes == "vmap":
+        fn = jax.vmap(single, in_axes=(0, 0, None, None, None, None, None), axis_name="lanes")
+    elif lanes == "map":
+
+        def fn(z0, sv, *shared):
+            return jax.lax.map(lambda lane: single(*lane, *shared), (z0, sv))
+
+    if lanes is not None and n_devices > 1:
         # each device its share of the lanes; Newton's whole-batch choice of a chord step
         # (the pmax over "lanes") is then made per device
         fn = shard_lanes(fn, n_devices, (LANES, LANES, P(), P(), P(), P(), P()))
@@ -168,18 +174,19 @@ def _auto_sharded(kind, M, n, max_steps, estimate, full, batch, z0, sv, rest):
     n_dev = package_devices(batch // LANES_PER_DEVICE)
     if n_dev < 2:
         return None
-    kern = _kernel(kind, M, n, max_steps, True, estimate, full, n_dev)
+    lanes = lanes_mode()
+    kern = _kernel(kind, M, n, max_steps, lanes, estimate, full, n_dev)
     z0, sv = put_lanes([z0, sv], n_dev, padded_lanes(batch, n_dev))
     args = (z0, sv, *rest)
-    tag = _tag(kind, M, n, max_steps, True, estimate, full) + f"|devices{n_dev}"
+    tag = _tag(kind, M, n, max_steps, lanes, estimate, full) + f"|devices{n_dev}"
     run = guarded_call(tag, (z0, sv, rest[0]), kern, args)
     return None if run is None else jax.tree.map(lambda a: a[:batch], run())
 
 
-def _tag(kind, M, n, max_steps, batched, estimate, full) -> str:
+def _tag(kind, M, n, max_steps, lanes, estimate, full) -> str:
     """The stored export's tag of a solve kernel (one for every Newton tolerance: it
     is an argument)."""
-    return f"steady|{kind}|{M}|{n}|{max_steps}|{batched}|{estimate}|{full}"
+    return f"steady|{kind}|{M}|{n}|{max_steps}|{lanes}|{estimate}|{full}"
 
 
 @functools.lru_cache(maxsize=64)
@@ -291,7 +298,8 @@ def run_kernel(
     M, n = mcfg.total(kind.nematic, kind.split), mcfg.steps
     # True and "full" are the same: the extrapolation with its own estimate
     full = bool(extrapolate)
-    kern = _kernel(kind, M, n, max_steps, batch is not None, estimate, full)
+    lanes = None if batch is None else lanes_mode()
+    kern = _kernel(kind, M, n, max_steps, lanes, estimate, full)
     traced = any(isinstance(a, jax.core.Tracer) for a in (z0, sv))
     extrap = np.asarray(bool(extrapolate))
     tol = np.asarray(newton_tol, dtype=np.float64)
@@ -306,13 +314,15 @@ def run_kernel(
             # several devices (e.g. XLA_FLAGS=--xla_force_host_platform_device_count=2 on
             # a 2-core CPU): the lanes are sharded over them, padded with copies of lane 0
             # to a multiple of their number; jit, not the stored export (which is for one
-            # device)
+            # device), and vmapped: jit partitions a vmapped batch over the devices, a
+            # loop over the lanes it would not
+            kern = _kernel(kind, M, n, max_steps, "vmap", estimate, full)
             z0, sv = place(z0), place(sv)
             out = kern(z0, sv, mesh, factors0, np.asarray(False), extrap, tol)
             return jax.tree.map(lambda a: a[:batch], out)
     entry = None
     if not traced:
-        tag = _tag(kind, M, n, max_steps, batch is not None, estimate, full)
+        tag = _tag(kind, M, n, max_steps, lanes, estimate, full)
         entry = _exported.load(
             tag,
             (z0, sv, mesh),
