@@ -20,9 +20,9 @@ it). c is chosen so that the last geometric step is about the interior step; it 
 only on `segments`, `eps` and the split, not on `steps`, so refining the steps keeps the
 nodes (and at every n the grid is the same smooth grading, refined: the pole resolution
 converges at the method's order). `segments` counts each pole region as one segment:
-the shooting problem has `segments + 2 (c - 1)` (`MultipleShooting.total`). Until
-session 11 the nematic pole segments were single segments of 8 n substeps: 128
-sequential RK4 steps at n = 16 against the interior's 16, most of a nematic solve's time.
+the shooting problem has `segments + 2 (c - 1)` (`MultipleShooting.total`). A single
+pole segment of 8 n substeps instead (the pole's resolution) would be 128 sequential RK4
+steps at n = 16 against the interior's 16: most of a nematic solve's time.
 """
 
 from __future__ import annotations

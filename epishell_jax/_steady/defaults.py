@@ -16,7 +16,7 @@ def default_segments(kind: Kind, sv: np.ndarray) -> int:
     """Initial shooting segments: 16, or more where the nematic coherence length is short:
     the q equation's modes grow like exp(l / lc) along a segment of length l, and with
     16 segments at lc = 0.02 (l ~ 11 lc) Newton from the sphere guess failed (graded
-    pole chunks, session 11) or needed 29 damped steps (before); 24 or 32 segments
+    pole chunks) or needed 29 damped steps (single pole segments); 24 or 32 segments
     converged in 11 and 7 (measured). Keeps l <= ~5 lc."""
     if not kind.nematic:
         return 16
