@@ -28,6 +28,7 @@ if "--host-devices" in sys.argv:
 from scipy_baseline import solve_scipy  # noqa: E402
 
 import epishell_jax as es  # noqa: E402
+from epishell_jax._solver.sharding import lanes_mode  # noqa: E402
 
 SCENES = {
     "tension": dict(la=0.3, zeta=20.0, volume="free"),
@@ -185,7 +186,8 @@ def _batch_row(label, scenes, scipy_cases, repeat=3, hand=()):
             else f"hand-picked {opts['segments']} x {opts['steps']}, rtol 1"
         )
         print(
-            f"vmapped jax, {name}: {t_j:.3f} s (first call incl. compile {t_compile:.1f} s), "
+            f"jax ({lanes_mode()} lanes), {name}: {t_j:.3f} s "
+            f"(first call incl. compile {t_compile:.1f} s), "
             f"mesh {sols.mesh.segments} x {sols.mesh.steps}, all ok: "
             f"{bool(np.all(np.asarray(sols.success)))}, max error {err:.1e} "
             f"(estimate {est:.1e}); throughput ratio {t_s / t_j:.1f}x"

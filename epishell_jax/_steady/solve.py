@@ -45,8 +45,9 @@ def solve_steady(
 
     **Arguments:**
 
-    - `scene`: a `Scene`, or a stacked batch (`stack_scenes`), solved as one vmapped
-      computation where failed lanes are marked by their result code (never raised).
+    - `scene`: a `Scene`, or a stacked batch (`stack_scenes`), solved as one compiled
+      computation (on a CPU the lanes one after the other, on a GPU vmapped) where
+      failed lanes are marked by their result code (never raised).
     - `rtol`: target for the error of what is returned, max over unknowns of
       |error| / (1 + |value|). `error_estimate` estimates it (an upper bound within a
       few times the true error: `tests/test_error_control.py`) and the mesh (RK4 steps
@@ -77,7 +78,7 @@ def solve_steady(
     - `throw`: raise `SolverError` on failure (single, untraced solves only).
     - `client`: a `dask.distributed.Client` (stacked batches only): the lanes are cut
       into chunks of `chunk_size` lanes (default: four chunks per worker thread, at most
-      16), each solved as one vmapped batch on a worker, and joined in order into one
+      16), each solved as one batch on a worker, and joined in order into one
       batched `SteadyState` on the finest mesh any chunk needed (the chunks on coarser
       meshes are solved again on it; a chunk's refinement can stop short of where the
       whole batch's would go, so the mesh can be coarser than the whole batch's).
