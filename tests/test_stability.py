@@ -252,3 +252,66 @@ def test_diagram_with_stability_and_its_shading(tmp_path):
         assert np.all(np.asarray(b.leading_rate) < 0)
     ax = es.plot.diagram(d)
     assert "stable" in ax.get_legend_handles_labels()[1]
+
+
+# the nematic case (~35 s) is slow; the default run keeps the isotropic one (fixed
+# volume: the constraint's weights change with the shape)
+@pytest.mark.parametrize("nematic", [False, pytest.param(True, marks=pytest.mark.slow)])
+def test_linearisation_equals_the_derivative_through_the_solve(nematic):
+    """The implicit-function-theorem images of the directions (one elimination, the
+    directions as right-hand sides) against forward-mode derivatives through the whole
+    velocity solve of the displaced shape, direction by direction."""
+    import jax
+    import jax.numpy as jnp
+
+    from epishell_jax._collocation.nematic import nematic_on_nodes, sphere_guess
+    from epishell_jax._collocation.surface import SF
+    from epishell_jax._collocation.velocity import VF, solve_velocity
+    from epishell_jax._dynamics.evolve import surface_from_steady
+    from epishell_jax._dynamics.update import curvature_from_shape, euler_update, volume_area
+    from epishell_jax._model.equations import IDX
+    from epishell_jax._stability.linearise import (
+        displacement_velocity,
+        linearisation_kernel,
+        series_bases,
+    )
+
+    if nematic:
+        sc = es.Scene(la=1.0, zeta_n=1.0, volume="free")
+    else:
+        sc = es.Scene(la=0.35, zeta_c=4.0, profile="sigmoid", volume="fixed")
+    st = es.solve_steady(sc)
+    nodes, K = 33, 6
+    surf = surface_from_steady(st, nodes)
+    sv = jnp.asarray(np.asarray(sc.values()))
+    kind = sc.kind
+    if nematic:
+        q0, w0 = (jnp.asarray(a) for a in sphere_guess(np.asarray(surf.s), float(sv[IDX["lc"]])))
+    else:
+        q0 = w0 = jnp.zeros(nodes)
+    cols, _ = linearisation_kernel(kind, nodes, K)(surf.s, surf.y, sv, q0, w0)
+    Bh, Bw = series_bases(surf.s, K)
+
+    def order_of(shape, guess):
+        x, psi = shape.y[:, SF["x"]], shape.y[:, SF["psi"]]
+        return nematic_on_nodes(shape.s, x, psi, sv[IDX["lc"]], guess[0], guess[1])
+
+    guess = (q0, w0)
+    if nematic:
+        base = order_of(surf, guess)
+        guess = (base.q, base.w)
+
+    def image(a):
+        h, w = Bh @ a[: K + 1], Bw @ a[K + 1 :]
+        moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, 1.0)
+        moved = curvature_from_shape(moved)
+        nem = order_of(moved, guess) if nematic else None
+        vel = solve_velocity(moved, kind, sv, 1.0, nematic=nem)
+        q = nem.q if nem is not None else jnp.zeros_like(moved.s)
+        return vel.y[:, VF["vn"]], vel.y[:, VF["vs"]], q, volume_area(moved)[0], vel.zc
+
+    m = 2 * K + 1
+    ref = jax.jit(jax.vmap(lambda e: jax.jvp(image, (jnp.zeros(m),), (e,))[1]))(jnp.eye(m))
+    for got, want in zip(cols, ref, strict=True):
+        got, want = np.asarray(got), np.asarray(want)
+        assert np.max(np.abs(got - want)) <= 1e-9 * (1.0 + np.max(np.abs(want)))

@@ -155,8 +155,9 @@ _FULL_ROWS = _COPY_SRC
 def _interval_maps(h, A, B, gv, a=None):
     """Eliminate the stage derivatives of one interval.
 
-    Returns Phi (6,6), Gam (6,2), c (6) with y_b = Phi y_a + Gam theta + c, and the stage
-    values as affine maps: Ys = Sy y_a + St theta + Sc with Sy (3,6,6), St (3,6,2), Sc (3,6).
+    Returns Phi (6,6), Gam (6,2), c (6, C) with y_b = Phi y_a + Gam theta + c, and the
+    stage values as affine maps: Ys = Sy y_a + St theta + Sc with Sy (3,6,6), St (3,6,2),
+    Sc (3,6,C), for C inhomogeneities gv (3,6,C) at once (the columns of `c`, `Sc`).
     With h -> -h and a_jk -> b_k - a_jk the same maps run backwards (y_a from y_b).
 
     The stage equations K_j = A_j (y_a + h sum_k a_jk K_k) + B_j theta + g_j are 18 per
@@ -165,6 +166,7 @@ def _interval_maps(h, A, B, gv, a=None):
     whose LU is 8x cheaper than the 18 x 18 one; the algebra is exact.
     """
     m = 3
+    C = gv.shape[-1]
     a = jnp.asarray(GAUSS_A) if a is None else a
     b = jnp.asarray(GAUSS_B)
     cvec = jnp.sum(a, axis=1)
@@ -180,37 +182,48 @@ def _interval_maps(h, A, B, gv, a=None):
     sel = jnp.eye(6)[_COPY_SRC]  # (3,6): y_a[src]
     Ry = A[:, n_, :] + h * cvec[:, None, None] * jnp.einsum("jpr,rq->jpq", At, sel)
     Rt = B[:, n_, :]
-    gt_int = jnp.einsum("jk,kr->jr", a, gv[:, t_])  # sum_k a_jk g_k[t]
-    Rc = gv[:, n_] + h * jnp.einsum("jpr,jr->jp", At, gt_int)
-    rhs = jnp.concatenate([Ry, Rt, Rc[..., None]], axis=-1).reshape(3 * m, 9)
-    Kn = jnp.linalg.solve(M, rhs).reshape(m, 3, 9)
-    # the copied components: y_a[src] (y columns), g[t] (constant column), + h a Kn
+    gt_int = jnp.einsum("jk,krc->jrc", a, gv[:, t_])  # sum_k a_jk g_k[t]
+    Rc = gv[:, n_] + h * jnp.einsum("jpr,jrc->jpc", At, gt_int)
+    rhs = jnp.concatenate([Ry, Rt, Rc], axis=-1).reshape(3 * m, 8 + C)
+    Kn = jnp.linalg.solve(M, rhs).reshape(m, 3, 8 + C)
+    # the copied components: y_a[src] (y columns), g[t] (constant columns), + h a Kn
     base = jnp.concatenate(
-        [jnp.broadcast_to(sel, (m, 3, 6)), jnp.zeros((m, 3, 2)), gv[:, t_, None]], axis=-1
+        [jnp.broadcast_to(sel, (m, 3, 6)), jnp.zeros((m, 3, 2)), gv[:, t_]], axis=-1
     )
     Kt = base + h * jnp.einsum("jk,kpc->jpc", a, Kn)
-    sol = jnp.zeros((m, 6, 9)).at[:, n_].set(Kn).at[:, t_].set(Kt)
-    # y_b - y_a and Y_j - y_a as combinations of the stage derivatives, all 9 columns
-    eye_cols = jnp.concatenate([jnp.eye(6), jnp.zeros((6, 3))], axis=1)
+    sol = jnp.zeros((m, 6, 8 + C)).at[:, n_].set(Kn).at[:, t_].set(Kt)
+    # y_b - y_a and Y_j - y_a as combinations of the stage derivatives, all columns
+    eye_cols = jnp.concatenate([jnp.eye(6), jnp.zeros((6, 2 + C))], axis=1)
     step = eye_cols + h * jnp.einsum("j,jpc->pc", b, sol)
     stage = eye_cols[None] + h * jnp.einsum("jk,kpc->jpc", a, sol)
-    Phi, Gam, c = step[:, :6], step[:, 6:8], step[:, 8]
-    Sy, St, Sc = stage[..., :6], stage[..., 6:8], stage[..., 8]
+    Phi, Gam, c = step[:, :6], step[:, 6:8], step[:, 8:]
+    Sy, St, Sc = stage[..., :6], stage[..., 6:8], stage[..., 8:]
     return Phi, Gam, c, Sy, St, Sc
 
 
-def solve_velocity(
-    surf: Surface, kind: Kind, sv, amp, method: str = "structured", nematic=None
-) -> Velocity:
-    """Solve the velocity BVP on `surf` for the scene values `sv` at activity ramp `amp`.
+class VelocitySystem(eqx.Module):
+    """The collocation system of the velocity BVP on one surface: interval lengths `h`
+    (N,), y' = A y + B theta + g at the Gauss points (`A` (N,3,6,6), `B` (N,3,6,2), `gv`
+    (N,3,6)), the quadrature weights `wq` (N,3), the constraints' integrand weights
+    (`w_vol`, `w_cen`, multiplying v_n), the geometry `g` and points `sg` (N,3) of the
+    Gauss points, and the centroid height `zc`."""
 
-    `method`: "structured" (default; O(N), `_structured_solve`) or "dense" (one LU of
-    size 6 (N+1) + 2, kept as a cross-check). `nematic`: for nematic scenes, the
-    `NematicField` on this surface (`_nematic.nematic_on_nodes` on the same nodes: its
-    stage values sit at the Gauss points used here). vmap over surfaces and scenes.
-    """
+    h: jax.Array
+    A: jax.Array
+    B: jax.Array
+    gv: jax.Array
+    wq: jax.Array
+    w_vol: jax.Array
+    w_cen: jax.Array
+    g: dict
+    sg: jax.Array
+    zc: jax.Array
+
+
+def velocity_system(surf: Surface, kind: Kind, sv, amp, nematic=None) -> VelocitySystem:
+    """The `VelocitySystem` of `surf` for the scene values `sv` at activity ramp `amp`
+    (`nematic`: see `solve_velocity`)."""
     s = surf.s
-    n = s.shape[0] - 1
     h = jnp.diff(s)
     sg = s[:-1, None] + h[:, None] * jnp.asarray(GAUSS_C)[None]  # (N,3)
     g = geometry_at(surf, GAUSS_C)
@@ -223,12 +236,30 @@ def solve_velocity(
     zc = jnp.sum(wq * g["x"] * g["z"]) / jnp.sum(wq * g["x"])
     a = activity_at(kind, sv, g, amp)
     A, B, gv, w_vol, w_cen = linear_coefficients(g, a, sv, zc)
+    return VelocitySystem(h=h, A=A, B=B, gv=gv, wq=wq, w_vol=w_vol, w_cen=w_cen, g=g, sg=sg, zc=zc)
+
+
+def solve_velocity(
+    surf: Surface, kind: Kind, sv, amp, method: str = "structured", nematic=None
+) -> Velocity:
+    """Solve the velocity BVP on `surf` for the scene values `sv` at activity ramp `amp`.
+
+    `method`: "structured" (default; O(N), `_structured_solve`) or "dense" (one LU of
+    size 6 (N+1) + 2, kept as a cross-check). `nematic`: for nematic scenes, the
+    `NematicField` on this surface (`_nematic.nematic_on_nodes` on the same nodes: its
+    stage values sit at the Gauss points used here). vmap over surfaces and scenes.
+    """
+    n = surf.s.shape[0] - 1
+    so = velocity_system(surf, kind, sv, amp, nematic)
+    h, A, B, gv, wq = so.h, so.A, so.B, so.gv, so.wq
+    w_vol, w_cen, g, sg, zc = so.w_vol, so.w_cen, so.g, so.sg, so.zc
     if method == "structured":
         Y, theta, stages = _structured_solve(
             h, A, B, gv, wq, w_vol, w_cen, kind.fixed_volume, sv[IDX["eta_V"]]
         )
         return _finish(Y, theta, stages, sg, g, wq, w_vol, zc)
-    Phi, Gam, c, Sy, St, Sc = jax.vmap(_interval_maps)(h, A, B, gv)
+    Phi, Gam, c, Sy, St, Sc = jax.vmap(_interval_maps)(h, A, B, gv[..., None])
+    c, Sc = c[..., 0], Sc[..., 0]
     # One dense system for the nodal values and theta = (P, f^c). (With theta given,
     # the banded part alone is singular: a rigid translation a e_z satisfies every pole
     # condition; only the centroid row removes it, and that row is dense. The LU with
@@ -290,20 +321,38 @@ def _finish(Y, theta, stages, sg, g, wq, w_vol, zc) -> Velocity:
 
 
 def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
-    """The collocation system solved in O(N) work and O(log N) sequential depth: the chain
-    of interval maps is reduced by orthogonal cyclic reduction (`chain.cyclic_reduction`).
+    """The collocation system solved in O(N) work and O(log N) sequential depth
+    (`structured_solve_columns` with the one inhomogeneity `gv` (N,3,6)).
+
+    Returns the nodal values (N+1, 6), theta (2,) and the stage values (N, 3, 6)."""
+    zero = jnp.zeros(1)
+    Y, theta, stages = structured_solve_columns(
+        h, A, B, gv[..., None], wq * w_vol, wq * w_cen, zero, zero, fixed_volume, eta_V
+    )
+    return Y[..., 0], theta[:, 0], stages[..., 0]
+
+
+def structured_solve_columns(h, A, B, G, q_vol, q_cen, c_vol, c_cen, fixed_volume, eta_V):
+    """The collocation system for C inhomogeneities at once: G (N,3,6,C) in place of g
+    at the Gauss points, and c_vol, c_cen (C,) added to the volume and centroid
+    integrals, whose quadrature weights of v_n at the Gauss points are q_vol and q_cen
+    (N,3: the weights wq times the integrands' w_vol, w_cen). One elimination of the
+    system's matrix serves every column (each column is a right-hand side of the same
+    factorisations). The chain of interval maps is reduced by orthogonal cyclic
+    reduction (`chain.cyclic_reduction`).
 
     The pole conditions are applied inside the two pole intervals, whose maps run from
     the pole inwards (their 1/x coefficients only act on components that the conditions
     set to zero, so these maps stay well scaled). With theta = (P, f^c) given the system
     is singular: a rigid translation a e_z satisfies all of it, and the total force lies
-    in the cokernel. So v_n(0) = a is pinned (fourth right-hand side) and the t_n^s row of
-    the north interval is left out of the elimination; that row, the volume and the
-    centroid conditions then fix (P, f^c, a) in a 3 x 3 solve.
+    in the cokernel. So v_n(0) = a is pinned (a right-hand side of its own) and the t_n^s
+    row of the north interval is left out of the elimination; that row, the volume and
+    the centroid conditions then fix (P, f^c, a) of each column in a 3 x 3 solve.
 
-    Returns the nodal values (N+1, 6), theta (2,) and the stage values (N, 3, 6).
+    Returns the nodal values (N+1, 6, C), theta (2, C) and the stage values (N, 3, 6, C).
     """
     n = h.shape[0]
+    C = G.shape[-1]
     if n < 3:
         raise ValueError(f"surf: the structured velocity solve needs >= 4 nodes, got {n + 1}")
     a_fwd = jnp.asarray(GAUSS_A)
@@ -311,18 +360,19 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
     # one vmapped call for all intervals: the north one runs backwards from the pole
     hs = h.at[-1].multiply(-1.0)
     a_all = jnp.concatenate([jnp.broadcast_to(a_fwd, (n - 1, 3, 3)), a_bwd[None]], axis=0)
-    maps = jax.vmap(_interval_maps)(hs, A, B, gv, a_all)
+    maps = jax.vmap(_interval_maps)(hs, A, B, G, a_all)
     Phi, Gam, c = (x[:-1] for x in maps[:3])
     PhiL, GamL, cL = (x[-1] for x in maps[:3])
-    # right-hand sides: columns (1, P, f^c, a)
-    rhs = jnp.concatenate([c[:, :, None], Gam, jnp.zeros((n - 1, 6, 1))], axis=2)
-    rhsL = jnp.concatenate([cL[:, None], GamL, jnp.zeros((6, 1))], axis=1)
+    # right-hand sides: columns (the C inhomogeneities, P, f^c, a)
+    ia = C + 2
+    rhs = jnp.concatenate([c, Gam, jnp.zeros((n - 1, 6, 1))], axis=2)
+    rhsL = jnp.concatenate([cL, GamL, jnp.zeros((6, 1))], axis=1)
     free0 = jnp.array([VF["dvs"], VF["mss"]])  # v^s = t_n^s = d_s v_n = 0, v_n(0) = a
     freeL = jnp.array([VF["dvs"], VF["mss"], VF["vn"]])  # v^s = t_n^s = d_s v_n = 0
     eye = jnp.eye(6)
     # first interval: y_1 - Phi_0[:, free0] xi0 = rhs_0 (+ Phi_0[:, vn] a); its QR leaves
     # 4 rows on y_1 alone (the boundary condition of the chain) and 2 rows for xi0
-    b0 = rhs[0].at[:, 3].add(Phi[0][:, VF["vn"]])
+    b0 = rhs[0].at[:, ia].add(Phi[0][:, VF["vn"]])
     left0 = -Phi[0][:, free0]  # (6,2)
     Q0, _ = jnp.linalg.qr(left0, mode="complete")
     U0, W0, r0 = (Q0.T @ left0)[:2], Q0.T[:2], (Q0.T @ b0)
@@ -341,32 +391,31 @@ def _structured_solve(h, A, B, gv, wq, w_vol, w_cen, fixed_volume, eta_V):
         ],
         axis=0,
     )
-    sol = jnp.linalg.solve(Mend, jnp.concatenate([g, r0[2:], rhsL[keep]], axis=0))  # (15,4)
+    sol = jnp.linalg.solve(Mend, jnp.concatenate([g, r0[2:], rhsL[keep]], axis=0))  # (15,C+3)
     y1, y_last, xiL = sol[:6], sol[6:12], sol[12:]
     ys = back_substitute(levels, y1, y_last)  # y_1 .. y_{N-1}
-    xi0 = jax.scipy.linalg.solve_triangular(U0, r0[:2] - W0 @ y1, lower=False)  # (2,4)
+    xi0 = jax.scipy.linalg.solve_triangular(U0, r0[:2] - W0 @ y1, lower=False)  # (2,C+3)
     ys = ys[:-1]  # y_1 .. y_{N-2}
-    y0 = jnp.zeros((6, 4)).at[free0].set(xi0).at[VF["vn"], 3].set(1.0)
-    yN = jnp.zeros((6, 4)).at[freeL].set(xiL)
-    Yk = jnp.concatenate([y0[None], ys, y_last[None], yN[None]], axis=0)  # (N+1,6,4)
+    y0 = jnp.zeros((6, C + 3)).at[free0].set(xi0).at[VF["vn"], ia].set(1.0)
+    yN = jnp.zeros((6, C + 3)).at[freeL].set(xiL)
+    Yk = jnp.concatenate([y0[None], ys, y_last[None], yN[None]], axis=0)  # (N+1,6,C+3)
     # the left-out row, and the constraints, for each column
-    res_tns = Yk[-2, VF["tns"]] - PhiL[VF["tns"]] @ Yk[-1] - rhsL[VF["tns"]]  # (4,)
-    th_k = jnp.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
-    c_k = jnp.array([1.0, 0.0, 0.0, 0.0])
+    res_tns = Yk[-2, VF["tns"]] - PhiL[VF["tns"]] @ Yk[-1] - rhsL[VF["tns"]]  # (C+3,)
+    th_k = jnp.zeros((C + 3, 2)).at[C, 0].set(1.0).at[C + 1, 1].set(1.0)
     base = jnp.concatenate([Yk[:-2], Yk[-1:]], axis=0)  # the nodes the stage maps act on
     Sy_all, St_all, Sc_all = maps[3:]  # all intervals, the north one included
     stages_k = (
         jnp.einsum("ijpq,iqk->ijpk", Sy_all, base)
         + jnp.einsum("ijpq,kq->ijpk", St_all, th_k)
-        + Sc_all[..., None] * c_k
-    )  # (N,3,6,4)
+        + jnp.concatenate([Sc_all, jnp.zeros((n, 3, 6, 3))], axis=-1)
+    )  # (N,3,6,C+3)
     vn_k = stages_k[:, :, VF["vn"], :]
-    vol = jnp.einsum("ij,ijk->k", wq * w_vol, vn_k)
-    cen = jnp.einsum("ij,ijk->k", wq * w_cen, vn_k)
-    row_v = vol if fixed_volume else eta_V * vol + jnp.array([0.0, 1.0, 0.0, 0.0])
-    G = jnp.stack([res_tns, row_v, cen])
-    phi = jnp.linalg.solve(G[:, 1:], -G[:, 0])
-    full = jnp.concatenate([jnp.ones(1), phi])
-    Y = jnp.einsum("npk,k->np", Yk, full)
-    stages = jnp.einsum("ijpk,k->ijp", stages_k, full)
+    pad = jnp.zeros(3)
+    vol = jnp.einsum("ij,ijk->k", q_vol, vn_k) + jnp.concatenate([c_vol, pad])
+    cen = jnp.einsum("ij,ijk->k", q_cen, vn_k) + jnp.concatenate([c_cen, pad])
+    row_v = vol if fixed_volume else eta_V * vol + jnp.zeros(C + 3).at[C].set(1.0)
+    Gm = jnp.stack([res_tns, row_v, cen])  # (3, C+3)
+    phi = jnp.linalg.solve(Gm[:, C:], -Gm[:, :C])  # (3, C): P, f^c, a of each column
+    Y = Yk[..., :C] + jnp.einsum("npk,kc->npc", Yk[..., C:], phi)
+    stages = stages_k[..., :C] + jnp.einsum("ijpk,kc->ijpc", stages_k[..., C:], phi)
     return Y, phi[:2], stages

@@ -5,7 +5,8 @@ gives as a function of the shape (`_collocation.velocity`). At a steady state th
 velocity vanishes, so a small displacement delta X = h n + w t of the material points
 (normal h, tangential w) grows as d(delta X)/dt = J delta X with J delta X the velocity
 of the displaced shape: the normal and tangential velocity v_n, v^s at the nodes. J is
-one forward-mode derivative of the velocity solve per displacement direction.
+the derivative of the velocity solve along each displacement direction, all directions
+as right-hand sides of one elimination (`linearisation_kernel`).
 
 The directions are a cosine series for h and a sine series for w in s / L: they satisfy
 the pole conditions of a smooth axisymmetric displacement (d_s h = 0 and w = 0 at the
@@ -34,7 +35,12 @@ import jax.numpy as jnp
 from .._collocation.gauss import GAUSS_B, GAUSS_C
 from .._collocation.nematic import nematic_on_nodes
 from .._collocation.surface import SF, Surface
-from .._collocation.velocity import VF, Velocity, solve_velocity
+from .._collocation.velocity import (
+    VF,
+    Velocity,
+    structured_solve_columns,
+    velocity_system,
+)
 from .._dynamics.update import curvature_from_shape, euler_update, volume_area
 from .._model.equations import IDX
 from .._model.scene import Kind
@@ -87,7 +93,16 @@ def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
     """The jitted map (surface s, y, scene values, nematic guess) -> the images of the
     2 n_series + 1 basis directions: (v_n, v^s at the nodes, q at the nodes (nematic;
     else zeros), dV, dz_c) per direction, and the steady shape's (v_n, v^s, q) (its
-    velocity is the steady residual). One compiled function per (kind, nodes, series length)."""
+    velocity is the steady residual). One compiled function per (kind, nodes, series length).
+
+    The velocity solve's derivative comes from the implicit function theorem: a
+    direction changes the collocation system's coefficients (A, B, g, the interval
+    lengths h and the constraints' weights: derivatives of cheap, elementwise
+    functions of the shape), and the velocity's derivative solves the same system with
+    the right-hand side that change makes on the steady velocity. So one elimination
+    of the steady shape's system serves every direction, as a column each
+    (`structured_solve_columns`), where a derivative through the solve would repeat its
+    elimination's work for each one."""
 
     def run(s, y, sv, q0, w0):
         surf = Surface(s=s, y=y)
@@ -105,26 +120,60 @@ def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
             base = order_of(surf, guess)
             guess = (base.q, base.w)
 
-        def image(a):
+        def system(a):
             # the material points moved by (h, w) = the series with coefficients a, to
-            # first order (what one Euler step of unit length with that velocity does)
+            # first order (what one Euler step of unit length with that velocity does),
+            # and the velocity problem's coefficients on the moved shape
             h = Bh @ a[: n_series + 1]
             w = Bw @ a[n_series + 1 :]
             moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, 1.0)
             moved = curvature_from_shape(moved)
             nem = order_of(moved, guess) if kind.nematic else None
-            vel = solve_velocity(moved, kind, sv, 1.0, nematic=nem)
+            so = velocity_system(moved, kind, sv, 1.0, nematic=nem)
             q = nem.q if nem is not None else jnp.zeros_like(moved.s)
             V, _ = volume_area(moved)
-            return vel.y[:, VF["vn"]], vel.y[:, VF["vs"]], q, V, vel.zc
+            coeffs = (so.h, so.A, so.B, so.gv, so.wq * so.w_vol, so.wq * so.w_cen)
+            return coeffs, (q, V, so.zc)
 
         m = 2 * n_series + 1
         # the primal (a = 0) is the steady shape itself: its velocity is the residual
-        steady, along = jax.linearize(image, jnp.zeros(m))
-        # one direction after the other: a vmap over the directions batches the velocity
-        # solve's small LAPACK factorisations, and on the CPU large batched LAPACK calls
-        # can deadlock jaxlib's thread pool (hung at 513 nodes, 8 directions a batch)
-        cols = jax.lax.map(along, jnp.eye(m))
-        return cols, steady[:3]
+        (h, A, B, g, q_vol, q_cen), (q_s, _, _) = system(jnp.zeros(m))
+        fixed, eta_V = kind.fixed_volume, sv[IDX["eta_V"]]
+        zero = jnp.zeros(1)
+        Y, theta, stages = structured_solve_columns(
+            h, A, B, g[..., None], q_vol, q_cen, zero, zero, fixed, eta_V
+        )
+        Y, theta, stages = Y[..., 0], theta[:, 0], stages[..., 0]
+        # the stage derivatives K = A Y + B theta + g of the steady velocity
+        K = jnp.einsum("ijpq,ijq->ijp", A, stages) + jnp.einsum("ijpq,q->ijp", B, theta) + g
+        vn = stages[..., VF["vn"]]
+
+        def change(a):
+            # what the moved shape's system does to the steady velocity: its derivative
+            # is a direction's right-hand side, (dA Y + dB theta + dg) + (dh / h) K at
+            # the stages (the interval lengths enter the collocation equations as h A,
+            # h B, h g on the scaled stage derivatives h K), and the change of the
+            # constraints' weights on the steady v_n
+            (h_a, A_a, B_a, g_a, qv_a, qc_a), rest = system(a)
+            r = (
+                jnp.einsum("ijpq,ijq->ijp", A_a, stages)
+                + jnp.einsum("ijpq,q->ijp", B_a, theta)
+                + g_a
+                + (h_a / h)[:, None, None] * K
+            )
+            return (r, jnp.sum(qv_a * vn), jnp.sum(qc_a * vn)), rest
+
+        # all directions at once: the linearised map's matrices are the steady shape's,
+        # so under vmap the directions become columns of their solves (a nematic
+        # solve's tridiagonal and dense LUs, the splines' solves), not a batch of
+        # factorisations (large batched LAPACK calls can deadlock jaxlib's CPU thread
+        # pool: a derivative through the velocity solve did so at 513 nodes, 8
+        # directions a batch)
+        _, along = jax.linearize(change, jnp.zeros(m))
+        (rhs, c_vol, c_cen), (dq, dV, dzc) = jax.vmap(along)(jnp.eye(m))
+        rhs = jnp.moveaxis(rhs, 0, -1)
+        dY, _, _ = structured_solve_columns(h, A, B, rhs, q_vol, q_cen, c_vol, c_cen, fixed, eta_V)
+        cols = (dY[:, VF["vn"]].T, dY[:, VF["vs"]].T, dq, dV, dzc)
+        return cols, (Y[:, VF["vn"]], Y[:, VF["vs"]], q_s)
 
     return kernel_jit(run)
