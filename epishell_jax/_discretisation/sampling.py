@@ -9,6 +9,7 @@ off by up to 3e-5 in t_s^s just after L1 at 8 steps a segment).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
@@ -40,6 +41,11 @@ def _halves(state):
     return out
 
 
+#: the shape equations' right-hand side, one compiled call (op by op it was ~25 ms of
+#: dispatch a sampled state)
+_shape_rhs = jax.jit(eq.shape_rhs, static_argnums=0)
+
+
 def _slopes(state, ss, yy, region) -> np.ndarray:
     """d y / d s at the points (ss, yy) of one half: the shape equations' right-hand
     side; at the pole points themselves (x = 0, where it is singular) the slope at the
@@ -51,7 +57,7 @@ def _slopes(state, ss, yy, region) -> np.ndarray:
     nb[pole & (nb == 0)] = 1
     nb[pole & (nb == len(ss) - 1)] = len(ss) - 2
     return np.asarray(
-        eq.shape_rhs(
+        _shape_rhs(
             lay, jnp.asarray(yy[nb]), theta, jnp.asarray(float(region)), state.scene.values()
         )
     )

@@ -393,6 +393,10 @@ def evolve(
     )
 
 
+#: the area strain, one compiled call (op by op: a few ms of dispatch)
+_strain = jax.jit(strain, static_argnums=0)
+
+
 def surface_from_steady(state, nodes: int = 129) -> Surface:
     """The `Surface` of a steady state on `nodes` nodes uniform in s (the Hermite
     interpolant of its dense output; C_phi^phi = sin psi / x, C_s^s at the poles; d_s
@@ -414,7 +418,7 @@ def surface_from_steady(state, nodes: int = 129) -> Surface:
     pole = np.zeros(nodes, bool)
     pole[[0, -1]] = True
     d["Cp"] = np.where(pole, 0.5 * d["C"], np.sin(d["psi"]) / np.where(pole, 1.0, d["x"]))
-    d["u"] = np.asarray(strain(lay, jnp.asarray(Y), region, jnp.asarray(state.scene.values())))
+    d["u"] = np.asarray(_strain(lay, jnp.asarray(Y), region, jnp.asarray(state.scene.values())))
     return Surface(
         s=jnp.asarray(s), y=jnp.asarray(np.stack([d[k] for k in SURFACE_FIELDS], axis=-1))
     )

@@ -3,6 +3,7 @@ state, and its result `Spectrum`."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -133,6 +134,18 @@ class Spectrum:
         return plot.modes(self, modes=modes, amplitude=amplitude, ax=ax)
 
 
+@functools.lru_cache(maxsize=16)
+def _projectors(nodes: int, n: int):
+    """The series bases (`series_bases`) at `nodes` nodes uniform in s, which depend on
+    s / L only, and their pseudo-inverses (least squares at the nodes); read-only."""
+    t = np.linspace(0.0, 1.0, nodes)
+    Bh, Bw = (np.asarray(b) for b in series_bases(jnp.asarray(t), n))
+    out = (Bh, Bw, np.linalg.pinv(Bh), np.linalg.pinv(Bw))
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
 def check_resolution(n, nodes) -> int:
     """The series length (None: 32) and node count of `stability`, checked."""
     n = 32 if n is None else n
@@ -197,11 +210,10 @@ def stability(state: SteadyState, *, n: int | None = None, nodes: int = 129) -> 
     kernel = linearisation_kernel(kind, nodes, n)
     cols, base = kernel(surf.s, surf.y, jnp.asarray(sv), q0, w0)
     vn, vs, q, dV, dz = (np.asarray(c) for c in cols)
-    Bh, Bw = (np.asarray(b) for b in series_bases(surf.s, n))
-    # the images projected back onto the series: J in series coordinates
-    Jr = np.vstack(
-        [np.linalg.lstsq(Bh, vn.T, rcond=None)[0], np.linalg.lstsq(Bw, vs.T, rcond=None)[0]]
-    )
+    Bh, Bw, pinv_h, pinv_w = _projectors(nodes, n)
+    # the images projected back onto the series (least squares at the nodes): J in
+    # series coordinates
+    Jr = np.vstack([pinv_h @ vn.T, pinv_w @ vs.T])
     # the displacements that keep the centroid (and the volume): J maps into them, and
     # off them lie the translation (rate 0) and the volume change (fixed volume: rate 0)
     G = np.vstack([dz, dV]) if kind.fixed_volume else dz[None]
