@@ -42,8 +42,16 @@ def _halves(state):
 
 
 #: the shape equations' right-hand side, one compiled call (op by op it was ~25 ms of
-#: dispatch a sampled state)
+#: dispatch a sampled state), on the points padded to a power of two (a compilation
+#: for each padded length, not for each state's point count)
 _shape_rhs = jax.jit(eq.shape_rhs, static_argnums=0)
+
+
+def _padded_rhs(lay, y, theta, region, sv) -> np.ndarray:
+    n = y.shape[0]
+    size = max(64, 1 << (n - 1).bit_length())
+    y = np.concatenate([y, np.repeat(y[-1:], size - n, axis=0)])
+    return np.asarray(_shape_rhs(lay, jnp.asarray(y), theta, region, sv))[:n]
 
 
 def _slopes(state, ss, yy, region) -> np.ndarray:
@@ -56,11 +64,7 @@ def _slopes(state, ss, yy, region) -> np.ndarray:
     pole = np.abs(yy[:, lay.i("x")]) < 1e-12
     nb[pole & (nb == 0)] = 1
     nb[pole & (nb == len(ss) - 1)] = len(ss) - 2
-    return np.asarray(
-        _shape_rhs(
-            lay, jnp.asarray(yy[nb]), theta, jnp.asarray(float(region)), state.scene.values()
-        )
-    )
+    return _padded_rhs(lay, yy[nb], theta, jnp.asarray(float(region)), state.scene.values())
 
 
 def half_interpolants(state) -> list:
