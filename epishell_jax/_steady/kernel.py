@@ -314,10 +314,15 @@ def run_kernel(
             # several devices (e.g. XLA_FLAGS=--xla_force_host_platform_device_count=2 on
             # a 2-core CPU): the lanes are sharded over them, padded with copies of lane 0
             # to a multiple of their number; jit, not the stored export (which is for one
-            # device), and vmapped: jit partitions a vmapped batch over the devices, a
-            # loop over the lanes it would not
-            kern = _kernel(kind, M, n, max_steps, "vmap", estimate, full)
-            z0, sv = place(z0), place(sv)
+            # device). Mapped lanes are shard-mapped, each device looping over its own
+            # (jit would not partition a loop over the lanes); vmapped lanes (GPUs) are
+            # partitioned by jit
+            if lanes == "map":
+                n_dev = len(jax.devices())
+                kern = _kernel(kind, M, n, max_steps, lanes, estimate, full, n_dev)
+                z0, sv = put_lanes([z0, sv], n_dev, padded)
+            else:
+                z0, sv = place(z0), place(sv)
             out = kern(z0, sv, mesh, factors0, np.asarray(False), extrap, tol)
             return jax.tree.map(lambda a: a[:batch], out)
     entry = None
