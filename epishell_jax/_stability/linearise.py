@@ -137,7 +137,8 @@ def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
 
         m = 2 * n_series + 1
         # the primal (a = 0) is the steady shape itself: its velocity is the residual
-        (h, A, B, g, q_vol, q_cen), (q_s, _, _) = system(jnp.zeros(m))
+        (coeffs, (q_s, _, _)), along = jax.linearize(system, jnp.zeros(m))
+        h, A, B, g, q_vol, q_cen = coeffs
         fixed, eta_V = kind.fixed_volume, sv[IDX["eta_V"]]
         zero = jnp.zeros(1)
         Y, theta, stages = structured_solve_columns(
@@ -148,20 +149,20 @@ def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
         K = jnp.einsum("ijpq,ijq->ijp", A, stages) + jnp.einsum("ijpq,q->ijp", B, theta) + g
         vn = stages[..., VF["vn"]]
 
-        def change(a):
-            # what the moved shape's system does to the steady velocity: its derivative
-            # is a direction's right-hand side, (dA Y + dB theta + dg) + (dh / h) K at
-            # the stages (the interval lengths enter the collocation equations as h A,
-            # h B, h g on the scaled stage derivatives h K), and the change of the
-            # constraints' weights on the steady v_n
-            (h_a, A_a, B_a, g_a, qv_a, qc_a), rest = system(a)
+        def change(e):
+            # a direction's right-hand side: what the moved shape's coefficients do to
+            # the steady velocity, (dA Y + dB theta + dg) + (dh / h) K at the stages
+            # (the interval lengths enter the collocation equations as h A, h B, h g on
+            # the scaled stage derivatives h K), and the change of the constraints'
+            # weights on the steady v_n
+            (dh, dA, dB, dg, dqv, dqc), rest = along(e)
             r = (
-                jnp.einsum("ijpq,ijq->ijp", A_a, stages)
-                + jnp.einsum("ijpq,q->ijp", B_a, theta)
-                + g_a
-                + (h_a / h)[:, None, None] * K
+                jnp.einsum("ijpq,ijq->ijp", dA, stages)
+                + jnp.einsum("ijpq,q->ijp", dB, theta)
+                + dg
+                + (dh / h)[:, None, None] * K
             )
-            return (r, jnp.sum(qv_a * vn), jnp.sum(qc_a * vn)), rest
+            return (r, jnp.sum(dqv * vn), jnp.sum(dqc * vn)), rest
 
         # all directions at once: the linearised map's matrices are the steady shape's,
         # so under vmap the directions become columns of their solves (a nematic
@@ -169,8 +170,7 @@ def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
         # factorisations (large batched LAPACK calls can deadlock jaxlib's CPU thread
         # pool: a derivative through the velocity solve did so at 513 nodes, 8
         # directions a batch)
-        _, along = jax.linearize(change, jnp.zeros(m))
-        (rhs, c_vol, c_cen), (dq, dV, dzc) = jax.vmap(along)(jnp.eye(m))
+        (rhs, c_vol, c_cen), (dq, dV, dzc) = jax.vmap(change)(jnp.eye(m))
         rhs = jnp.moveaxis(rhs, 0, -1)
         dY, _, _ = structured_solve_columns(h, A, B, rhs, q_vol, q_cen, c_vol, c_cen, fixed, eta_V)
         cols = (dY[:, VF["vn"]].T, dY[:, VF["vs"]].T, dq, dV, dzc)
