@@ -14,9 +14,11 @@ fold and beyond, with and without `stability=True`.
     python benchmarks/stability.py --only fold-line
 
 A fold line (`es.fold_line`, isotropic bending and nematic tension, free volume, from the
-la = 0.5 branch's first fold) against locating the same folds by sweeping la: one
-`continue_branch` to its first fold at each la of the line's points; warm times, and the
-largest relative difference of the folds.
+la = 0.5 branch's first fold, down and up in la) against locating the same folds by
+sweeping la: one `continue_branch` to its first fold at each la of the lines' points,
+one after the other; and both lines in one call (`to=[down, up]`, concurrent) against
+the batched sweep, one `phase_diagram` over those la values. Warm times, and the largest
+relative difference of the folds.
 """
 
 from __future__ import annotations
@@ -95,23 +97,41 @@ def _sweep(las, param, to) -> dict:
     }
 
 
+def _diagram_sweep(las, param, to) -> dict:
+    """The same folds from one `phase_diagram` over the la values (lanes batched, both
+    cores): the batched sweep."""
+    d = es.phase_diagram(
+        es.Scene(la=0.5, volume="free"), param, las, to, max_folds=1, progress=False
+    )
+    return {la: float(b.folds[0]) for la, b in zip(las, d.branches, strict=True)}
+
+
 def fold_lines():
-    print("case | points | fold line warm s | sweep warm s (branches) | ratio | max rel diff")
+    print(
+        "case | points | fold lines one by one s | both lines in one call s | sweep s "
+        "(branches) | ratio | batched sweep s (diagram) | ratio | max rel diff"
+    )
     for name, param, to, ends in FOLD_CASES:
         br = es.continue_branch(es.Scene(la=0.5, volume="free"), param, to, max_folds=1)
         lines = [es.fold_line(br, 0, "la", e) for e in ends]  # compile
         lines, t_line = timed(lambda br=br, ends=ends: [es.fold_line(br, 0, "la", e) for e in ends])
+        both, t_both = timed(lambda br=br, ends=ends: es.fold_line(br, 0, "la", list(ends)))
         las = sorted({float(a) for ln in lines for a in ln.along})
         _sweep(las[:1], param, to)  # compile
         folds, t_sweep = timed(lambda las=las, param=param, to=to: _sweep(las, param, to))
+        _diagram_sweep(las[:2], param, to)  # compile
+        dfolds, t_dsweep = timed(lambda las=las, param=param, to=to: _diagram_sweep(las, param, to))
         diff = max(
-            abs(c / folds[float(a)] - 1)
+            abs(c / ref[float(a)] - 1)
+            for ref in (folds, dfolds)
             for ln in lines
             for a, c in zip(ln.along, ln.control, strict=True)
         )
+        same = all(np.array_equal(a.control, b.control) for a, b in zip(lines, both, strict=True))
         print(
-            f"{name} | {len(las)} | {t_line:.2f} | {t_sweep:.2f} ({len(las)}) | "
-            f"{t_sweep / t_line:.1f}x | {diff:.1e}"
+            f"{name} | {len(las)} | {t_line:.2f} | {t_both:.2f} (equal: {same}) | "
+            f"{t_sweep:.2f} ({len(las)}) | {t_sweep / t_line:.1f}x | {t_dsweep:.2f} | "
+            f"{t_dsweep / t_both:.1f}x | {diff:.1e}"
         )
 
 

@@ -27,14 +27,16 @@ def branch():
 
 
 def test_fold_line_passes_through_the_branches_folds(branch):
-    """The fold of the la = 0.5 branch continued in la, up to 0.6 and down to 0.45,
-    against the first folds of branches at la = 0.45, 0.55 and 0.6. The line lives on the
+    """The fold of the la = 0.5 branch continued in la, up to 0.6 and down to 0.45 (both
+    lines in one call, the same as each on its own), against the first folds of branches at la = 0.45, 0.55 and 0.6. The line lives on the
     fold row's RK4 mesh, the branches' folds on their extrapolated rows: measured
     relative differences 4.4e-7 (0.45), 2.8e-6 (0.55), 9.3e-7 (0.6); the issue asks
     1e-4."""
-    up = es.fold_line(branch, 0, "la", 0.6)
-    down = es.fold_line(branch, 0, "la", 0.45)
+    up, down = es.fold_line(branch, 0, "la", [0.6, 0.45])  # both lines in one call
     assert up.stop_reason == down.stop_reason == "reached"
+    alone = es.fold_line(branch, 0, "la", 0.45)  # the same line on its own
+    for f in ("along", "control", "z", "slopes"):
+        np.testing.assert_array_equal(getattr(alone, f), getattr(down, f))
     assert up.along[-1] == 0.6 and down.along[-1] == 0.45
     assert up.control[0] == pytest.approx(branch.folds[0], rel=1e-5)
     for line, la in ((down, 0.45), (up, 0.55), (up, 0.6)):
@@ -82,6 +84,9 @@ def test_fold_line_round_trips_through_netcdf(branch, tmp_path):
         (dict(along="K", to=-1.0), "to"),
         (dict(ds=0.0), "ds"),
         (dict(max_steps=0), "max_steps"),
+        (dict(to=[0.6, 0.6, 0.45], fold=[0, 0]), "fold"),
+        (dict(to=[]), "to"),
+        (dict(to=[0.6, 0.5]), "to"),
     ],
 )
 def test_bad_input_is_a_value_error_naming_it(branch, kwargs, match):

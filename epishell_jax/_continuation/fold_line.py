@@ -27,6 +27,10 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import threading
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -50,6 +54,8 @@ from .fold_line_result import FoldLine
 #: Newton iterations a step may take before its length is halved
 _MAX_ITER = 8
 #: scene fields a fold can be continued in (numeric, not the kind's switches)
+#: a progress bar shared by concurrent lines is updated under this lock
+_BAR_LOCK = threading.Lock()
 ALONG_FIELDS = tuple(f for f in eq.IDX if f not in ("eta_b", "eta_cb", "eta_V"))
 
 
@@ -57,9 +63,9 @@ ALONG_FIELDS = tuple(f for f in eq.IDX if f not in ("eta_b", "eta_cb", "eta_V"))
 def _kernel(kind: Kind, M: int, n: int, pidx: int, qidx: int):
     """(X, tref, row, h, ref, sv, mesh) -> (dX, tline, t, g, |R|) at X = (z, p, q):
     the Newton correction dX of the fold system [R; g; row . X - h] (g = t_p, the fold
-    test function), the fold line's tangent `tline` ([dR/dX; dg/dX; ref] tline = e_last,
-    unnormalised) and the branch tangent t (the null vector of [dR/dz, dR/dp] with
-    (W tref) . t = 1), g and max |R|. The Jacobian of R is assembled dense."""
+    test function), the fold line's tangent `tline` (the null vector of [dR/dX; dg/dX],
+    unnormalised, with ref . tline > 0) and the branch tangent t (the null vector of
+    [dR/dz, dR/dp] with (W tref) . t = 1), g and max |R|. The Jacobian of R is assembled dense."""
     prob = ShootingProblem(Layout(kind), M, n)
     N = prob.size
     W = jnp.asarray(weights(prob))
@@ -90,18 +96,21 @@ def _kernel(kind: Kind, M: int, n: int, pidx: int, qidx: int):
         G = jnp.concatenate([A, gX[None]], axis=0)
         lu2 = jsl.lu_factor(jnp.concatenate([G, row[None]], axis=0))
         dX = jsl.lu_solve(lu2, jnp.concatenate([F, jnp.stack([t[N], row @ X - h])]))
+        # the line's tangent spans G's null space: [G; row] v = e_last gives it (G v = 0,
+        # row . v = 1) from the Newton matrix's factors; oriented along `ref`
         e_last = jnp.zeros(N + 2).at[N + 1].set(1.0)
-        tline = jnp.linalg.solve(jnp.concatenate([G, ref[None]], axis=0), e_last)
+        v = jsl.lu_solve(lu2, e_last)
+        tline = jnp.where(ref @ v < 0, -v, v)
         return dX, tline, t, t[N], jnp.max(jnp.abs(F))
 
     return kernel_jit(run)
 
 
 def fold_line(
-    branch: Branch,
-    fold: int = 0,
+    branch: Branch | Sequence[Branch],
+    fold: int | Sequence[int] = 0,
     along: str = "la",
-    to: float | None = None,
+    to: float | Sequence[float] | None = None,
     *,
     ds: float = 0.1,
     ds_min: float = 1e-5,
@@ -110,7 +119,7 @@ def fold_line(
     newton_tol: float = 1e-10,
     progress: bool = False,
     throw: bool = True,
-) -> FoldLine:
+) -> FoldLine | list[FoldLine]:
     """Continue fold number `fold` of `branch` in a second parameter.
 
     **Arguments:**
@@ -130,10 +139,21 @@ def fold_line(
     - `throw`: raise `SolverError` if the first point does not converge (else return
       a line with `stop_reason` "newton_failed" and no points).
 
+    **Several lines at once:** `branch`, `fold` and `to` may each be a list or tuple
+    (of one length; a single value serves every line), e.g. `to=[0.4, 0.7]` for both
+    directions from one fold, or `branch=[b1, b2]` for the folds of two activity
+    profiles. Every line is checked before any is computed; they run concurrently, one
+    thread a line up to the number of CPU cores (a line's Newton steps are compiled
+    kernels that release Python's lock), so on a multi-core CPU the lines take about as
+    long as the longest one.
+
     **Returns:** a `FoldLine`; its first point is the fold of `branch` (converged on the
-    fold row's mesh), its last one at `along = to` when `stop_reason` is "reached".
+    fold row's mesh), its last one at `along = to` when `stop_reason` is "reached". For
+    several lines, a list of them in their order.
     """
-    ev, along, to = _check(branch, fold, along, to)
+    batched = any(isinstance(a, list | tuple) for a in (branch, fold, to))
+    starts = _starts(branch, fold, to)
+    checked = [_check(b, f, along, t) for b, f, t in starts]
     for name, v in (("ds", ds), ("ds_min", ds_min), ("ds_max", ds_max)):
         if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
             raise ValueError(f"{name} must be a positive number, got {v!r}")
@@ -141,6 +161,46 @@ def fold_line(
         raise ValueError(f"ds must lie in [ds_min, ds_max], got {ds} not in [{ds_min}, {ds_max}]")
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    opts = dict(ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps, newton_tol=newton_tol)
+    bar = _bar(progress, max_steps * len(starts), checked[0][1])
+    jobs = [
+        functools.partial(_trace, b, ev, a, t, bar=bar, throw=throw, **opts)
+        for (b, _, _), (ev, a, t) in zip(starts, checked, strict=True)
+    ]
+    try:
+        if not batched:
+            return jobs[0]()
+        with ThreadPoolExecutor(max_workers=min(len(jobs), _cores())) as pool:
+            return list(pool.map(lambda job: job(), jobs))
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _starts(branch, fold, to) -> list[tuple]:
+    """(branch, fold, to) of every line: the sequences among the three zipped, a single
+    value repeated."""
+    given = {"branch": branch, "fold": fold, "to": to}
+    lengths = {k: len(v) for k, v in given.items() if isinstance(v, list | tuple)}
+    if not lengths:
+        return [(branch, fold, to)]
+    n = max(lengths.values())
+    for k, m in lengths.items():
+        if m == 0 or m != n:
+            raise ValueError(f"{k}: {m} values where the other sequences give {n} lines")
+    cols = [list(v) if k in lengths else [v] * n for k, v in given.items()]
+    return list(zip(*cols, strict=True))
+
+
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _trace(branch, ev, along, to, *, ds, ds_min, ds_max, max_steps, newton_tol, bar, throw):
+    """One fold line (the arguments checked)."""
 
     i = ev.row
     kind, param = branch.kind, branch.param
@@ -182,7 +242,6 @@ def fold_line(
 
     points, tangents, events = [X], [t], []
     stop, h = "max_steps", float(ds)
-    bar = _bar(progress, max_steps, along)
     for _ in range(max_steps - 1):
         X_pred = X + h * t
         landing = sign * (X_pred[N + 1] - to) >= 0  # this step would pass `to`
@@ -219,16 +278,14 @@ def fold_line(
         points.append(X)
         tangents.append(t)
         if bar is not None:
-            bar.update(1)
-            bar.set_postfix({along: f"{X[N + 1]:.5g}", param: f"{X[N]:.6g}"})
+            with _BAR_LOCK:
+                bar.update(1)
         if landing:
             stop = "reached"
             break
-        # as the branches' corrector: <= 4 iterations (to newton_tol, from the tangent
-        # predictor) is easy: grow; 5-6 keep; more: shrink
-        h = min(ds_max, 1.5 * h) if iters <= 4 else (h if iters <= 6 else max(ds_min, 0.7 * h))
-    if bar is not None:
-        bar.close()
+        # <= 3 iterations (to newton_tol, from the tangent predictor; the confirming
+        # iteration not counted) is easy: grow; 4-5 keep; more: shrink
+        h = min(ds_max, 1.5 * h) if iters <= 3 else (h if iters <= 5 else max(ds_min, 0.7 * h))
     return _result(branch, points, tangents, W, along, nodes, segments, steps, stop, events, N)
 
 
@@ -244,9 +301,14 @@ def _correct(lin, X, tref, Wb, W, row, level, ref, *, tol):
         if not math.isfinite(size) or (it > 1 and size > prev and size > 100 * tol):
             break
         X = X - dX
+        # Newton's next correction, estimated from the contraction of the last two (in
+        # its quadratic phase: size^2 / prev), is the error left after this one; stop
+        # when that or this correction is under tol (which saves the one confirming
+        # iteration whose correction would be ~1e-14)
+        converged = size <= tol or (it > 1 and size < 0.1 * prev and size * size / prev <= tol)
         prev = size
-        if size <= tol:
-            # the tangents of this iteration, at a point within tol of the converged one
+        if converged:
+            # the tangents of this iteration, at a point within `size` of the converged one
             tline = tline / math.sqrt(float(np.sum(W * tline * tline)))
             if not (np.all(np.isfinite(tline)) and np.all(np.isfinite(t))):
                 break
