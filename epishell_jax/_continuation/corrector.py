@@ -99,27 +99,34 @@ def _attempt(kind: Kind, M: int, n: int, param_index: int, max_iter: int):
         scale = 1.0 + jnp.abs(u0)
 
         def cond(carry):
-            _, it, _, done, fail, _ = carry
+            _, it, _, done, fail, _, _ = carry
             return (~done) & (~fail) & (it < max_iter)
 
         def body(carry):
-            u, it, prev, _, _, _ = carry
+            u, it, prev, _, _, _, stalled = carry
             F, fac = lin(u, sv, mesh)
             # [dR/du; c] du = [F; c . (u - u0) - g]
             du = fac.solve_bordered(F, c, c @ (u - u0) - g)
             size = jnp.max(jnp.abs(du) / scale)
             finite = jnp.isfinite(size)
             u_new = jnp.where(finite, u - du, u)
-            # a corrector that does not contract is heading for another branch (or none)
+            # a corrector that does not contract is heading for another branch (or none).
+            # One correction about as large as the last (theta up to 2) is allowed: where
+            # the Jacobian is nearly singular (long tubes: smallest singular value ~1e-7
+            # of 1e5) the first correction has a large part along the near-null vector,
+            # which the second takes back (measured: the la = 1 nematic bending tube at
+            # 512 segments, theta 1.00 then 1e-5, then converged); two in a row, or a
+            # growth beyond 2, fail
             theta = size / prev
-            fail = (~finite) | ((it >= 1) & (theta > 1.0) & (size > 100 * newton_tol))
+            grows = (it >= 1) & (theta > 1.0) & (size > 100 * newton_tol)
+            fail = (~finite) | (grows & (stalled | (theta > 2.0)))
             # converged when this correction is small, or when the contraction theta
             # bounds the error left after it, theta |du| / (1 - theta) (Deuflhard)
             done = finite & (
                 (size <= newton_tol)
                 | ((it >= 1) & (theta < 0.5) & (theta * size <= (1.0 - theta) * newton_tol))
             )
-            return u_new, it + 1, size, done, fail, fac
+            return u_new, it + 1, size, done, fail, fac, grows
 
         # the factored Jacobian of the last iteration (at the converged point up to
         # newton_tol) gives the tangent and the error estimate without another one
@@ -132,8 +139,9 @@ def _attempt(kind: Kind, M: int, n: int, param_index: int, max_iter: int):
             jnp.array(False),
             jnp.array(False),
             zeros(fac0),
+            jnp.array(False),
         )
-        u, it, last, done, fail, fac = jax.lax.while_loop(cond, body, init)
+        u, it, last, done, fail, fac, _ = jax.lax.while_loop(cond, body, init)
         converged = done & ~fail
         # tangent: [dR/du; c] t = [0; 1], then W-normalised and oriented along tau0
         t = fac.solve_bordered(jnp.zeros(prob.rows), c, 1.0)
