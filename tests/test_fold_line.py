@@ -28,10 +28,10 @@ def branch():
 
 def test_fold_line_passes_through_the_branches_folds(branch):
     """The fold of the la = 0.5 branch continued in la, up to 0.6 and down to 0.45 (both
-    lines in one call, the same as each on its own), against the first folds of branches at la = 0.45, 0.55 and 0.6. The line lives on the
-    fold row's RK4 mesh, the branches' folds on their extrapolated rows: measured
-    relative differences 4.4e-7 (0.45), 2.8e-6 (0.55), 9.3e-7 (0.6); the issue asks
-    1e-4."""
+    lines in one call, the same as each on its own), against the first folds of
+    branches at la = 0.45, 0.55 and 0.6. The line lives on the fold row's RK4 mesh, the
+    branches' folds on their extrapolated rows: measured relative differences 4.4e-7
+    (0.45), 2.8e-6 (0.55), 9.3e-7 (0.6); the issue asks 1e-4."""
     up, down = es.fold_line(branch, 0, "la", [0.6, 0.45])  # both lines in one call
     assert up.stop_reason == down.stop_reason == "reached"
     alone = es.fold_line(branch, 0, "la", 0.45)  # the same line on its own
