@@ -114,12 +114,16 @@ def fold_lines():
     for name, param, to, ends in FOLD_CASES:
         br = es.continue_branch(es.Scene(la=0.5, volume="free"), param, to, max_folds=1)
         lines = [es.fold_line(br, 0, "la", e) for e in ends]  # compile
-        lines, t_line = timed(lambda br=br, ends=ends: [es.fold_line(br, 0, "la", e) for e in ends])
-        both, t_both = timed(lambda br=br, ends=ends: es.fold_line(br, 0, "la", list(ends)))
+        lines, t_line = timed(
+            lambda br=br, ends=ends: [es.fold_line(br, 0, "la", e) for e in ends], repeat=3
+        )
+        both, t_both = timed(
+            lambda br=br, ends=ends: es.fold_line(br, 0, "la", list(ends)), repeat=3
+        )
         las = sorted({float(a) for ln in lines for a in ln.along})
         _sweep(las[:1], param, to)  # compile
         folds, t_sweep = timed(lambda las=las, param=param, to=to: _sweep(las, param, to))
-        _diagram_sweep(las[:2], param, to)  # compile
+        _diagram_sweep(las, param, to)  # compile (a kernel for this many lanes)
         dfolds, t_dsweep = timed(lambda las=las, param=param, to=to: _diagram_sweep(las, param, to))
         diff = max(
             abs(c / ref[float(a)] - 1)
