@@ -12,7 +12,11 @@ mesh chosen by the error control: the cheapest that meets rtol):
   a user without continuation does; the issue's "walk");
 - from the row's own state: the floor (Newton starts at the solution).
 
-Prints the distribution of (row cost) / (warm solve) for both, and the meshes used.
+A row's cost is its own: the wall time from the previous accepted row to it (its
+attempts, rejected ones and event searches included), stamped by the driver's progress
+hook. The branch's mean row cost against the walk is printed too (the measure before:
+it sets a costly row near a neck against the cheap rows' average). Prints the
+distribution of (row cost) / (warm solve) for each, and the meshes used.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import time
 import numpy as np
 
 import epishell_jax as es
+import epishell_jax._continuation.continue_branch as cb
 
 BRANCHES = (
     (
@@ -42,6 +47,32 @@ BRANCHES = (
 )
 
 
+def _stamped_branch(scene, param, to, kw):
+    """The warm branch and each row's own cost: the wall time from the previous
+    accepted row to this one (its attempts, rejected ones and event searches included),
+    stamped by the driver's progress hook after every iteration."""
+    stamps = []
+
+    def stamping(total, desc):
+        return lambda drv: stamps.append((time.perf_counter(), len(drv.lanes[0].rows)))
+
+    plain = cb.tqdm_progress
+    cb.tqdm_progress = stamping
+    try:
+        t0 = time.perf_counter()
+        br = es.continue_branch(scene, param, to, progress=True, **kw)
+        warm = time.perf_counter() - t0
+    finally:
+        cb.tqdm_progress = plain
+    first = {}  # rows -> the first time the driver had that many
+    for t, rows in stamps:
+        first.setdefault(rows, t)
+    reached = [t0] + [first.get(k, np.nan) for k in range(1, len(br) + 1)]
+    # row i (0-based) was accepted between reaching i and i + 1 rows
+    own = np.diff(np.fmin.accumulate(np.asarray(reached)[::-1])[::-1])
+    return br, warm, own
+
+
 def main(quick=False):
     for name, scene, param, to, kw in BRANCHES:
         if quick:
@@ -49,12 +80,10 @@ def main(quick=False):
         t0 = time.perf_counter()
         es.continue_branch(scene, param, to, **kw)
         cold = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        br = es.continue_branch(scene, param, to, **kw)
-        warm = time.perf_counter() - t0
+        br, warm, own = _stamped_branch(scene, param, to, kw)
         n = len(br)
         row = warm / n
-        ratios, walk_ratios, solves = [], [], []
+        ratios, walk_ratios, solves, means = [], [], [], []
         for i in range(1, n, 10):
             sc = scene.replace(**{param: float(br.control[i])})
             for guess, into in ((br.state(i), ratios), (br.state(i - 1), walk_ratios)):
@@ -62,8 +91,9 @@ def main(quick=False):
                 t0 = time.perf_counter()
                 st = es.solve_steady(sc, guess=guess, throw=False)
                 w = time.perf_counter() - t0
-                into.append(row / w if st.success else np.nan)
-            solves.append((i, w, st.mesh.steps, st.mesh.segments))
+                into.append(own[i] / w if st.success else np.nan)
+            means.append(row / w if st.success else np.nan)
+            solves.append((i, w, st.mesh.steps, st.mesh.segments, own[i]))
         r = np.asarray(ratios)
         meshes = sorted(
             {(int(a), int(b)) for a, b in zip(br.mesh_segments, br.mesh_steps, strict=True)}
@@ -73,12 +103,18 @@ def main(quick=False):
             f"= {1e3 * row:.1f} ms a row; meshes (segments x steps) along the branch "
             f"{meshes}"
         )
+        print(f"  those rows' own costs: {[round(1e3 * float(s[4]), 1) for s in solves]} ms")
         print(
             f"  warm solves of rows {[s[0] for s in solves]} from the previous row: "
             f"{[round(1e3 * s[1], 1) for s in solves]} ms on "
             f"{sorted({(int(s[3]), int(s[2])) for s in solves})}"
         )
-        for label, rr in (("the previous row (walk)", np.asarray(walk_ratios)), ("itself", r)):
+        labels = (
+            ("the previous row (walk)", np.asarray(walk_ratios)),
+            ("itself", r),
+            ("the previous row, the mean row cost", np.asarray(means)),
+        )
+        for label, rr in labels:
             good = rr[np.isfinite(rr)]
             print(
                 f"  row cost / warm solve from {label}: median {np.median(good):.2f}, "

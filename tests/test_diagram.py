@@ -326,7 +326,9 @@ def test_a_narrower_kernel_is_compiled_once_padding_has_cost_its_compilation(mon
 @pytest.mark.slow
 def test_narrowed_calls_give_the_rows_of_full_width_calls(monkeypatch):
     """16 free-volume lanes, some of which end long before the others: the same rows
-    with and without narrowing (measured: 42.2 s -> 21.0 s at 60 steps a lane)."""
+    with and without narrowing, to rounding (measured: 42.2 s -> 21.0 s at 60 steps a
+    lane). Kernels of different widths round differently: the largest difference
+    measured is 1.35e-13 in a control of 11.0 (1.2e-14 relative)."""
     from epishell_jax._continuation import calls
 
     la = np.linspace(0.05, 0.95, 16)
@@ -340,5 +342,6 @@ def test_narrowed_calls_give_the_rows_of_full_width_calls(monkeypatch):
     assert len({len(b) for b in full.branches}) > 1  # the lanes end at different steps
     assert narrow.stop_reasons == full.stop_reasons
     for a, b in zip(narrow.branches, full.branches, strict=True):
-        np.testing.assert_allclose(np.asarray(a.L), np.asarray(b.L), rtol=0, atol=1e-13)
-        np.testing.assert_allclose(np.asarray(a.control), np.asarray(b.control), rtol=0, atol=1e-13)
+        for f in ("L", "control"):
+            x, y = np.asarray(getattr(a, f)), np.asarray(getattr(b, f))
+            np.testing.assert_allclose(x, y, rtol=1e-13, atol=1e-13, err_msg=f)

@@ -68,14 +68,17 @@ def test_tube_radius_at_large_activity(to, segments):
 
 
 def test_short_segments_warn_in_a_long_tube():
-    """16 segments along the la = 1 tube: beyond zeta_cn ~ -13 most steps fail in the
-    corrector (Newton leaves its basin: the second correction exceeds the first); the
-    branch says so instead of silently crawling."""
+    """16 segments held fixed along the la = 1 tube: beyond zeta_cn ~ -14 most steps
+    fail in the corrector (Newton leaves its basin), and the branch stalls (measured:
+    `max_steps` at -15.885 after 103 corrector failures in 201 steps); it says so
+    instead of silently crawling. With the default, adapted segments the same branch
+    reaches -20 (measured: 109 rows, 128 segments at the end)."""
+    tube = es.Scene(la=1.0, volume="free")
     with pytest.warns(RuntimeWarning, match="more segments"):
-        br = es.continue_branch(
-            es.Scene(la=1.0, volume="free"), "zeta_cn", -20.0, max_steps=200, throw=False
-        )
-    assert br.stop_reason == "max_steps" and float(br.control[-1]) > -15.0
+        br = es.continue_branch(tube, "zeta_cn", -20.0, max_steps=200, segments=16, throw=False)
+    assert br.stop_reason == "max_steps" and float(br.control[-1]) > -17.0
+    adapted = es.continue_branch(tube, "zeta_cn", -20.0, max_steps=200)
+    assert adapted.stop_reason == "reached" and int(adapted.mesh_segments[-1]) > 16
 
 
 def test_tube_la03_against_scipy():
