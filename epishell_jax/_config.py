@@ -111,11 +111,7 @@ def _one_cpu_device_a_core() -> None:
         return  # the user chose
     if _jax_devices_made():
         return  # too late
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # macOS
-        cores = os.cpu_count() or 1
-    n = min(cores, MAX_AUTO_CPU_DEVICES)
+    n = min(usable_cores(), MAX_AUTO_CPU_DEVICES)
     if n < 2:
         return
     jax = sys.modules.get("jax")
@@ -124,6 +120,15 @@ def _one_cpu_device_a_core() -> None:
     else:
         os.environ["JAX_NUM_CPU_DEVICES"] = os.environ[_AUTO_MARK] = str(n)
     _auto_cpu_devices = True
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity; all cores where the system
+    has no affinity, e.g. macOS)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # macOS
+        return max(1, os.cpu_count() or 1)
 
 
 def _jax_devices_made() -> bool:

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 import threading
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -37,6 +36,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
 
+from .._config import usable_cores
 from .._discretisation.mesh import MultipleShooting
 from .._discretisation.shooting import ShootingProblem
 from .._model import equations as eq
@@ -53,9 +53,9 @@ from .fold_line_result import FoldLine
 
 #: Newton iterations a step may take before its length is halved
 _MAX_ITER = 8
-#: scene fields a fold can be continued in (numeric, not the kind's switches)
 #: a progress bar shared by concurrent lines is updated under this lock
 _BAR_LOCK = threading.Lock()
+#: scene fields a fold can be continued in (numeric, not the kind's switches)
 ALONG_FIELDS = tuple(f for f in eq.IDX if f not in ("eta_b", "eta_cb", "eta_V"))
 
 
@@ -170,7 +170,7 @@ def fold_line(
     try:
         if not batched:
             return jobs[0]()
-        with ThreadPoolExecutor(max_workers=min(len(jobs), _cores())) as pool:
+        with ThreadPoolExecutor(max_workers=min(len(jobs), usable_cores())) as pool:
             return list(pool.map(lambda job: job(), jobs))
     finally:
         if bar is not None:
@@ -190,13 +190,6 @@ def _starts(branch, fold, to) -> list[tuple]:
             raise ValueError(f"{k}: {m} values where the other sequences give {n} lines")
     cols = [list(v) if k in lengths else [v] * n for k, v in given.items()]
     return list(zip(*cols, strict=True))
-
-
-def _cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def _trace(branch, ev, along, to, *, ds, ds_min, ds_max, max_steps, newton_tol, bar, throw):
