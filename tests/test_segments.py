@@ -69,6 +69,23 @@ def test_branch_doubles_its_segments_mid_branch():
     assert first.success and first.mesh.segments == 16
 
 
+@pytest.mark.parametrize("rtol", [1e-11, 3e-12])
+def test_finest_steps_missing_rtol_ask_for_segments(rtol):
+    """With the RK4 steps held at `max_steps_per_segment` = 16, a point that misses rtol
+    doubles the segments instead of becoming a row above rtol: mid-branch (1e-11) or
+    at the first point (3e-12, the sphere itself misses it on 16 x 16). Every row meets
+    rtol and no mesh exceeds the cap (the first mesh included)."""
+    br = es.continue_branch(
+        es.Scene(la=0.3, volume="free"), "zeta_c", to=8.0, rtol=rtol, max_steps_per_segment=16
+    )
+    assert br.stop_reason == "reached"
+    assert np.all(np.asarray(br.result) == es.RESULTS.successful._value)
+    assert np.max(np.asarray(br.error_estimate)) <= rtol
+    assert np.all(np.asarray(br.mesh_steps) <= 16)
+    segs = np.asarray(br.mesh_segments)
+    assert segs[-1] >= 32 and np.all(np.diff(segs) >= 0)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("la", [1.0, 0.5])
 def test_default_branch_reaches_the_thin_tube(la):

@@ -236,8 +236,13 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
                 return
             lane.u, lane.tau = ob["u"].copy(), ob["tau"].copy()
             lane.dense = ob["y"].copy()
-            lane.rows.append(self._row(lane, ob, 0.0))
             lane.phase = "step"
+            if self._refine_mesh(lane, ob, segments=True):
+                # the finest steps miss rtol: the point is carried onto twice the
+                # segments (`_regrid`) and its re-converged state is the first row
+                lane.row_pending = True
+                return
+            lane.rows.append(self._row(lane, ob, 0.0))
             return
         if lane.fallback:
             lane.stop = "newton_failed"
@@ -319,7 +324,7 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
                 elif not self._can_grow():
                     lane.stop = "newton_failed"
             return
-        if self._refine_mesh(lane, ob):
+        if self._refine_mesh(lane, ob, segments=True):
             return
         u0, t0 = lane.u, lane.tau
         sig = float(np.sum(self.W * t0 * (ob["u"] - u0)))

@@ -40,7 +40,8 @@ class Lane:
       step goes onto it from the last accepted point; `fallback`:
       a failed init retried from `solve_steady`; `small_failures`: corrector failures
       at the smallest steps (they trigger more segments); `rejected`: rejected attempts
-      by cause.
+      by cause; `row_pending`: the first point missed rtol on the finest steps and waits
+      for more segments before it becomes the first row.
     """
 
     u: np.ndarray
@@ -62,6 +63,7 @@ class Lane:
     moves: int = 0
     small_failures: int = 0
     rejected: dict = dataclasses.field(default_factory=dict)
+    row_pending: bool = False
 
     def update(self, **fields) -> None:
         """Set several fields at once (only existing ones: a typo is an error)."""

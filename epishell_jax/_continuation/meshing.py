@@ -22,9 +22,13 @@ log = logging.getLogger("epishell_jax.continuation")
 class LaneMeshing:
     """Methods of `Driver` that adapt the lanes' meshes (they use its state)."""
 
-    def _refine_mesh(self, lane, ob, move: bool = True) -> bool:
+    def _refine_mesh(self, lane, ob, move: bool = True, segments: bool = False) -> bool:
         """If the point misses rtol: move the nodes (equidistributing the error) when the
-        error is unevenly spread, else double the lane's RK4 steps; the caller retries."""
+        error is unevenly spread, else double the lane's RK4 steps; the caller retries.
+        With the steps at `max_steps_per_segment` and `segments`, ask for twice the
+        segments (applied between steps, from the lane's last accepted point) while they
+        may grow; past that the point is accepted and its row marked
+        `tolerance_not_met`."""
         if float(ob["error_estimate"]) <= self.opts.rtol:
             return False
         if (
@@ -38,6 +42,9 @@ class LaneMeshing:
         if lane.steps < self.opts.max_steps_per_segment:
             lane.steps = min(2 * lane.steps, self.opts.max_steps_per_segment)
             lane.moves = 0
+            return True
+        if segments and self._can_grow():
+            self.grow_to = max(self.grow_to, 2 * self.segments)
             return True
         return False
 
@@ -83,6 +90,9 @@ class LaneMeshing:
         if int(ob["result"]) == OK and abs(cos) > self.opts.cos_min:
             tau = ob["tau"] if cos > 0 else -ob["tau"]
             lane.update(u=ob["u"].copy(), tau=tau.copy(), dense=ob["y"].copy(), phase="step")
+            if lane.row_pending:
+                lane.rows.append(self._row(lane, ob, 0.0))
+                lane.row_pending = False
             return
         if saved is None:  # a new segment count (`_regrid`): nothing to go back to
             lane.stop = "newton_failed"

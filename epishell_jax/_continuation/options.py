@@ -110,7 +110,7 @@ class Options:
 def initial_steps(kind, opts: Options, sv: np.ndarray) -> int:
     """RK4 steps per segment a branch starts with (refined where a point misses rtol):
     `solve_steady`'s first mesh for the rows' rtol (extrapolated rows: 8 for the
-    benchmark scenes at rtol 1e-6, 16 for nematic ones); RK4 rows start at 32."""
-    if not opts.extrapolate:
-        return 32
-    return default_steps(kind, sv, opts.segments, opts.rtol)
+    benchmark scenes at rtol 1e-6, 16 for nematic ones); RK4 rows start at 32. Never
+    more than `max_steps_per_segment`."""
+    steps = 32 if not opts.extrapolate else default_steps(kind, sv, opts.segments, opts.rtol)
+    return min(steps, opts.max_steps_per_segment)
