@@ -55,8 +55,18 @@ def activity_at(kind: Kind, sv, g, amp):
     return out
 
 
-def linear_coefficients(g, a, sv, zc):
-    """A (.., 6, 6), B (.., 6, 2), g (.., 6) of y' = A y + B theta + g at interior points.
+def _from_entries(entries: dict, rows: int, cols: int, zeros):
+    """The (..., rows, cols) array whose (i, j) entry is entries[(i, j)] (else zeros)."""
+    out = jnp.zeros((*zeros.shape, rows, cols))
+    for (i, j), v in entries.items():
+        out = out.at[..., i, j].set(v)
+    return out
+
+
+def coefficient_entries(g, a, sv, zc):
+    """The entries of A (.., 6, 6), B (.., 6, 2) and g (.., 6) of y' = A y + B theta + g
+    at interior points, as dicts {(row, col): array} of the nonzero entries of A and B
+    and a list of g's six rows; and the integrand weights of the two constraints.
 
     Rows: eq:dyneq_vs (second derivative of v^s), eq:dyneq_tns with t_s^s and
     t_phi^phi - t_s^s substituted, eq:dyneq_mss, eq:dyneq_vn, and the trivial rows.
@@ -73,39 +83,63 @@ def linear_coefficients(g, a, sv, zc):
     q = g.get("q", jnp.zeros_like(x))
     w = g.get("w", jnp.zeros_like(x))
     zeros = jnp.zeros_like(x)
-    A = jnp.zeros((*x.shape, 6, 6))
-    # v^s' = dv^s ; v_n' = dv_n
-    A = A.at[..., 0, 1].set(1.0).at[..., 4, 5].set(1.0)
-    # eq:dyneq_vs
-    A = A.at[..., 1, 0].set(cot**2 - (ETA - eb) / es * Css * Cp)
-    A = A.at[..., 1, 1].set(-cot)
-    A = A.at[..., 1, 2].set(-Css / es)
-    A = A.at[..., 1, 4].set(-dC)
-    A = A.at[..., 1, 5].set(-(eb * C + ETA * (Css - Cp)) / es)
-    # eq:dyneq_tns: Cp (t_phi - t_s) + C t_s - cot t_n - P + f^c cos psi
-    A = A.at[..., 2, 0].set(2 * ETA * Cp * cot + C * (eb - ETA) * cot)
-    A = A.at[..., 2, 1].set(-2 * ETA * Cp + C * es)
-    A = A.at[..., 2, 2].set(-cot)
-    A = A.at[..., 2, 4].set(2 * ETA * Cp * (Cp - Css) + C * (eb * C + ETA * (Css - Cp)))
-    # eq:dyneq_mss
-    A = A.at[..., 3, 2].set(1.0)
-    # eq:dyneq_vn
-    A = A.at[..., 5, 0].set(dC)
-    A = A.at[..., 5, 3].set(-1.0 / ecb)
-    A = A.at[..., 5, 4].set(-(Cp**2 + Css**2))
-    A = A.at[..., 5, 5].set(-cot)
-    B = jnp.zeros((*x.shape, 6, 2))
-    B = B.at[..., 1, 1].set(-sinp / es)
-    B = B.at[..., 2, 0].set(-1.0).at[..., 2, 1].set(cosp)
+    one = jnp.ones_like(x)
+    rows_A = {
+        # v^s' = dv^s ; v_n' = dv_n
+        (0, 1): one,
+        (4, 5): one,
+        # eq:dyneq_vs
+        (1, 0): cot**2 - (ETA - eb) / es * Css * Cp,
+        (1, 1): -cot,
+        (1, 2): -Css / es,
+        (1, 4): -dC,
+        (1, 5): -(eb * C + ETA * (Css - Cp)) / es,
+        # eq:dyneq_tns: Cp (t_phi - t_s) + C t_s - cot t_n - P + f^c cos psi
+        (2, 0): 2 * ETA * Cp * cot + C * (eb - ETA) * cot,
+        (2, 1): -2 * ETA * Cp + C * es,
+        (2, 2): -cot,
+        (2, 4): 2 * ETA * Cp * (Cp - Css) + C * (eb * C + ETA * (Css - Cp)),
+        # eq:dyneq_mss
+        (3, 2): one,
+        # eq:dyneq_vn
+        (5, 0): dC,
+        (5, 3): -one / ecb,
+        (5, 4): -(Cp**2 + Css**2),
+        (5, 5): -cot,
+    }
+    rows_B = {(1, 1): -sinp / es, (2, 0): -one, (2, 1): cosp}
     zn, zcn = a["zeta_n"], a["zeta_cn"]
     g1 = (-2 * K * g["du"] - a["dzeta"] + a["dzeta_n"] * q + zn * w + 2 * zn * q * cot) / es
     g2 = 2 * Cp * zn * q + C * (2 * K * u + a["zeta"] - zn * q)
     g3 = 2 * zcn * q * cot
     g5 = (2 * KAPPA * C + a["zeta_c"] - zcn * q) / ecb
-    gv = jnp.stack([zeros, g1, g2, g3, zeros, g5], axis=-1)
     w_vol = 2 * jnp.pi * x
     w_cen = x * (C * (g["z"] - zc) - cosp)
-    return A, B, gv, w_vol, w_cen
+    return rows_A, rows_B, [zeros, g1, g2, g3, zeros, g5], w_vol, w_cen
+
+
+def linear_coefficients(g, a, sv, zc):
+    """A (.., 6, 6), B (.., 6, 2), g (.., 6) of y' = A y + B theta + g at interior points
+    (`coefficient_entries`), and the constraints' integrand weights w_vol, w_cen."""
+    rows_A, rows_B, rows_g, w_vol, w_cen = coefficient_entries(g, a, sv, zc)
+    zeros = rows_g[0]
+    A = _from_entries(rows_A, 6, 6, zeros)
+    B = _from_entries(rows_B, 6, 2, zeros)
+    return A, B, jnp.stack(rows_g, axis=-1), w_vol, w_cen
+
+
+def applied_coefficients(g, a, sv, zc, y, theta):
+    """A y + B theta + g (.., 6) at the points of `g` for given values y (.., 6) and
+    theta (2,), from the entries (`coefficient_entries`) without forming A and B: the
+    linearisation's directions need only this product, and forming A for each of them
+    was most of its cost. Also returns w_vol, w_cen."""
+    rows_A, rows_B, rows_g, w_vol, w_cen = coefficient_entries(g, a, sv, zc)
+    out = list(rows_g)
+    for (i, j), v in rows_A.items():
+        out[i] = out[i] + v * y[..., j]
+    for (i, j), v in rows_B.items():
+        out[i] = out[i] + v * theta[j]
+    return jnp.stack(out, axis=-1), w_vol, w_cen
 
 
 class Velocity(eqx.Module):
@@ -220,12 +254,10 @@ class VelocitySystem(eqx.Module):
     zc: jax.Array
 
 
-def velocity_system(surf: Surface, kind: Kind, sv, amp, nematic=None) -> VelocitySystem:
-    """The `VelocitySystem` of `surf` for the scene values `sv` at activity ramp `amp`
-    (`nematic`: see `solve_velocity`)."""
-    s = surf.s
-    h = jnp.diff(s)
-    sg = s[:-1, None] + h[:, None] * jnp.asarray(GAUSS_C)[None]  # (N,3)
+def _gauss_geometry(surf: Surface, kind: Kind, sv, amp, nematic):
+    """Interval lengths h, the geometry g at the Gauss points, their quadrature weights
+    wq, the centroid height and the activities there."""
+    h = jnp.diff(surf.s)
     g = geometry_at(surf, GAUSS_C)
     if kind.nematic:
         if nematic is None:
@@ -234,9 +266,25 @@ def velocity_system(surf: Surface, kind: Kind, sv, amp, nematic=None) -> Velocit
     wq = h[:, None] * jnp.asarray(GAUSS_B)[None]
     # centroid height: int x z / int x
     zc = jnp.sum(wq * g["x"] * g["z"]) / jnp.sum(wq * g["x"])
-    a = activity_at(kind, sv, g, amp)
+    return h, g, wq, zc, activity_at(kind, sv, g, amp)
+
+
+def velocity_system(surf: Surface, kind: Kind, sv, amp, nematic=None) -> VelocitySystem:
+    """The `VelocitySystem` of `surf` for the scene values `sv` at activity ramp `amp`
+    (`nematic`: see `solve_velocity`)."""
+    h, g, wq, zc, a = _gauss_geometry(surf, kind, sv, amp, nematic)
+    sg = surf.s[:-1, None] + h[:, None] * jnp.asarray(GAUSS_C)[None]  # (N,3)
     A, B, gv, w_vol, w_cen = linear_coefficients(g, a, sv, zc)
     return VelocitySystem(h=h, A=A, B=B, gv=gv, wq=wq, w_vol=w_vol, w_cen=w_cen, g=g, sg=sg, zc=zc)
+
+
+def velocity_residual(surf: Surface, kind: Kind, sv, amp, stages, theta, nematic=None):
+    """The velocity system of `surf` applied to given stage values (N,3,6) and theta:
+    (h, A stages + B theta + g (N,3,6), wq w_vol, wq w_cen, zc), without forming A and B
+    (`applied_coefficients`)."""
+    h, g, wq, zc, a = _gauss_geometry(surf, kind, sv, amp, nematic)
+    r, w_vol, w_cen = applied_coefficients(g, a, sv, zc, stages, theta)
+    return h, r, wq * w_vol, wq * w_cen, zc
 
 
 def solve_velocity(

@@ -39,6 +39,7 @@ from .._collocation.velocity import (
     VF,
     Velocity,
     structured_solve_columns,
+    velocity_residual,
     velocity_system,
 )
 from .._dynamics.update import curvature_from_shape, euler_update, volume_area
@@ -120,25 +121,24 @@ def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
             base = order_of(surf, guess)
             guess = (base.q, base.w)
 
-        def system(a):
+        def moved_shape(a):
             # the material points moved by (h, w) = the series with coefficients a, to
-            # first order (what one Euler step of unit length with that velocity does),
-            # and the velocity problem's coefficients on the moved shape
+            # first order (what one Euler step of unit length with that velocity does)
             h = Bh @ a[: n_series + 1]
             w = Bw @ a[n_series + 1 :]
             moved = euler_update(surf, displacement_velocity(surf, h, w), kind, sv, 1.0, 1.0)
             moved = curvature_from_shape(moved)
-            nem = order_of(moved, guess) if kind.nematic else None
-            so = velocity_system(moved, kind, sv, 1.0, nematic=nem)
-            q = nem.q if nem is not None else jnp.zeros_like(moved.s)
-            V, _ = volume_area(moved)
-            coeffs = (so.h, so.A, so.B, so.gv, so.wq * so.w_vol, so.wq * so.w_cen)
-            return coeffs, (q, V, so.zc)
+            return moved, (order_of(moved, guess) if kind.nematic else None)
 
         m = 2 * n_series + 1
-        # the primal (a = 0) is the steady shape itself: its velocity is the residual
-        (coeffs, (q_s, _, _)), along = jax.linearize(system, jnp.zeros(m))
-        h, A, B, g, q_vol, q_cen = coeffs
+        a0 = jnp.zeros(m)
+        # a = 0 is the steady shape itself (through the same kinematics): its velocity
+        # is the residual, and its system's elimination serves every direction
+        steady, nem0 = moved_shape(a0)
+        so = velocity_system(steady, kind, sv, 1.0, nematic=nem0)
+        h, A, B, g = so.h, so.A, so.B, so.gv
+        q_vol, q_cen = so.wq * so.w_vol, so.wq * so.w_cen
+        q_s = nem0.q if kind.nematic else jnp.zeros_like(s)
         fixed, eta_V = kind.fixed_volume, sv[IDX["eta_V"]]
         zero = jnp.zeros(1)
         Y, theta, stages = structured_solve_columns(
@@ -149,20 +149,24 @@ def linearisation_kernel(kind: Kind, n_nodes: int, n_series: int):
         K = jnp.einsum("ijpq,ijq->ijp", A, stages) + jnp.einsum("ijpq,q->ijp", B, theta) + g
         vn = stages[..., VF["vn"]]
 
+        def applied(a):
+            # the moved shape's system applied to the steady velocity: its derivative
+            # along a direction is dA Y + dB theta + dg (A is never formed per direction)
+            moved, nem = moved_shape(a)
+            hm, r, qv, qc, zc = velocity_residual(moved, kind, sv, 1.0, stages, theta, nematic=nem)
+            q = nem.q if nem is not None else jnp.zeros_like(moved.s)
+            V, _ = volume_area(moved)
+            return (hm, r, jnp.sum(qv * vn), jnp.sum(qc * vn)), (q, V, zc)
+
+        _, along = jax.linearize(applied, a0)
+
         def change(e):
-            # a direction's right-hand side: what the moved shape's coefficients do to
-            # the steady velocity, (dA Y + dB theta + dg) + (dh / h) K at the stages
-            # (the interval lengths enter the collocation equations as h A, h B, h g on
-            # the scaled stage derivatives h K), and the change of the constraints'
-            # weights on the steady v_n
-            (dh, dA, dB, dg, dqv, dqc), rest = along(e)
-            r = (
-                jnp.einsum("ijpq,ijq->ijp", dA, stages)
-                + jnp.einsum("ijpq,q->ijp", dB, theta)
-                + dg
-                + (dh / h)[:, None, None] * K
-            )
-            return (r, jnp.sum(dqv * vn), jnp.sum(dqc * vn)), rest
+            # a direction's right-hand side: (dA Y + dB theta + dg) + (dh / h) K at the
+            # stages (the interval lengths enter the collocation equations as h A, h B,
+            # h g on the scaled stage derivatives h K), and the change of the
+            # constraints' weights on the steady v_n
+            (dh, dr, c_vol, c_cen), rest = along(e)
+            return (dr + (dh / h)[:, None, None] * K, c_vol, c_cen), rest
 
         # all directions at once: the linearised map's matrices are the steady shape's,
         # so under vmap the directions become columns of their solves (a nematic
