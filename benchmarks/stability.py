@@ -8,9 +8,11 @@ strongly deformed sigmoid bending shape (la = 0.35, zeta_c = 4 and 11, free volu
 a nematic tension shape (la = 1, zeta_n = 1, free volume). For each: the first call
 (compile + run) and the warm time of `stability` against a warm `solve_steady` of the
 same scene from its own state, and the leading rates at the default resolution against
-a finer one (n 48, nodes 257) as the resolution error. Then the la = 0.35 branch to its
+a finer one (n 48, nodes 257) as the resolution error. Warm times are medians of 15
+calls of each, by turns. Then the la = 0.35 branch to its
 fold and beyond, with and without `stability=True`.
 
+    python benchmarks/stability.py --only spectrum   (the spectra alone)
     python benchmarks/stability.py --only fold-line
 
 A fold line (`es.fold_line`, isotropic bending and nematic tension, free volume, from the
@@ -53,16 +55,29 @@ def timed(f, repeat=1):
     return out, (time.perf_counter() - t) / repeat
 
 
-def main(quick=False):
+def interleaved_medians(f, g, repeat=15):
+    """Median wall times of f and g called by turns (this machine's timings drift by
+    tens of percent within a minute: by turns, both see the same drift)."""
+    tf, tg = [], []
+    for _ in range(repeat):
+        tf.append(timed(f)[1])
+        tg.append(timed(g)[1])
+    return float(np.median(tf)), float(np.median(tg))
+
+
+def spectra(quick=False):
     print(
         "scene | first call s | warm spectrum ms | warm solve ms | ratio | leading rates"
         " | vs n 48, nodes 257"
     )
     for name, sc, kw in SCENES[:2] if quick else SCENES:
         state = es.solve_steady(sc, **kw)
-        _, first = timed(lambda st=state: es.stability(st))
-        spec, warm = timed(lambda st=state: es.stability(st), repeat=3)
-        _, solve = timed(lambda sc=sc, st=state, kw=kw: es.solve_steady(sc, guess=st, **kw), 3)
+        spec, first = timed(lambda st=state: es.stability(st))
+        es.solve_steady(sc, guess=state, **kw)
+        warm, solve = interleaved_medians(
+            lambda st=state: es.stability(st),
+            lambda sc=sc, st=state, kw=kw: es.solve_steady(sc, guess=st, **kw),
+        )
         fine = es.stability(state, n=48, nodes=257)
         lead, ref = spec.eigenvalues[:3].real, fine.eigenvalues[:3].real
         err = np.max(np.abs(lead - ref) / np.abs(ref))
@@ -70,6 +85,10 @@ def main(quick=False):
             f"{name} | {first:.1f} | {1e3 * warm:.0f} | {1e3 * solve:.1f} | {warm / solve:.1f} | "
             f"{np.array2string(lead, precision=4)} | {err:.1e} (stable {spec.stable})"
         )
+
+
+def main(quick=False):
+    spectra(quick)
     sc = es.Scene(la=0.35, zeta_c=0.0, volume="free", profile="sigmoid")
     es.continue_branch(sc, "zeta_c", 40.0, max_steps=300)  # compile
     br, plain = timed(lambda: es.continue_branch(sc, "zeta_c", 40.0, max_steps=300))
@@ -140,7 +159,10 @@ def fold_lines():
 
 
 if __name__ == "__main__":
-    if "--only" in sys.argv and sys.argv[sys.argv.index("--only") + 1] == "fold-line":
+    only = sys.argv[sys.argv.index("--only") + 1] if "--only" in sys.argv else None
+    if only == "fold-line":
         fold_lines()
+    elif only == "spectrum":
+        spectra(quick="--quick" in sys.argv)
     else:
         main(quick="--quick" in sys.argv)
