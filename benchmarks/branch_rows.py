@@ -13,9 +13,10 @@ mesh chosen by the error control: the cheapest that meets rtol):
 - from the row's own state: the floor (Newton starts at the solution).
 
 A row's cost is its own: the wall time from the previous accepted row to it (its
-attempts, rejected ones and event searches included), stamped by the driver's progress
-hook. The branch's mean row cost against the walk is printed too (the measure before:
-it sets a costly row near a neck against the cheap rows' average). Prints the
+attempts, rejected ones and event searches included), stamped by `continue_branch`'s
+`callback` after every iteration. The branch's mean row cost against the walk is
+printed too (the measure before: it sets a costly row near a neck against the cheap
+rows' average). Prints the
 distribution of (row cost) / (warm solve) for each, and the meshes used.
 """
 
@@ -27,7 +28,6 @@ import time
 import numpy as np
 
 import epishell_jax as es
-import epishell_jax._continuation.continue_branch as cb
 
 BRANCHES = (
     (
@@ -50,20 +50,17 @@ BRANCHES = (
 def _stamped_branch(scene, param, to, kw):
     """The warm branch and each row's own cost: the wall time from the previous
     accepted row to this one (its attempts, rejected ones and event searches included),
-    stamped by the driver's progress hook after every iteration."""
+    stamped by `continue_branch`'s callback after every iteration."""
     stamps = []
-
-    def stamping(total, desc):
-        return lambda drv: stamps.append((time.perf_counter(), len(drv.lanes[0].rows)))
-
-    plain = cb.tqdm_progress
-    cb.tqdm_progress = stamping
-    try:
-        t0 = time.perf_counter()
-        br = es.continue_branch(scene, param, to, progress=True, **kw)
-        warm = time.perf_counter() - t0
-    finally:
-        cb.tqdm_progress = plain
+    t0 = time.perf_counter()
+    br = es.continue_branch(
+        scene,
+        param,
+        to,
+        callback=lambda drv: stamps.append((time.perf_counter(), len(drv.lanes[0].rows))),
+        **kw,
+    )
+    warm = time.perf_counter() - t0
     first = {}  # rows -> the first time the driver had that many
     for t, rows in stamps:
         first.setdefault(rows, t)

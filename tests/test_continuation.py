@@ -175,6 +175,7 @@ def test_ideal_neck_law_single(la):
         (dict(neck_stop=-1e-3), "neck_stop"),
         (dict(rtol=-1e-6), "rtol"),
         (dict(param="K", to=-1.0), "K must stay > 0"),
+        (dict(callback=3), "callback must be callable"),
     ],
 )
 def test_bad_input(kwargs, match):
@@ -183,6 +184,18 @@ def test_bad_input(kwargs, match):
     sc = es.Scene(la=0.3)
     with pytest.raises(ValueError, match=match):
         es.continue_branch(sc, args.pop("param"), args.pop("to"), **args)
+
+
+def test_callback_sees_every_row():
+    """`callback(driver)` after every iteration: the rows it sees grow one by one (the
+    count never drops, never jumps by more than one) up to the branch's rows."""
+    seen = []
+    br = es.continue_branch(
+        es.Scene(la=0.3), "zeta_c", 2.0, callback=lambda d: seen.append(len(d.lanes[0].rows))
+    )
+    steps = np.diff(seen)
+    assert seen[-1] == len(br) and np.all(steps >= 0) and np.all(steps <= 1)
+    assert len(seen) >= len(br)
 
 
 # ~60 s; the default run continues in activities everywhere else

@@ -84,6 +84,7 @@ def continue_branch(
     max_folds: int | None = UNSET,
     stability: bool = False,
     progress: bool = False,
+    callback=None,
     throw: bool = True,
 ) -> Branch:
     """Follow the branch of steady states from `scene` as `param` goes towards `to`.
@@ -125,6 +126,9 @@ def continue_branch(
     - `stability`: also the linear stability of every row (`es.stability` of its state,
       default resolution): `Branch.n_unstable` and `Branch.leading_rate`. Smooth
       profiles only (those the dynamics takes).
+    - `progress`: a progress bar (accepted steps) on stderr.
+    - `callback(driver)`: called after every iteration of the corrector's kernel (as in
+      `phase_diagram`; `driver.lanes[0].rows` holds the rows accepted so far).
     - `throw`: raise `SolverError` if not a single point could be computed; with
       `throw=False` such a branch comes back empty (0 rows), its `stop_reason` says why.
 
@@ -151,11 +155,16 @@ def continue_branch(
         extrapolate=extrapolate,
         max_folds=max_folds,
     )
+    if callback is not None and not callable(callback):
+        raise ValueError(f"callback must be callable, got {type(callback).__name__}")
     opts = make_options(scene, param, to, copts)
     check_stability_request(scene, stability)
     scene = continuation_scene(scene, param)
     drv = Driver([scene], opts)
-    drv.run(progress=tqdm_progress(opts.max_steps, f"branch {param}") if progress else None)
+    drv.run(
+        progress=tqdm_progress(opts.max_steps, f"branch {param}") if progress else None,
+        callback=callback,
+    )
     branch = lane_branch(drv, 0, scene, throw)
     return with_stability(branch) if stability and len(branch) else branch
 
