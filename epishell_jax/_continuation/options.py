@@ -25,7 +25,8 @@ class ContinuationOptions:
     - `segments`: None (the default: adapted along the branch to the shape) or a fixed
       even number >= 4 of shooting segments.
     - `eps`: pole cut-off (fraction of the interval). `max_steps_per_segment`: the finest
-      RK4 mesh allowed. `extrapolate`: Richardson-extrapolated rows (the default).
+      RK4 mesh allowed (a point that misses rtol there asks for more segments, while
+      they may grow). `extrapolate`: Richardson-extrapolated rows (the default).
     - `natural_threshold`: natural-parameter steps until |d param / ds| falls below this,
       then pseudo-arclength. `max_iter`: corrector iterations. `grow`: step growth after
       an easy corrector. `cos_min`: the tangent turns by at most arccos(cos_min) a step.
