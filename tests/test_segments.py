@@ -69,21 +69,42 @@ def test_branch_doubles_its_segments_mid_branch():
     assert first.success and first.mesh.segments == 16
 
 
-@pytest.mark.parametrize("rtol", [1e-11, 3e-12])
-def test_finest_steps_missing_rtol_ask_for_segments(rtol):
+def test_finest_steps_missing_rtol_ask_for_segments():
     """With the RK4 steps held at `max_steps_per_segment` = 16, a point that misses rtol
-    doubles the segments instead of becoming a row above rtol: mid-branch (1e-11) or
-    at the first point (3e-12, the sphere itself misses it on 16 x 16). Every row meets
-    rtol and no mesh exceeds the cap (the first mesh included)."""
+    doubles the segments instead of becoming a row above rtol, the first point too (the
+    sphere itself misses rtol = 3e-12 on 16 x 16: it waits for 32 segments, then becomes
+    the first row). Every row meets rtol and no mesh exceeds the cap (the first mesh
+    included)."""
+    rtol = 3e-12
     br = es.continue_branch(
-        es.Scene(la=0.3, volume="free"), "zeta_c", to=8.0, rtol=rtol, max_steps_per_segment=16
+        es.Scene(la=0.3, volume="free"), "zeta_c", 6.0, rtol=rtol, max_steps_per_segment=16
     )
     assert br.stop_reason == "reached"
     assert np.all(np.asarray(br.result) == es.RESULTS.successful._value)
     assert np.max(np.asarray(br.error_estimate)) <= rtol
     assert np.all(np.asarray(br.mesh_steps) <= 16)
-    segs = np.asarray(br.mesh_segments)
-    assert segs[-1] >= 32 and np.all(np.diff(segs) >= 0)
+    assert np.all(np.asarray(br.mesh_segments) == 32)
+
+
+def test_a_lane_waiting_for_segments_does_not_hold_the_others():
+    """In a diagram, a lane whose point misses rtol = 1e-11 mid-branch on the finest
+    steps (16) sits out the kernel calls until all live lanes move to twice the
+    segments (between steps); every lane's rows meet rtol."""
+    d = es.phase_diagram(
+        es.Scene(volume="free"),
+        "zeta_c",
+        [0.3, 0.4],
+        8.0,
+        rtol=1e-11,
+        max_steps_per_segment=16,
+        progress=False,
+    )
+    for b in d.branches:
+        assert b.stop_reason == "reached"
+        assert np.max(np.asarray(b.error_estimate)) <= 1e-11
+        assert np.all(np.asarray(b.mesh_steps) <= 16)
+    segs = np.asarray(d.branches[0].mesh_segments)
+    assert segs[0] == 16 and segs[-1] >= 32
 
 
 @pytest.mark.slow

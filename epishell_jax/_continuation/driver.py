@@ -139,10 +139,10 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
         u, tau = lane.u, lane.tau
         ep = np.zeros(N + 1)
         ep[-1] = 1.0
-        if lane.stop is not None:
+        if lane.stop is not None or lane.awaiting_segments:
             # a finished lane is never stacked into a call: no arrays (its u and tau may
             # have another size than W, when the live lanes doubled their segments after
-            # it stopped)
+            # it stopped); nor is one waiting for more segments (`_regrid` resumes it)
             return None, None, None, None, 0.0, ("idle",)
         if lane.phase == "init":
             return u, u, tau, ep, 0.0, ("init",)

@@ -40,8 +40,9 @@ class Lane:
       step goes onto it from the last accepted point; `fallback`:
       a failed init retried from `solve_steady`; `small_failures`: corrector failures
       at the smallest steps (they trigger more segments); `rejected`: rejected attempts
-      by cause; `row_pending`: the first point missed rtol on the finest steps and waits
-      for more segments before it becomes the first row.
+      by cause; `awaiting_segments`: the lane's point missed rtol on the finest steps,
+      and it sits out the kernel calls until the segments have doubled; `row_pending`:
+      that point was its first, which becomes its first row once re-converged there.
     """
 
     u: np.ndarray
@@ -63,6 +64,7 @@ class Lane:
     moves: int = 0
     small_failures: int = 0
     rejected: dict = dataclasses.field(default_factory=dict)
+    awaiting_segments: bool = False
     row_pending: bool = False
 
     def update(self, **fields) -> None:

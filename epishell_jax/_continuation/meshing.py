@@ -45,6 +45,7 @@ class LaneMeshing:
             return True
         if segments and self._can_grow():
             self.grow_to = max(self.grow_to, 2 * self.segments)
+            lane.awaiting_segments = True
             return True
         return False
 
@@ -176,6 +177,7 @@ class LaneMeshing:
                 nodes=new,
                 phase="remesh",
                 saved=None,
+                awaiting_segments=False,
                 moves=0,
                 small_failures=0,
                 ds=max(lane.ds, self.opts.ds),
