@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import functools
 import json
 import os
 import subprocess
@@ -43,7 +44,11 @@ class PanelRun:
     png: str | None = None
 
 
+@functools.lru_cache(maxsize=1)
 def _git_commit() -> str:
+    """The commit of the checkout this package runs from, read once a process (at its
+    first panel's start: the code it runs was imported then, and a commit made during a
+    long panel must not be stamped on it)."""
     here = os.path.dirname(os.path.abspath(__file__))
     try:
         out = subprocess.run(
@@ -73,6 +78,7 @@ def _one(panel: Panel, quick: bool, out: str, resume: bool, memo: dict) -> Panel
     if resume and _done(nc, png, quick):
         return PanelRun(panel.name, "resumed", 0.0, nc, png)
     t0 = time.perf_counter()
+    commit = _git_commit()
     key = (panel.data or panel.name, quick)
     if key not in memo:
         work = os.path.join(out, "work", key[0] + ("-quick" if quick else ""))
@@ -86,7 +92,7 @@ def _one(panel: Panel, quick: bool, out: str, resume: bool, memo: dict) -> Panel
         title=panel.title,
         quick=int(quick),
         epishell_jax_version=_version(),
-        git_commit=_git_commit(),
+        git_commit=commit,
         created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         compute_time_s=float(compute_s),  # of its data (shared data: the first panel's)
     )
