@@ -9,11 +9,10 @@ previous point's tangent tref. [A; (W tref)^T] stays regular at a fold, and
 
     dt/dX = -[A; (W tref)^T]^-1 [d(A t)/dX; 0],    so    dg/dX = -y . d(A t)/dX
 
-with y from one transposed solve, and d(A t)/dX, by the symmetry of second
-derivatives, the derivative of A along t: one `jax.jvp` of the Jacobian's blocks.
-(The textbook minimally augmented system borders J with approximate null vectors
-instead; J's smallest singular vectors, the usual start, were not the fold's on the
-nematic shooting Jacobian, whose singular values span 2.4e5 to 4.5e-9.)
+with y from one transposed solve: one reverse-mode pass (`jax.grad`) over one `jax.jvp`
+of the residual. (The textbook minimally augmented system borders J with approximate
+null vectors instead; J's smallest singular vectors, the usual start, were not the
+fold's on the nematic shooting Jacobian, whose singular values span 2.4e5 to 4.5e-9.)
 
 The curve is followed by pseudo-arclength steps (the norm of the branches, with q
 weighted like p), so it is not bound to be a graph over q: where it turns back in q (two
@@ -74,26 +73,26 @@ def _kernel(kind: Kind, M: int, n: int, pidx: int, qidx: int):
     def scene_vector(sv, X):
         return sv.at[pidx].set(X[N]).at[qidx].set(X[N + 1])
 
-    dirs = jnp.zeros((2, len(eq.IDX))).at[0, pidx].set(1.0).at[1, qidx].set(1.0)
-
-    def linearised(X, sv, mesh):
-        F, bs, _ = prob.linearise_blocks(X[:N], scene_vector(sv, X), mesh, sv_dirs=dirs)
-        return F, dense(bs)  # R and A = dR/dX = [dR/dz, dR/dp, dR/dq]
-
     def run(X, tref, row, h, ref, sv, mesh):
-        F, A = linearised(X, sv, mesh)
+        z, s = X[:N], scene_vector(sv, X)
+
+        dirs = jnp.zeros((2, sv.shape[0])).at[0, pidx].set(1.0).at[1, qidx].set(1.0)
+        F, bs, _ = prob.linearise_blocks(z, s, mesh, sv_dirs=dirs)
+        A = dense(bs)
         Bm = jnp.concatenate([A[:, : N + 1], (W * tref)[None]], axis=0)
         lu = jsl.lu_factor(Bm)
         e_p = jnp.zeros(N + 1).at[N].set(1.0)
         t = jsl.lu_solve(lu, e_p)  # [dR/dz, dR/dp] t = 0, (W tref) . t = 1
         y = jsl.lu_solve(lu, e_p, trans=1)[:N]
-        # dt/dX = -Bm^-1 [d(A t)/dX; 0], so dg/dX = d t_p / dX = -y . d(A t)/dX; the
-        # second derivatives are symmetric, so d(A t)/dX is the derivative of A along
-        # (t, 0): one forward-over-forward pass through the blocks (a reverse pass over
-        # a jvp of R took 1.3-1.9x as long, N = 271)
-        tX = jnp.concatenate([t, jnp.zeros(1)])
-        dA = jax.jvp(lambda X_: linearised(X_, sv, mesh)[1], (X,), (tX,))[1]
-        gX = -(y @ dA)
+
+        def y_at(Y):  # y . [dR/dz, dR/dp](Y) t, with y and t fixed
+            res = lambda u: prob.residual(
+                u[:N], scene_vector(sv, jnp.concatenate([u, Y[N + 1 :]])), mesh
+            )
+            return jnp.dot(y, jax.jvp(res, (Y[: N + 1],), (t,))[1])
+
+        # dt/dX = -Bm^-1 [d(A t)/dX; 0], so dg/dX = d t_p / dX = -y . d(A t)/dX
+        gX = -jax.grad(y_at)(X)
         G = jnp.concatenate([A, gX[None]], axis=0)
         lu2 = jsl.lu_factor(jnp.concatenate([G, row[None]], axis=0))
         dX = jsl.lu_solve(lu2, jnp.concatenate([F, jnp.stack([t[N], row @ X - h])]))
