@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ._cli.continuation_flags import continuation_kwargs, parse_la
+from ._cli.continuation_flags import continuation_kwargs, parse_floats, parse_la
 from ._cli.report import echo_summary, fail
 from ._cli.scene_flags import DEFAULT_SCENE, scene_from, scene_options, title
 
@@ -165,14 +165,22 @@ def fold_line(
     to: Annotated[float, typer.Option(help="end value of the branch that finds the fold")] = 40.0,
     fold: Annotated[int, typer.Option(help="which fold of the branch (0: the first)")] = 0,
     along: Annotated[str, typer.Option(help="the second parameter (a Scene field)")] = "la",
-    along_to: Annotated[float, typer.Option(help="end value of the second parameter")] = 0.6,
+    along_to: Annotated[
+        str,
+        typer.Option(
+            help="end value of the second parameter; comma-separated values give one "
+            "line each from the same fold, computed concurrently (e.g. 0.4,0.7)"
+        ),
+    ] = "0.6",
     max_steps: Annotated[int, typer.Option(help="most points of the fold line")] = 200,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     out: Annotated[str | None, typer.Option(help="NetCDF file of the fold line")] = None,
     plot: Annotated[str | None, typer.Option(help="PNG of the fold line")] = None,
 ) -> None:
     """Continue a fold of a branch in a second parameter (default: the first fold of the
-    free-volume isotropic bending branch at la = 0.5, along la to 0.6)."""
+    free-volume isotropic bending branch at la = 0.5, along la to 0.6). Several end
+    values: a line to each (a list of summaries; the NetCDF has one group a line, and
+    the plot draws them all)."""
     import epishell_jax as es
     from epishell_jax._continuation.fold_line import check_along
 
@@ -180,7 +188,9 @@ def fold_line(
         sc = scene_from(scene_args, scene_file, default={"la": 0.5, "volume": "free"})
         if isinstance(fold, bool) or fold < 0:
             raise ValueError(f"--fold must be >= 0, got {fold}")
-        check_along(sc, param, along, along_to)  # before the branch compiles anything
+        ends = parse_floats("--along-to", along_to)
+        for end in ends:
+            check_along(sc, param, along, end)  # before the branch compiles anything
         br = es.continue_branch(sc, param, to, max_folds=fold + 1, progress=True, throw=False)
         if len(br.folds) <= fold:
             typer.echo(
@@ -188,17 +198,33 @@ def fold_line(
                 err=True,
             )
             raise typer.Exit(1)
-        fl = es.fold_line(
-            br, fold, along, along_to, max_steps=max_steps, progress=True, throw=False
-        )
+        lines = es.fold_line(br, fold, along, ends, max_steps=max_steps, progress=True, throw=False)
     except ValueError as e:
         raise fail(e) from e
-    echo_summary(fl.summary(), as_json)
-    if out:
-        fl.to_netcdf(out)
+    if len(lines) == 1:
+        echo_summary(lines[0].summary(), as_json)
+        if out:
+            lines[0].to_netcdf(out)
+    else:
+        import json
+
+        import xarray as xr
+
+        summaries = [fl.summary() for fl in lines]
+        if as_json:
+            typer.echo(json.dumps(summaries))
+        else:
+            for i, summary in enumerate(summaries):
+                typer.echo(f"line {i} (to {along} = {ends[i]:g}):")
+                echo_summary(summary, False)
+        if out:
+            from epishell_jax._io import write_netcdf_atomic
+
+            groups = {f"line{i}": fl.to_xarray() for i, fl in enumerate(lines)}
+            write_netcdf_atomic(xr.Dataset(), out, groups=groups)
     if plot:
-        es.plot.save(es.plot.fold_lines([fl]), plot)
-    if fl.stop_reason == "newton_failed":
+        es.plot.save(es.plot.fold_lines(lines), plot)
+    if any(fl.stop_reason == "newton_failed" for fl in lines):
         raise typer.Exit(1)
 
 

@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 import pytest
+import xarray as xr
 
 import epishell_jax as es
 
@@ -110,6 +111,12 @@ def test_command_line_refuses_a_bad_second_parameter_before_computing():
         text=True,
     )
     assert bad.returncode == 2 and "along" in bad.stderr
+    bad = subprocess.run(
+        [sys.executable, "-m", "epishell_jax.cli", "fold-line", "--along-to", "0.4,x"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "--along-to" in bad.stderr
 
 
 @pytest.mark.slow
@@ -126,6 +133,19 @@ def test_command_line_fold_line(tmp_path):
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["stop_reason"] == "reached" and summary["along_range"] == [0.5, 0.55]
     assert (tmp_path / "f.png").stat().st_size > 5_000
+    # two end values: two lines from the same fold, one NetCDF group each
+    out = subprocess.run(
+        [sys.executable, "-m", "epishell_jax.cli", "fold-line", "--along-to", "0.45,0.55"]
+        + ["--json", "--out", str(tmp_path / "two.nc")],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr
+    summaries = json.loads(out.stdout.strip().splitlines()[-1])
+    assert [s["along_range"] for s in summaries] == [[0.45, 0.5], [0.5, 0.55]]
+    for i, (s, end) in enumerate(zip(summaries, (0.45, 0.55), strict=True)):
+        line = es.FoldLine.from_xarray(xr.open_dataset(tmp_path / "two.nc", group=f"line{i}"))
+        assert s["stop_reason"] == "reached" and float(line.along[-1]) == end
 
 
 @pytest.mark.slow

@@ -18,6 +18,17 @@ def continuation_kwargs(ds, ds_min, ds_max, max_steps, neck_stop, rtol, max_fold
     )
 
 
+def parse_floats(flag: str, text: str) -> list[float]:
+    """Comma-separated numbers (at least one), or a ValueError naming the flag."""
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        values = []
+    if not values:
+        raise ValueError(f"{flag} must be one number or comma-separated numbers, got {text!r}")
+    return values
+
+
 def parse_la(la: str | None, la_min: float, la_max: float, n_la: int):
     """The la values of a diagram: `--la-values` (comma-separated), else `n_la` evenly
     spaced from `la_min` to `la_max`."""
