@@ -120,6 +120,14 @@ def test_quick_branch_plot_writes_a_loadable_diagram_and_png_and_resumes(tmp_pat
         assert float(br.volume[-1]) < float(br.volume[0])
     with xr.open_dataset(run.netcdf, engine="h5netcdf") as ds:
         _provenance(ds, "bending-c")
+        # where the computation went: the branches' corrector steps are in it, and the
+        # kinds add up to the compute time (each rounded to 0.1 s)
+        profile = json.loads(ds.attrs["compute_profile_s"])
+        compute_s = float(ds.attrs["compute_time_s"])
+    assert profile == run.profile
+    assert profile["corrector"] > 0
+    assert min(profile.values()) >= 0
+    assert abs(sum(profile.values()) - compute_s) <= 0.1 * len(profile)
     assert (tmp_path / "bending-c.png").stat().st_size > 10_000
     # resume: the files are there, nothing is computed again
     from epishell_jax._reproduce import registry

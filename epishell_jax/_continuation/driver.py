@@ -21,6 +21,7 @@ import time
 import numpy as np
 from tqdm.auto import tqdm
 
+from .. import _ledger
 from .._discretisation.mesh import MultipleShooting
 from .._discretisation.shooting import ShootingProblem
 from .._model.equations import Layout
@@ -184,6 +185,9 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
         """One kernel call per mesh in use: the lanes on that mesh, padded with idle
         copies to the full batch, or to `_width` once most lanes have finished (fixed
         shapes: one compiled kernel per mesh and width)."""
+        t_start = time.perf_counter()
+        c_start = _ledger.snapshot().get("compile", 0.0)
+        in_calls = c_calls = 0.0
         self._maybe_regrid()
         reqs = [self._request(lane) for lane in self.lanes]
         live = [b for b in range(self.B) if reqs[b][5][0] != "idle"]
@@ -210,9 +214,18 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
             meshes = [self._mesh_np(b, steps) for b in rows]
             mesh = {k: np.stack([m[k] for m in meshes]) for k in meshes[0]}
             args = [stack(0), stack(1), stack(2), stack(3), g, self.sv[rows]]
+            compiled = _ledger.snapshot().get("compile", 0.0)
             t_call = time.perf_counter()
             out = {k: np.asarray(v) for k, v in self._call(steps, args, mesh).items()}
-            self._charge_padding(steps, width, narrow, time.perf_counter() - t_call)
+            dt = time.perf_counter() - t_call
+            self._charge_padding(steps, width, narrow, dt)
+            in_calls += dt
+            c_call = _ledger.snapshot().get("compile", 0.0) - compiled
+            c_calls += c_call
+            # the call's time without its compile, shared out by the lanes' phases
+            run = max(dt - c_call, 0.0)
+            for b in group:
+                _ledger.charge(_ledger.PHASE_KIND[reqs[b][5][0]], run / len(group))
             for j, b in enumerate(group):
                 lane = self.lanes[b]
                 ob = {k: v[j] for k, v in out.items()}
@@ -228,6 +241,9 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
                 else:
                     self._step_done(lane, ob, meta[1])
         self.iterations += 1
+        # the host's share, without what it compiled (a fallback solve_steady)
+        c_host = _ledger.snapshot().get("compile", 0.0) - c_start - c_calls
+        _ledger.charge("driver", max(time.perf_counter() - t_start - in_calls - c_host, 0.0))
 
     # ---- segments -----------------------------------------------------------------------
     def _init_done(self, b, lane, ob) -> None:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import xarray as xr
 
+from .. import _ledger
 from .._atomic import atomic_write
 from .._distributed.client import check_client
 from .._io import write_netcdf_atomic
@@ -34,14 +35,18 @@ from .registry import Panel, panels
 @dataclass(frozen=True)
 class PanelRun:
     """One line of `reproduce`'s table: `name`, `status` ("done", "resumed", "failed: ...",
-    "not implemented", "drawing"), `wall_s` (this run's wall time, 0 when skipped), and the
-    paths of its files (None when not written)."""
+    "not implemented", "drawing"), `wall_s` (this run's wall time, 0 when skipped), the
+    paths of its files (None when not written), and `profile`: where the computation of
+    its data went, seconds by kind (`_ledger`: compile, corrector, events, start,
+    remesh, driver; `rest`: everything else, e.g. single solves and dynamics, or on a
+    cluster the chunks computed by the workers), None when skipped."""
 
     name: str
     status: str
     wall_s: float
     netcdf: str | None = None
     png: str | None = None
+    profile: dict | None = None
 
 
 @functools.lru_cache(maxsize=1)
@@ -83,8 +88,13 @@ def _one(panel: Panel, quick: bool, out: str, resume: bool, memo: dict) -> Panel
     if key not in memo:
         work = os.path.join(out, "work", key[0] + ("-quick" if quick else ""))
         os.makedirs(work, exist_ok=True)
-        memo[key] = (panel.compute(quick, work), time.perf_counter() - t0)
-    (data, groups), compute_s = memo[key]
+        before = _ledger.snapshot()
+        computed = panel.compute(quick, work)
+        compute_s = time.perf_counter() - t0
+        profile = _ledger.since(before)
+        profile["rest"] = round(max(compute_s - sum(profile.values()), 0.0), 1)
+        memo[key] = (computed, compute_s, profile)
+    (data, groups), compute_s, profile = memo[key]
     ds = data.copy()
     ds.attrs.update(
         panel=panel.name,
@@ -95,11 +105,12 @@ def _one(panel: Panel, quick: bool, out: str, resume: bool, memo: dict) -> Panel
         git_commit=commit,
         created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         compute_time_s=float(compute_s),  # of its data (shared data: the first panel's)
+        compute_profile_s=json.dumps(profile),  # where compute_time_s went (`PanelRun`)
     )
     atomic_write(png, lambda tmp: panel.draw(ds, groups, tmp), suffix=".png.tmp")
     ds.attrs["wall_time_s"] = float(time.perf_counter() - t0)  # this panel in this run
     write_netcdf_atomic(ds, nc, groups=groups)
-    return PanelRun(panel.name, "done", time.perf_counter() - t0, nc, png)
+    return PanelRun(panel.name, "done", time.perf_counter() - t0, nc, png, profile)
 
 
 def _version() -> str:
@@ -280,12 +291,17 @@ def _child(result: str, out: str, quick: bool, resume: bool, scheduler, names) -
 
 
 def format_table(runs: list[PanelRun]) -> str:
-    """The table `epishell reproduce` prints: panel, status, wall time."""
+    """The table `epishell reproduce` prints: panel, status, wall time, and where the
+    computation of its data went (its largest kinds, seconds)."""
     width = max([len(r.name) for r in runs] + [5])
-    lines = [f"{'panel':<{width}}  {'status':<16}  wall s"]
+    lines = [f"{'panel':<{width}}  {'status':<16}  {'wall s':>8}  where (s)"]
     for r in runs:
         wall = f"{r.wall_s:.1f}" if r.status == "done" else "-"
-        lines.append(f"{r.name:<{width}}  {r.status:<16}  {wall}")
+        where = ""
+        if r.profile:
+            top = sorted(r.profile.items(), key=lambda kv: -kv[1])[:4]
+            where = ", ".join(f"{k} {v:g}" for k, v in top if v > 0)
+        lines.append(f"{r.name:<{width}}  {r.status:<16}  {wall:>8}  {where}".rstrip())
     return "\n".join(lines)
 
 
