@@ -9,10 +9,12 @@ a nematic tension shape (la = 1, zeta_n = 1, free volume). For each: the first c
 (compile + run) and the warm time of `stability` against a warm `solve_steady` of the
 same scene from its own state, and the leading rates at the default resolution against
 a finer one (n 48, nodes 257) as the resolution error. Warm times are medians of 15
-calls of each, by turns. Then the la = 0.35 branch to its
-fold and beyond, with and without `stability=True`.
+calls of each, by turns. Then a 16-lane diagram (sigmoid bending, free volume, la 0.2 ..
+0.8, zeta_c to 8) and the la = 0.35 branch to its fold and beyond, each with and without
+`stability=True`.
 
     python benchmarks/stability.py --only spectrum   (the spectra alone)
+    python benchmarks/stability.py --only diagram    (stability=True on a 16-lane diagram)
     python benchmarks/stability.py --only fold-line
 
 A fold line (`es.fold_line`, isotropic bending and nematic tension, free volume, from the
@@ -87,8 +89,28 @@ def spectra(quick=False):
         )
 
 
+def diagram_stability(quick=False):
+    """`stability=True` on a 16-lane diagram (sigmoid bending, free volume, la 0.2 ..
+    0.8, zeta_c to 8): its warm cost against the same diagram without, a row's share."""
+    n = 4 if quick else 16
+    la = np.linspace(0.2, 0.8, n)
+    sc = es.Scene(volume="free", profile="sigmoid")
+    run = lambda stab: es.phase_diagram(sc, "zeta_c", la, 8.0, stability=stab, progress=False)
+    run(False), run(True)  # compile
+    plain, t_plain = timed(lambda: run(False))
+    stab, t_stab = timed(lambda: run(True))
+    rows = sum(len(b) for b in stab.branches)
+    unstable = sum(int(np.sum(np.asarray(b.n_unstable) > 0)) for b in stab.branches)
+    print(
+        f"{n}-lane diagram ({rows} rows): {t_plain:.1f} s; with stability {t_stab:.1f} s "
+        f"({t_stab / t_plain:.1f}x, {1e3 * (t_stab - t_plain) / rows:.0f} ms a row); "
+        f"unstable rows {unstable}"
+    )
+
+
 def main(quick=False):
     spectra(quick)
+    diagram_stability(quick)
     sc = es.Scene(la=0.35, zeta_c=0.0, volume="free", profile="sigmoid")
     es.continue_branch(sc, "zeta_c", 40.0, max_steps=300)  # compile
     br, plain = timed(lambda: es.continue_branch(sc, "zeta_c", 40.0, max_steps=300))
@@ -164,5 +186,7 @@ if __name__ == "__main__":
         fold_lines()
     elif only == "spectrum":
         spectra(quick="--quick" in sys.argv)
+    elif only == "diagram":
+        diagram_stability(quick="--quick" in sys.argv)
     else:
         main(quick="--quick" in sys.argv)
