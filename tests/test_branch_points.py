@@ -37,9 +37,14 @@ def test_the_fold_is_no_branch_point_and_the_branch_point_is_located(tension_bra
     # measured: 0.3643953; straight lines through the test function at converged
     # points 3e-5 .. 3e-3 away put its zero at 0.364394-0.364396 (benchmarks/README.md)
     assert abs(bp.value - 0.36440) < 1e-4
-    # its row is a full row of the branch (stored with the others)
+    # its row is a full row of the branch (stored with the others), and meets rtol like
+    # every row: near the singular point the search's own points take finer RK4 steps
+    # (on the branch's 16 its estimate was 1.6e-6), the rows after it the branch's
     state = br.state(i)
-    assert state.result in (es.RESULTS.successful, es.RESULTS.tolerance_not_met)
+    assert state.result == es.RESULTS.successful
+    assert np.all(np.asarray(br.error_estimate) <= br.rtol)
+    steps = np.asarray(br.mesh_steps)
+    assert steps[i] > steps[i - 1] and steps[i + 1] == steps[i - 1]
 
 
 @pytest.mark.slow

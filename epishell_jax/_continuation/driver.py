@@ -198,10 +198,11 @@ class Driver(KernelCalls, LaneMeshing, EventSearch, RowAssembly, Checkpointing):
             top = max(self.lanes[b].steps for b in live)
             for b in live:
                 self.lanes[b].steps = top
-        # groups fixed before any lane is updated (an update may change a lane's mesh)
+        # groups fixed before any lane is updated (an update may change a lane's mesh);
+        # an event search's finer steps are a call of their own
         groups = {}
         for b in live:
-            groups.setdefault(self.lanes[b].steps, []).append(b)
+            groups.setdefault(self.lanes[b].point_steps, []).append(b)
         for steps, group in sorted(groups.items()):
             width, narrow = self._width(len(group), steps, group[0])
             rows = group + [group[k % len(group)] for k in range(width - len(group))]

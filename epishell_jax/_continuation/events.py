@@ -135,6 +135,23 @@ class EventSearch:
         lane.search = None
         lane.stop = sr["resume_stop"]
 
+    def _finer_search_steps(self, lane, ob) -> bool:
+        """A search point that misses rtol is computed again on twice the RK4 steps (up
+        to `max_steps_per_segment`): the located row is one of the search's points, and
+        near a branch point, where the corrector's Jacobian is close to singular, it
+        can miss rtol where the rows on either side met it (measured: 1.7e-5 against
+        rtol 1e-6 on 16 x 32 steps). The steps are the search's own (`Lane.point_steps`:
+        the other lanes, and this one after the search, keep theirs), and keep the
+        unknowns' layout, so the bracket and its plane stay valid. A point on the
+        finest steps keeps its mark `tolerance_not_met`."""
+        steps = lane.point_steps
+        if float(ob["error_estimate"]) <= self.opts.rtol:
+            return False
+        if steps >= self.opts.max_steps_per_segment:
+            return False
+        lane.search["steps"] = min(2 * steps, self.opts.max_steps_per_segment)
+        return True
+
     @staticmethod
     def _anchor(sr, row, W) -> None:
         """Re-parametrise a branch-point search from `row` (a bracket end holding its
@@ -148,6 +165,8 @@ class EventSearch:
 
     def _search_done(self, lane, ob, sig) -> None:
         sr = lane.search
+        if int(ob["result"]) == OK and self._finer_search_steps(lane, ob):
+            return  # the same point again, on twice the RK4 steps
         if sr["kind"] == "branch_point":
             self._bp_search_done(lane, ob, sig)
             return

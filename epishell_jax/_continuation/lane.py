@@ -31,7 +31,8 @@ class Lane:
       `tau`: the unit tangent there; `ds`: the next step length; `natural`: stepping in
       the control parameter (True) or in arclength.
     - `rows`: accepted points (dicts of `Branch` row fields); `events`: located events.
-    - `search`: an event search in progress (bisection state), else None.
+    - `search`: an event search in progress (bisection state), else None; its points
+      may take more RK4 steps than the lane's (`point_steps`).
     - `steps`, `nodes`: this lane's RK4 steps per segment and shooting node positions;
       `dense`: the dense states of the last point (for moving nodes), `saved`: the point
       to return to if a remesh fails; `moves`: node moves since the last step.
@@ -66,6 +67,14 @@ class Lane:
     rejected: dict = dataclasses.field(default_factory=dict)
     awaiting_segments: bool = False
     row_pending: bool = False
+
+    @property
+    def point_steps(self) -> int:
+        """The RK4 steps of the lane's next point: its `steps`, or more for the points of
+        an event search that asked for finer ones (its "steps"; the lane's own steps,
+        shared with the other lanes of the batch, stay as they are)."""
+        sr = self.search
+        return max(self.steps, sr.get("steps", 0)) if sr is not None else self.steps
 
     def update(self, **fields) -> None:
         """Set several fields at once (only existing ones: a typo is an error)."""

@@ -120,7 +120,7 @@ class LaneMeshing:
         the point u (its L and L1)."""
         lay = self.layout
         b = next(i for i, la in enumerate(self.lanes) if la is lane)
-        t = self._mesh_np(b, lane.steps)["grids"].copy()
+        t = self._mesh_np(b, lane.point_steps)["grids"].copy()
         t[-1] = t[-1, ::-1]
         L1 = float(u[lay.p("L1")]) if self.kind.split else 0.0
         return t, t_to_s(t, self.kind.split, float(u[lay.p("L")]), L1)

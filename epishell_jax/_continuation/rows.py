@@ -39,7 +39,7 @@ class RowAssembly:
             dparam_ds=float(ob["tau"][N]),
             ds=float(ds),
             newton_steps=int(ob["iters"]),
-            mesh_steps=lane.steps,
+            mesh_steps=lane.point_steps,
             mesh_segments=self.segments,
             result=res,
             z=np.asarray(ob["u"][:N]).copy(),
