@@ -11,6 +11,11 @@ around a computation (`reproduce` does so for each panel).
 - "driver": the driver's host work between its kernel calls (requests, decisions,
   remeshing, rows).
 
+A chunk computed on a Dask worker brings its worker's seconds back with it; the client
+charges them as `worker_` kinds (`worker_compile`, `worker_corrector`, ...): worker
+seconds, which add up to more than the wall time when workers run in parallel, and are
+not part of the client's own.
+
 The seconds outside all of these (drawing, files, dynamics, single solves) are the
 caller's: `reproduce` reports them as the rest of a panel's time."""
 
@@ -30,6 +35,8 @@ _COMPILE_EVENTS = (
     "/jax/core/compile/backend_compile_duration",
     "/jax/compilation_cache/cache_retrieval_time_sec",
 )
+#: the prefix of the kinds charged from the workers of a Dask cluster
+WORKER = "worker_"
 #: the driver's phases (its requests' first field) -> ledger kinds
 PHASE_KIND = {
     "step": "corrector",
@@ -67,7 +74,9 @@ def snapshot() -> dict:
         return dict(SECONDS)
 
 
-def since(before: dict) -> dict:
-    """The seconds by kind charged since `before` (a `snapshot()`), rounded to 0.1 s."""
+def since(before: dict, digits: int | None = 1) -> dict:
+    """The seconds by kind charged since `before` (a `snapshot()`), rounded to `digits`
+    decimals (None: not rounded)."""
     now = snapshot()
-    return {k: round(v - before.get(k, 0.0), 1) for k, v in now.items() if v > before.get(k, 0.0)}
+    d = {k: v - before.get(k, 0.0) for k, v in now.items() if v > before.get(k, 0.0)}
+    return d if digits is None else {k: round(v, digits) for k, v in d.items()}

@@ -10,6 +10,7 @@ import pytest
 from distributed import Client, LocalCluster
 
 import epishell_jax as es
+from epishell_jax import _ledger
 from epishell_jax._distributed import diagram as chunked_diagram
 from epishell_jax._distributed.client import cluster, connect
 from epishell_jax._distributed.store import ChunkStore
@@ -56,13 +57,18 @@ def local():
 
 def test_a_diagram_on_a_cluster_equals_the_same_chunks_in_this_process(threads, local, tmp_path):
     store = tmp_path / "store"
+    before = _ledger.snapshot()
     d = _diagram(client=threads, checkpoint=store)
     _same_lanes(d, local)
     assert [c["lanes"] for c in d.chunks] == [[0, 1], [2, 3]]
     assert all(c["attempts"] == 1 and c["error"] is None for c in d.chunks)
     assert len(os.listdir(store)) == 2  # one file a finished chunk
+    # the workers' seconds came back with their chunks
+    assert _ledger.since(before, digits=None).get("worker_corrector", 0.0) > 0
+    before = _ledger.snapshot()
     again = _diagram(client=threads, checkpoint=store)
     assert [c["attempts"] for c in again.chunks] == [0, 0]  # nothing recomputed
+    assert not any(k.startswith("worker_") for k in _ledger.since(before, digits=None))
     _same_lanes(again, local)
     # the chunks' record survives the NetCDF round trip
     d.to_netcdf(tmp_path / "d.nc")
@@ -182,8 +188,16 @@ def test_two_worker_processes_give_the_diagram_of_this_process(processes, tmp_pa
         assert _cores(processes) == _one_core_each()
     la = np.linspace(0.3, 0.65, 8)
     one = es.phase_diagram(SCENE, "zeta_c", la, 15.0, chunk_size=2, **KW)
+    before = _ledger.snapshot()
     two = es.phase_diagram(SCENE, "zeta_c", la, 15.0, chunk_size=2, client=processes, **KW)
     _same_lanes(two, one)
+    # where the workers' time went comes back with their chunks (at most their wall
+    # time), and none of it is this process's own
+    gained = _ledger.since(before, digits=None)
+    worker = {k: v for k, v in gained.items() if k.startswith("worker_")}
+    assert worker.get("worker_corrector", 0.0) > 0
+    assert sum(worker.values()) <= sum(c["wall_s"] for c in two.chunks)
+    assert gained.get("corrector", 0.0) == 0.0
 
 
 @pytest.mark.slow

@@ -1,11 +1,13 @@
 """Run chunks of lanes: in this process one after the other (`client=None`), or as tasks
 on a Dask cluster, gathered as they finish, each stored as it arrives (`ChunkStore`).
 
-A chunk's task returns its result or, when the chunk's computation raised, the error as
-text: such a chunk is marked failed (its lanes come back as failed lanes) and is not
-retried in this run, since the same inputs fail the same way. A chunk whose worker was
-lost is rerun by Dask on another worker; when that keeps happening (Dask's
-KilledWorker) it is submitted again at most `retries` times, then marked failed.
+A chunk's task returns its result (with where its time went on the worker, the
+`_ledger` kinds; the client adds them to its own ledger as `worker_` kinds) or, when
+the chunk's computation raised, the error as text: such a chunk is marked failed (its
+lanes come back as failed lanes) and is not retried in this run, since the same inputs
+fail the same way. A chunk whose worker was lost is rerun by Dask on another worker;
+when that keeps happening (Dask's KilledWorker) it is submitted again at most
+`retries` times, then marked failed.
 Failed chunks are not stored, so a later resume tries them again.
 """
 
@@ -18,6 +20,8 @@ import uuid
 from dataclasses import dataclass
 
 from tqdm.auto import tqdm
+
+from .. import _ledger
 
 
 @dataclass
@@ -38,15 +42,18 @@ class Chunk:
 
 
 def guarded(fn, *args) -> dict:
-    """`fn(*args)` as a chunk's task: its result dict with the wall time, or the error
-    (numerical or not) as text, so that a failing chunk is reported, not retried."""
+    """`fn(*args)` as a chunk's task: its result dict with the wall time and the seconds
+    by ledger kind it took (`ledger`), or the error (numerical or not) as text, so that
+    a failing chunk is reported, not retried."""
     t0 = time.perf_counter()
+    before = _ledger.snapshot()
     try:
         out = fn(*args)
     except Exception as e:  # noqa: BLE001 (reported as the chunk's failed lanes)
         tb = traceback.format_exc(limit=3)
         return dict(error=f"{type(e).__name__}: {e}", traceback=tb, wall_s=time.perf_counter() - t0)
-    return dict(out, error=None, wall_s=time.perf_counter() - t0)
+    ledger = _ledger.since(before, digits=None)
+    return dict(out, error=None, wall_s=time.perf_counter() - t0, ledger=ledger)
 
 
 def run_chunks(
@@ -108,6 +115,10 @@ def _on_cluster(client, todo: list[Chunk], finish, retries: int) -> None:
         c = owner.pop(fut.key)
         try:
             result = fut.result()
+            # the worker's seconds by kind, kept apart from this process's own (in
+            # parallel on several workers, they add up to more than the wall time)
+            for kind, seconds in result.get("ledger", {}).items():
+                _ledger.charge(_ledger.WORKER + kind, seconds)
         except Exception as e:  # noqa: BLE001 (a lost worker, Dask's KilledWorker, ...)
             if c.attempts <= retries:
                 pending.add(submit(c))

@@ -39,7 +39,8 @@ class PanelRun:
     paths of its files (None when not written), and `profile`: where the computation of
     its data went, seconds by kind (`_ledger`: compile, corrector, events, start,
     remesh, driver; `rest`: everything else, e.g. single solves and dynamics, or on a
-    cluster the chunks computed by the workers), None when skipped."""
+    cluster the time spent waiting for the workers; the workers' own seconds are the
+    `worker_` kinds, which may add up to more than the wall time), None when skipped."""
 
     name: str
     status: str
@@ -92,7 +93,9 @@ def _one(panel: Panel, quick: bool, out: str, resume: bool, memo: dict) -> Panel
         computed = panel.compute(quick, work)
         compute_s = time.perf_counter() - t0
         profile = _ledger.since(before)
-        profile["rest"] = round(max(compute_s - sum(profile.values()), 0.0), 1)
+        # the workers' seconds (`worker_` kinds) ran elsewhere: not part of this process's
+        own = sum(v for k, v in profile.items() if not k.startswith(_ledger.WORKER))
+        profile["rest"] = round(max(compute_s - own, 0.0), 1)
         memo[key] = (computed, compute_s, profile)
     (data, groups), compute_s, profile = memo[key]
     ds = data.copy()
