@@ -7,6 +7,7 @@ import signal
 
 import numpy as np
 import pytest
+import xarray as xr
 from distributed import Client, LocalCluster
 
 import epishell_jax as es
@@ -300,3 +301,12 @@ def test_the_command_line_and_reproduce_on_worker_processes(processes, tmp_path)
     assert len(d.la) == 3 and not any(d.failed) and "chunk_failed" not in d.stop_reasons
     stores = list((tmp_path / "r" / "work").rglob("*.chunks"))
     assert stores and any(f.name.startswith("chunk-") for f in stores[0].iterdir())
+    # a diagram of both signs: its four diagrams (la < 1, la = 1, each sign) share the
+    # workers at once; each comes back whole, as in this process
+    (run,) = es.reproduce("nematicbending-a", quick=True, out=tmp_path / "r", client=processes)
+    assert run.status == "done", run.status
+    assert run.profile.get("worker_corrector", 0) > 0
+    parts = xr.open_datatree(run.netcdf)
+    for name, n_lanes in (("pos", 2), ("neg", 2), ("pos1", 1), ("neg1", 1)):
+        stops = list(parts[name].dataset["stop_reason"].values)
+        assert len(stops) == n_lanes and "chunk_failed" not in stops, (name, stops)

@@ -52,14 +52,16 @@ def _signed(param: str, volume: str, pole_curvature: bool = False):
         if quick:
             kw["max_steps"] = QUICK_STEPS
         scene = Scene(volume=volume)
-        groups = {}
-        for name, lanes, to in (
-            ("pos", la, up),
-            ("neg", la, down),
-            ("pos1", np.array([1.0]), up),
-            ("neg1", np.array([1.0]), down),
-        ):
-            d = phase_diagram(
+        parts = {
+            "pos": (la, up),
+            "neg": (la, down),
+            "pos1": (np.array([1.0]), up),
+            "neg1": (np.array([1.0]), down),
+        }
+
+        def part(name):
+            lanes, to = parts[name]
+            return phase_diagram(
                 scene,
                 param,
                 la=lanes,
@@ -72,6 +74,23 @@ def _signed(param: str, volume: str, pole_curvature: bool = False):
                 **diagram_cluster(),
                 **kw,
             )
+
+        cluster = diagram_cluster()
+        if cluster:
+            # the four diagrams at once: their chunks share the workers, so a worker is
+            # not left idle while the single la = 1 lanes (the tubes: hundreds of rows
+            # on up to 1024 segments) or the last chunks of a part run alone; the la = 1
+            # parts start first (Dask runs tasks in the order they came)
+            from concurrent.futures import ThreadPoolExecutor
+
+            order = ("pos1", "neg1", "pos", "neg")
+            with ThreadPoolExecutor(max_workers=len(order)) as pool:
+                done = dict(zip(order, pool.map(part, order), strict=True))
+        else:
+            done = {name: part(name) for name in PARTS}
+        groups = {}
+        for name in PARTS:
+            d = done[name]
             groups[name] = d.to_xarray()
             groups.update({f"{name}/lane{i}": b.to_xarray() for i, b in enumerate(d.branches)})
         settings = {"param": param, "la": [*map(float, la), 1.0], "to": [up, down], **kw}
