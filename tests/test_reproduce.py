@@ -157,6 +157,21 @@ def test_quick_shape_diagram_and_dynamics_panels(tmp_path):
     assert (tmp_path / "bending-h.gif").stat().st_size > 10_000
 
 
+def test_quick_tubes_against_the_cylinder_radius(tmp_path):
+    """Fig. NematicBending g, quick (la = 1 and 0.7 to zeta_cn = -8, the appendage a
+    batched diagram of its own): the tubes' radius against eq:cylinder_radius. Measured:
+    -4.7e-8 (la = 1) and 1.3e-6 (la = 0.7); the paper-scale panel reaches 4e-10 at -40."""
+    (run,) = es.reproduce("nematicbending-g", quick=True, out=tmp_path)
+    assert run.status == "done"
+    with xr.open_dataset(run.netcdf, engine="h5netcdf") as ds:
+        checks = json.loads(ds.attrs["checks"])
+        assert list(ds["stop_reason"].values) == ["reached", "reached"]
+    assert sorted(checks) == ["la=0.7", "la=1"]
+    for c in checks.values():
+        assert c["zeta_cn"] == -8.0
+        assert abs(c["radius / eq:cylinder_radius - 1"]) < 1e-5
+
+
 def test_tension_rescaling_panel_matches_the_exact_solution(tmp_path):
     """App. "Patterned isotropic tension": the steady state of a tension jump is a sphere
     whose active region is rescaled exactly as eq:tension_R, eq:tension_la say."""

@@ -11,7 +11,7 @@ import xarray as xr
 
 from .._plot.style import ACTIVE, LABELS, PASSIVE
 from ..analytic import cylinder_length, cylinder_radius
-from .common import save_png, with_provenance
+from .common import checkpoint_path, diagram_cluster, save_png, with_provenance
 from .registry import Panel
 
 #: la of the tubes: the closed cylinder (la = 1) and two appendages; la = 0.3 shows the
@@ -19,6 +19,9 @@ from .registry import Panel
 TUBE_LA = (1.0, 0.7, 0.3)
 TUBE_TO = -40.0
 QUICK_TO = -8.0
+#: a branch's default budget (`ContinuationOptions().max_steps`): the la = 1 tube reaches
+#: -40 in ~250 rows
+MAX_STEPS = 400
 PROFILE_POINTS = 801
 
 
@@ -30,17 +33,54 @@ def _tube_measures(st, la: float):
     return s_tube, 1.0 / cpp
 
 
-def _tubes(quick: bool, work: str):
-    from .._continuation.continue_branch import continue_branch
+def _tube_branches(las, to: float, quick: bool, work: str) -> dict:
+    """la -> the branch towards `to` from the sphere: the appendages (la < 1) one batched
+    `phase_diagram`, the closed cylinder (la = 1, another kind of scene) another; on a
+    cluster the two at once (each on a worker). Checkpointed in `work`."""
+    from .._continuation.diagram import phase_diagram
     from .._model.scene import Scene
 
+    parts = [np.array(sorted(v for v in las if v < 1)), np.array([v for v in las if v == 1])]
+    parts = [p for p in parts if len(p)]
+    kw = {"max_steps": MAX_STEPS}
+
+    def part(lanes):
+        name = "appendages" if lanes[0] < 1 else "closed"
+        settings = {"la": list(map(float, lanes)), "to": to, **kw}
+        return phase_diagram(
+            Scene(volume="free"),
+            "zeta_cn",
+            la=lanes,
+            to=to,
+            checkpoint=checkpoint_path(work, name, settings),
+            resume=True,
+            progress=not quick,
+            **diagram_cluster(),
+            **kw,
+        )
+
+    if diagram_cluster():
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=len(parts)) as pool:
+            diagrams = list(pool.map(part, parts))
+    else:
+        diagrams = [part(p) for p in parts]
+    return {
+        float(v): b
+        for d in diagrams
+        for v, b in zip(np.asarray(d.la, dtype=float), d.branches, strict=True)
+    }
+
+
+def _tubes(quick: bool, work: str):
     las = TUBE_LA[:2] if quick else TUBE_LA
     to = QUICK_TO if quick else TUBE_TO
+    branches = _tube_branches(las, to, quick, work)
     rows, profiles, scenes, stops = [], [], [], []
     for la in las:
-        scene = Scene(la=la, volume="free")
-        scenes.append(scene)
-        br = continue_branch(scene, "zeta_cn", to, max_steps=400, throw=False)
+        br = branches[float(la)]
+        scenes.append(br.scene)
         stops.append(br.stop_reason)
         ctrl = np.asarray(br.control)
         keep = [i for i in range(len(br)) if ctrl[i] <= -2.0]
@@ -72,7 +112,7 @@ def _tubes(quick: bool, work: str):
             "radius / eq:cylinder_radius - 1": r / float(cylinder_radius(z)) - 1,
             "length / eq:cylinder_length - 1": s_tube / float(cylinder_length(z, la)) - 1,
         }
-    settings = {"param": "zeta_cn", "to": to, "la": list(las), "max_steps": 400}
+    settings = {"param": "zeta_cn", "to": to, "la": list(las), "max_steps": MAX_STEPS}
     return with_provenance(ds, scenes, settings, checks), {}
 
 
