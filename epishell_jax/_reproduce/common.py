@@ -17,6 +17,21 @@ def diagram_cluster():
     return {} if _CLIENT[0] is None else {"client": _CLIENT[0]}
 
 
+def diagrams_at_once(part, names) -> dict:
+    """name -> part(name) for each of `names`. On a cluster all at once, a thread each:
+    their chunks share the workers, so a worker is not left idle while one diagram's
+    single lane or last chunks run alone; Dask starts tasks in the order they came, so
+    the diagrams are started in the order of `names`. Without a cluster one after the
+    other, in that order."""
+    names = list(names)
+    if _CLIENT[0] is None:
+        return {n: part(n) for n in names}
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=len(names)) as pool:
+        return dict(zip(names, pool.map(part, names), strict=True))
+
+
 def use_cluster(client) -> None:
     _CLIENT[0] = client
 

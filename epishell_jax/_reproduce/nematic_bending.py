@@ -11,7 +11,7 @@ import xarray as xr
 
 from .._plot.style import ACTIVE, LABELS, PASSIVE
 from ..analytic import cylinder_length, cylinder_radius
-from .common import checkpoint_path, diagram_cluster, save_png, with_provenance
+from .common import checkpoint_path, diagram_cluster, diagrams_at_once, save_png, with_provenance
 from .registry import Panel
 
 #: la of the tubes: the closed cylinder (la = 1) and two appendages; la = 0.3 shows the
@@ -40,12 +40,15 @@ def _tube_branches(las, to: float, quick: bool, work: str) -> dict:
     from .._continuation.diagram import phase_diagram
     from .._model.scene import Scene
 
-    parts = [np.array(sorted(v for v in las if v < 1)), np.array([v for v in las if v == 1])]
-    parts = [p for p in parts if len(p)]
+    parts = {
+        "appendages": np.array(sorted(v for v in las if v < 1)),
+        "closed": np.array([v for v in las if v == 1]),
+    }
+    parts = {name: lanes for name, lanes in parts.items() if len(lanes)}
     kw = {"max_steps": MAX_STEPS}
 
-    def part(lanes):
-        name = "appendages" if lanes[0] < 1 else "closed"
+    def part(name):
+        lanes = parts[name]
         settings = {"la": list(map(float, lanes)), "to": to, **kw}
         return phase_diagram(
             Scene(volume="free"),
@@ -59,13 +62,7 @@ def _tube_branches(las, to: float, quick: bool, work: str) -> dict:
             **kw,
         )
 
-    if diagram_cluster():
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=len(parts)) as pool:
-            diagrams = list(pool.map(part, parts))
-    else:
-        diagrams = [part(p) for p in parts]
+    diagrams = diagrams_at_once(part, parts).values()
     return {
         float(v): b
         for d in diagrams

@@ -14,7 +14,14 @@ from __future__ import annotations
 import numpy as np
 
 from .bending import DIAGRAM_LA, MAX_FOLDS
-from .common import checkpoint_path, diagram_cluster, diagram_from, save_png, with_provenance
+from .common import (
+    checkpoint_path,
+    diagram_cluster,
+    diagram_from,
+    diagrams_at_once,
+    save_png,
+    with_provenance,
+)
 from .registry import Panel
 
 #: the paper gives neither the la grid nor the ends of the activity axes: these reach the
@@ -75,19 +82,10 @@ def _signed(param: str, volume: str, pole_curvature: bool = False):
                 **kw,
             )
 
-        cluster = diagram_cluster()
-        if cluster:
-            # the four diagrams at once: their chunks share the workers, so a worker is
-            # not left idle while the single la = 1 lanes (the tubes: hundreds of rows
-            # on up to 1024 segments) or the last chunks of a part run alone; the la = 1
-            # parts start first (Dask runs tasks in the order they came)
-            from concurrent.futures import ThreadPoolExecutor
-
-            order = ("pos1", "neg1", "pos", "neg")
-            with ThreadPoolExecutor(max_workers=len(order)) as pool:
-                done = dict(zip(order, pool.map(part, order), strict=True))
-        else:
-            done = {name: part(name) for name in PARTS}
+        # on a cluster the la = 1 parts (the tubes: hundreds of rows on up to 1024
+        # segments) start first
+        order = ("pos1", "neg1", "pos", "neg") if diagram_cluster() else PARTS
+        done = diagrams_at_once(part, order)
         groups = {}
         for name in PARTS:
             d = done[name]
