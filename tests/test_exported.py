@@ -32,7 +32,7 @@ def test_stored_then_loaded_without_building(folder):
         return _fn(), (x, d)
 
     e1 = _exported.load("toy", (x,), build)
-    files = os.listdir(folder)
+    files = [f for f in os.listdir(folder) if not f.endswith(".lock")]
     assert built == [1] and len(files) == 1 and files[0].endswith(".jaxexport")
     _exported._loaded.clear()
     e2 = _exported.load("toy", (x,), build)  # from the file: nothing traced or built
@@ -90,7 +90,7 @@ def test_fingerprint_changes_with_the_traced_libraries(monkeypatch):
 def test_damaged_file_is_exported_again(folder):
     x, d = jnp.linspace(0.0, 1.0, 5), {"a": jnp.asarray(3.0)}
     _exported.load("toy", (x,), lambda: (_fn(), (x, d)))
-    (path,) = [folder / f for f in os.listdir(folder)]
+    (path,) = [folder / f for f in os.listdir(folder) if f.endswith(".jaxexport")]
     path.write_bytes(b"not a module")
     _exported._loaded.clear()
     built = []
@@ -120,6 +120,7 @@ def test_stale_modules_of_other_fingerprints_are_pruned(folder):
     names = {
         "other_old": "0123456789ab-aa.jaxexport",
         "other_new": "0123456789ab-bb.jaxexport",
+        "other_lock_old": "0123456789ab-aa.jaxexport.lock",
         "legacy_old": "cc.jaxexport",
         "mine_old": f"{mine}-dd.jaxexport",
         "unrelated_old": "notes.txt",
@@ -132,5 +133,53 @@ def test_stale_modules_of_other_fingerprints_are_pruned(folder):
     _exported.load("toy", (x,), lambda: (_fn(), (x, d)))
     left = set(os.listdir(folder))
     assert names["other_old"] not in left and names["legacy_old"] not in left
+    assert names["other_lock_old"] not in left
     assert {names["other_new"], names["mine_old"], names["unrelated_old"]} <= left
     assert any(n.startswith(mine) and n != names["mine_old"] for n in left)  # the new one
+
+
+def test_first_call_waits_while_another_process_compiles(folder):
+    """The first call of a kernel in a process waits while another holds the kernel's
+    compile lock (it compiles and writes the persistent cache meanwhile), then runs;
+    later calls take no lock. (flock excludes two open files of one process as it does
+    two processes, so a thread stands in for the other process.)"""
+    import threading
+
+    from epishell_jax._solver import compile_lock
+
+    x, d = jnp.linspace(0.0, 1.0, 5), {"a": jnp.asarray(3.0)}
+    e = _exported.load("toy", (x,), lambda: (_fn(), (x, d)))
+    done = threading.Event()
+    with compile_lock.held(e._lock):
+        t = threading.Thread(target=lambda: (e.call(x, d), done.set()))
+        t.start()
+        assert not done.wait(1.0)  # waits for the holder
+    assert done.wait(60.0)
+    t.join()
+    assert e._lock is None
+    np.testing.assert_allclose(e.call(x, d)["y"], 3.0 * np.sin(np.asarray(x)), rtol=1e-15)
+
+
+def test_compile_lock_gives_up_after_its_wait(tmp_path, monkeypatch):
+    """A holder that never lets go (a hung compilation elsewhere) delays the others by
+    at most WAIT_S."""
+    import threading
+    import time
+
+    from epishell_jax._solver import compile_lock
+
+    monkeypatch.setattr(compile_lock, "WAIT_S", 0.3)
+    path = str(tmp_path / "k.lock")
+    entered = []
+
+    def enter():
+        with compile_lock.held(path):
+            entered.append(1)
+
+    with compile_lock.held(path):
+        t0 = time.monotonic()
+        t = threading.Thread(target=enter)
+        t.start()
+        t.join(10.0)
+        waited = time.monotonic() - t0
+    assert entered == [1] and 0.25 < waited < 5.0

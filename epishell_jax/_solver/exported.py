@@ -38,6 +38,7 @@ import numpy as np
 
 from .. import _config
 from .._atomic import atomic_write
+from . import compile_lock
 from .compile import kernel_jit, plain_jit
 from .lapack_guard import runs_inline
 from .map_limit import release_if_near_limit
@@ -110,12 +111,24 @@ def _write(path: str, data: bytes) -> None:
 
 
 class Entry:
-    """A loaded (or freshly exported) kernel: `call(*args)` runs it."""
+    """A loaded (or freshly exported) kernel: `call(*args)` runs it. Its first call in
+    this process (where it is compiled, or read from the persistent cache) holds the
+    kernel's `compile_lock` (`lock`, a path; None: no lock), so that processes
+    starting the same kernel at once compile it once."""
 
-    def __init__(self, ex):
+    def __init__(self, ex, lock: str | None = None):
         self.ex = ex
-        self.call = kernel_jit(ex.call)
+        self._kernel = kernel_jit(ex.call)
+        self._lock = lock
         self._zeros = {}
+
+    def call(self, *args):
+        if self._lock is None:
+            return self._kernel(*args)
+        with compile_lock.held(self._lock):
+            out = self._kernel(*args)  # returns once compiled (and cached)
+        self._lock = None
+        return out
 
     @functools.cached_property
     def runs_inline(self) -> bool:
@@ -147,6 +160,16 @@ def load(tag: str, key_args, build) -> Entry | None:
         return got
     release_if_near_limit()  # a kernel new to this process: room for its mappings
     path = _path(folder, key)
+    lock = path + ".lock"
+    with compile_lock.held(lock):  # one process exports a new kernel, the others read it
+        ex = _read_or_export(path, build, folder)
+    got = Entry(ex, lock)
+    _loaded[key] = got
+    return got
+
+
+def _read_or_export(path: str, build, folder: str):
+    """The stored module at `path`, or the kernel of `build()` exported and stored."""
     ex = None
     if os.path.exists(path):
         try:
@@ -168,9 +191,7 @@ def load(tag: str, key_args, build) -> Entry | None:
             pass
         else:
             _prune(folder)
-    got = Entry(ex)
-    _loaded[key] = got
-    return got
+    return ex
 
 
 def stored(tag: str, key_args) -> bool:
@@ -189,7 +210,8 @@ def _path(folder: str, key: str) -> str:
 
 
 def _prune(folder: str) -> None:
-    """Remove stored modules of other fingerprints unused for MAX_AGE_DAYS."""
+    """Remove stored modules of other fingerprints unused for MAX_AGE_DAYS (and their
+    lock files)."""
 
     mine = _fingerprint()[:12] + "-"
     limit = time.time() - MAX_AGE_DAYS * 86400.0
@@ -198,7 +220,7 @@ def _prune(folder: str) -> None:
     except OSError:
         return
     for name in names:
-        if not name.endswith(".jaxexport") or name.startswith(mine):
+        if not name.endswith((".jaxexport", ".jaxexport.lock")) or name.startswith(mine):
             continue
         path = os.path.join(folder, name)
         try:
