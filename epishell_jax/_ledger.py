@@ -2,7 +2,8 @@
 around a computation (`reproduce` does so for each panel).
 
 - "compile": tracing, lowering and XLA compilation (and persistent-cache retrieval),
-  from JAX's own monitoring events;
+  from JAX's own monitoring events, and the wait for another process compiling the
+  same kernel (`_solver.compile_lock`);
 - "corrector", "events", "start", "remesh": the continuation driver's kernel calls,
   by what the lanes in the call were doing (a step along the branch; locating a
   fold, neck, self-contact or branch point; the first point or a branch switch; a

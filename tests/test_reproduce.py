@@ -36,22 +36,6 @@ def test_every_panel_of_the_paper_is_listed_and_sketches_are_not_computed():
     assert all(table[n].status == "ready" for n in ISSUE_PANELS)
 
 
-def test_a_cluster_starts_the_longest_computations_first():
-    """`reproduce all` on a cluster starts the computations longest first by their cost
-    hints (every hint names a panel that computes), the others in the paper's order."""
-    from epishell_jax._reproduce import run
-
-    table = es.panels()
-    assert set(run.COST_HINT_S) <= {n for n, p in table.items() if p.status == "ready"}
-    groups = run._groups(table)
-    todo = [(k, [p.name for p in g]) for k, g in enumerate(groups)]
-    order = [names[0] for _, names in run.start_order(todo)]
-    hinted = sorted(run.COST_HINT_S, key=lambda n: -run.COST_HINT_S[n])
-    assert order[: len(hinted)] == hinted
-    rest = [names[0] for _, names in todo if names[0] not in run.COST_HINT_S]
-    assert order[len(hinted) :] == rest
-
-
 def test_director_lines_are_the_surface_order_seen_from_the_side():
     """The figures' director lines: circumferential order (q > 0) as rings seen from the
     side (horizontal chords from -x to x), meridional order (q < 0) as meridians at five

@@ -186,38 +186,11 @@ def reproduce(
     return runs
 
 
-#: the wall seconds of the slowest computations in a paper-scale `reproduce all
-#: --workers 2` on a 2-core CPU (2026-12-25, empty compilation cache), by their first
-#: panel; only the order in which a cluster starts the computations depends on them
-COST_HINT_S = {
-    "nematicbending-d": 1704.0,
-    "nematicbending-a": 663.0,
-    "nematic-f": 535.0,
-    "nematicbending-g": 523.0,
-    "nematic-a": 285.0,
-    "bending-e": 284.0,
-    "bending-a": 233.0,
-    "bending-c": 178.0,
-    "figoverview": 166.0,
-    "bending-i": 150.0,
-    "bending-g": 149.0,
-}
-
-
-def start_order(todo: list[tuple[int, list[str]]]) -> list[tuple[int, list[str]]]:
-    """The order in which a cluster starts the computations `todo` ((index, panel
-    names) each): the longest by `COST_HINT_S` first, so that it does not start last
-    and run alone at the end while the other slots idle; the rest in the paper's
-    order."""
-    cost = lambda names: sum(COST_HINT_S.get(n, 0.0) for n in names)
-    return sorted(todo, key=lambda kn: (-cost(kn[1]), kn[0]))
-
-
 def _on_cluster(client, groups, quick, out, resume, raise_failed) -> list[PanelRun]:
     """Each group that computes something as a task (`_group_task` on a worker), at most
     as many at once as the cluster has threads (the tasks secede from their pools, so
-    the scheduler alone would start them all), the longest (`COST_HINT_S`) first, the
-    others here; the table in the groups' order, progress on stderr."""
+    the scheduler alone would start them all), the others here; the table in the
+    groups' order, progress on stderr."""
     from distributed import as_completed
 
     from .._distributed.client import slots
@@ -229,7 +202,7 @@ def _on_cluster(client, groups, quick, out, resume, raise_failed) -> list[PanelR
             done[k] = [_one(p, quick, out, resume, {}) for p in group]
         else:
             todo.append((k, names))
-    todo = start_order(todo)[::-1]  # popped from the end
+    todo.reverse()
 
     def submit():
         k, names = todo.pop()

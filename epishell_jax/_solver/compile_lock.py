@@ -19,6 +19,8 @@ import contextlib
 import os
 import time
 
+from .. import _ledger
+
 try:
     import fcntl
 except ImportError:  # Windows: no advisory locks; every process compiles its own
@@ -31,7 +33,9 @@ _POLL_S = 0.05
 
 @contextlib.contextmanager
 def held(path: str):
-    """Hold the lock of `path` for the body (see the module docstring)."""
+    """Hold the lock of `path` for the body (see the module docstring). The seconds
+    spent waiting for it are charged to the ledger as "compile" (they wait for another
+    process's compilation)."""
     if fcntl is None:
         yield
         return
@@ -41,7 +45,8 @@ def held(path: str):
         yield
         return
     try:
-        deadline = time.monotonic() + WAIT_S
+        t0 = time.monotonic()
+        deadline = t0 + WAIT_S
         while True:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -50,6 +55,9 @@ def held(path: str):
                 if time.monotonic() > deadline:
                     break
                 time.sleep(_POLL_S)
+        waited = time.monotonic() - t0
+        if waited > _POLL_S:
+            _ledger.charge("compile", waited)
         yield  # the lock is released with the descriptor
     finally:
         os.close(fd)
