@@ -32,7 +32,7 @@ def test_fold_line_passes_through_the_branches_folds(branch):
     lines in one call, the same as each on its own), against the first folds of
     branches at la = 0.45, 0.55 and 0.6. The line lives on the fold row's RK4 mesh, the
     branches' folds on their extrapolated rows: measured relative differences 4.4e-7
-    (0.45), 2.8e-6 (0.55), 9.3e-7 (0.6); the issue asks 1e-4."""
+    (0.45), 3.4e-6 (0.55), 9.3e-7 (0.6); the issue asks 1e-4."""
     up, down = es.fold_line(branch, 0, "la", [0.6, 0.45])  # both lines in one call
     assert up.stop_reason == down.stop_reason == "reached"
     alone = es.fold_line(branch, 0, "la", 0.45)  # the same line on its own
@@ -50,7 +50,7 @@ def test_fold_line_turns_where_two_folds_meet(branch):
     (zeta_c 18.4; measured): the line turns back in la and stops there. Branches on
     either side agree: la = 0.4 folds twice (18.13, then back at 17.85), la = 0.397
     has no such pair (its one fold is at 19.09, further on). At la = 0.4, next to the
-    turn, the line's interpolated fold differs from the branch's by 3.2e-6 (measured)."""
+    turn, the line's interpolated fold differs from the branch's by 3.0e-6 (measured)."""
     line = es.fold_line(branch, 0, "la", 0.2, max_steps=100)
     assert line.stop_reason == "turned"
     (turn,) = line.events
@@ -85,6 +85,8 @@ def test_fold_line_round_trips_through_netcdf(branch, tmp_path):
         (dict(along="K", to=-1.0), "to"),
         (dict(ds=0.0), "ds"),
         (dict(max_steps=0), "max_steps"),
+        (dict(newton_tol=0.0), "newton_tol"),
+        (dict(newton_tol="1e-9"), "newton_tol"),
         (dict(to=[0.6, 0.6, 0.45], fold=[0, 0]), "fold"),
         (dict(to=[]), "to"),
         (dict(to=[0.6, 0.5]), "to"),

@@ -45,6 +45,7 @@ from .._model.scene import Kind, Scene
 from .._results import SolverError
 from .._solver.blocksolve import dense
 from .._solver.compile import kernel_jit
+from .._solver.newton import newton_tolerance
 from .._steady.defaults import default_density
 from .._steady.kernel import mesh_arrays
 from .branch import Branch, Event
@@ -116,7 +117,7 @@ def fold_line(
     ds_min: float = 1e-5,
     ds_max: float = 0.5,
     max_steps: int = 200,
-    newton_tol: float = 1e-10,
+    newton_tol: float | None = None,
     progress: bool = False,
     throw: bool = True,
 ) -> FoldLine | list[FoldLine]:
@@ -134,7 +135,9 @@ def fold_line(
     - `ds`, `ds_min`, `ds_max`: initial, smallest and largest step in the arclength of
       (z, control, along) (|dz|^2 / N + dcontrol^2 + dalong^2).
     - `max_steps`: most points. `newton_tol`: the corrector's tolerance on the largest
-      relative change of the unknowns.
+      relative change of the unknowns; by default the branches' own for the branch's
+      rtol (`newton_tolerance`: 1e-9 at rtol 1e-6, three digits below the RK4 error
+      the line's points carry), so a line is as accurate as the branches it replaces.
     - `progress`: a progress bar (tqdm) on stderr.
     - `throw`: raise `SolverError` if the first point does not converge (else return
       a line with `stop_reason` "newton_failed" and no points).
@@ -161,6 +164,12 @@ def fold_line(
         raise ValueError(f"ds must lie in [ds_min, ds_max], got {ds} not in [{ds_min}, {ds_max}]")
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if newton_tol is not None and (
+        isinstance(newton_tol, bool)
+        or not isinstance(newton_tol, int | float)
+        or not 0 < newton_tol < 1
+    ):
+        raise ValueError(f"newton_tol must be a number in (0, 1) or None, got {newton_tol!r}")
     opts = dict(ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps, newton_tol=newton_tol)
     bar = _bar(progress, max_steps * len(starts), checked[0][1])
     jobs = [
@@ -197,6 +206,8 @@ def _trace(branch, ev, along, to, *, ds, ds_min, ds_max, max_steps, newton_tol, 
 
     i = ev.row
     kind, param = branch.kind, branch.param
+    if newton_tol is None:
+        newton_tol = newton_tolerance(float(branch.rtol))
     segments, steps = int(branch.mesh_segments[i]), int(branch.mesh_steps[i])
     z, nodes = np.asarray(branch.z[i]), np.asarray(branch.nodes[i])
     z, nodes = z[np.isfinite(z)], nodes[np.isfinite(nodes)]
@@ -236,7 +247,7 @@ def _trace(branch, ev, along, to, *, ds, ds_min, ds_max, max_steps, newton_tol, 
     points, tangents, events = [X], [t], []
     stop, h = "max_steps", float(ds)
     for _ in range(max_steps - 1):
-        X_pred = X + h * t
+        X_pred = X + h * t + h * h * _curvature(points, t, W)
         landing = sign * (X_pred[N + 1] - to) >= 0  # this step would pass `to`
         if landing:  # the last point: at `along` = to
             X_pred = X + ((to - X[N + 1]) / t[N + 1]) * t
@@ -307,6 +318,21 @@ def _correct(lin, X, tref, Wb, W, row, level, ref, *, tol):
                 break
             return X, t / math.sqrt(float(np.sum(Wb * t * t))), tline, True, it
     return X, tref, None, False, it
+
+
+def _curvature(points, t, W) -> np.ndarray:
+    """The second-order term a of the predictor X + h t + h^2 a: the parabola through
+    the last point X (tangent t) and the one before it, d back along the line (W-norm),
+    X_prev = X - d t + d^2 a; zero at the first point. (From the tangent alone a
+    point's first correction is ~ curvature h^2; with it about five times smaller, so
+    that most points converge in two Newton iterations.)"""
+    if len(points) < 2:
+        return np.zeros_like(t)
+    X, X_prev = points[-1], points[-2]
+    d = math.sqrt(float(np.sum(W * (X - X_prev) ** 2)))
+    if not d > 0:
+        return np.zeros_like(t)
+    return (X_prev - X + d * t) / (d * d)
 
 
 def _secant(branch, i: int, N: int) -> np.ndarray:
