@@ -324,8 +324,9 @@ def _curvature(points, t, W) -> np.ndarray:
     """The second-order term a of the predictor X + h t + h^2 a: the parabola through
     the last point X (tangent t) and the one before it, d back along the line (W-norm),
     X_prev = X - d t + d^2 a; zero at the first point. (From the tangent alone a
-    point's first correction is ~ curvature h^2; with it about five times smaller, so
-    that most points converge in two Newton iterations.)"""
+    point's first correction is ~ curvature h^2; with this term the bending lines of
+    `benchmarks/stability.py` converge mostly in two Newton iterations, the nematic
+    ones still in three.)"""
     if len(points) < 2:
         return np.zeros_like(t)
     X, X_prev = points[-1], points[-2]
