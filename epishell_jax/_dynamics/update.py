@@ -15,9 +15,10 @@ import interpax
 import jax
 import jax.numpy as jnp
 
+from .._collocation.coefficients import activity_at
 from .._collocation.gauss import GAUSS_B, GAUSS_C
 from .._collocation.surface import SF, Surface, at_nodes
-from .._collocation.velocity import VF, Velocity, activity_at
+from .._collocation.velocity import VF, Velocity
 from .._model.equations import IDX, KAPPA
 from .._model.scene import Kind
 
