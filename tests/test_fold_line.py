@@ -161,3 +161,29 @@ def test_nematic_tension_fold_line_against_branches():
         assert line.stop_reason == "reached"
         ref = es.continue_branch(es.Scene(la=la, volume="free"), "zeta_n", 10.0, max_folds=1)
         assert line.at(la) == pytest.approx(ref.folds[0], rel=1e-4)
+
+
+@pytest.mark.parametrize(
+    "sizes, converges",
+    [
+        ([1e-2, 1.5e-2, 1e-5, 1e-11], True),  # one growth up to 2x: allowed
+        ([1e-2, 3e-2, 1e-5, 1e-11], False),  # beyond 2x: fails
+        ([1e-2, 1.5e-2, 2e-2, 1e-11], False),  # two growths in a row: fail
+    ],
+)
+def test_fold_line_newton_allows_one_growth_like_the_branch_corrector(sizes, converges):
+    """The fold line's Newton has the branch corrector's divergence rule: one correction
+    up to twice the last is allowed (near-singular Jacobians), two growths in a row or
+    one beyond 2x fail. (A stand-in linearisation returns corrections of these sizes.)"""
+    from epishell_jax._continuation import fold_line as fl
+
+    n = 4
+    calls = iter(sizes)
+
+    def lin(X, tref, row, level, ref):
+        dX = np.full(n, next(calls)) * (1.0 + np.abs(X))
+        return dX, np.ones(n), np.ones(n - 1), 0.0, 0.0
+
+    X0, w = np.zeros(n), np.ones(n)
+    *_, ok, it = fl._correct(lin, X0, np.ones(n - 1), w[:-1], w, w, 0.0, w, tol=1e-9)
+    assert ok is converges

@@ -298,12 +298,17 @@ def _correct(lin, X, tref, Wb, W, row, level, ref, *, tol):
     there (W-normalised: the next reference), the fold line's unit tangent there
     (oriented along `ref`), whether it converged and the iterations."""
     scale = 1.0 + np.abs(X)
-    prev = math.inf
+    prev, grew = math.inf, False
     for it in range(1, _MAX_ITER + 1):
         dX, tline, t, _, _ = lin(X, tref, row, level, ref)
         size = float(np.max(np.abs(dX) / scale))
-        if not math.isfinite(size) or (it > 1 and size > prev and size > 100 * tol):
+        # the branch corrector's rule (`corrector._attempt`): one correction up to twice
+        # the last is allowed (near-singular Jacobians), two growths in a row or one
+        # beyond 2x fail
+        grows = it > 1 and size > prev and size > 100 * tol
+        if not math.isfinite(size) or (grows and (grew or size > 2.0 * prev)):
             break
+        grew = grows
         X = X - dX
         # Newton's next correction, estimated from the contraction of the last two (in
         # its quadratic phase: size^2 / prev), is the error left after this one; stop
