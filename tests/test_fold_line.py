@@ -87,6 +87,7 @@ def test_fold_line_round_trips_through_netcdf(branch, tmp_path):
         (dict(max_steps=0), "max_steps"),
         (dict(newton_tol=0.0), "newton_tol"),
         (dict(newton_tol="1e-9"), "newton_tol"),
+        (dict(newton_tol=1.0), "newton_tol"),
         (dict(to=[0.6, 0.6, 0.45], fold=[0, 0]), "fold"),
         (dict(to=[]), "to"),
         (dict(to=[0.6, 0.5]), "to"),

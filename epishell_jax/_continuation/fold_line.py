@@ -42,6 +42,7 @@ from .._discretisation.shooting import ShootingProblem
 from .._model import equations as eq
 from .._model.equations import Layout
 from .._model.scene import Kind, Scene
+from .._options import positive, positive_int
 from .._results import SolverError
 from .._solver.blocksolve import dense
 from .._solver.compile import kernel_jit
@@ -158,18 +159,14 @@ def fold_line(
     starts = _starts(branch, fold, to)
     checked = [_check(b, f, along, t) for b, f, t in starts]
     for name, v in (("ds", ds), ("ds_min", ds_min), ("ds_max", ds_max)):
-        if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
-            raise ValueError(f"{name} must be a positive number, got {v!r}")
+        positive(name, v)
     if not ds_min <= ds <= ds_max:
         raise ValueError(f"ds must lie in [ds_min, ds_max], got {ds} not in [{ds_min}, {ds_max}]")
-    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if newton_tol is not None and (
-        isinstance(newton_tol, bool)
-        or not isinstance(newton_tol, int | float)
-        or not 0 < newton_tol < 1
-    ):
-        raise ValueError(f"newton_tol must be a number in (0, 1) or None, got {newton_tol!r}")
+    positive_int("max_steps", max_steps)
+    if newton_tol is not None:
+        positive("newton_tol", newton_tol)
+        if not newton_tol < 1:
+            raise ValueError(f"newton_tol must be below 1 (or None), got {newton_tol!r}")
     opts = dict(ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps, newton_tol=newton_tol)
     bar = _bar(progress, max_steps * len(starts), checked[0][1])
     jobs = [
