@@ -181,10 +181,78 @@ def test_fold_line_newton_allows_one_growth_like_the_branch_corrector(sizes, con
     n = 4
     calls = iter(sizes)
 
-    def lin(X, tref, row, level, ref):
+    def lin(X, tref, row, level, ref, gX, fresh):
         dX = np.full(n, next(calls)) * (1.0 + np.abs(X))
-        return dX, np.ones(n), np.ones(n - 1), 0.0, 0.0
+        return dX, np.ones(n), np.ones(n - 1), 0.0, gX
 
     X0, w = np.zeros(n), np.ones(n)
     *_, ok, it = fl._correct(lin, X0, np.ones(n - 1), w[:-1], w, w, 0.0, w, tol=1e-9)
     assert ok is converges
+
+
+def test_fold_line_newton_lags_the_test_functions_row_once_corrections_are_small():
+    """dg/dX is computed at a point's first iterate and while the last correction was
+    above LAG_BELOW; the later iterates get the row back (a stand-in linearisation
+    records the flags and the rows it is handed)."""
+    from epishell_jax._continuation import fold_line as fl
+
+    n, seen = 4, []
+    sizes = iter([5e-2, 2e-3, 1e-5, 1e-11])
+
+    def lin(X, tref, row, level, ref, gX, fresh):
+        seen.append((bool(fresh), gX.copy()))
+        new = np.full(n, float(len(seen))) if fresh else gX
+        return np.full(n, next(sizes)) * (1 + np.abs(X)), np.ones(n), np.ones(n - 1), 0.0, new
+
+    w = np.ones(n)
+    *_, ok, it = fl._correct(lin, np.zeros(n), np.ones(n - 1), w[:-1], w, w, 0.0, w, tol=1e-9)
+    assert ok and it == 4
+    # 5e-2 > LAG_BELOW = 1e-2: the second iterate recomputes; after 2e-3 the row is kept
+    assert [f for f, _ in seen] == [True, True, False, False]
+    np.testing.assert_array_equal(seen[2][1], np.full(n, 2.0))
+    np.testing.assert_array_equal(seen[3][1], np.full(n, 2.0))
+
+
+def test_bordered_solves_equal_the_dense_fold_system():
+    """The fold system's correction and the line's tangent from the bordered branch
+    matrix's LU factors equal a dense solve of [dR/du, dR/dq; dg/dX; row] (random
+    matrices: dR/du with its one-dimensional null space, as at a fold)."""
+    import jax.numpy as jnp
+    import jax.scipy.linalg as jsl
+
+    from epishell_jax._continuation.fold_line import _bordered_solves
+
+    rng = np.random.default_rng(3)
+    N = 12
+    Ju = rng.normal(size=(N, N + 1))  # rank N: a one-dimensional null space
+    Jq, gX, row = rng.normal(size=N), rng.normal(size=N + 2), rng.normal(size=N + 2)
+    a = rng.normal(size=N + 1)
+    F, b_g, b_row = rng.normal(size=N), 0.3, -0.7
+    lu = jsl.lu_factor(jnp.asarray(np.vstack([Ju, a])))
+    t = jsl.lu_solve(lu, jnp.zeros(N + 1).at[N].set(1.0))
+    dX, v = _bordered_solves(
+        lu, t, jnp.asarray(Jq), jnp.asarray(gX), jnp.asarray(row), jnp.asarray(F), b_g, b_row
+    )
+    full = np.vstack([np.column_stack([Ju, Jq]), gX, row])
+    np.testing.assert_allclose(
+        dX, np.linalg.solve(full, np.r_[F, b_g, b_row]), rtol=1e-10, atol=1e-12
+    )
+    e_last = np.zeros(N + 2)
+    e_last[-1] = 1.0
+    np.testing.assert_allclose(v, np.linalg.solve(full, e_last), rtol=1e-10, atol=1e-12)
+
+
+def test_the_lagged_row_lands_on_the_same_fold(branch, monkeypatch):
+    """With dg/dX recomputed at every iterate (LAG_BELOW = 0) the line to la = 0.45
+    ends at the same fold as with the default lagged row: both are converged to the
+    Newton tolerance (1e-9), so the end points (both at la = 0.45 exactly) agree to it,
+    though the points between move with the tangents (the lagged row's tangent is a
+    first-order approximation)."""
+    from epishell_jax._continuation import fold_line as fl
+
+    lagged = es.fold_line(branch, 0, "la", 0.45)
+    monkeypatch.setattr(fl, "LAG_BELOW", 0.0)
+    fresh = es.fold_line(branch, 0, "la", 0.45)
+    assert lagged.along[-1] == fresh.along[-1] == 0.45
+    assert lagged.control[-1] == pytest.approx(fresh.control[-1], rel=1e-9)
+    assert lagged.control[0] == pytest.approx(fresh.control[0], rel=1e-9)

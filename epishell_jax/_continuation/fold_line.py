@@ -10,17 +10,25 @@ previous point's tangent tref. [A; (W tref)^T] stays regular at a fold, and
     dt/dX = -[A; (W tref)^T]^-1 [d(A t)/dX; 0],    so    dg/dX = -y . d(A t)/dX
 
 with y from one transposed solve: one reverse-mode pass (`jax.grad`) over one `jax.jvp`
-of the residual. (The textbook minimally augmented system borders J with approximate
-null vectors instead; J's smallest singular vectors, the usual start, were not the
-fold's on the nematic shooting Jacobian, whose singular values span 2.4e5 to 4.5e-9.)
+of the residual. That pass is half the cost of a Newton iteration, and the row dg/dX
+changes little between the iterates of a point: it is computed at a point's first
+iterate (and while the corrections are > `LAG_BELOW`) and kept for the others, a
+Newton method with one lagged row that converges to the same point (R and g are
+evaluated afresh at every iterate).
+
+(The textbook minimally augmented system borders J with approximate null vectors
+instead; J's smallest singular vectors, the usual start, were not the fold's on the
+nematic shooting Jacobian, whose singular values span 2.4e5 to 4.5e-9.)
 
 The curve is followed by pseudo-arclength steps (the norm of the branches, with q
 weighted like p), so it is not bound to be a graph over q: where it turns back in q (two
 folds of the branch meet and vanish, a cusp of the diagram) the line stops with
 `stop_reason` "turned" and an `Event(kind="turn")`. The shooting mesh is the fold row's
 for the whole line (the points carry its RK4 error, ~1e-6 relative at the defaults).
-Each Newton step is dense: an (N + 2)-square LU, N ~ 100-300 unknowns on the default
-meshes (a branch refined to 256 segments would make it ~2300).
+Each Newton step is dense: one (N + 1)-square LU of the bordered branch matrix, which
+gives the branch tangent and, by bordering, the fold system's correction and the line's
+tangent; N ~ 100-300 unknowns on the default meshes (a branch refined to 256 segments
+would make it ~2300).
 """
 
 from __future__ import annotations
@@ -55,6 +63,9 @@ from .fold_line_result import FoldLine
 
 #: Newton iterations a step may take before its length is halved
 _MAX_ITER = 8
+#: the row dg/dX of the Newton matrix is recomputed while the last correction was
+#: larger than this (relative), else kept from the iterate before
+LAG_BELOW = 1e-2
 #: a progress bar shared by concurrent lines is updated under this lock
 _BAR_LOCK = threading.Lock()
 #: scene fields a fold can be continued in (numeric, not the kind's switches)
@@ -63,11 +74,14 @@ ALONG_FIELDS = tuple(f for f in eq.IDX if f not in ("eta_b", "eta_cb", "eta_V"))
 
 @functools.lru_cache(maxsize=16)
 def _kernel(kind: Kind, M: int, n: int, pidx: int, qidx: int):
-    """(X, tref, row, h, ref, sv, mesh) -> (dX, tline, t, g, |R|) at X = (z, p, q):
-    the Newton correction dX of the fold system [R; g; row . X - h] (g = t_p, the fold
-    test function), the fold line's tangent `tline` (the null vector of [dR/dX; dg/dX],
-    unnormalised, with ref . tline > 0) and the branch tangent t (the null vector of
-    [dR/dz, dR/dp] with (W tref) . t = 1), g and max |R|. The Jacobian of R is assembled dense."""
+    """(X, tref, row, h, ref, gX_in, fresh, sv, mesh) -> (dX, tline, t, g, gX) at
+    X = (z, p, q): the Newton correction dX of the fold system [R; g; row . X - h]
+    (g = t_p, the fold test function), the fold line's tangent `tline` (the null vector
+    of [dR/dX; dg/dX], unnormalised, with ref . tline > 0), the branch tangent t (the
+    null vector of [dR/dz, dR/dp] with (W tref) . t = 1), g, and the row dg/dX the
+    correction used: computed at X where `fresh`, else `gX_in` (a row from an earlier
+    iterate; R and g themselves are always evaluated at X). The Jacobian of R is
+    assembled dense."""
     prob = ShootingProblem(Layout(kind), M, n)
     N = prob.size
     W = jnp.asarray(weights(prob))
@@ -75,7 +89,7 @@ def _kernel(kind: Kind, M: int, n: int, pidx: int, qidx: int):
     def scene_vector(sv, X):
         return sv.at[pidx].set(X[N]).at[qidx].set(X[N + 1])
 
-    def run(X, tref, row, h, ref, sv, mesh):
+    def run(X, tref, row, h, ref, gX_in, fresh, sv, mesh):
         z, s = X[:N], scene_vector(sv, X)
 
         dirs = jnp.zeros((2, sv.shape[0])).at[0, pidx].set(1.0).at[1, qidx].set(1.0)
@@ -93,19 +107,45 @@ def _kernel(kind: Kind, M: int, n: int, pidx: int, qidx: int):
             )
             return jnp.dot(y, jax.jvp(res, (Y[: N + 1],), (t,))[1])
 
-        # dt/dX = -Bm^-1 [d(A t)/dX; 0], so dg/dX = d t_p / dX = -y . d(A t)/dX
-        gX = -jax.grad(y_at)(X)
-        G = jnp.concatenate([A, gX[None]], axis=0)
-        lu2 = jsl.lu_factor(jnp.concatenate([G, row[None]], axis=0))
-        dX = jsl.lu_solve(lu2, jnp.concatenate([F, jnp.stack([t[N], row @ X - h])]))
-        # the line's tangent spans G's null space: [G; row] v = e_last gives it (G v = 0,
-        # row . v = 1) from the Newton matrix's factors; oriented along `ref`
-        e_last = jnp.zeros(N + 2).at[N + 1].set(1.0)
-        v = jsl.lu_solve(lu2, e_last)
+        # dt/dX = -Bm^-1 [d(A t)/dX; 0], so dg/dX = d t_p / dX = -y . d(A t)/dX: the
+        # reverse pass is a third of the call, and the row it gives changes little
+        # between a point's iterates (only the branch's own R and g must be fresh)
+        gX = jax.lax.cond(fresh, lambda: -jax.grad(y_at)(X), lambda: gX_in)
+        dX, v = _bordered_solves(lu, t, A[:, N + 1], gX, row, F, t[N], row @ X - h)
+        # the line's tangent spans [dR/dX; dg/dX]'s null space: v (row . v = 1),
+        # oriented along `ref`
         tline = jnp.where(ref @ v < 0, -v, v)
-        return dX, tline, t, t[N], jnp.max(jnp.abs(F))
+        return dX, tline, t, t[N], gX
 
     return kernel_jit(run)
+
+
+def _bordered_solves(lu, t, Jq, gX, row, F, b_g, b_row):
+    """The Newton correction dX and the line's tangent v of the fold system
+    [dR/du, dR/dq; dg/du, dg/dq; row] (u = (z, p), X = (u, q)) for the right-hand sides
+    (F, b_g, b_row) and (0, 0, 1), from the LU factors `lu` of the bordered branch
+    matrix Bm = [dR/du; (W tref)^T] instead of a second (N + 2)-square factorisation.
+
+    dR/du has the one-dimensional null space t (Bm t = e_p), so dR/du du + Jq dq = f
+    is solved by du = Bm^-1 [f - Jq dq; 0] + a t for any a; the fold test's row and
+    the step's row then fix (a, dq) by a 2 x 2 system. Bm is regular at a fold (the
+    reason the branches border it), so this is as well conditioned as the full matrix
+    wherever the fold system itself is regular."""
+    N1 = t.shape[0]
+    zero = jnp.zeros(1)
+    vF = jsl.lu_solve(lu, jnp.concatenate([F, zero]))
+    vq = jsl.lu_solve(lu, jnp.concatenate([Jq, zero]))
+    gu, gq, ru, rq = gX[:N1], gX[N1], row[:N1], row[N1]
+    # unknowns (a, dq): du = vF' - dq vq + a t, with vF' = vF (correction) or 0 (tangent)
+    S = jnp.array([[gu @ t, gq - gu @ vq], [ru @ t, rq - ru @ vq]])
+    rhs = jnp.stack(
+        [jnp.stack([b_g - gu @ vF, b_row - ru @ vF]), jnp.array([0.0, 1.0], dtype=F.dtype)],
+        axis=1,
+    )
+    (a_F, a_v), (dq_F, dq_v) = jnp.linalg.solve(S, rhs)
+    dX = jnp.concatenate([vF - dq_F * vq + a_F * t, dq_F[None]])
+    v = jnp.concatenate([-dq_v * vq + a_v * t, dq_v[None]])
+    return dX, v
 
 
 def fold_line(
@@ -222,8 +262,9 @@ def _trace(branch, ev, along, to, *, ds, ds_min, ds_max, max_steps, newton_tol, 
     q0 = float(sv[qidx])
     svj = jnp.asarray(sv)
 
-    def lin(X, tref, row, h, ref):
-        out = kern(*(jnp.asarray(a) for a in (X, tref, row, h, ref)), svj, mesh)
+    def lin(X, tref, row, h, ref, gX, fresh):
+        args = (X, tref, row, h, ref, gX, fresh)
+        out = kern(*(jnp.asarray(a) for a in args), svj, mesh)
         return [np.asarray(a) for a in out]
 
     X = np.concatenate([z, [float(branch.control[i]), q0]])
@@ -244,10 +285,11 @@ def _trace(branch, ev, along, to, *, ds, ds_min, ds_max, max_steps, newton_tol, 
     points, tangents, events = [X], [t], []
     stop, h = "max_steps", float(ds)
     for _ in range(max_steps - 1):
-        X_pred = X + h * t + h * h * _curvature(points, t, W)
+        a = _curvature(points, t, W)
+        X_pred = X + h * t + h * h * a
         landing = sign * (X_pred[N + 1] - to) >= 0  # this step would pass `to`
-        if landing:  # the last point: at `along` = to
-            X_pred = X + ((to - X[N + 1]) / t[N + 1]) * t
+        if landing:  # the last point: at `along` = to, on the same parabola
+            X_pred = _landing(X, t, a, to, N)
             row, level = e_q, to
         else:  # on the plane normal to the tangent, h from X
             row, level = W * t, float(W * t @ X + h)
@@ -257,7 +299,7 @@ def _trace(branch, ev, along, to, *, ds, ds_min, ds_max, max_steps, newton_tol, 
         if ok and not landing and sign * (Xn[N + 1] - to) > 0:
             # the corrected point went past `to` (the predictor did not): land instead
             landing = True
-            X_pred = X + ((to - X[N + 1]) / t[N + 1]) * t
+            X_pred = _landing(X, t, a, to, N)
             Xn, tn_ref, tn, ok, iters = _correct(
                 lin, X_pred, tref, Wb, W, e_q, to, W * t, tol=newton_tol
             )
@@ -295,9 +337,10 @@ def _correct(lin, X, tref, Wb, W, row, level, ref, *, tol):
     there (W-normalised: the next reference), the fold line's unit tangent there
     (oriented along `ref`), whether it converged and the iterations."""
     scale = 1.0 + np.abs(X)
-    prev, grew = math.inf, False
+    prev, grew, gX = math.inf, False, np.zeros_like(X)
     for it in range(1, _MAX_ITER + 1):
-        dX, tline, t, _, _ = lin(X, tref, row, level, ref)
+        fresh = not prev <= LAG_BELOW
+        dX, tline, t, _, gX = lin(X, tref, row, level, ref, gX, fresh)
         size = float(np.max(np.abs(dX) / scale))
         # the branch corrector's rule (`corrector._attempt`): one correction up to twice
         # the last is allowed (near-singular Jacobians), two growths in a row or one
@@ -336,6 +379,21 @@ def _curvature(points, t, W) -> np.ndarray:
     if not d > 0:
         return np.zeros_like(t)
     return (X_prev - X + d * t) / (d * d)
+
+
+def _landing(X, t, a, to, N) -> np.ndarray:
+    """The predictor's point X + h t + h^2 a at which `along` (component N + 1) equals
+    `to`: the smallest h > 0 that solves the quadratic, or the tangent's own h where
+    the parabola does not reach `to` (or bends back before it)."""
+    dq, tq, aq = to - X[N + 1], t[N + 1], a[N + 1]
+    h = dq / tq
+    disc = tq * tq + 4.0 * aq * dq
+    if aq != 0.0 and disc >= 0.0:
+        roots = [(-tq + r) / (2.0 * aq) for r in (math.sqrt(disc), -math.sqrt(disc))]
+        positive_roots = [r for r in roots if r > 0.0]
+        if positive_roots:
+            h = min(positive_roots)
+    return X + h * t + h * h * a
 
 
 def _secant(branch, i: int, N: int) -> np.ndarray:
