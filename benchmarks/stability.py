@@ -21,8 +21,9 @@ A fold line (`es.fold_line`, isotropic bending and nematic tension, free volume,
 la = 0.5 branch's first fold, down and up in la) against locating the same folds by
 sweeping la: one `continue_branch` to its first fold at each la of the lines' points,
 one after the other; and both lines in one call (`to=[down, up]`, concurrent) against
-the batched sweep, one `phase_diagram` over those la values. Warm times, and the largest
-relative difference of the folds.
+the batched sweep, one `phase_diagram` over those la values. Warm times (medians of
+FOLD_REPEATS rounds, the four runs by turns in each), and the largest relative
+difference of the folds.
 """
 
 from __future__ import annotations
@@ -128,6 +129,8 @@ FOLD_CASES = (
     ("isotropic bending", "zeta_c", 40.0, (0.45, 0.6)),
     ("nematic tension", "zeta_n", 10.0, (0.4, 0.7)),
 )
+#: rounds of the fold-line timings
+FOLD_REPEATS = 5
 
 
 def _sweep(las, param, to) -> dict:
@@ -154,18 +157,25 @@ def fold_lines():
     )
     for name, param, to, ends in FOLD_CASES:
         br = es.continue_branch(es.Scene(la=0.5, volume="free"), param, to, max_folds=1)
-        lines = [es.fold_line(br, 0, "la", e) for e in ends]  # compile
-        lines, t_line = timed(
-            lambda br=br, ends=ends: [es.fold_line(br, 0, "la", e) for e in ends], repeat=3
-        )
-        both, t_both = timed(
-            lambda br=br, ends=ends: es.fold_line(br, 0, "la", list(ends)), repeat=3
-        )
-        las = sorted({float(a) for ln in lines for a in ln.along})
+        first = [es.fold_line(br, 0, "la", e) for e in ends]  # compile
+        las = sorted({float(a) for ln in first for a in ln.along})
         _sweep(las[:1], param, to)  # compile
-        folds, t_sweep = timed(lambda las=las, param=param, to=to: _sweep(las, param, to))
         _diagram_sweep(las, param, to)  # compile (a kernel for this many lanes)
-        dfolds, t_dsweep = timed(lambda las=las, param=param, to=to: _diagram_sweep(las, param, to))
+        # by turns, FOLD_REPEATS times, medians: this machine's speed drifts by tens of
+        # percent within a minute, and the lines take a fraction of a second
+        runs = {
+            "line": lambda br=br, ends=ends: [es.fold_line(br, 0, "la", e) for e in ends],
+            "both": lambda br=br, ends=ends: es.fold_line(br, 0, "la", list(ends)),
+            "sweep": lambda las=las, param=param, to=to: _sweep(las, param, to),
+            "dsweep": lambda las=las, param=param, to=to: _diagram_sweep(las, param, to),
+        }
+        times, outs = {k: [] for k in runs}, {}
+        for _ in range(FOLD_REPEATS):
+            for k, f in runs.items():
+                outs[k], dt = timed(f)
+                times[k].append(dt)
+        lines, both, folds, dfolds = (outs[k] for k in runs)
+        t_line, t_both, t_sweep, t_dsweep = (float(np.median(times[k])) for k in runs)
         diff = max(
             abs(c / ref[float(a)] - 1)
             for ref in (folds, dfolds)
