@@ -298,13 +298,15 @@ def _widths(monkeypatch, stored: bool):
 
 
 def test_kernel_calls_narrow_as_the_lanes_of_a_wide_batch_finish(monkeypatch):
-    """A call costs about its width: once at most half of a batch of >= 8 lanes is
-    live, calls take the next power of two >= the live lanes (at least 2) when that
-    kernel is compiled; narrow batches and sharded ones keep their width."""
+    """A call costs about its width: calls take the next power of two >= the live lanes
+    where that is narrower than the batch, when that kernel is compiled (the 3-lane
+    chunks of a cluster's diagram too); one lane and sharded batches keep their width."""
     width, _, _ = _widths(monkeypatch, stored=True)
     got = [width(16, n)[0] for n in (16, 9, 8, 5, 4, 3, 2, 1)]
-    assert got == [16, 16, 8, 8, 4, 4, 2, 2]
-    assert [width(4, n)[0] for n in (4, 2, 1)] == [4, 4, 4]  # below SHRINK_MIN
+    assert got == [16, 16, 8, 8, 4, 4, 2, 1]
+    assert [width(3, n)[0] for n in (3, 2, 1)] == [3, 2, 1]
+    assert [width(4, n)[0] for n in (4, 3, 2, 1)] == [4, 4, 2, 1]
+    assert width(1, 1)[0] == 1
     assert width(16, 1, place=print)[0] == 16  # sharded: fixed shards
 
 
@@ -324,14 +326,18 @@ def test_a_narrower_kernel_is_compiled_once_padding_has_cost_its_compilation(mon
 
 
 @pytest.mark.slow
-def test_narrowed_calls_give_the_rows_of_full_width_calls(monkeypatch):
-    """16 free-volume lanes, some of which end long before the others: the same rows
-    with and without narrowing, to rounding (measured: 42.2 s -> 21.0 s at 60 steps a
-    lane). Kernels of different widths round differently: the largest difference
-    measured is 1.35e-13 in a control of 11.0 (1.2e-14 relative)."""
+@pytest.mark.parametrize("lanes", [16, 3])
+def test_narrowed_calls_give_the_rows_of_full_width_calls(monkeypatch, lanes):
+    """16 (or 3, a cluster's chunk) free-volume lanes, some of which end long before
+    the others: the same rows with and without narrowing (measured: 42.2 s -> 21.0 s at
+    60 steps a lane). Kernels of different widths round differently. 16 lanes: the
+    largest difference measured is 1.35e-13 in a control of 11.0 (1.2e-14 relative).
+    3 lanes: the last lane's last rows, called one lane wide, differ by up to 2.3e-11
+    relative in L (measured): the rounding moves Newton's last iterate there, so they
+    agree to the Newton tolerance (1e-9 at the default rtol), not to rounding."""
     from epishell_jax._continuation import calls
 
-    la = np.linspace(0.05, 0.95, 16)
+    la = np.linspace(0.05, 0.95, 16) if lanes == 16 else np.array([0.05, 0.35, 0.65])
     run = lambda: es.phase_diagram(
         es.Scene(volume="free"), "zeta_c", la, 15.0, max_steps=30, progress=False
     )
@@ -344,4 +350,5 @@ def test_narrowed_calls_give_the_rows_of_full_width_calls(monkeypatch):
     for a, b in zip(narrow.branches, full.branches, strict=True):
         for f in ("L", "control"):
             x, y = np.asarray(getattr(a, f)), np.asarray(getattr(b, f))
-            np.testing.assert_allclose(x, y, rtol=1e-13, atol=1e-13, err_msg=f)
+            tol = 1e-13 if lanes == 16 else 1e-9
+            np.testing.assert_allclose(x, y, rtol=tol, atol=tol, err_msg=f)

@@ -14,7 +14,7 @@ from .._solver.sharding import guarded_call, package_devices, padded_lanes, put_
 from .corrector import sharded_step_kernel, step_kernel
 
 #: batches of at least this many lanes narrow their kernel calls as lanes finish
-SHRINK_MIN = 8
+SHRINK_MIN = 2
 #: what compiling the attempt kernel for one more call width costs, s (its first call
 #: from an empty cache on a 2-core CPU: 22.6 s for 2 lanes, 23.1 s for 4, isotropic
 #: bending on 8 steps)
@@ -57,20 +57,22 @@ class KernelCalls:
         """(lanes of the next call, the narrower width it would take) for `live` live
         lanes on `steps`, one of them lane `b`.
 
-        The full batch, or once at most half of a batch of >= SHRINK_MIN lanes is live,
-        the power of two >= `live` (at least 2): a call costs about its width (on this
-        CPU 3.5 ms + 4 ms a lane), and without it the lanes that outlive the others
-        carry the finished ones' idle copies to the end (16 free-volume bending lanes to
-        zeta_c 15, 60 steps: 42.2 s -> 21.0 s, the same rows). Never with sharding
+        The full batch, or the power of two >= `live` where that is narrower (a batch of
+        >= SHRINK_MIN lanes): a call costs about its width (on a CPU the lanes of a call
+        run one after the other, `lanes_mode`; here 3.5 ms + 4 ms a lane), and without
+        it the lanes that outlive the others carry the finished ones' idle copies to the
+        end (16 free-volume bending lanes to zeta_c 15, 60 steps: 42.2 s -> 21.0 s, the
+        same rows; the 3-lane chunks of a cluster's diagram as much as their last lane
+        runs alone). Never with sharding
         (fixed shards). A width not yet compiled is taken only once the padding lanes
         have cost as much as its compilation (COMPILE_COST_S; the rule of renting
         until the rent paid equals the price, which never costs more than twice the
         better choice made in hindsight): a short tail keeps the full width, and a
         first diagram compiles one kernel instead of one a width."""
         full = self.pad_to
-        if self.place is not None or full < SHRINK_MIN or 2 * live > full:
+        narrow = 1 << (live - 1).bit_length()
+        if self.place is not None or full < SHRINK_MIN or narrow >= full:
             return full, full
-        narrow = max(SHRINK_MIN // 4, 1 << (live - 1).bit_length())
         key = (self._tag(steps), narrow)
         if key in _called or _padding_cost.get(key, 0.0) >= COMPILE_COST_S:
             return narrow, narrow
