@@ -301,13 +301,20 @@ def test_kernel_calls_narrow_as_the_lanes_of_a_wide_batch_finish(monkeypatch):
     """A call costs about its width: calls take the next power of two >= the live lanes
     where that is narrower than the batch, when that kernel is compiled (the 3-lane
     chunks of a cluster's diagram too); one lane and sharded batches keep their width."""
+    from epishell_jax._continuation import calls
+
     width, _, _ = _widths(monkeypatch, stored=True)
+    monkeypatch.setattr(calls, "lanes_mode", lambda: "map")  # a CPU's
     got = [width(16, n)[0] for n in (16, 9, 8, 5, 4, 3, 2, 1)]
     assert got == [16, 16, 8, 8, 4, 4, 2, 1]
     assert [width(3, n)[0] for n in (3, 2, 1)] == [3, 2, 1]
     assert [width(4, n)[0] for n in (4, 3, 2, 1)] == [4, 4, 2, 1]
     assert width(1, 1)[0] == 1
     assert width(16, 1, place=print)[0] == 16  # sharded: fixed shards
+    # vectorised lanes (GPUs) cost far less than their width: batches of >= 8, to 2
+    monkeypatch.setattr(calls, "lanes_mode", lambda: "vmap")
+    assert [width(16, n)[0] for n in (16, 9, 8, 3, 1)] == [16, 16, 8, 4, 2]
+    assert [width(4, n)[0] for n in (4, 2, 1)] == [4, 4, 4]
 
 
 def test_a_narrower_kernel_is_compiled_once_padding_has_cost_its_compilation(monkeypatch):

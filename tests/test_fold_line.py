@@ -256,3 +256,87 @@ def test_the_lagged_row_lands_on_the_same_fold(branch, monkeypatch):
     assert lagged.along[-1] == fresh.along[-1] == 0.45
     assert lagged.control[-1] == pytest.approx(fresh.control[-1], rel=1e-9)
     assert lagged.control[0] == pytest.approx(fresh.control[0], rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "tq, aq, dq, h",
+    [
+        (1.0, 0.0, 0.5, 0.5),  # a straight predictor: the tangent's own h
+        (1.0, -0.24, 1.0, 1.0 / 0.6),  # two positive roots (1.667, 2.5): the nearer
+        (1.0, -1.0, 1.0, 1.0),  # the parabola turns before `to`: the tangent's
+        (1.0, 0.5, 1.0, (-1.0 + 3.0**0.5) / 1.0),  # bending towards `to`: sooner
+        (1.0, -1e-20, 1e-6, 1e-6),  # a root that cancels in the textbook formula
+        (-2.0, 0.1, -1.0, None),  # downwards in `along`
+        (1.0, -0.2, 0.1, None),  # the root near dq / tq, the far one (4.9) beyond 2x
+    ],
+)
+def test_the_landing_point_lies_on_the_predictor_at_the_end_value(tq, aq, dq, h):
+    """`_landing`: the smallest positive h within twice the tangent's own at which the
+    predictor's parabola X + h t + h^2 a reaches `to`; the tangent's point where none."""
+    from epishell_jax._continuation.fold_line import _landing
+
+    N, X = 2, np.array([0.3, -0.2, 0.1, 0.5])
+    t, a = np.array([0.2, 0.1, 0.4, tq]), np.array([0.01, 0.02, -0.03, aq])
+    to = X[N + 1] + dq
+    point, got = _landing(X, t, a, to, N)
+    np.testing.assert_array_equal(point, X + got * t + got * got * a)
+    if h is not None:
+        assert got == pytest.approx(h, rel=1e-12)
+    if 4 * aq * dq + tq * tq >= 0 and got != dq / tq:
+        assert point[N + 1] == pytest.approx(to, rel=1e-14, abs=1e-15)
+    assert 0 < got <= 2 * abs(dq / tq)
+
+
+def test_the_kernel_keeps_the_row_it_is_handed_unless_fresh(branch, monkeypatch):
+    """The attempt kernel's `fresh` switch: False returns the row dg/dX it was handed
+    and uses it (another correction than the fresh row's), True computes it."""
+    import jax.numpy as jnp
+
+    from epishell_jax._continuation import fold_line as fl
+
+    seen = {}
+    real = fl._kernel
+
+    def spy(*key):
+        kern = real(*key)
+        seen.setdefault("key", key)
+
+        def call(*args):
+            seen.setdefault("args", args)
+            return kern(*args)
+
+        return call
+
+    monkeypatch.setattr(fl, "_kernel", spy)
+    es.fold_line(branch, 0, "la", 0.49, max_steps=2)
+    kern = real(*seen["key"])
+    X, tref, row, h, ref, _, _, sv, mesh = seen["args"]
+    marker = jnp.full(X.shape, 7.0)
+    lagged = kern(X, tref, row, h, ref, marker, jnp.asarray(False), sv, mesh)
+    fresh = kern(X, tref, row, h, ref, marker, jnp.asarray(True), sv, mesh)
+    np.testing.assert_array_equal(lagged[4], marker)
+    assert np.all(np.isfinite(fresh[4])) and not np.allclose(fresh[4], marker)
+    assert not np.allclose(lagged[0], fresh[0])
+    np.testing.assert_array_equal(lagged[2], fresh[2])  # the branch tangent: R's alone
+
+
+def test_a_failed_landing_steps_short_of_the_end_instead_of_retrying_it(branch, monkeypatch):
+    """The landing predictor does not depend on the step length, so after a failed
+    landing the line steps to half its length and lands from there: a landing that
+    fails from the first start (a stand-in corrector) is tried once, not again with
+    every halving of a long first step (ds = 0.5 against 0.001 to go in la; the
+    earlier rule, halving alone, failed here)."""
+    from epishell_jax._continuation import fold_line as fl
+
+    real, failed, end = fl._correct, [], 0.499
+
+    def correct(lin, X, tref, Wb, W, row, level, ref, *, tol):
+        if level == end and (not failed or np.array_equal(X, failed[0])):
+            failed.append(np.array(X))
+            return X, tref, None, False, 1
+        return real(lin, X, tref, Wb, W, row, level, ref, tol=tol)
+
+    monkeypatch.setattr(fl, "_correct", correct)
+    line = es.fold_line(branch, 0, "la", end, ds=0.5, ds_max=0.5)
+    assert line.stop_reason == "reached" and line.along[-1] == end
+    assert len(failed) == 1 and len(line.along) >= 3

@@ -10,11 +10,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._solver import exported as _exported
-from .._solver.sharding import guarded_call, package_devices, padded_lanes, put_lanes
+from .._solver.sharding import guarded_call, lanes_mode, package_devices, padded_lanes, put_lanes
 from .corrector import sharded_step_kernel, step_kernel
 
-#: batches of at least this many lanes narrow their kernel calls as lanes finish
+#: batches of at least this many lanes narrow their kernel calls as lanes finish, to
+#: one lane where a call's lanes run one after the other (`lanes_mode` "map", CPUs);
+#: vectorised ("vmap", GPUs), where a call costs far less than its width, batches of
+#: at least SHRINK_MIN_VMAP lanes, to two
 SHRINK_MIN = 2
+SHRINK_MIN_VMAP = 8
 #: what compiling the attempt kernel for one more call width costs, s (its first call
 #: from an empty cache on a 2-core CPU: 22.6 s for 2 lanes, 23.1 s for 4, isotropic
 #: bending on 8 steps)
@@ -58,20 +62,22 @@ class KernelCalls:
         lanes on `steps`, one of them lane `b`.
 
         The full batch, or the power of two >= `live` where that is narrower (a batch of
-        >= SHRINK_MIN lanes): a call costs about its width (on a CPU the lanes of a call
-        run one after the other, `lanes_mode`; here 3.5 ms + 4 ms a lane), and without
-        it the lanes that outlive the others carry the finished ones' idle copies to the
-        end (16 free-volume bending lanes to zeta_c 15, 60 steps: 42.2 s -> 21.0 s, the
-        same rows; the 3-lane chunks of a cluster's diagram as much as their last lane
-        runs alone). Never with sharding
-        (fixed shards). A width not yet compiled is taken only once the padding lanes
+        >= SHRINK_MIN lanes; vectorised, >= SHRINK_MIN_VMAP lanes and at least 2): a
+        call costs about its width (on a CPU the lanes of a call run one after the
+        other, `lanes_mode`; here 3.5 ms + 4 ms a lane), and without it the lanes that
+        outlive the others carry the finished ones' idle copies to the end (16
+        free-volume bending lanes to zeta_c 15, 60 steps: 42.2 s -> 21.0 s, the same
+        rows; a cluster's 3-lane chunk as long as its last lane runs alone). Never with
+        sharding (fixed shards). A width not yet compiled is taken only once the padding lanes
         have cost as much as its compilation (COMPILE_COST_S; the rule of renting
         until the rent paid equals the price, which never costs more than twice the
         better choice made in hindsight): a short tail keeps the full width, and a
         first diagram compiles one kernel instead of one a width."""
         full = self.pad_to
-        narrow = 1 << (live - 1).bit_length()
-        if self.place is not None or full < SHRINK_MIN or narrow >= full:
+        mapped = lanes_mode() == "map"
+        narrow = max(1 if mapped else 2, 1 << (live - 1).bit_length())
+        smallest = SHRINK_MIN if mapped else SHRINK_MIN_VMAP
+        if self.place is not None or full < smallest or narrow >= full:
             return full, full
         key = (self._tag(steps), narrow)
         if key in _called or _padding_cost.get(key, 0.0) >= COMPILE_COST_S:

@@ -246,8 +246,9 @@ def run_lanes(
     lanes_per_call: int | None = None,
 ) -> Diagram:
     """Run the lanes of `scenes` (same kind) to their ends and collect a `Diagram`;
-    `lanes_per_call`: pad every kernel call to at least this many lanes (idle copies), so
-    that chunks of unequal sizes share one compiled kernel."""
+    `lanes_per_call`: pad every kernel call to this many lanes (idle copies), so that
+    chunks of unequal sizes share one compiled kernel, until the calls narrow as lanes
+    finish (`KernelCalls._width`)."""
 
     if checkpoint is not None and os.path.isdir(checkpoint):
         raise ValueError(

@@ -12,7 +12,7 @@ previous point's tangent tref. [A; (W tref)^T] stays regular at a fold, and
 with y from one transposed solve: one reverse-mode pass (`jax.grad`) over one `jax.jvp`
 of the residual. That pass is half the cost of a Newton iteration, and the row dg/dX
 changes little between the iterates of a point: it is computed at a point's first
-iterate (and while the corrections are > `LAG_BELOW`) and kept for the others, a
+iterate (and while the corrections are > `LAG_BELOW`, or grow) and kept for the others, a
 Newton method with one lagged row that converges to the same point (R and g are
 evaluated afresh at every iterate).
 
@@ -64,7 +64,7 @@ from .fold_line_result import FoldLine
 #: Newton iterations a step may take before its length is halved
 _MAX_ITER = 8
 #: the row dg/dX of the Newton matrix is recomputed while the last correction was
-#: larger than this (relative), else kept from the iterate before
+#: larger than this (relative) or grew, else kept from the iterate before
 LAG_BELOW = 1e-2
 #: a progress bar shared by concurrent lines is updated under this lock
 _BAR_LOCK = threading.Lock()
@@ -289,7 +289,7 @@ def _trace(branch, ev, along, to, *, ds, ds_min, ds_max, max_steps, newton_tol, 
         X_pred = X + h * t + h * h * a
         landing = sign * (X_pred[N + 1] - to) >= 0  # this step would pass `to`
         if landing:  # the last point: at `along` = to, on the same parabola
-            X_pred = _landing(X, t, a, to, N)
+            X_pred, h_land = _landing(X, t, a, to, N)
             row, level = e_q, to
         else:  # on the plane normal to the tangent, h from X
             row, level = W * t, float(W * t @ X + h)
@@ -299,12 +299,13 @@ def _trace(branch, ev, along, to, *, ds, ds_min, ds_max, max_steps, newton_tol, 
         if ok and not landing and sign * (Xn[N + 1] - to) > 0:
             # the corrected point went past `to` (the predictor did not): land instead
             landing = True
-            X_pred = _landing(X, t, a, to, N)
+            X_pred, h_land = _landing(X, t, a, to, N)
             Xn, tn_ref, tn, ok, iters = _correct(
                 lin, X_pred, tref, Wb, W, e_q, to, W * t, tol=newton_tol
             )
         if not ok:
-            h *= 0.5
+            # a failed landing does not depend on h: step to half its length instead
+            h = 0.5 * (min(h, h_land) if landing else h)
             if h < ds_min:
                 stop = "newton_failed"
                 break
@@ -339,7 +340,7 @@ def _correct(lin, X, tref, Wb, W, row, level, ref, *, tol):
     scale = 1.0 + np.abs(X)
     prev, grew, gX = math.inf, False, np.zeros_like(X)
     for it in range(1, _MAX_ITER + 1):
-        fresh = not prev <= LAG_BELOW
+        fresh = grew or not prev <= LAG_BELOW  # afresh after a growth, too
         dX, tline, t, _, gX = lin(X, tref, row, level, ref, gX, fresh)
         size = float(np.max(np.abs(dX) / scale))
         # the branch corrector's rule (`corrector._attempt`): one correction up to twice
@@ -381,19 +382,23 @@ def _curvature(points, t, W) -> np.ndarray:
     return (X_prev - X + d * t) / (d * d)
 
 
-def _landing(X, t, a, to, N) -> np.ndarray:
-    """The predictor's point X + h t + h^2 a at which `along` (component N + 1) equals
-    `to`: the smallest h > 0 that solves the quadratic, or the tangent's own h where
-    the parabola does not reach `to` (or bends back before it)."""
-    dq, tq, aq = to - X[N + 1], t[N + 1], a[N + 1]
-    h = dq / tq
+def _landing(X, t, a, to, N) -> tuple[np.ndarray, float]:
+    """(the predictor's point X + h t + h^2 a at which `along`, component N + 1, equals
+    `to`; h). h is the smallest positive root of aq h^2 + tq h - dq = 0, taken where it
+    is within twice the tangent's own h = dq / tq; else (the parabola does not reach
+    `to`, bends back before it, or is too far out to trust) the tangent's point."""
+    dq, tq, aq = float(to - X[N + 1]), float(t[N + 1]), float(a[N + 1])
+    h_line = dq / tq if tq != 0.0 else math.inf
     disc = tq * tq + 4.0 * aq * dq
+    h = h_line if math.isfinite(h_line) else 0.0  # (0: Newton from X onto along = to)
     if aq != 0.0 and disc >= 0.0:
-        roots = [(-tq + r) / (2.0 * aq) for r in (math.sqrt(disc), -math.sqrt(disc))]
-        positive_roots = [r for r in roots if r > 0.0]
+        # the roots without cancellation: s / aq and -dq / s
+        s = -0.5 * (tq + math.copysign(math.sqrt(disc), tq))
+        roots = [s / aq] + ([-dq / s] if s != 0.0 else [])
+        positive_roots = [r for r in roots if 0.0 < r <= 2.0 * abs(h_line)]
         if positive_roots:
             h = min(positive_roots)
-    return X + h * t + h * h * a
+    return X + h * t + h * h * a, h
 
 
 def _secant(branch, i: int, N: int) -> np.ndarray:

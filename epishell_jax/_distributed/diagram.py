@@ -19,7 +19,8 @@ from .store import ChunkStore, digest
 
 def diagram_chunk(scenes, opts, la, stability: bool, lanes_per_call: int) -> dict:
     """The task of one chunk: its lanes' branches and stop reasons (kernel calls padded
-    to `lanes_per_call` lanes, so that chunks of unequal sizes share their kernels)."""
+    to `lanes_per_call` lanes, so that chunks of unequal sizes share their kernels,
+    until they narrow as lanes finish)."""
     from .._continuation.diagram import run_lanes
     from .._stability.along import with_stability
 
