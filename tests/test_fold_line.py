@@ -176,17 +176,17 @@ def test_fold_line_newton_allows_one_growth_like_the_branch_corrector(sizes, con
     """The fold line's Newton has the branch corrector's divergence rule: one correction
     up to twice the last is allowed (near-singular Jacobians), two growths in a row or
     one beyond 2x fail. (A stand-in linearisation returns corrections of these sizes.)"""
-    from epishell_jax._continuation import fold_line as fl
+    from epishell_jax._continuation import fold_system as fs
 
     n = 4
     calls = iter(sizes)
 
     def lin(X, tref, row, level, ref, gX, fresh):
         dX = np.full(n, next(calls)) * (1.0 + np.abs(X))
-        return dX, np.ones(n), np.ones(n - 1), 0.0, gX
+        return dX, np.ones(n), np.ones(n - 1), gX
 
     X0, w = np.zeros(n), np.ones(n)
-    *_, ok, it = fl._correct(lin, X0, np.ones(n - 1), w[:-1], w, w, 0.0, w, tol=1e-9)
+    *_, ok, it = fs.correct(lin, X0, np.ones(n - 1), w[:-1], w, w, 0.0, w, tol=1e-9)
     assert ok is converges
 
 
@@ -194,7 +194,7 @@ def test_fold_line_newton_lags_the_test_functions_row_once_corrections_are_small
     """dg/dX is computed at a point's first iterate and while the last correction was
     above LAG_BELOW; the later iterates get the row back (a stand-in linearisation
     records the flags and the rows it is handed)."""
-    from epishell_jax._continuation import fold_line as fl
+    from epishell_jax._continuation import fold_system as fs
 
     n, seen = 4, []
     sizes = iter([5e-2, 2e-3, 1e-5, 1e-11])
@@ -202,10 +202,10 @@ def test_fold_line_newton_lags_the_test_functions_row_once_corrections_are_small
     def lin(X, tref, row, level, ref, gX, fresh):
         seen.append((bool(fresh), gX.copy()))
         new = np.full(n, float(len(seen))) if fresh else gX
-        return np.full(n, next(sizes)) * (1 + np.abs(X)), np.ones(n), np.ones(n - 1), 0.0, new
+        return np.full(n, next(sizes)) * (1 + np.abs(X)), np.ones(n), np.ones(n - 1), new
 
     w = np.ones(n)
-    *_, ok, it = fl._correct(lin, np.zeros(n), np.ones(n - 1), w[:-1], w, w, 0.0, w, tol=1e-9)
+    *_, ok, it = fs.correct(lin, np.zeros(n), np.ones(n - 1), w[:-1], w, w, 0.0, w, tol=1e-9)
     assert ok and it == 4
     # 5e-2 > LAG_BELOW = 1e-2: the second iterate recomputes; after 2e-3 the row is kept
     assert [f for f, _ in seen] == [True, True, False, False]
@@ -220,7 +220,7 @@ def test_bordered_solves_equal_the_dense_fold_system():
     import jax.numpy as jnp
     import jax.scipy.linalg as jsl
 
-    from epishell_jax._continuation.fold_line import _bordered_solves
+    from epishell_jax._continuation.fold_system import bordered_solves
 
     rng = np.random.default_rng(3)
     N = 12
@@ -230,7 +230,7 @@ def test_bordered_solves_equal_the_dense_fold_system():
     F, b_g, b_row = rng.normal(size=N), 0.3, -0.7
     lu = jsl.lu_factor(jnp.asarray(np.vstack([Ju, a])))
     t = jsl.lu_solve(lu, jnp.zeros(N + 1).at[N].set(1.0))
-    dX, v = _bordered_solves(
+    dX, v = bordered_solves(
         lu, t, jnp.asarray(Jq), jnp.asarray(gX), jnp.asarray(row), jnp.asarray(F), b_g, b_row
     )
     full = np.vstack([np.column_stack([Ju, Jq]), gX, row])
@@ -248,10 +248,10 @@ def test_the_lagged_row_lands_on_the_same_fold(branch, monkeypatch):
     Newton tolerance (1e-9), so the end points (both at la = 0.45 exactly) agree to it,
     though the points between move with the tangents (the lagged row's tangent is a
     first-order approximation)."""
-    from epishell_jax._continuation import fold_line as fl
+    from epishell_jax._continuation import fold_system as fs
 
     lagged = es.fold_line(branch, 0, "la", 0.45)
-    monkeypatch.setattr(fl, "LAG_BELOW", 0.0)
+    monkeypatch.setattr(fs, "LAG_BELOW", 0.0)
     fresh = es.fold_line(branch, 0, "la", 0.45)
     assert lagged.along[-1] == fresh.along[-1] == 0.45
     assert lagged.control[-1] == pytest.approx(fresh.control[-1], rel=1e-9)
@@ -292,10 +292,10 @@ def test_the_kernel_keeps_the_row_it_is_handed_unless_fresh(branch, monkeypatch)
     and uses it (another correction than the fresh row's), True computes it."""
     import jax.numpy as jnp
 
-    from epishell_jax._continuation import fold_line as fl
+    from epishell_jax._continuation import fold_system as fs
 
     seen = {}
-    real = fl._kernel
+    real = fs.kernel
 
     def spy(*key):
         kern = real(*key)
@@ -307,15 +307,15 @@ def test_the_kernel_keeps_the_row_it_is_handed_unless_fresh(branch, monkeypatch)
 
         return call
 
-    monkeypatch.setattr(fl, "_kernel", spy)
+    monkeypatch.setattr(fs, "kernel", spy)
     es.fold_line(branch, 0, "la", 0.49, max_steps=2)
     kern = real(*seen["key"])
     X, tref, row, h, ref, _, _, sv, mesh = seen["args"]
     marker = jnp.full(X.shape, 7.0)
     lagged = kern(X, tref, row, h, ref, marker, jnp.asarray(False), sv, mesh)
     fresh = kern(X, tref, row, h, ref, marker, jnp.asarray(True), sv, mesh)
-    np.testing.assert_array_equal(lagged[4], marker)
-    assert np.all(np.isfinite(fresh[4])) and not np.allclose(fresh[4], marker)
+    np.testing.assert_array_equal(lagged[3], marker)
+    assert np.all(np.isfinite(fresh[3])) and not np.allclose(fresh[3], marker)
     assert not np.allclose(lagged[0], fresh[0])
     np.testing.assert_array_equal(lagged[2], fresh[2])  # the branch tangent: R's alone
 
@@ -326,9 +326,9 @@ def test_a_failed_landing_steps_short_of_the_end_instead_of_retrying_it(branch, 
     fails from the first start (a stand-in corrector) is tried once, not again with
     every halving of a long first step (ds = 0.5 against 0.001 to go in la; the
     earlier rule, halving alone, failed here)."""
-    from epishell_jax._continuation import fold_line as fl
+    from epishell_jax._continuation import fold_system as fs
 
-    real, failed, end = fl._correct, [], 0.499
+    real, failed, end = fs.correct, [], 0.499
 
     def correct(lin, X, tref, Wb, W, row, level, ref, *, tol):
         if level == end and (not failed or np.array_equal(X, failed[0])):
@@ -336,7 +336,7 @@ def test_a_failed_landing_steps_short_of_the_end_instead_of_retrying_it(branch, 
             return X, tref, None, False, 1
         return real(lin, X, tref, Wb, W, row, level, ref, tol=tol)
 
-    monkeypatch.setattr(fl, "_correct", correct)
+    monkeypatch.setattr(fs, "correct", correct)
     line = es.fold_line(branch, 0, "la", end, ds=0.5, ds_max=0.5)
     assert line.stop_reason == "reached" and line.along[-1] == end
     assert len(failed) == 1 and len(line.along) >= 3
